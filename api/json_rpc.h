@@ -1,0 +1,92 @@
+#pragma once
+// JSON-RPC 2.0 message handling, independent of the transport: parse one line, dispatch it to a method
+// table, build the reply line. DESIGN.md §5; the protocol is written down in api/PROTOCOL.md.
+
+#include <functional>
+#include <map>
+#include <optional>
+#include <stdexcept>
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+namespace scancell::api {
+
+using Json = nlohmann::json;
+
+// Protocol version pushed in server.hello; a client must accept a higher minor version.
+inline constexpr const char* kProtocolVersion = "1.0";
+
+// Error codes. −32700 … −32603 are JSON-RPC's own; −32000 … −32099 are the application's
+// (documented in api/PROTOCOL.md).
+namespace error_code {
+inline constexpr int kParseError = -32700;
+inline constexpr int kInvalidRequest = -32600;
+inline constexpr int kMethodNotFound = -32601;
+inline constexpr int kInvalidParams = -32602;
+inline constexpr int kInternalError = -32603;
+inline constexpr int kDeviceNotReady = -32000;
+inline constexpr int kJobNotFound = -32001;
+inline constexpr int kBusy = -32002;
+inline constexpr int kCancelled = -32003;
+inline constexpr int kUnsafeMotion = -32004;
+inline constexpr int kUnauthorised = -32005;
+inline constexpr int kMessageTooLarge = -32006;
+inline constexpr int kNotFound = -32007;
+}  // namespace error_code
+
+// Thrown by a method handler: becomes the reply's error object.
+class RpcError : public std::runtime_error {
+ public:
+  RpcError(int code, const std::string& message, Json data = nullptr)
+      : std::runtime_error(message), code_(code), data_(std::move(data)) {}
+  int code() const { return code_; }
+  const Json& data() const { return data_; }
+
+ private:
+  int code_;
+  Json data_;
+};
+
+// What a handler knows about the call.
+struct CallContext {
+  std::uint64_t connection_id = 0;
+};
+
+using MethodHandler = std::function<Json(const Json& params, const CallContext& context)>;
+
+struct MethodOptions {
+  // Methods that move hardware or change state need the daemon's token in params.token.
+  bool requires_token = false;
+};
+
+class MethodTable {
+ public:
+  // Registers `name` (dotted lower snake case, e.g. "job.submit"); a second registration replaces the first.
+  void add(const std::string& name, MethodHandler handler, MethodOptions options = {});
+  bool contains(const std::string& name) const { return methods_.count(name) != 0; }
+
+  // The token that methods with requires_token need; empty = no such method may be called.
+  void set_token(std::string token) { token_ = std::move(token); }
+
+  // Handles one line: a request, a notification or a batch. Returns the reply line (without newline),
+  // or nothing when no reply is due (notifications only).
+  std::optional<std::string> handle_line(const std::string& line, const CallContext& context) const;
+
+ private:
+  struct Entry {
+    MethodHandler handler;
+    MethodOptions options;
+  };
+  std::optional<Json> handle_request(const Json& request, const CallContext& context) const;
+  void check_token(const Json& params) const;
+
+  std::map<std::string, Entry> methods_;
+  std::string token_;
+};
+
+// Message builders (one JSON object, no newline).
+std::string make_error_reply(const Json& id, int code, const std::string& message, const Json& data = nullptr);
+std::string make_notification(const std::string& method, const Json& params);
+
+}  // namespace scancell::api

@@ -1,0 +1,50 @@
+#pragma once
+// JSON-RPC 2.0 over TCP, one message per line (DESIGN.md §5). One io_context thread serves every
+// connection; handlers must not block (device work runs on job threads). Memory per connection is bounded:
+// a line longer than max_line_bytes is refused and skipped without being stored, and a client that does not
+// read its replies is dropped once max_queued_bytes are waiting for it.
+
+#include <cstdint>
+#include <memory>
+#include <string>
+
+#include <boost/asio/io_context.hpp>
+
+#include "api/json_rpc.h"
+
+namespace scancell::api {
+
+struct ServerOptions {
+  std::string host = "127.0.0.1";  // loopback unless configured otherwise
+  std::uint16_t port = 7450;       // 0 = any free port (see JsonRpcServer::port())
+  std::size_t max_line_bytes = 1 << 20;
+  std::size_t max_queued_bytes = 16 << 20;
+  std::size_t max_clients = 64;
+  Json hello_params = Json::object();  // extra fields for server.hello
+  std::string Check() const;            // empty when valid, else what is wrong
+};
+
+class JsonRpcServer {
+ public:
+  // Binds and listens at once; throws std::runtime_error with the address when that fails.
+  JsonRpcServer(boost::asio::io_context& io, ServerOptions options, const MethodTable& methods);
+  ~JsonRpcServer();
+  JsonRpcServer(const JsonRpcServer&) = delete;
+  JsonRpcServer& operator=(const JsonRpcServer&) = delete;
+
+  std::uint16_t port() const;
+  std::size_t client_count() const;
+
+  // Sends a notification to every connected client (call on the io thread, or post to it).
+  void broadcast(const std::string& method, const Json& params);
+
+  // Stops accepting and closes every connection.
+  void stop();
+
+  struct Impl;  // defined in json_rpc_server.cc
+
+ private:
+  std::shared_ptr<Impl> impl_;
+};
+
+}  // namespace scancell::api

@@ -1,0 +1,10 @@
+# Benchmarks (Google Benchmark). Each one runs its baseline in the same binary, so a figure always comes
+# with what it is compared against; bench/RESULTS.md records the figures and the commands.
+function(scancell_add_benchmark)
+  cmake_parse_arguments(ARG "" "NAME" "SOURCES;LIBS" ${ARGN})
+  add_executable(${ARG_NAME} ${ARG_SOURCES})
+  target_link_libraries(${ARG_NAME} PRIVATE ${ARG_LIBS} benchmark::benchmark benchmark::benchmark_main)
+  scancell_set_warnings(${ARG_NAME})
+endfunction()
+
+scancell_add_benchmark(NAME geometry_bench SOURCES geometry_bench.cc LIBS scancell::geometry)

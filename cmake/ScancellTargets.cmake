@@ -1,0 +1,86 @@
+# One library per folder, and the dependency direction of DESIGN.md §3 enforced at configure time:
+# scancell_add_library(NAME <layer> ... DEPENDS <layers>) refuses a layer that is not allowed.
+
+# The allowed scancell dependencies of each layer (transitive ones must be listed too).
+set(SCANCELL_ALLOWED_geometry "")
+set(SCANCELL_ALLOWED_optics geometry)
+set(SCANCELL_ALLOWED_calib geometry optics)
+set(SCANCELL_ALLOWED_scan geometry optics calib)
+set(SCANCELL_ALLOWED_drivers geometry)
+set(SCANCELL_ALLOWED_simulators geometry optics drivers)
+set(SCANCELL_ALLOWED_store geometry optics calib scan drivers)
+set(SCANCELL_ALLOWED_jobs geometry optics calib scan drivers store)
+set(SCANCELL_ALLOWED_api jobs geometry optics calib scan store)
+set(SCANCELL_ALLOWED_tool geometry optics calib scan)
+set(SCANCELL_ALLOWED_daemon geometry optics calib scan drivers simulators store jobs api daemon)
+
+# Warnings for our own code only; third-party headers come in through imported targets, which CMake
+# treats as system includes, so -Werror does not trip on OpenCV's or Boost's warnings.
+function(scancell_set_warnings target)
+  target_compile_options(${target} PRIVATE -Wall -Wextra -Wpedantic -Wnon-virtual-dtor
+                                           -Woverloaded-virtual -Wimplicit-fallthrough)
+  if(SCANCELL_WERROR)
+    target_compile_options(${target} PRIVATE -Werror)
+  endif()
+endfunction()
+
+function(scancell_check_dependencies layer)
+  foreach(dependency IN LISTS ARGN)
+    if(NOT dependency IN_LIST SCANCELL_ALLOWED_${layer})
+      message(FATAL_ERROR "scancell layer '${layer}' may not depend on '${dependency}' "
+                          "(DESIGN.md §3; allowed: ${SCANCELL_ALLOWED_${layer}})")
+    endif()
+  endforeach()
+endfunction()
+
+# scancell_add_library(NAME layer SOURCES ... DEPENDS layers... LIBS third-party... [INCLUDE_ROOT dir])
+# Creates scancell_<layer> (alias scancell::<layer>). Headers are included as "<layer>/file.h" below src/,
+# or as "drivers/file.h", "api/file.h", "simulators/file.h" from the repository root.
+function(scancell_add_library)
+  cmake_parse_arguments(ARG "" "NAME;INCLUDE_ROOT" "SOURCES;DEPENDS;LIBS;PRIVATE_LIBS" ${ARGN})
+  scancell_check_dependencies(${ARG_NAME} ${ARG_DEPENDS})
+  set(target scancell_${ARG_NAME})
+  add_library(${target} STATIC ${ARG_SOURCES})
+  add_library(scancell::${ARG_NAME} ALIAS ${target})
+  if(NOT ARG_INCLUDE_ROOT)
+    set(ARG_INCLUDE_ROOT "${PROJECT_SOURCE_DIR}/src")
+  endif()
+  target_include_directories(${target} PUBLIC "${ARG_INCLUDE_ROOT}")
+  set(dependency_targets "")
+  foreach(dependency IN LISTS ARG_DEPENDS)
+    list(APPEND dependency_targets scancell::${dependency})
+  endforeach()
+  target_link_libraries(${target} PUBLIC ${dependency_targets} ${ARG_LIBS} PRIVATE ${ARG_PRIVATE_LIBS})
+  set_target_properties(${target} PROPERTIES POSITION_INDEPENDENT_CODE ON)
+  scancell_set_warnings(${target})
+endfunction()
+
+# scancell_add_executable(NAME target LAYER layer SOURCES ... DEPENDS layers... LIBS ...)
+function(scancell_add_executable)
+  cmake_parse_arguments(ARG "" "NAME;LAYER" "SOURCES;DEPENDS;LIBS" ${ARGN})
+  scancell_check_dependencies(${ARG_LAYER} ${ARG_DEPENDS})
+  add_executable(${ARG_NAME} ${ARG_SOURCES})
+  set(dependency_targets "")
+  foreach(dependency IN LISTS ARG_DEPENDS)
+    list(APPEND dependency_targets scancell::${dependency})
+  endforeach()
+  target_link_libraries(${ARG_NAME} PRIVATE ${dependency_targets} ${ARG_LIBS})
+  scancell_set_warnings(${ARG_NAME})
+endfunction()
+
+# scancell_add_test(NAME name SOURCES ... LIBS ... [LABELS ...] [TIMEOUT s])
+# One GoogleTest binary; each test case becomes its own CTest test so `ctest -j` runs them in parallel.
+# Discovery runs before testing, not after every build, to keep the build fast.
+function(scancell_add_test)
+  cmake_parse_arguments(ARG "" "NAME;TIMEOUT" "SOURCES;LIBS;LABELS" ${ARGN})
+  if(NOT ARG_TIMEOUT)
+    set(ARG_TIMEOUT 300)
+  endif()
+  add_executable(${ARG_NAME} ${ARG_SOURCES})
+  target_link_libraries(${ARG_NAME} PRIVATE ${ARG_LIBS} GTest::gtest GTest::gmock GTest::gtest_main)
+  target_compile_definitions(${ARG_NAME} PRIVATE
+    SCANCELL_SOURCE_DIR="${PROJECT_SOURCE_DIR}" SCANCELL_BINARY_DIR="${PROJECT_BINARY_DIR}")
+  scancell_set_warnings(${ARG_NAME})
+  gtest_discover_tests(${ARG_NAME} DISCOVERY_MODE PRE_TEST DISCOVERY_TIMEOUT 60
+                       PROPERTIES TIMEOUT ${ARG_TIMEOUT} LABELS "${ARG_LABELS}")
+endfunction()

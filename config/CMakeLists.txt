@@ -1,0 +1,1 @@
+install(FILES scancelld.json DESTINATION ${CMAKE_INSTALL_SYSCONFDIR}/scancell)

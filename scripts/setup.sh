@@ -1,0 +1,44 @@
+#!/usr/bin/env bash
+# Installs every Debian 12 package scancell needs to build, test and run the demo.
+# Idempotent: when everything is installed already it only checks and returns (well under a second).
+set -euo pipefail
+
+packages=(
+  # toolchain
+  build-essential cmake ninja-build pkg-config git
+  # libraries (see DESIGN.md; aravis' .pc file needs libusb's)
+  libeigen3-dev libceres-dev libopencv-dev
+  libaravis-dev libusb-1.0-0-dev libmodbus-dev
+  libboost-dev nlohmann-json3-dev libspdlog-dev
+  libgtest-dev libgmock-dev libbenchmark-dev
+  libsqlite3-dev libsystemd-dev
+  # third-party peers used by the tests and the demo
+  aravis-tools-cli mbpoll python3 python3-pymodbus iproute2 util-linux procps
+)
+
+missing=()
+for package in "${packages[@]}"; do
+  status=$(dpkg-query -W -f='${db:Status-Status}' "$package" 2>/dev/null || true)
+  [ "$status" = "installed" ] || missing+=("$package")
+done
+
+if [ ${#missing[@]} -eq 0 ]; then
+  exit 0
+fi
+
+echo "setup: installing ${missing[*]}" >&2
+if [ "$(id -u)" -ne 0 ]; then
+  if command -v sudo >/dev/null 2>&1; then
+    as_root=(sudo)
+  else
+    echo "setup: need root (or sudo) to install: ${missing[*]}" >&2
+    exit 1
+  fi
+else
+  as_root=()
+fi
+
+export DEBIAN_FRONTEND=noninteractive
+"${as_root[@]}" apt-get update -qq
+"${as_root[@]}" apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+echo "setup: done" >&2

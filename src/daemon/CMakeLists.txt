@@ -1,0 +1,10 @@
+scancell_add_library(NAME daemon
+  SOURCES daemon_config.cc
+  LIBS nlohmann_json::nlohmann_json)
+
+scancell_add_executable(NAME scancelld LAYER daemon
+  SOURCES scancelld_main.cc
+  DEPENDS daemon api
+  LIBS spdlog::spdlog PkgConfig::SYSTEMD scancell_asio)
+
+install(TARGETS scancelld RUNTIME DESTINATION ${CMAKE_INSTALL_SBINDIR})

@@ -1,0 +1,57 @@
+#pragma once
+// scancelld's configuration: a JSON file (config/scancelld.json documents every key and its default).
+// Every key has a default, so an empty object is a valid file. A file that is not valid JSON, a key of
+// the wrong type or a value out of range is refused with a message naming the key; an unknown key is
+// reported as a warning (it is most likely a typo) and otherwise ignored.
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+namespace scancell::daemon {
+
+struct ApiConfig {
+  std::string host = "127.0.0.1";
+  std::uint16_t port = 7450;
+  std::size_t max_line_bytes = 1 << 20;
+  std::size_t max_queued_bytes = 16 << 20;
+  std::size_t max_clients = 64;
+  std::string token_file = "/etc/scancell/token";
+};
+
+// One device: which driver serves it ("simulated" or the real one) and the driver's own settings, which
+// the driver validates when it is created.
+struct DeviceConfig {
+  std::string driver = "simulated";
+  nlohmann::json settings = nlohmann::json::object();
+};
+
+struct DaemonConfig {
+  ApiConfig api;
+  std::string state_directory = "/var/lib/scancell";
+  std::string log_level = "info";
+  std::string cell_name = "scancell";
+  DeviceConfig camera;
+  DeviceConfig robot;
+  DeviceConfig turntable;
+  DeviceConfig stage;
+};
+
+struct LoadedConfig {
+  DaemonConfig config;
+  std::vector<std::string> warnings;
+};
+
+// Parses a config document. Throws std::invalid_argument with the offending key on any error.
+LoadedConfig parse_daemon_config(const nlohmann::json& document);
+
+// Reads and parses a file; the message of the std::invalid_argument names the file (and, for JSON syntax
+// errors, the byte position).
+LoadedConfig load_daemon_config(const std::string& path);
+
+// The configuration as JSON (for cell.status and the log), without secrets.
+nlohmann::json to_json(const DaemonConfig& config);
+
+}  // namespace scancell::daemon

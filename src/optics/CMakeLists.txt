@@ -1,0 +1,1 @@
+# src/optics: filled in by its issue (see DESIGN.md §3). Nothing is built here yet.

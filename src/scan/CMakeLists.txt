@@ -1,0 +1,1 @@
+# src/scan: filled in by its issue (see DESIGN.md §3). Nothing is built here yet.

@@ -1,0 +1,125 @@
+// scancelld as a process, over a real TCP connection on a free port.
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <sys/wait.h>
+
+#include <fstream>
+#include <sstream>
+
+#include "support/child_process.h"
+#include "support/line_client.h"
+#include "support/temp_directory.h"
+
+namespace scancell {
+namespace {
+
+using Json = nlohmann::json;
+using namespace std::chrono_literals;
+
+constexpr std::size_t kMaxLineBytes = 1 << 20;
+
+class ScancelldTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    const Json config = {{"api", {{"host", "127.0.0.1"}, {"port", 0}, {"max_line_bytes", kMaxLineBytes},
+                                  {"token_file", (directory / "token").string()}}},
+                         {"state_directory", (directory / "state").string()},
+                         {"cell", {{"name", "test cell"}}}};
+    std::ofstream(directory / "scancelld.json") << config.dump(2);
+    daemon.emplace(std::vector<std::string>{SCANCELLD_PATH, "--config", (directory / "scancelld.json").string(),
+                                            "--port-file", (directory / "port").string()},
+                   (directory / "scancelld.log").string());
+    const auto port_line = testing::wait_for_file_line((directory / "port").string(), 10s);
+    ASSERT_TRUE(port_line) << "scancelld did not start: " << log();
+    port = static_cast<std::uint16_t>(std::stoi(*port_line));
+  }
+
+  std::string log() const {
+    std::ifstream file(directory / "scancelld.log");
+    std::stringstream text;
+    text << file.rdbuf();
+    return text.str();
+  }
+
+  testing::TempDirectory directory{"scancelld-test"};
+  std::optional<testing::ChildProcess> daemon;
+  std::uint16_t port = 0;
+};
+
+TEST_F(ScancelldTest, HelloPingAndStatus) {
+  testing::LineClient client("127.0.0.1", port);
+  const auto hello = client.read_json();
+  ASSERT_TRUE(hello);
+  EXPECT_EQ((*hello)["method"], "server.hello");
+  EXPECT_TRUE((*hello)["params"]["protocol_version"].is_string());
+  EXPECT_EQ(client.call("server.ping")["result"]["pong"], true);
+  const Json status = client.call("cell.status");
+  ASSERT_TRUE(status.contains("result")) << status.dump();
+  EXPECT_EQ(status["result"]["cell"], "test cell");
+  EXPECT_TRUE(status["result"]["devices"].contains("robot"));
+}
+
+TEST_F(ScancelldTest, ProtocolErrorsKeepTheConnection) {
+  testing::LineClient client("127.0.0.1", port);
+  client.read_json();
+  EXPECT_EQ(client.call("no.such.method")["error"]["code"], -32601);
+  client.send_line("{\"jsonrpc\": \"2.0\", \"id\": 5, \"method\": ");
+  const auto parse_error = client.read_json();
+  ASSERT_TRUE(parse_error);
+  EXPECT_EQ((*parse_error)["error"]["code"], -32700);
+  EXPECT_TRUE((*parse_error)["id"].is_null());
+  EXPECT_EQ(client.call("server.ping")["result"]["pong"], true);
+}
+
+TEST_F(ScancelldTest, OversizeLineRefusedWithoutGrowingMemory) {
+  testing::LineClient client("127.0.0.1", port);
+  client.read_json();
+  EXPECT_EQ(client.call("server.ping")["result"]["pong"], true);
+  const long before_kb = daemon->resident_kb();
+  // 64 MiB without a newline, then the newline: 64 times the maximum line.
+  const std::string chunk(1 << 20, 'a');
+  for (int i = 0; i < 64; ++i) client.send_raw(chunk);
+  client.send_raw("\n");
+  const auto refusal = client.read_json(10s);
+  ASSERT_TRUE(refusal);
+  EXPECT_EQ((*refusal)["error"]["code"], -32006);
+  const long after_kb = daemon->resident_kb();
+  EXPECT_LT(after_kb - before_kb, 4 * 1024) << "resident memory grew from " << before_kb << " to " << after_kb << " kB";
+  EXPECT_EQ(client.call("server.ping")["result"]["pong"], true);
+}
+
+TEST_F(ScancelldTest, ManyClientsAtOnce) {
+  std::vector<std::unique_ptr<testing::LineClient>> clients;
+  for (int i = 0; i < 20; ++i) {
+    clients.push_back(std::make_unique<testing::LineClient>("127.0.0.1", port));
+    ASSERT_TRUE(clients.back()->read_json());
+  }
+  for (auto& client : clients) EXPECT_EQ(client->call("server.ping")["result"]["pong"], true);
+}
+
+TEST_F(ScancelldTest, ExitsCleanlyOnSigterm) {
+  testing::LineClient client("127.0.0.1", port);
+  client.read_json();
+  const auto status = daemon->signal_and_wait(SIGTERM, 5s);
+  ASSERT_TRUE(status) << "scancelld did not exit within 5 s of SIGTERM";
+  EXPECT_TRUE(WIFEXITED(*status));
+  EXPECT_EQ(WEXITSTATUS(*status), 0);
+  EXPECT_TRUE(client.closed_by_peer(2s));
+}
+
+TEST(ScancelldConfig, BadConfigFileStopsWithAClearMessage) {
+  testing::TempDirectory directory{"scancelld-bad"};
+  std::ofstream(directory / "bad.json") << R"({"api": {"port": "seven"}})";
+  testing::ChildProcess daemon({SCANCELLD_PATH, "--config", (directory / "bad.json").string()},
+                               (directory / "log").string());
+  const auto status = daemon.wait(10s);
+  ASSERT_TRUE(status);
+  EXPECT_EQ(WEXITSTATUS(*status), 1);
+  std::ifstream file(directory / "log");
+  std::stringstream text;
+  text << file.rdbuf();
+  EXPECT_NE(text.str().find("'api.port' must be a non-negative integer"), std::string::npos) << text.str();
+}
+
+}  // namespace
+}  // namespace scancell
