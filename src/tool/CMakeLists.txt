@@ -1,1 +1,7 @@
-# src/tool: filled in by its issue (see DESIGN.md §3). Nothing is built here yet.
+# scancell-tool: every algorithm on files, offline. Each subcommand lives in its own file and is listed
+# in tool_commands.cc.
+scancell_add_executable(NAME scancell-tool LAYER tool
+  SOURCES scancell_tool_main.cc tool_commands.cc tool_arguments.cc
+  DEPENDS geometry
+  LIBS nlohmann_json::nlohmann_json)
+install(TARGETS scancell-tool RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

@@ -1,0 +1,38 @@
+#pragma once
+// Command-line handling shared by scancell-tool's subcommands: `--name value` options and positional
+// arguments, with a usage error (exit code 2) for anything unknown or missing.
+
+#include <map>
+#include <optional>
+#include <set>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+namespace scancell::tool {
+
+// Thrown for a usage error; main prints it with the subcommand's usage and exits 2.
+class UsageError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+class Arguments {
+ public:
+  // `value_options` take a value (`--output FILE`), `flag_options` do not (`--json`).
+  Arguments(const std::vector<std::string>& arguments, const std::set<std::string>& value_options,
+            const std::set<std::string>& flag_options = {});
+
+  bool flag(const std::string& name) const { return flags_.count(name) != 0; }
+  std::optional<std::string> value(const std::string& name) const;
+  std::string required(const std::string& name) const;  // throws UsageError when absent
+  double number(const std::string& name, double default_value) const;
+  const std::vector<std::string>& positional() const { return positional_; }
+
+ private:
+  std::map<std::string, std::string> values_;
+  std::set<std::string> flags_;
+  std::vector<std::string> positional_;
+};
+
+}  // namespace scancell::tool
