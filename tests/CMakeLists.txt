@@ -3,6 +3,7 @@
 add_subdirectory(support)
 add_subdirectory(geometry)
 add_subdirectory(optics)
+add_subdirectory(calib)
 add_subdirectory(api)
 add_subdirectory(daemon)
 add_subdirectory(architecture)

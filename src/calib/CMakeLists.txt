@@ -1,1 +1,5 @@
-# src/calib: filled in by its issue (see DESIGN.md §3). Nothing is built here yet.
+# src/calib: fits (plane, circle, sphere), scanner, TCP and turntable calibration (DESIGN.md §2, §3).
+scancell_add_library(NAME calib
+  SOURCES plane_fit.cc
+  DEPENDS geometry optics
+  LIBS Eigen3::Eigen Ceres::ceres)
