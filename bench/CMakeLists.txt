@@ -8,3 +8,5 @@ function(scancell_add_benchmark)
 endfunction()
 
 scancell_add_benchmark(NAME geometry_bench SOURCES geometry_bench.cc LIBS scancell::geometry)
+scancell_add_benchmark(NAME stripe_bench SOURCES stripe_bench.cc LIBS scancell::optics opencv_core)
+target_include_directories(stripe_bench PRIVATE "${PROJECT_SOURCE_DIR}/tests/optics")  # synthetic_stripe.h

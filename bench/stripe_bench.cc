@@ -1,0 +1,110 @@
+// Laser stripe extraction on 1280x1024 Mono8 frames, as it runs on every camera frame (DESIGN.md §2.2).
+// 64 distinct frames (84 MB) are cycled so every frame comes from memory, not from cache. In the same run:
+//  - BM_ReadPassSum: a plain pass summing every byte of the same frames, the memory-bound limit;
+//  - BM_OpenCvRowBaseline: the straightforward per-row method (cv::minMaxLoc per row, then a centre of
+//    mass in a ±7 px window), what the open peers do.
+// Goal (issue 3): stripe extraction at >= 0.5x the rate of the read pass and >= 10x the baseline, one core.
+#include <benchmark/benchmark.h>
+
+#include <cstdint>
+#include <opencv2/core.hpp>
+#include <random>
+#include <vector>
+
+#include "optics/stripe_extractor.h"
+#include "synthetic_stripe.h"
+
+namespace {
+
+using namespace scancell::optics;
+
+constexpr int kWidth = 1280, kHeight = 1024, kFrames = 64;
+
+const std::vector<std::vector<std::uint8_t>>& frames() {
+  static const auto all = [] {
+    std::vector<std::vector<std::uint8_t>> result;
+    std::mt19937 random(7);
+    std::uniform_real_distribution<double> centre(300.0, 1000.0), tilt(-25.0, 25.0);
+    for (int i = 0; i < kFrames; ++i) {
+      testing::StripeSpec spec;
+      spec.width_px = kWidth;
+      spec.height_px = kHeight;
+      spec.centre_px = centre(random);
+      spec.tilt_deg = tilt(random);
+      spec.background = 6.0;
+      result.push_back(testing::render_stripe<std::uint8_t>(spec, random));
+    }
+    return result;
+  }();
+  return all;
+}
+
+ImageView view_of(const std::vector<std::uint8_t>& frame) {
+  return ImageView{frame.data(), kWidth, kHeight, kWidth, PixelFormat::kMono8};
+}
+
+void BM_StripeExtractor(benchmark::State& state) {
+  const auto& all = frames();
+  StripeExtractor extractor({});
+  std::vector<StripePoint> points;
+  size_t index = 0;
+  int valid = 0;
+  for (auto _ : state) {
+    extractor.extract(view_of(all[index]), points);
+    valid += points[512].valid;
+    benchmark::DoNotOptimize(points.data());
+    index = (index + 1) % all.size();
+  }
+  benchmark::DoNotOptimize(valid);
+  state.SetBytesProcessed(static_cast<int64_t>(state.iterations()) * kWidth * kHeight);
+  state.SetItemsProcessed(static_cast<int64_t>(state.iterations()));  // frames
+}
+BENCHMARK(BM_StripeExtractor);
+
+void BM_ReadPassSum(benchmark::State& state) {
+  const auto& all = frames();
+  size_t index = 0;
+  for (auto _ : state) {
+    const std::uint8_t* data = all[index].data();
+    std::uint64_t total = 0;
+    for (int y = 0; y < kHeight; ++y) {
+      std::uint32_t row_sum = 0;  // 1280 * 255 fits; lets the compiler use wide vector adds
+      const std::uint8_t* row = data + static_cast<size_t>(y) * kWidth;
+      for (int x = 0; x < kWidth; ++x) row_sum += row[x];
+      total += row_sum;
+    }
+    benchmark::DoNotOptimize(total);
+    index = (index + 1) % all.size();
+  }
+  state.SetBytesProcessed(static_cast<int64_t>(state.iterations()) * kWidth * kHeight);
+  state.SetItemsProcessed(static_cast<int64_t>(state.iterations()));
+}
+BENCHMARK(BM_ReadPassSum);
+
+void BM_OpenCvRowBaseline(benchmark::State& state) {
+  const auto& all = frames();
+  std::vector<float> centres(kHeight);
+  size_t index = 0;
+  for (auto _ : state) {
+    const cv::Mat frame(kHeight, kWidth, CV_8UC1, const_cast<std::uint8_t*>(all[index].data()));
+    for (int y = 0; y < kHeight; ++y) {
+      double max_value = 0.0;
+      cv::Point max_location;
+      cv::minMaxLoc(frame.row(y), nullptr, &max_value, nullptr, &max_location);
+      const std::uint8_t* row = frame.ptr<std::uint8_t>(y);
+      double sum = 0.0, moment = 0.0;
+      for (int x = std::max(0, max_location.x - 7); x <= std::min(kWidth - 1, max_location.x + 7); ++x) {
+        sum += row[x];
+        moment += static_cast<double>(row[x]) * x;
+      }
+      centres[y] = sum > 0 ? static_cast<float>(moment / sum) : -1.0f;
+    }
+    benchmark::DoNotOptimize(centres.data());
+    index = (index + 1) % all.size();
+  }
+  state.SetBytesProcessed(static_cast<int64_t>(state.iterations()) * kWidth * kHeight);
+  state.SetItemsProcessed(static_cast<int64_t>(state.iterations()));
+}
+BENCHMARK(BM_OpenCvRowBaseline);
+
+}  // namespace

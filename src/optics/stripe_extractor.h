@@ -1,0 +1,99 @@
+#pragma once
+// Laser stripe extraction (DESIGN.md §2.2): one sub-pixel peak per image row (or column) of an ROI.
+//
+// Per line: the maximum; a local linear background from a few pixels on both sides of the window (so a
+// background ramp or black level is removed); rejection when the peak is too dim, when a second
+// competing peak stands elsewhere on the line, or when the width is implausible; then a windowed centre
+// of gravity around the maximum, refined by a Gaussian fit: a weighted least-squares parabola through the
+// log-intensities (weights I², the inverse variance of ln I under additive noise, which makes it close to
+// the Cramér–Rao bound), re-centred once on its own result. Saturated pixels are left out of the fit, so
+// a clipped peak is located from its flanks.
+//
+// The open peers use a plain per-row centre of mass, which is biased by the window and the background
+// and about 2.5x noisier at σ = 2 px. This runs on every frame at camera rate: it makes no allocation per
+// frame (the output vector and the transpose buffer keep their capacity), reads each row once from memory
+// and works on it in cache.
+
+#include <cstdint>
+#include <vector>
+
+#include "optics/image_view.h"
+
+namespace scancell::optics {
+
+enum class StripeScan {
+  kPerRow,     // one peak per image row: the stripe runs roughly vertically (the paper's geometry)
+  kPerColumn,  // one peak per image column: the stripe runs roughly horizontally
+};
+
+// Why a line has no valid point (kNone for a valid one).
+enum class StripeRejection : std::uint8_t {
+  kNone = 0,
+  kTooDim,       // peak height above the local background below min_peak_height
+  kDoublePeak,   // a second peak elsewhere on the line is at least double_peak_ratio of the main one
+  kBadWidth,     // the fitted width (FWHM) outside [min_width_px, max_width_px]
+  kFitFailed,    // the Gaussian fit found no maximum (not concave) or moved off the window
+};
+const char* to_string(StripeRejection rejection);
+
+struct StripePoint {
+  float u_px = 0.0f;  // column; sub-pixel for kPerRow (pixel convention of camera_model.h)
+  float v_px = 0.0f;  // row; sub-pixel for kPerColumn
+  float peak_height = 0.0f;  // fitted Gaussian amplitude above the local background, in DN of the image
+  float width_px = 0.0f;     // full width at half maximum of the fitted Gaussian, along the line
+  float background = 0.0f;   // local background under the peak, DN
+  bool valid = false;
+  bool saturated = false;    // the peak reached saturation_level and was located from its flanks
+  StripeRejection rejection = StripeRejection::kTooDim;
+};
+
+struct StripeRoi {
+  int x_px = 0, y_px = 0;
+  int width_px = 0, height_px = 0;  // 0: to the image's edge
+};
+
+struct StripeExtractorOptions {
+  StripeScan scan = StripeScan::kPerRow;
+  StripeRoi roi;
+  // Half-width of the centre-of-gravity and fit window, px. Should reach ~3 σ of the stripe's
+  // cross-section along the line (σ / cos(tilt)).
+  int window_half_width_px = 7;
+  // Pixels on each side just outside the window averaged for the local background.
+  int background_samples = 4;
+  // Minimum peak height above the local background, in DN of an 8-bit image (scaled by 256 for Mono16
+  // unless mono16_scale says otherwise). Well above the ~4 σ reach of sensor noise on an empty row.
+  double min_peak_height = 16.0;
+  // A second peak (height above its own local background) of at least this fraction of the main one, and
+  // at least min_peak_height, rejects the line: reflections make two candidates and either may be wrong.
+  double double_peak_ratio = 0.5;
+  // Accepted full width at half maximum along the line, px.
+  double min_width_px = 1.0;
+  double max_width_px = 14.0;
+  // Pixels below this fraction of the peak height are left out of the Gaussian fit (their log is noise).
+  double fit_floor_fraction = 0.05;
+  // Values at or above this are saturated (0: the format's maximum, 255 or 65535).
+  int saturation_level = 0;
+  // DN scale of Mono16 relative to the 8-bit thresholds above (256 for a full 16-bit range, 16 for
+  // 12-bit data in the low bits, ...).
+  double mono16_scale = 256.0;
+  // Throws std::invalid_argument on a value out of range.
+  void Check() const;
+};
+
+class StripeExtractor {
+ public:
+  explicit StripeExtractor(const StripeExtractorOptions& options);  // calls options.Check()
+
+  // One StripePoint per line of the ROI, in line order, into `points` (resized; its capacity is reused).
+  // Throws std::invalid_argument when the image view is bad or the ROI is not inside it.
+  void extract(const ImageView& image, std::vector<StripePoint>& points);
+
+  const StripeExtractorOptions& options() const { return options_; }
+
+ private:
+  StripeExtractorOptions options_;
+  std::vector<int> chunk_maxima_;         // per-line scratch, reused
+  std::vector<std::uint8_t> transposed_;  // per-column scan: the ROI transposed, reused across frames
+};
+
+}  // namespace scancell::optics

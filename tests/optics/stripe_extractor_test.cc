@@ -1,0 +1,267 @@
+#include "optics/stripe_extractor.h"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+
+#include "synthetic_stripe.h"
+
+namespace scancell::optics {
+namespace {
+
+using testing::render_stripe;
+using testing::StripeSpec;
+
+template <typename Pixel>
+ImageView view_of(const std::vector<Pixel>& image, const StripeSpec& spec) {
+  ImageView view;
+  view.data = reinterpret_cast<const std::uint8_t*>(image.data());
+  view.width_px = spec.width_px;
+  view.height_px = spec.height_px;
+  view.stride_bytes = spec.width_px * static_cast<std::ptrdiff_t>(sizeof(Pixel));
+  view.format = sizeof(Pixel) == 1 ? PixelFormat::kMono8 : PixelFormat::kMono16;
+  return view;
+}
+
+struct ErrorStatistics {
+  int valid = 0, lines = 0;
+  double rms = 0.0, mean = 0.0;
+};
+
+template <typename Pixel = std::uint8_t>
+ErrorStatistics measure(const StripeSpec& spec, std::mt19937& random, const StripeExtractorOptions& options = {}) {
+  const auto image = render_stripe<Pixel>(spec, random);
+  StripeExtractor extractor(options);
+  std::vector<StripePoint> points;
+  extractor.extract(view_of(image, spec), points);
+  ErrorStatistics stats;
+  double sum = 0, sum_squares = 0;
+  for (size_t y = 0; y < points.size(); ++y) {
+    ++stats.lines;
+    if (!points[y].valid) continue;
+    const double error = points[y].u_px - spec.centre_at(static_cast<int>(y));
+    sum += error;
+    sum_squares += error * error;
+    ++stats.valid;
+  }
+  if (stats.valid > 0) {
+    stats.mean = sum / stats.valid;
+    stats.rms = std::sqrt(sum_squares / stats.valid);
+  }
+  return stats;
+}
+
+// The accuracy figure: σ = 2 px, peak 200, noise 2 DN, sub-pixel offsets over a whole pixel and
+// tilts 0–30°. The bias is measured per sub-pixel phase of the true position (20 bins, ~640 rows each),
+// since a phase-dependent error is what a biased estimator shows.
+TEST(StripeExtractor, SubPixelAccuracyOnSyntheticStripes) {
+  std::mt19937 random(31);
+  StripeExtractor extractor({});
+  std::vector<StripePoint> points;
+  constexpr int kBins = 20;
+  std::vector<double> bin_sum(kBins, 0.0);
+  std::vector<int> bin_count(kBins, 0);
+  double sum_squares = 0.0;
+  int valid = 0, lines = 0;
+  for (double tilt_deg : {0.0, 10.0, 20.0, 30.0}) {
+    for (int step = 0; step < kBins; ++step) {
+      StripeSpec spec;
+      spec.height_px = 160;
+      spec.tilt_deg = tilt_deg;
+      spec.centre_px = 128.0 + step / static_cast<double>(kBins);
+      const auto image = render_stripe<std::uint8_t>(spec, random);
+      extractor.extract(view_of(image, spec), points);
+      for (size_t y = 0; y < points.size(); ++y) {
+        ++lines;
+        if (!points[y].valid) continue;
+        const double truth = spec.centre_at(static_cast<int>(y));
+        const double error = points[y].u_px - truth;
+        const int bin = std::min(kBins - 1, static_cast<int>((truth - std::floor(truth)) * kBins));
+        bin_sum[bin] += error;
+        ++bin_count[bin];
+        sum_squares += error * error;
+        ++valid;
+      }
+    }
+  }
+  EXPECT_EQ(valid, lines);  // every row of a clean stripe is found
+  const double rms = std::sqrt(sum_squares / valid);
+  double worst_bias = 0.0;
+  for (int bin = 0; bin < kBins; ++bin) {
+    ASSERT_GT(bin_count[bin], 200);
+    worst_bias = std::max(worst_bias, std::abs(bin_sum[bin] / bin_count[bin]));
+  }
+  std::printf("stripe accuracy: RMS %.4f px, worst phase bias %.4f px over %d rows\n", rms, worst_bias, valid);
+  EXPECT_LT(worst_bias, 0.01);
+  EXPECT_LT(rms, 0.025);
+}
+
+TEST(StripeExtractor, ReportsHeightAndWidth) {
+  std::mt19937 random(32);
+  StripeSpec spec;
+  spec.noise_sigma = 0.0;
+  const auto image = render_stripe<std::uint8_t>(spec, random);
+  StripeExtractor extractor({});
+  std::vector<StripePoint> points;
+  extractor.extract(view_of(image, spec), points);
+  ASSERT_TRUE(points[10].valid);
+  // Pixel integration widens σ² by 1/12 and lowers the peak by the same factor.
+  const double sigma = std::sqrt(4.0 + 1.0 / 12.0);
+  EXPECT_NEAR(points[10].width_px, 2.3548 * sigma, 0.05);
+  EXPECT_NEAR(points[10].peak_height, 200.0 * 2.0 / sigma, 1.0);
+  EXPECT_NEAR(points[10].v_px, 10.0f, 0.0f);
+}
+
+TEST(StripeExtractor, EmptyRowsGiveNoDetection) {
+  std::mt19937 random(33);
+  StripeSpec spec;
+  spec.peak = 0.0;
+  spec.background = 10.0;
+  spec.height_px = 1000;
+  const auto stats = measure(spec, random);
+  EXPECT_EQ(stats.valid, 0);
+}
+
+TEST(StripeExtractor, DoublePeakRowsAreRejected) {
+  std::mt19937 random(34);
+  StripeSpec first;
+  first.width_px = 512;
+  first.centre_px = 150.0;
+  StripeSpec second = first;
+  second.centre_px = 400.0;
+  second.peak = 150.0;
+  second.noise_sigma = 0.0;
+  auto image = render_stripe<std::uint8_t>(first, random);
+  const auto reflection = render_stripe<std::uint8_t>(second, random);
+  for (size_t i = 0; i < image.size(); ++i) image[i] = static_cast<std::uint8_t>(std::min(255, image[i] + reflection[i]));
+  StripeExtractor extractor({});
+  std::vector<StripePoint> points;
+  extractor.extract(view_of(image, first), points);
+  for (const auto& point : points) {
+    EXPECT_FALSE(point.valid);
+    EXPECT_EQ(point.rejection, StripeRejection::kDoublePeak);
+  }
+  // A weak reflection (20 % of the stripe) is not a competitor: the stripe is found.
+  second.peak = 40.0;
+  image = render_stripe<std::uint8_t>(first, random);
+  const auto weak = render_stripe<std::uint8_t>(second, random);
+  for (size_t i = 0; i < image.size(); ++i) image[i] = static_cast<std::uint8_t>(std::min(255, image[i] + weak[i]));
+  extractor.extract(view_of(image, first), points);
+  for (size_t y = 0; y < points.size(); ++y) {
+    ASSERT_TRUE(points[y].valid);
+    EXPECT_NEAR(points[y].u_px, first.centre_at(static_cast<int>(y)), 0.1);
+  }
+}
+
+TEST(StripeExtractor, ClippedStripeIsLocatedFromItsFlanks) {
+  std::mt19937 random(35);
+  StripeSpec spec;
+  spec.peak = 450.0;  // clipped at 255 over ~4 px
+  spec.height_px = 400;
+  spec.tilt_deg = 15.0;
+  const auto image = render_stripe<std::uint8_t>(spec, random);
+  StripeExtractor extractor({});
+  std::vector<StripePoint> points;
+  extractor.extract(view_of(image, spec), points);
+  double sum_squares = 0.0;
+  for (size_t y = 0; y < points.size(); ++y) {
+    ASSERT_TRUE(points[y].valid);
+    EXPECT_TRUE(points[y].saturated);
+    const double error = points[y].u_px - spec.centre_at(static_cast<int>(y));
+    sum_squares += error * error;
+  }
+  const double rms = std::sqrt(sum_squares / points.size());
+  std::printf("clipped stripe: RMS %.4f px\n", rms);
+  EXPECT_LT(rms, 0.05);
+}
+
+TEST(StripeExtractor, DimStripeOverBlackLevelIsFound) {
+  std::mt19937 random(36);
+  StripeSpec spec;
+  spec.peak = 40.0;
+  spec.background = 8.0;
+  spec.height_px = 400;
+  const auto stats = measure(spec, random);
+  EXPECT_EQ(stats.valid, stats.lines);
+  EXPECT_LT(std::abs(stats.mean), 0.02);
+  EXPECT_LT(stats.rms, 0.12);  // five times less light than the reference stripe: ~5x its error
+}
+
+TEST(StripeExtractor, BackgroundRampIsRemoved) {
+  std::mt19937 random(37);
+  StripeSpec spec;
+  spec.peak = 150.0;
+  spec.background = 10.0;
+  spec.background_slope = 0.35;  // 10 -> 100 DN across the row
+  spec.centre_px = 140.3;
+  spec.height_px = 400;
+  const auto stats = measure(spec, random);
+  EXPECT_EQ(stats.valid, stats.lines);
+  EXPECT_LT(std::abs(stats.mean), 0.01);
+  EXPECT_LT(stats.rms, 0.035);
+}
+
+TEST(StripeExtractor, Mono16GivesTheSameResultAsMono8) {
+  StripeSpec spec;
+  spec.scale = 256.0;
+  spec.height_px = 400;
+  std::mt19937 random8(38), random16(38);
+  const auto stats16 = measure<std::uint16_t>(spec, random16);
+  spec.scale = 1.0;
+  const auto stats8 = measure<std::uint8_t>(spec, random8);
+  EXPECT_EQ(stats16.valid, stats16.lines);
+  EXPECT_LT(stats16.rms, 0.025);
+  EXPECT_NEAR(stats16.rms, stats8.rms, 0.005);  // 8-bit rounding costs little at 2 DN noise
+}
+
+TEST(StripeExtractor, PerColumnScanAndRoi) {
+  std::mt19937 random(39);
+  StripeSpec spec;
+  spec.width_px = 200;
+  spec.height_px = 300;
+  spec.centre_px = 97.25;
+  spec.tilt_deg = 5.0;
+  const auto image = render_stripe<std::uint8_t>(spec, random);
+  // The same stripe, transposed: horizontal, one peak per column.
+  std::vector<std::uint8_t> transposed(image.size());
+  for (int y = 0; y < spec.height_px; ++y) {
+    for (int x = 0; x < spec.width_px; ++x) transposed[static_cast<size_t>(x) * spec.height_px + y] = image[y * spec.width_px + x];
+  }
+  ImageView view;
+  view.data = transposed.data();
+  view.width_px = spec.height_px;
+  view.height_px = spec.width_px;
+  view.stride_bytes = spec.height_px;
+  StripeExtractorOptions options;
+  options.scan = StripeScan::kPerColumn;
+  options.roi = {50, 40, 120, 150};  // columns 50..169, rows 40..189
+  StripeExtractor extractor(options);
+  std::vector<StripePoint> points;
+  extractor.extract(view, points);
+  ASSERT_EQ(points.size(), 120u);
+  for (size_t i = 0; i < points.size(); ++i) {
+    ASSERT_TRUE(points[i].valid);
+    EXPECT_FLOAT_EQ(points[i].u_px, 50.0f + i);
+    EXPECT_NEAR(points[i].v_px, spec.centre_at(50 + static_cast<int>(i)), 0.1);
+  }
+}
+
+TEST(StripeExtractor, BadInputIsRefused) {
+  StripeExtractorOptions options;
+  options.window_half_width_px = 1;
+  EXPECT_THROW(StripeExtractor{options}, std::invalid_argument);
+  options = {};
+  options.roi = {10, 10, 300, 10};
+  StripeExtractor extractor(options);
+  std::vector<std::uint8_t> image(100 * 100);
+  ImageView view{image.data(), 100, 100, 100, PixelFormat::kMono8};
+  std::vector<StripePoint> points;
+  EXPECT_THROW(extractor.extract(view, points), std::invalid_argument);
+  view.stride_bytes = 50;
+  EXPECT_THROW(extractor.extract(view, points), std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace scancell::optics
