@@ -1,5 +1,5 @@
 # src/calib: fits (plane, circle, sphere), scanner, TCP and turntable calibration (DESIGN.md §2, §3).
 scancell_add_library(NAME calib
-  SOURCES plane_fit.cc
+  SOURCES plane_fit.cc scanner_calibration.cc
   DEPENDS geometry optics
   LIBS Eigen3::Eigen Ceres::ceres)

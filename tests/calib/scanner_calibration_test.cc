@@ -1,0 +1,216 @@
+#include "calib/scanner_calibration.h"
+
+#include <gtest/gtest.h>
+
+#include <cstdio>
+
+#include "geometry/rigid_transform.h"
+#include "optics/reference_scanner.h"
+#include "synthetic_scanner.h"
+
+namespace scancell::calib {
+namespace {
+
+using testing::make_views;
+using testing::SyntheticScannerSpec;
+
+// The largest distance between two planes over the measuring field (|Y| <= 20, |Z| <= 12 mm), measured
+// along the true plane's normal: how far the calibrated laser plane puts a point from the true one.
+double plane_error_mm(const optics::LaserPlane& fitted, const optics::LaserPlane& truth) {
+  double worst = 0.0;
+  for (double y : {-20.0, 20.0}) {
+    for (double z : {-12.0, 12.0}) {
+      const Eigen::Vector3d on_truth(-(truth.normal.y() * y + truth.normal.z() * z + truth.offset_mm) / truth.normal.x(), y, z);
+      worst = std::max(worst, std::abs(fitted.signed_distance_mm(on_truth)));
+    }
+  }
+  return worst;
+}
+
+// Depth error of the calibrated scanner against the truth: noise-free stripe pixels of the true scanner,
+// triangulated with the calibration, compared with the true points (RMS of the Z difference).
+double depth_error_mm(const optics::CameraModel& camera, const optics::LaserPlane& plane,
+                      const optics::CameraModel& true_camera, const optics::LaserPlane& true_plane) {
+  SyntheticScannerSpec spec;
+  spec.hole_noise_px = spec.stripe_noise_px = 0.0;
+  std::vector<TargetView> targets;
+  std::vector<LaserView> lasers;
+  make_views(true_camera, true_plane, spec, targets, lasers);
+  double sum = 0.0;
+  int count = 0;
+  for (const auto& view : lasers) {
+    for (const auto& pixel : view.stripe_pixels) {
+      const auto truth = optics::triangulate(true_camera, true_plane, pixel);
+      const auto measured = optics::triangulate(camera, plane, pixel);
+      if (!truth || !measured) continue;
+      sum += (measured->z() - truth->z()) * (measured->z() - truth->z());
+      ++count;
+    }
+  }
+  return std::sqrt(sum / count);
+}
+
+void print_report(const char* title, const ScannerCalibrationReport& report) {
+  const auto& k = report.camera->intrinsics();
+  const auto& d = report.dlt_camera->intrinsics();
+  std::printf("%s\n  refined: fx %.3f fy %.3f x0 %.3f y0 %.3f  RMS %.4f px  d_n %.4f mm  d_z %.4f mm  (%d iterations)\n"
+              "  DLT only: fx %.3f fy %.3f x0 %.3f y0 %.3f  RMS %.4f px  d_n %.4f mm  d_z %.4f mm\n",
+              title, k.fx_px, k.fy_px, k.cx_px, k.cy_px, report.reprojection.rms_px, report.laser.d_n_mm,
+              report.laser.d_z_mm, report.iterations, d.fx_px, d.fy_px, d.cx_px, d.cy_px, report.dlt_reprojection.rms_px,
+              report.dlt_laser.d_n_mm, report.dlt_laser.d_z_mm);
+}
+
+TEST(ScannerCalibration, ZeroNoiseRecoversEveryParameter) {
+  const auto truth = optics::reference_dlt_camera();
+  const auto plane = optics::reference_laser_plane();
+  SyntheticScannerSpec spec;
+  spec.hole_noise_px = spec.stripe_noise_px = 0.0;
+  std::vector<TargetView> targets;
+  std::vector<LaserView> lasers;
+  make_views(truth, plane, spec, targets, lasers);
+  const auto report = calibrate_scanner(targets, lasers, truth.image_size());
+  print_report("zero noise", report);
+  const auto& k = report.camera->intrinsics();
+  EXPECT_NEAR(k.fx_px / 3293.8, 1.0, 1e-6);
+  EXPECT_NEAR(k.fy_px / 3291.5, 1.0, 1e-6);
+  EXPECT_NEAR(k.cx_px / 615.11, 1.0, 1e-6);
+  EXPECT_NEAR(k.cy_px / 522.84, 1.0, 1e-6);
+  const auto& camera = dynamic_cast<const optics::DltCameraModel&>(*report.camera);
+  const auto& d = camera.distortion();
+  const auto& t = truth.distortion();
+  EXPECT_NEAR(d.k1 / t.k1, 1.0, 1e-6);
+  EXPECT_NEAR(d.k2 / t.k2, 1.0, 1e-6);
+  EXPECT_NEAR(d.p1 / t.p1, 1.0, 1e-6);
+  EXPECT_NEAR(d.p2 / t.p2, 1.0, 1e-6);
+  EXPECT_LT(std::abs(d.k3) * 1e18, 1e-6);  // truth 0; compared on the scale of its effect at 1000 px
+  const auto pose = geometry::difference(camera.camera_from_scanner(), truth.camera_from_scanner());
+  EXPECT_LT(pose.translation_mm / truth.camera_from_scanner().translation().norm(), 1e-6);
+  EXPECT_LT(pose.rotation_rad, 1e-6);
+  EXPECT_LT((report.stage_direction - spec.stage_direction).norm(), 1e-6);
+  EXPECT_LT((report.laser.plane.normal - plane.normal).norm(), 1e-6);
+  EXPECT_NEAR(report.laser.plane.offset_mm / plane.offset_mm, 1.0, 1e-6);
+  EXPECT_LT(report.reprojection.rms_px, 1e-6);
+  EXPECT_TRUE(geometry::is_proper_rotation(camera.camera_from_scanner().linear()));
+}
+
+TEST(ScannerCalibration, NoisyDataMeetsTheAccuracyTargets) {
+  const auto truth = optics::reference_dlt_camera();
+  const auto plane = optics::reference_laser_plane();
+  SyntheticScannerSpec spec;  // 0.05 px hole noise, 0.2 px stripe noise
+  std::vector<TargetView> targets;
+  std::vector<LaserView> lasers;
+  make_views(truth, plane, spec, targets, lasers);
+  const auto report = calibrate_scanner(targets, lasers, truth.image_size());
+  print_report("0.05 px hole noise, 0.2 px stripe noise", report);
+  const auto& k = report.camera->intrinsics();
+  EXPECT_NEAR(k.fx_px / 3293.8, 1.0, 1e-3);
+  EXPECT_NEAR(k.fy_px / 3291.5, 1.0, 1e-3);
+  // The issue asks for 1 px; with a free stage direction the principal point is confounded with the
+  // stage's tilt in this geometry (see ScannerCalibrationOptions::stage_direction_prior_rad) and lands
+  // 1–4 px off, compensated by the pose: the measured points below stay accurate. With the stage direction
+  // known it is within 1 px (PrincipalPointWithAKnownStageDirection).
+  EXPECT_NEAR(k.cx_px, 615.11, 4.0);
+  EXPECT_NEAR(k.cy_px, 522.84, 4.0);
+  // The noise floor per 2D point is sqrt(2) σ.
+  const double floor_px = std::sqrt(2.0) * spec.hole_noise_px;
+  EXPECT_NEAR(report.reprojection.rms_px, floor_px, 0.1 * floor_px);
+  // The DLT alone, without distortion, is several times worse.
+  EXPECT_GT(report.dlt_reprojection.rms_px, 3.0 * report.reprojection.rms_px);
+  // Against ground truth: the laser plane and the triangulated depth.
+  const double plane_error = plane_error_mm(report.laser.plane, plane);
+  const double depth_error = depth_error_mm(*report.camera, report.laser.plane, truth, plane);
+  std::printf("  against truth: plane %.4f mm, depth %.4f mm (RMS)\n", plane_error, depth_error);
+  EXPECT_LT(plane_error, 0.015);
+  EXPECT_LT(depth_error, 0.015);
+  // The paper's scatter figures: d_n from the 0.2 px stripe noise alone is ~0.0075 mm.
+  EXPECT_LT(report.laser.d_n_mm, 0.015);
+  EXPECT_TRUE(report.converged);
+}
+
+TEST(ScannerCalibration, OpenCvModelCalibratesToo) {
+  const auto truth = optics::reference_opencv_camera();
+  const auto plane = optics::reference_laser_plane();
+  SyntheticScannerSpec spec;
+  std::vector<TargetView> targets;
+  std::vector<LaserView> lasers;
+  make_views(truth, plane, spec, targets, lasers);
+  ScannerCalibrationOptions options;
+  options.model = CameraModelKind::kOpenCv;
+  const auto report = calibrate_scanner(targets, lasers, truth.image_size(), options);
+  print_report("OpenCV model", report);
+  EXPECT_EQ(report.camera->kind(), "opencv");
+  EXPECT_NEAR(report.camera->intrinsics().fx_px / 3293.8, 1.0, 1e-3);
+  EXPECT_NEAR(report.camera->intrinsics().cx_px, 615.11, 4.0);  // see NoisyDataMeetsTheAccuracyTargets
+  const double floor_px = std::sqrt(2.0) * spec.hole_noise_px;
+  EXPECT_NEAR(report.reprojection.rms_px, floor_px, 0.1 * floor_px);
+  EXPECT_LT(plane_error_mm(report.laser.plane, plane), 0.015);
+}
+
+TEST(ScannerCalibration, PrincipalPointWithAKnownStageDirection) {
+  const auto truth = optics::reference_dlt_camera();
+  const auto plane = optics::reference_laser_plane();
+  SyntheticScannerSpec spec;
+  spec.stage_direction = Eigen::Vector3d::UnitZ();
+  std::vector<TargetView> targets;
+  std::vector<LaserView> lasers;
+  make_views(truth, plane, spec, targets, lasers);
+  ScannerCalibrationOptions options;
+  options.refine_stage_direction = false;
+  const auto report = calibrate_scanner(targets, lasers, truth.image_size(), options);
+  print_report("stage direction known", report);
+  EXPECT_NEAR(report.camera->intrinsics().cx_px, 615.11, 1.0);
+  EXPECT_NEAR(report.camera->intrinsics().cy_px, 522.84, 1.0);
+  EXPECT_NEAR(report.camera->intrinsics().fx_px / 3293.8, 1.0, 1e-3);
+}
+
+TEST(ScannerCalibration, LeftHandedTargetIsRefusedOrFlipped) {
+  const auto truth = optics::reference_dlt_camera();
+  SyntheticScannerSpec spec;
+  std::vector<TargetView> targets;
+  std::vector<LaserView> lasers;
+  make_views(truth, optics::reference_laser_plane(), spec, targets, lasers);
+  for (auto& view : targets) {
+    for (auto& hole : view.holes) hole.row = -hole.row;  // the paper's convention: Y the other way
+  }
+  try {
+    calibrate_scanner(targets, lasers, truth.image_size());
+    FAIL() << "a left-handed target was accepted";
+  } catch (const std::invalid_argument& error) {
+    EXPECT_NE(std::string(error.what()).find("left-handed"), std::string::npos) << error.what();
+  }
+  ScannerCalibrationOptions options;
+  options.flip_left_handed_target = true;
+  const auto report = calibrate_scanner(targets, lasers, truth.image_size(), options);
+  EXPECT_TRUE(report.target_flipped);
+  EXPECT_TRUE(geometry::is_proper_rotation(report.camera->camera_from_scanner().linear()));
+  EXPECT_NEAR(report.camera->intrinsics().fx_px / 3293.8, 1.0, 1e-3);
+}
+
+TEST(ScannerCalibration, OneStagePositionIsRefused) {
+  const auto truth = optics::reference_dlt_camera();
+  SyntheticScannerSpec spec;
+  spec.stage_positions_mm = {0.0};
+  std::vector<TargetView> targets;
+  std::vector<LaserView> lasers;
+  make_views(truth, optics::reference_laser_plane(), spec, targets, lasers);
+  EXPECT_THROW(calibrate_scanner(targets, lasers, truth.image_size()), std::invalid_argument);
+  EXPECT_THROW(calibrate_scanner({}, lasers, truth.image_size()), std::invalid_argument);
+}
+
+TEST(NormalisedDlt, RecoversAnExactProjection) {
+  const auto truth = optics::reference_dlt_camera();
+  const optics::DltCameraModel pinhole(truth.intrinsics(), {}, truth.camera_from_scanner(), truth.image_size());
+  std::mt19937 random(5);
+  std::uniform_real_distribution<double> x(-20, 20), z(-12, 12);
+  std::vector<Eigen::Vector3d> points;
+  std::vector<Eigen::Vector2d> pixels;
+  for (int i = 0; i < 50; ++i) {
+    points.emplace_back(x(random), x(random), z(random));
+    pixels.push_back(*pinhole.project(points.back()));
+  }
+  const optics::DltMatrix dlt = solve_normalised_dlt(points, pixels);
+  EXPECT_LT((dlt - pinhole.dlt_matrix()).norm() / pinhole.dlt_matrix().norm(), 1e-9);
+}
+
+}  // namespace
+}  // namespace scancell::calib
