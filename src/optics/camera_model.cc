@@ -58,7 +58,10 @@ std::optional<Eigen::Vector2d> CameraModel::project(const Eigen::Vector3d& point
 }
 
 Ray3 CameraModel::ray_from_pixel(const Eigen::Vector2d& distorted_pixel) const {
-  const Eigen::Vector2d ideal = undistort_pixel(distorted_pixel);
+  return ray_from_ideal_pixel(undistort_pixel(distorted_pixel));
+}
+
+Ray3 CameraModel::ray_from_ideal_pixel(const Eigen::Vector2d& ideal) const {
   const double y = (ideal.y() - intrinsics_.cy_px) / intrinsics_.fy_px;
   const double x = (ideal.x() - intrinsics_.cx_px - intrinsics_.skew * y) / intrinsics_.fx_px;
   const Eigen::Isometry3d scanner_from_camera = camera_from_scanner_.inverse();

@@ -54,6 +54,8 @@ class CameraModel {
 
   // The ray in the scanner frame of the scene points seen at a distorted pixel.
   Ray3 ray_from_pixel(const Eigen::Vector2d& distorted_pixel) const;
+  // The same from an ideal (already undistorted) pixel: closed form, no iteration.
+  Ray3 ray_from_ideal_pixel(const Eigen::Vector2d& ideal_pixel) const;
 
   // Distortion in pixel space: ideal (pinhole) pixel <-> observed pixel. undistort_pixel inverts
   // distort_pixel by Newton iteration to 1e-10 px (a model-specific closed form does not exist).
