@@ -1,5 +1,6 @@
 # src/calib: fits (plane, circle, sphere), scanner, TCP and turntable calibration (DESIGN.md §2, §3).
 scancell_add_library(NAME calib
-  SOURCES plane_fit.cc scanner_calibration.cc
+  SOURCES plane_fit.cc scanner_calibration.cc scanner_calibration_file.cc
   DEPENDS geometry optics
-  LIBS Eigen3::Eigen Ceres::ceres)
+  LIBS Eigen3::Eigen Ceres::ceres
+  PRIVATE_LIBS nlohmann_json::nlohmann_json)

@@ -1,4 +1,5 @@
 #include "calib/scanner_calibration.h"
+#include "calib/scanner_calibration_file.h"
 
 #include <gtest/gtest.h>
 
@@ -210,6 +211,51 @@ TEST(NormalisedDlt, RecoversAnExactProjection) {
   }
   const optics::DltMatrix dlt = solve_normalised_dlt(points, pixels);
   EXPECT_LT((dlt - pinhole.dlt_matrix()).norm() / pinhole.dlt_matrix().norm(), 1e-9);
+}
+
+}  // namespace
+}  // namespace scancell::calib
+
+namespace scancell::calib {
+namespace {
+
+TEST(ScannerCalibrationFile, RoundTripsEveryParameter) {
+  for (const auto model : {CameraModelKind::kDlt, CameraModelKind::kOpenCv}) {
+    const auto truth = optics::reference_dlt_camera();
+    testing::SyntheticScannerSpec spec;
+    std::vector<TargetView> targets;
+    std::vector<LaserView> lasers;
+    testing::make_views(truth, optics::reference_laser_plane(), spec, targets, lasers);
+    ScannerCalibrationOptions options;
+    options.model = model;
+    const auto report = calibrate_scanner(targets, lasers, truth.image_size(), options);
+    const std::string text = scanner_calibration_to_json(report, targets, lasers, options);
+    const ScannerCalibration loaded = scanner_calibration_from_json(text);
+    EXPECT_EQ(loaded.camera->kind(), report.camera->kind());
+    for (const auto& view : targets) {
+      for (const auto& hole : view.holes) {
+        const Eigen::Vector3d point = hole_position_mm(hole, view.stage_position_mm, 4.0, report.stage_direction);
+        EXPECT_LT((*loaded.camera->project(point) - *report.camera->project(point)).norm(), 1e-9);
+      }
+    }
+    EXPECT_LT((loaded.laser_plane.normal - report.laser.plane.normal).norm(), 1e-12);
+    EXPECT_NEAR(loaded.laser_plane.offset_mm, report.laser.plane.offset_mm, 1e-12);
+    EXPECT_LT((loaded.stage_direction - report.stage_direction).norm(), 1e-12);
+    EXPECT_NE(text.find("\"dlt_only\""), std::string::npos);
+    EXPECT_NE(text.find("\"holes_column_row_u_v\""), std::string::npos);
+  }
+}
+
+TEST(ScannerCalibrationFile, MalformedFilesAreRefusedClearly) {
+  EXPECT_THROW(scanner_calibration_from_json("not json"), std::invalid_argument);
+  EXPECT_THROW(scanner_calibration_from_json(R"({"format": "other"})"), std::invalid_argument);
+  try {
+    scanner_calibration_from_json(R"({"format": "scancell.scanner_calibration", "camera": {"fx_px": 1}})");
+    FAIL();
+  } catch (const std::invalid_argument& error) {
+    EXPECT_NE(std::string(error.what()).find("fy_px"), std::string::npos);
+  }
+  EXPECT_THROW(read_scanner_calibration("/nonexistent/calibration.json"), std::runtime_error);
 }
 
 }  // namespace
