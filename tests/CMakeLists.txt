@@ -3,5 +3,7 @@
 add_subdirectory(support)
 add_subdirectory(geometry)
 add_subdirectory(api)
+add_subdirectory(store)
+add_subdirectory(jobs)
 add_subdirectory(daemon)
 add_subdirectory(architecture)

@@ -1,1 +1,4 @@
-# src/jobs: filled in by its issue (see DESIGN.md §3). Nothing is built here yet.
+scancell_add_library(NAME jobs
+  SOURCES job_runner.cc
+  DEPENDS store
+  LIBS nlohmann_json::nlohmann_json spdlog::spdlog Threads::Threads)

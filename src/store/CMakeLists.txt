@@ -1,1 +1,1 @@
-# src/store: filled in by its issue (see DESIGN.md §3). Nothing is built here yet.
+scancell_add_library(NAME store SOURCES sqlite_database.cc cell_store.cc LIBS nlohmann_json::nlohmann_json SQLite::SQLite3)

@@ -1,0 +1,122 @@
+#include "store/cell_store.h"
+
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include "store/sqlite_database.h"
+#include "support/temp_directory.h"
+
+namespace scancell::store {
+namespace {
+
+using Json = nlohmann::json;
+
+TEST(CellStore, JobLifecycleIsRecorded) {
+  testing::TempDirectory directory;
+  CellStore store(directory.path());
+  const auto id = store.create_job("scan", {{"table_angles_deg", {0, 120, 240}}}, {{"tcp", 3}});
+  EXPECT_EQ(store.job(id)->state, "queued");
+  store.set_job_state(id, "running");
+  store.set_job_progress(id, {{"fraction", 0.5}, {"stage", "pass 2 of 4"}});
+  store.set_job_result(id, {{"cloud_id", 1}});
+  store.set_job_state(id, "succeeded");
+  const JobRecord job = *store.job(id);
+  EXPECT_EQ(job.state, "succeeded");
+  EXPECT_EQ(job.request["table_angles_deg"][1], 120);
+  EXPECT_EQ(job.progress["stage"], "pass 2 of 4");
+  EXPECT_EQ(job.calibrations["tcp"], 3);
+  ASSERT_TRUE(job.started_unix_s && job.finished_unix_s);
+  EXPECT_LE(*job.started_unix_s, *job.finished_unix_s);
+  EXPECT_FALSE(to_json(job).contains("error"));  // absent, not null
+  EXPECT_THROW(store.set_job_state(999, "running"), std::out_of_range);
+}
+
+TEST(CellStore, UnfinishedJobsBecomeInterruptedOnReopen) {
+  testing::TempDirectory directory;
+  std::int64_t running = 0, done = 0, cloud = 0;
+  {
+    CellStore store(directory.path());
+    running = store.create_job("scan", Json::object());
+    store.set_job_state(running, "running");
+    done = store.create_job("validate", Json::object());
+    store.set_job_state(done, "succeeded");
+    cloud = store.add_cloud({.job_id = running, .path = "clouds/1.ply", .format = "ply", .frame = "base", .point_count = 0});
+  }
+  CellStore reopened(directory.path());
+  const auto interrupted = reopened.interrupt_unfinished_jobs();
+  ASSERT_EQ(interrupted.size(), 1u);
+  EXPECT_EQ(interrupted[0], running);
+  EXPECT_EQ(reopened.job(running)->state, "interrupted");
+  EXPECT_EQ(reopened.job(done)->state, "succeeded");
+  EXPECT_FALSE(reopened.cloud(cloud)->complete);
+}
+
+TEST(CellStore, RecordsSurviveAProcessKilledMidWrite) {
+  testing::TempDirectory directory;
+  { CellStore store(directory.path()); }
+  const pid_t child = ::fork();
+  if (child == 0) {
+    CellStore store(directory.path());
+    for (int i = 0;; ++i) store.create_job("scan", {{"i", i}});  // until killed
+  }
+  ::usleep(300000);
+  ::kill(child, SIGKILL);
+  ::waitpid(child, nullptr, 0);
+  CellStore store(directory.path());
+  const auto jobs = store.jobs("", 100000);
+  ASSERT_FALSE(jobs.empty());
+  // Every record that is there is whole, and the ids have no holes: each insert committed or did not.
+  for (std::size_t i = 0; i < jobs.size(); ++i) {
+    EXPECT_EQ(jobs[i].request["i"], static_cast<int>(jobs.size() - 1 - i));
+  }
+}
+
+TEST(CellStore, CalibrationsAreVersionedAndActivatedOnlyWhenAsked) {
+  testing::TempDirectory directory;
+  CellStore store(directory.path());
+  const auto first = store.add_calibration("tcp", {{"translation_mm", {527, 11, 420}}});
+  const auto second = store.add_calibration("tcp", {{"translation_mm", {527.2, 11.7, 420.6}}});
+  const auto scanner = store.add_calibration("scanner", {{"fx", 3293.8}});
+  EXPECT_EQ(store.calibration(first)->version, 1);
+  EXPECT_EQ(store.calibration(second)->version, 2);
+  EXPECT_EQ(store.calibration(scanner)->version, 1);
+  EXPECT_FALSE(store.active_calibration("tcp"));
+  store.activate_calibration(first);
+  store.activate_calibration(scanner);
+  EXPECT_EQ(store.active_calibration("tcp")->id, first);
+  store.activate_calibration(second);
+  EXPECT_EQ(store.active_calibration("tcp")->id, second);
+  EXPECT_FALSE(store.calibration(first)->active);
+  EXPECT_EQ(store.active_calibration("scanner")->id, scanner);  // other kinds untouched
+  EXPECT_THROW(store.activate_calibration(12345), std::out_of_range);
+  EXPECT_EQ(store.calibrations("tcp").size(), 2u);
+  EXPECT_EQ(store.calibrations().size(), 3u);
+}
+
+TEST(CellStore, CloudsListByJob) {
+  testing::TempDirectory directory;
+  CellStore store(directory.path());
+  const auto job = store.create_job("scan", Json::object());
+  const auto id = store.add_cloud({.job_id = job, .path = "clouds/a.ply", .format = "ply", .frame = "base"});
+  store.update_cloud(id, 1000, 15000, true);
+  store.add_cloud({.job_id = std::nullopt, .path = "clouds/b.ply", .format = "ply", .frame = "table"});
+  EXPECT_EQ(store.clouds().size(), 2u);
+  ASSERT_EQ(store.clouds(job).size(), 1u);
+  EXPECT_EQ(store.clouds(job)[0].point_count, 1000);
+  EXPECT_TRUE(store.cloud(id)->complete);
+}
+
+TEST(CellStore, RefusesADatabaseFromTheFuture) {
+  testing::TempDirectory directory;
+  { CellStore store(directory.path()); }
+  {
+    Database database((directory / "scancell.db").string());
+    database.execute("PRAGMA user_version = 99");
+  }
+  EXPECT_THROW(CellStore store(directory.path()), DatabaseError);
+}
+
+}  // namespace
+}  // namespace scancell::store
