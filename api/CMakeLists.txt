@@ -1,3 +1,5 @@
 scancell_add_library(NAME api INCLUDE_ROOT "${PROJECT_SOURCE_DIR}"
-  SOURCES json_rpc.cc json_rpc_server.cc
-  LIBS nlohmann_json::nlohmann_json scancell_asio spdlog::spdlog)
+  SOURCES json_rpc.cc json_rpc_server.cc cell_methods.cc
+  DEPENDS jobs store
+  LIBS nlohmann_json::nlohmann_json scancell_asio spdlog::spdlog
+  PRIVATE_LIBS ZLIB::ZLIB)

@@ -28,6 +28,7 @@ scancell_find_package(Boost libboost-dev 1.74)
 scancell_find_package(nlohmann_json nlohmann-json3-dev 3.2)
 scancell_find_package(spdlog libspdlog-dev)
 scancell_find_package(SQLite3 libsqlite3-dev)
+scancell_find_package(ZLIB zlib1g-dev)
 scancell_find_package(Threads libc6-dev)
 # aravis-0.8.pc lists libusb-1.0 as a requirement: without libusb-1.0-0-dev pkg-config fails.
 scancell_find_pkg_config(ARAVIS aravis-0.8 "libaravis-dev libusb-1.0-0-dev")

@@ -11,7 +11,7 @@ packages=(
   libaravis-dev libusb-1.0-0-dev libmodbus-dev
   libboost-dev nlohmann-json3-dev libspdlog-dev
   libgtest-dev libgmock-dev libbenchmark-dev
-  libsqlite3-dev libsystemd-dev
+  libsqlite3-dev libsystemd-dev zlib1g-dev
   # third-party peers used by the tests and the demo
   aravis-tools-cli mbpoll python3 python3-pymodbus iproute2 util-linux procps
 )

@@ -1,8 +1,8 @@
 // scancelld: the scanning-cell daemon. Loads its config, serves JSON-RPC over TCP, tells systemd when it
 // is ready and exits cleanly on SIGTERM.
 //
-// Devices, jobs and storage arrive with issues 6 and 7: for now cell.status reports each configured
-// device as "not_connected", which is the truth.
+// The device drivers are wired in with issue 7: until then cell.status reports each configured device as
+// "not_connected", which is the truth, and no job kind that needs hardware is registered.
 
 #include <sys/stat.h>
 #include <systemd/sd-daemon.h>
@@ -20,9 +20,15 @@
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
 
+#include <boost/asio/post.hpp>
+#include <boost/asio/steady_timer.hpp>
+
+#include "api/cell_methods.h"
 #include "api/json_rpc.h"
 #include "api/json_rpc_server.h"
 #include "daemon/daemon_config.h"
+#include "jobs/job_runner.h"
+#include "store/cell_store.h"
 
 namespace {
 
@@ -104,13 +110,32 @@ std::optional<CommandLine> parse_command_line(int argc, char** argv, int& exit_c
   return command_line;
 }
 
-// The token for state-changing methods: the first line of api.token_file. A missing file leaves every
-// such method refused; a file others can read is used, with a warning.
-std::string read_token(const std::string& path) {
+// The token for state-changing methods: the first line of api.token_file. When the file does not exist
+// the daemon creates it (mode 0600) with a random token; when it cannot, every such method is refused.
+std::string read_or_create_token(const std::string& path) {
   struct stat info {};
   if (::stat(path.c_str(), &info) != 0) {
-    spdlog::warn("no token file at {}: methods that move hardware or change state are refused", path);
-    return {};
+    std::ifstream random("/dev/urandom", std::ios::binary);
+    unsigned char bytes[24] = {};
+    random.read(reinterpret_cast<char*>(bytes), sizeof bytes);
+    std::string token;
+    for (unsigned char byte : bytes) {
+      static constexpr char kHex[] = "0123456789abcdef";
+      token += kHex[byte >> 4];
+      token += kHex[byte & 15];
+    }
+    const mode_t old_mask = ::umask(077);
+    std::ofstream file(path);
+    file << token << "\n";
+    file.close();
+    ::umask(old_mask);
+    if (!file) {
+      spdlog::warn("no token file at {} and it cannot be created: methods that move hardware or change state "
+                   "are refused (write a token into it, mode 0600)", path);
+      return {};
+    }
+    spdlog::info("created the API token file {} (mode 0600)", path);
+    return token;
   }
   if ((info.st_mode & 077) != 0) spdlog::warn("token file {} is readable by others: make it mode 0600", path);
   std::ifstream file(path);
@@ -163,23 +188,40 @@ int main(int argc, char** argv) {
   boost::asio::io_context io;
   const auto started = std::chrono::steady_clock::now();
 
+  std::unique_ptr<scancell::store::CellStore> store;
+  try {
+    store = std::make_unique<scancell::store::CellStore>(config.state_directory);
+  } catch (const std::exception& error) {
+    spdlog::critical("cannot open the state directory {}: {}", config.state_directory, error.what());
+    return 1;
+  }
+  for (const auto id : store->interrupt_unfinished_jobs()) {
+    spdlog::warn("job {} was unfinished when the daemon last stopped: marked interrupted", id);
+  }
+
+  // Job changes arrive on worker threads; the server lives on the io thread.
+  scancell::api::JsonRpcServer* server_for_notifications = nullptr;
+  scancell::jobs::JobRunner runner(*store, [&io, &server_for_notifications](const scancell::store::JobRecord& job) {
+    Json summary = scancell::store::to_json(job);
+    summary.erase("request");
+    boost::asio::post(io, [&server_for_notifications, summary = std::move(summary)] {
+      if (server_for_notifications) server_for_notifications->broadcast(scancell::api::kJobChangedNotification, summary);
+    });
+  });
+
   scancell::api::MethodTable methods;
-  methods.set_token(read_token(config.api.token_file));
-  methods.add("server.ping", [](const Json&, const scancell::api::CallContext&) {
-    return Json{{"pong", true}};
-  });
-  methods.add("cell.status", [&config, started](const Json&, const scancell::api::CallContext&) {
-    const double uptime_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
-    return Json{{"cell", config.cell_name},
-                {"state", "idle"},
-                {"version", kVersion},
-                {"uptime_s", uptime_s},
-                {"devices",
-                 {{"camera", device_status(config.camera)},
-                  {"robot", device_status(config.robot)},
-                  {"turntable", device_status(config.turntable)},
-                  {"stage", device_status(config.stage)}}}};
-  });
+  methods.set_token(read_or_create_token(config.api.token_file));
+  scancell::api::CellInfo info;
+  info.cell_name = config.cell_name;
+  info.version = kVersion;
+  info.uptime_s = [started] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count(); };
+  info.device_status = [&config] {
+    return Json{{"camera", device_status(config.camera)},
+                {"robot", device_status(config.robot)},
+                {"turntable", device_status(config.turntable)},
+                {"stage", device_status(config.stage)}};
+  };
+  scancell::api::register_cell_methods(methods, runner, *store, info);
 
   scancell::api::ServerOptions options;
   options.host = config.api.host;
@@ -196,6 +238,8 @@ int main(int argc, char** argv) {
     spdlog::critical("{}", error.what());
     return 1;
   }
+  server_for_notifications = &*server;
+  runner.start();
   const std::string listening = "listening on " + config.api.host + ":" + std::to_string(server->port());
   spdlog::info("scancelld {} {}", kVersion, listening);
   if (command_line->port_file) {
@@ -210,12 +254,37 @@ int main(int argc, char** argv) {
     if (error) return;
     spdlog::info("signal {} received: shutting down", signal_number);
     sd_notify(0, "STOPPING=1");
+    server_for_notifications = nullptr;
     server->stop();
     io.stop();
   });
 
+  // systemd's watchdog: ping at half the interval, but only while the job threads come round their loops;
+  // a hung job thread stops the pings and systemd restarts the daemon.
+  boost::asio::steady_timer watchdog(io);
+  std::uint64_t watchdog_usec = 0;
+  if (sd_watchdog_enabled(0, &watchdog_usec) > 0) {
+    const auto interval = std::chrono::microseconds(watchdog_usec / 2);
+    const auto max_silence = std::chrono::microseconds(watchdog_usec);
+    std::function<void()> ping = [&, interval, max_silence] {
+      if (runner.healthy(max_silence)) {
+        sd_notify(0, "WATCHDOG=1");
+      } else {
+        spdlog::error("a job thread has not checked in for {} s: withholding the watchdog ping",
+                      std::chrono::duration<double>(max_silence).count());
+      }
+      watchdog.expires_after(interval);
+      watchdog.async_wait([&ping](const boost::system::error_code& error) {
+        if (!error) ping();
+      });
+    };
+    ping();
+    spdlog::info("systemd watchdog enabled: {} s", watchdog_usec / 1e6);
+  }
+
   sd_notifyf(0, "READY=1\nSTATUS=%s", listening.c_str());
   io.run();
+  runner.stop();
   server.reset();
   spdlog::info("scancelld stopped");
   return 0;

@@ -48,6 +48,7 @@ const char* const kMigrations[] = {
       point_count INTEGER NOT NULL DEFAULT 0,
       size_bytes INTEGER NOT NULL DEFAULT 0,
       complete INTEGER NOT NULL DEFAULT 0,
+      crc32_hex TEXT NOT NULL DEFAULT '',
       created_unix_s REAL NOT NULL);
     )sql",
 };
@@ -87,7 +88,8 @@ CalibrationRecord read_calibration(const Statement& row) {
   return calibration;
 }
 
-constexpr const char* kCloudColumns = "id, job_id, path, format, frame, point_count, size_bytes, complete, created_unix_s";
+constexpr const char* kCloudColumns =
+    "id, job_id, path, format, frame, point_count, size_bytes, complete, created_unix_s, crc32_hex";
 
 CloudRecord read_cloud(const Statement& row) {
   CloudRecord cloud;
@@ -100,6 +102,7 @@ CloudRecord read_cloud(const Statement& row) {
   cloud.size_bytes = row.column_int(6);
   cloud.complete = row.column_int(7) != 0;
   cloud.created_unix_s = row.column_double(8);
+  cloud.crc32_hex = row.column_text(9);
   return cloud;
 }
 
@@ -286,13 +289,15 @@ std::int64_t CellStore::add_cloud(const CloudRecord& cloud) {
   return database_->last_insert_id();
 }
 
-void CellStore::update_cloud(std::int64_t id, std::int64_t point_count, std::int64_t size_bytes, bool complete) {
+void CellStore::update_cloud(std::int64_t id, std::int64_t point_count, std::int64_t size_bytes, bool complete,
+                             const std::string& crc32_hex) {
   std::lock_guard lock(mutex_);
-  database_->prepare("UPDATE clouds SET point_count = ?, size_bytes = ?, complete = ? WHERE id = ?")
+  database_->prepare("UPDATE clouds SET point_count = ?, size_bytes = ?, complete = ?, crc32_hex = ? WHERE id = ?")
       .bind(1, point_count)
       .bind(2, size_bytes)
       .bind(3, std::int64_t{complete ? 1 : 0})
-      .bind(4, id)
+      .bind(4, crc32_hex)
+      .bind(5, id)
       .run();
   if (database_->changes() == 0) throw std::out_of_range("no cloud " + std::to_string(id));
 }
@@ -346,6 +351,7 @@ Json to_json(const CloudRecord& cloud) {
               {"complete", cloud.complete},
               {"created_unix_s", cloud.created_unix_s}};
   if (cloud.job_id) out["job_id"] = *cloud.job_id;
+  if (!cloud.crc32_hex.empty()) out["crc32"] = cloud.crc32_hex;
   return out;
 }
 

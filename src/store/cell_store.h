@@ -54,6 +54,7 @@ struct CloudRecord {
   std::int64_t point_count = 0;
   std::int64_t size_bytes = 0;
   bool complete = false;   // false while written, and for a job that was interrupted
+  std::string crc32_hex;   // CRC-32 (zlib) of the whole file once complete, 8 hex digits
   double created_unix_s = 0.0;
 };
 
@@ -94,7 +95,8 @@ class CellStore {
   std::vector<CalibrationRecord> calibrations(const std::string& kind = {}) const;
 
   std::int64_t add_cloud(const CloudRecord& cloud);
-  void update_cloud(std::int64_t id, std::int64_t point_count, std::int64_t size_bytes, bool complete);
+  void update_cloud(std::int64_t id, std::int64_t point_count, std::int64_t size_bytes, bool complete,
+                    const std::string& crc32_hex = {});
   std::optional<CloudRecord> cloud(std::int64_t id) const;
   std::vector<CloudRecord> clouds(std::optional<std::int64_t> job_id = std::nullopt) const;
 

@@ -1,6 +1,7 @@
 // scancelld as a process, over a real TCP connection on a free port.
 #include <gtest/gtest.h>
 #include <signal.h>
+#include <sys/stat.h>
 #include <sys/wait.h>
 
 #include <fstream>
@@ -105,6 +106,22 @@ TEST_F(ScancelldTest, ExitsCleanlyOnSigterm) {
   EXPECT_TRUE(WIFEXITED(*status));
   EXPECT_EQ(WEXITSTATUS(*status), 0);
   EXPECT_TRUE(client.closed_by_peer(2s));
+}
+
+TEST_F(ScancelldTest, CreatesAPrivateTokenAndRequiresIt) {
+  struct stat info {};
+  ASSERT_EQ(::stat((directory / "token").c_str(), &info), 0);
+  EXPECT_EQ(info.st_mode & 0777, 0600u);
+  std::string token;
+  std::ifstream(directory / "token") >> token;
+  EXPECT_GE(token.size(), 32u);
+  testing::LineClient client("127.0.0.1", port);
+  client.read_json();
+  EXPECT_EQ(client.call("job.submit", {{"job", {{"kind", "scan"}}}})["error"]["code"], -32005);
+  EXPECT_EQ(client.call("job.submit", {{"job", {{"kind", "scan"}}}, {"token", "guess"}})["error"]["code"], -32005);
+  const Json reply = client.call("job.submit", {{"job", {{"kind", "no_such_kind"}}}, {"token", token}});
+  EXPECT_EQ(reply["error"]["code"], -32602) << reply.dump();
+  EXPECT_EQ(client.call("job.list")["result"]["jobs"].size(), 0u);
 }
 
 TEST(ScancelldConfig, BadConfigFileStopsWithAClearMessage) {

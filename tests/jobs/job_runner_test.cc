@@ -79,9 +79,19 @@ TEST_F(JobRunnerTest, RunsAJobToSuccessWithProgress) {
   const auto job = *store.job(id);
   EXPECT_EQ(job.result["counted"], 20);
   EXPECT_DOUBLE_EQ(job.progress["fraction"].get<double>(), 1.0);
+  // The listener hears of the end just after the store records it.
+  const auto deadline = std::chrono::steady_clock::now() + 5s;
+  while (std::chrono::steady_clock::now() < deadline) {
+    {
+      std::lock_guard lock(seen_mutex);
+      if (!seen_states.empty() && seen_states.back() == "succeeded") break;
+    }
+    std::this_thread::sleep_for(5ms);
+  }
   std::lock_guard lock(seen_mutex);
   EXPECT_EQ(seen_states.front(), "queued");
   EXPECT_EQ(seen_states.back(), "succeeded");
+  EXPECT_NE(std::find(seen_states.begin(), seen_states.end(), "running"), seen_states.end());
 }
 
 TEST_F(JobRunnerTest, InvalidRequestsAreRefusedAndNothingIsStored) {

@@ -13,6 +13,15 @@ namespace {
 
 using Json = nlohmann::json;
 
+CloudRecord cloud_record(std::optional<std::int64_t> job_id, const std::string& path, const std::string& frame) {
+  CloudRecord cloud;
+  cloud.job_id = job_id;
+  cloud.path = path;
+  cloud.format = "ply";
+  cloud.frame = frame;
+  return cloud;
+}
+
 TEST(CellStore, JobLifecycleIsRecorded) {
   testing::TempDirectory directory;
   CellStore store(directory.path());
@@ -42,7 +51,7 @@ TEST(CellStore, UnfinishedJobsBecomeInterruptedOnReopen) {
     store.set_job_state(running, "running");
     done = store.create_job("validate", Json::object());
     store.set_job_state(done, "succeeded");
-    cloud = store.add_cloud({.job_id = running, .path = "clouds/1.ply", .format = "ply", .frame = "base", .point_count = 0});
+    cloud = store.add_cloud(cloud_record(running, "clouds/1.ply", "base"));
   }
   CellStore reopened(directory.path());
   const auto interrupted = reopened.interrupt_unfinished_jobs();
@@ -99,9 +108,9 @@ TEST(CellStore, CloudsListByJob) {
   testing::TempDirectory directory;
   CellStore store(directory.path());
   const auto job = store.create_job("scan", Json::object());
-  const auto id = store.add_cloud({.job_id = job, .path = "clouds/a.ply", .format = "ply", .frame = "base"});
+  const auto id = store.add_cloud(cloud_record(job, "clouds/a.ply", "base"));
   store.update_cloud(id, 1000, 15000, true);
-  store.add_cloud({.job_id = std::nullopt, .path = "clouds/b.ply", .format = "ply", .frame = "table"});
+  store.add_cloud(cloud_record(std::nullopt, "clouds/b.ply", "table"));
   EXPECT_EQ(store.clouds().size(), 2u);
   ASSERT_EQ(store.clouds(job).size(), 1u);
   EXPECT_EQ(store.clouds(job)[0].point_count, 1000);

@@ -1,0 +1,323 @@
+#include "api/cell_methods.h"
+
+#include <zlib.h>
+
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <set>
+
+#include "jobs/job_runner.h"
+#include "store/cell_store.h"
+
+namespace scancell::api {
+namespace {
+
+namespace fs = std::filesystem;
+
+// Reads a method's params: refuses unknown keys (a typo in a plan must not be ignored) and wrong types,
+// with messages that name the parameter.
+class Params {
+ public:
+  Params(const Json& params, std::set<std::string> allowed) : params_(params) {
+    if (!params_.is_object()) throw RpcError(error_code::kInvalidParams, "params must be an object");
+    allowed.insert("token");
+    for (const auto& [key, value] : params_.items()) {
+      if (!allowed.count(key)) throw RpcError(error_code::kInvalidParams, "unknown parameter '" + key + "'");
+    }
+  }
+
+  std::int64_t id(const char* key = "id") const {
+    const Json* value = find(key);
+    if (!value) throw RpcError(error_code::kInvalidParams, std::string("missing parameter '") + key + "'");
+    if (!value->is_number_integer() || value->get<std::int64_t>() < 1) {
+      throw RpcError(error_code::kInvalidParams, std::string("'") + key + "' must be a positive integer");
+    }
+    return value->get<std::int64_t>();
+  }
+
+  std::optional<std::int64_t> optional_id(const char* key) const {
+    if (!find(key)) return std::nullopt;
+    return id(key);
+  }
+
+  std::int64_t integer(const char* key, std::int64_t default_value, std::int64_t min, std::int64_t max) const {
+    const Json* value = find(key);
+    if (!value) return default_value;
+    if (!value->is_number_integer()) {
+      throw RpcError(error_code::kInvalidParams, std::string("'") + key + "' must be an integer");
+    }
+    const auto number = value->get<std::int64_t>();
+    if (number < min || number > max) {
+      throw RpcError(error_code::kInvalidParams, std::string("'") + key + "' = " + std::to_string(number) +
+                                                     " is outside [" + std::to_string(min) + ", " +
+                                                     std::to_string(max) + "]");
+    }
+    return number;
+  }
+
+  std::string string(const char* key, const std::string& default_value = {}) const {
+    const Json* value = find(key);
+    if (!value) return default_value;
+    if (!value->is_string()) throw RpcError(error_code::kInvalidParams, std::string("'") + key + "' must be a string");
+    return value->get<std::string>();
+  }
+
+  bool boolean(const char* key, bool default_value) const {
+    const Json* value = find(key);
+    if (!value) return default_value;
+    if (!value->is_boolean()) throw RpcError(error_code::kInvalidParams, std::string("'") + key + "' must be true or false");
+    return value->get<bool>();
+  }
+
+  const Json& object(const char* key) const {
+    const Json* value = find(key);
+    if (!value) throw RpcError(error_code::kInvalidParams, std::string("missing parameter '") + key + "'");
+    if (!value->is_object()) throw RpcError(error_code::kInvalidParams, std::string("'") + key + "' must be an object");
+    return *value;
+  }
+
+ private:
+  const Json* find(const char* key) const {
+    const auto it = params_.find(key);
+    return it == params_.end() ? nullptr : &*it;
+  }
+  const Json& params_;
+};
+
+const std::set<std::string> kJobStates = {"queued",    "running",   "waiting_for_operator", "succeeded",
+                                          "failed",    "cancelled", "interrupted"};
+const std::set<std::string> kCalibrationKinds = {"scanner", "tcp", "turntable", "time_offset"};
+
+// Maps the jobs layer's exceptions to the API's error codes.
+template <typename Function>
+Json translate_errors(Function&& function) {
+  try {
+    return function();
+  } catch (const jobs::InvalidJob& error) {
+    throw RpcError(error_code::kInvalidParams, error.what());
+  } catch (const jobs::UnsafeMotion& error) {
+    throw RpcError(error_code::kUnsafeMotion, error.what());
+  } catch (const jobs::JobNotFound& error) {
+    throw RpcError(error_code::kJobNotFound, error.what());
+  } catch (const jobs::WrongJobState& error) {
+    throw RpcError(error_code::kBusy, error.what());
+  }
+}
+
+std::string crc32_hex(const char* data, std::size_t size) {
+  const uLong crc = ::crc32(::crc32(0L, Z_NULL, 0), reinterpret_cast<const Bytef*>(data), static_cast<uInt>(size));
+  char text[9];
+  std::snprintf(text, sizeof text, "%08lx", static_cast<unsigned long>(crc));
+  return text;
+}
+
+store::CloudRecord find_cloud(store::CellStore& store, std::int64_t id) {
+  const auto cloud = store.cloud(id);
+  if (!cloud) throw RpcError(error_code::kNotFound, "no cloud " + std::to_string(id));
+  return *cloud;
+}
+
+}  // namespace
+
+std::string base64_encode(const std::string& data) {
+  static constexpr char kAlphabet[] = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+  std::string out;
+  out.reserve((data.size() + 2) / 3 * 4);
+  std::size_t i = 0;
+  for (; i + 2 < data.size(); i += 3) {
+    const std::uint32_t n = (std::uint32_t(std::uint8_t(data[i])) << 16) | (std::uint32_t(std::uint8_t(data[i + 1])) << 8) |
+                            std::uint8_t(data[i + 2]);
+    out += kAlphabet[(n >> 18) & 63];
+    out += kAlphabet[(n >> 12) & 63];
+    out += kAlphabet[(n >> 6) & 63];
+    out += kAlphabet[n & 63];
+  }
+  if (i < data.size()) {
+    std::uint32_t n = std::uint32_t(std::uint8_t(data[i])) << 16;
+    if (i + 1 < data.size()) n |= std::uint32_t(std::uint8_t(data[i + 1])) << 8;
+    out += kAlphabet[(n >> 18) & 63];
+    out += kAlphabet[(n >> 12) & 63];
+    out += i + 1 < data.size() ? kAlphabet[(n >> 6) & 63] : '=';
+    out += '=';
+  }
+  return out;
+}
+
+void register_cell_methods(MethodTable& methods, jobs::JobRunner& runner, store::CellStore& store, CellInfo info) {
+  const MethodOptions needs_token{.requires_token = true};
+
+  methods.add("server.ping", [](const Json& params, const CallContext&) {
+    Params(params, {});
+    return Json{{"pong", true}};
+  });
+
+  methods.add("cell.status", [&runner, &store, info](const Json& params, const CallContext&) {
+    Params(params, {});
+    Json active = Json::object();
+    for (const auto& kind : kCalibrationKinds) {
+      if (const auto calibration = store.active_calibration(kind)) {
+        active[kind] = {{"id", calibration->id}, {"version", calibration->version}};
+      }
+    }
+    const auto running = runner.running_hardware_job();
+    Json status = {{"cell", info.cell_name},
+                   {"version", info.version},
+                   {"state", running ? "busy" : "idle"},
+                   {"uptime_s", info.uptime_s ? info.uptime_s() : 0.0},
+                   {"devices", info.device_status ? info.device_status() : Json::object()},
+                   {"active_calibrations", active},
+                   {"queued_jobs", runner.queued_hardware_jobs()},
+                   {"job_kinds", runner.kinds()}};
+    if (running) status["running_job"] = *running;
+    return status;
+  });
+
+  methods.add("devices.status", [info](const Json& params, const CallContext&) {
+    Params(params, {});
+    return info.device_status ? info.device_status() : Json::object();
+  });
+
+  methods.add("job.submit", [&runner](const Json& params, const CallContext&) {
+    const Params reader(params, {"job"});
+    const Json& job = reader.object("job");
+    if (!job.contains("kind") || !job["kind"].is_string()) {
+      throw RpcError(error_code::kInvalidParams, "job.kind must be a string naming the job kind");
+    }
+    Json request = job;
+    request.erase("kind");
+    return translate_errors([&] {
+      const std::int64_t id = runner.submit(job["kind"].get<std::string>(), request);
+      return Json{{"id", id}};
+    });
+  }, needs_token);
+
+  methods.add("job.get", [&store](const Json& params, const CallContext&) {
+    const std::int64_t id = Params(params, {"id"}).id();
+    const auto job = store.job(id);
+    if (!job) throw RpcError(error_code::kJobNotFound, "no job " + std::to_string(id));
+    return store::to_json(*job);
+  });
+
+  methods.add("job.list", [&store](const Json& params, const CallContext&) {
+    const Params reader(params, {"state", "limit"});
+    const std::string state = reader.string("state");
+    if (!state.empty() && !kJobStates.count(state)) {
+      throw RpcError(error_code::kInvalidParams, "'state' = \"" + state + "\" is not a job state");
+    }
+    Json jobs = Json::array();
+    for (const auto& job : store.jobs(state, static_cast<int>(reader.integer("limit", 100, 1, 10000)))) {
+      Json summary = store::to_json(job);
+      summary.erase("request");
+      summary.erase("result");
+      jobs.push_back(std::move(summary));
+    }
+    return Json{{"jobs", jobs}};
+  });
+
+  methods.add("job.cancel", [&runner](const Json& params, const CallContext&) {
+    const std::int64_t id = Params(params, {"id"}).id();
+    return translate_errors([&] {
+      runner.cancel(id);
+      return Json{{"id", id}, {"cancel_requested", true}};
+    });
+  }, needs_token);
+
+  methods.add("job.resume", [&runner](const Json& params, const CallContext&) {
+    const std::int64_t id = Params(params, {"id"}).id();
+    return translate_errors([&] {
+      runner.resume(id);
+      return Json{{"id", id}, {"resumed", true}};
+    });
+  }, needs_token);
+
+  methods.add("calibration.list", [&store](const Json& params, const CallContext&) {
+    const std::string kind = Params(params, {"kind"}).string("kind");
+    if (!kind.empty() && !kCalibrationKinds.count(kind)) {
+      throw RpcError(error_code::kInvalidParams, "'kind' = \"" + kind + "\" is not a calibration kind");
+    }
+    Json list = Json::array();
+    for (const auto& calibration : store.calibrations(kind)) list.push_back(store::to_json(calibration, false));
+    return Json{{"calibrations", list}};
+  });
+
+  methods.add("calibration.get", [&store](const Json& params, const CallContext&) {
+    const std::int64_t id = Params(params, {"id"}).id();
+    const auto calibration = store.calibration(id);
+    if (!calibration) throw RpcError(error_code::kNotFound, "no calibration " + std::to_string(id));
+    return store::to_json(*calibration);
+  });
+
+  methods.add("calibration.activate", [&store](const Json& params, const CallContext&) {
+    const std::int64_t id = Params(params, {"id"}).id();
+    try {
+      store.activate_calibration(id);
+    } catch (const std::out_of_range&) {
+      throw RpcError(error_code::kNotFound, "no calibration " + std::to_string(id));
+    }
+    return store::to_json(*store.calibration(id), false);
+  }, needs_token);
+
+  methods.add("cloud.list", [&store](const Json& params, const CallContext&) {
+    const auto job_id = Params(params, {"job_id"}).optional_id("job_id");
+    Json list = Json::array();
+    for (const auto& cloud : store.clouds(job_id)) list.push_back(store::to_json(cloud));
+    return Json{{"clouds", list}};
+  });
+
+  methods.add("cloud.info", [&store](const Json& params, const CallContext&) {
+    const store::CloudRecord cloud = find_cloud(store, Params(params, {"id"}).id());
+    Json out = store::to_json(cloud);
+    std::error_code error;
+    const auto size = fs::file_size(store.state_directory() / cloud.path, error);
+    out["file_bytes"] = error ? 0 : static_cast<std::int64_t>(size);
+    out["max_chunk_bytes"] = kMaxCloudChunkBytes;
+    return out;
+  });
+
+  methods.add("cloud.read", [&store](const Json& params, const CallContext&) {
+    const Params reader(params, {"id", "offset", "length"});
+    const store::CloudRecord cloud = find_cloud(store, reader.id());
+    const std::int64_t offset = reader.integer("offset", 0, 0, std::numeric_limits<std::int64_t>::max());
+    const std::int64_t length = reader.integer("length", kMaxCloudChunkBytes, 1, kMaxCloudChunkBytes);
+    std::ifstream file(store.state_directory() / cloud.path, std::ios::binary);
+    if (!file) throw RpcError(error_code::kNotFound, "the file of cloud " + std::to_string(cloud.id) + " is missing");
+    file.seekg(0, std::ios::end);
+    const std::int64_t size = file.tellg();
+    if (offset > size) {
+      throw RpcError(error_code::kInvalidParams,
+                     "'offset' = " + std::to_string(offset) + " is past the end (" + std::to_string(size) + " bytes)");
+    }
+    std::string chunk(static_cast<std::size_t>(std::min(length, size - offset)), '\0');
+    file.seekg(offset);
+    file.read(chunk.data(), static_cast<std::streamsize>(chunk.size()));
+    return Json{{"id", cloud.id},
+                {"offset", offset},
+                {"length", chunk.size()},
+                {"file_bytes", size},
+                {"eof", offset + static_cast<std::int64_t>(chunk.size()) >= size},
+                {"crc32", crc32_hex(chunk.data(), chunk.size())},
+                {"data", base64_encode(chunk)}};
+  });
+
+  methods.add("cloud.export", [&store](const Json& params, const CallContext&) {
+    const Params reader(params, {"id", "path", "overwrite"});
+    const store::CloudRecord cloud = find_cloud(store, reader.id());
+    const fs::path target = reader.string("path");
+    if (target.empty() || !target.is_absolute()) {
+      throw RpcError(error_code::kInvalidParams, "'path' must be an absolute path on the daemon's host");
+    }
+    if (!fs::is_directory(target.parent_path())) {
+      throw RpcError(error_code::kInvalidParams, "the folder " + target.parent_path().string() + " does not exist");
+    }
+    if (fs::exists(target) && !reader.boolean("overwrite", false)) {
+      throw RpcError(error_code::kInvalidParams, target.string() + " exists (pass overwrite: true to replace it)");
+    }
+    std::error_code error;
+    fs::copy_file(store.state_directory() / cloud.path, target, fs::copy_options::overwrite_existing, error);
+    if (error) throw RpcError(error_code::kInternalError, "cannot write " + target.string() + ": " + error.message());
+    return Json{{"id", cloud.id}, {"path", target.string()}, {"bytes", fs::file_size(target)}};
+  }, needs_token);
+}
+
+}  // namespace scancell::api
