@@ -12,8 +12,9 @@ packages=(
   libboost-dev nlohmann-json3-dev libspdlog-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   libsqlite3-dev libsystemd-dev
-  # third-party peers used by the tests and the demo
-  aravis-tools-cli mbpoll python3 python3-pymodbus iproute2 util-linux procps
+  # third-party peers used by the tests and the demo (Debian 12 ships arv-fake-gv-camera-0.8 in
+  # aravis-tools, not in aravis-tools-cli)
+  aravis-tools-cli aravis-tools mbpoll python3 python3-pymodbus iproute2 util-linux procps
 )
 
 missing=()
