@@ -1,1 +1,5 @@
-# simulators/: the simulated cell (issue 5). Nothing is built here yet.
+# simulators/: the simulated cell (issue 5) — world clock, robot, axes, renderer and the device servers.
+scancell_add_library(NAME simulators INCLUDE_ROOT "${PROJECT_SOURCE_DIR}"
+  SOURCES world_clock.cc motion_profile.cc irb4400_kinematics.cc simulated_robot.cc
+  DEPENDS geometry
+  LIBS Eigen3::Eigen)

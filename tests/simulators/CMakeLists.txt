@@ -1,0 +1,3 @@
+scancell_add_test(NAME simulators_tests
+  SOURCES irb4400_kinematics_test.cc simulated_robot_test.cc motion_profile_test.cc world_clock_test.cc
+  LIBS scancell::simulators)
