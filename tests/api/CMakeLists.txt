@@ -1,3 +1,8 @@
 scancell_add_test(NAME api_tests
   SOURCES json_rpc_test.cc json_rpc_server_test.cc cell_methods_test.cc
   LIBS scancell::api scancell_test_support scancell_asio ZLIB::ZLIB)
+
+# The Python client (standard library only) against a real daemon, with Debian's python3.
+add_test(NAME api.python_client
+         COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/test_scancell_client.py $<TARGET_FILE:scancelld>)
+set_tests_properties(api.python_client PROPERTIES TIMEOUT 120)
