@@ -2,6 +2,7 @@
 # so `ctest -j` runs them in parallel; tests that need a port ask the kernel for a free one.
 add_subdirectory(support)
 add_subdirectory(geometry)
+add_subdirectory(calib)
 add_subdirectory(api)
 add_subdirectory(daemon)
 add_subdirectory(architecture)

@@ -1,0 +1,747 @@
+#include "calib/tcp_calibration.h"
+
+#include <ceres/ceres.h>
+#include <ceres/rotation.h>
+
+#include <Eigen/Dense>
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <random>
+#include <stdexcept>
+
+#include "calib/circle_fit.h"
+#include "calib/sphere_fit.h"
+#include "geometry/abb_pose.h"
+
+namespace scancell::calib {
+
+namespace {
+
+using geometry::Matrix3;
+using geometry::Quaternion;
+using Matrix6 = Eigen::Matrix<double, 6, 6>;
+using Vector6 = Eigen::Matrix<double, 6, 1>;
+
+Matrix3 skew(const Vector3& v) {
+  Matrix3 m;
+  m << 0.0, -v.z(), v.y(), v.z(), 0.0, -v.x(), -v.y(), v.x(), 0.0;
+  return m;
+}
+
+// The improved method's point residual, (|R_i·(R(q)·p + t) + t_i + τ_i − c| − r) / σ_sensor, with analytic
+// derivatives: it runs on every point of every profile (the benchmark's 600 000), where autodiff's jets would
+// dominate the solve. Parameters: q (Eigen x,y,z,w order, on EigenQuaternionManifold), t, c, τ_i, r.
+class TcpSphereDistanceCost final : public ceres::SizedCostFunction<1, 4, 3, 3, 3, 1> {
+ public:
+  TcpSphereDistanceCost(const Isometry3& base_from_flange, const Vector3& point_scanner_mm, double inverse_sigma)
+      : flange_rotation_(base_from_flange.linear()),
+        flange_translation_(base_from_flange.translation()),
+        point_(point_scanner_mm),
+        inverse_sigma_(inverse_sigma) {}
+
+  static ceres::CostFunction* Create(const Isometry3& base_from_flange, const Vector3& point_scanner_mm,
+                                     double sensor_sigma_mm) {
+    return new TcpSphereDistanceCost(base_from_flange, point_scanner_mm, 1.0 / sensor_sigma_mm);
+  }
+
+  bool Evaluate(double const* const* parameters, double* residuals, double** jacobians) const override {
+    const Eigen::Map<const Vector3> v(parameters[0]);
+    const double w = parameters[0][3];
+    const Eigen::Map<const Vector3> t(parameters[1]);
+    const Eigen::Map<const Vector3> c(parameters[2]);
+    const Eigen::Map<const Vector3> tau(parameters[3]);
+    const double radius = parameters[4][0];
+    // R(q)·p for a unit quaternion, written so its derivative is simple: p + 2w(v×p) + 2v×(v×p).
+    const Vector3 v_cross_p = v.cross(point_);
+    const Vector3 rotated = point_ + 2.0 * w * v_cross_p + 2.0 * v.cross(v_cross_p);
+    const Vector3 d = flange_rotation_ * (rotated + t) + flange_translation_ + tau - c;
+    const double distance = std::max(d.norm(), 1e-12);
+    residuals[0] = (distance - radius) * inverse_sigma_;
+    if (!jacobians) return true;
+    const Vector3 u = d / distance * inverse_sigma_;           // d r / d(base point)
+    const Eigen::RowVector3d u_flange = (flange_rotation_.transpose() * u).transpose();
+    if (jacobians[0]) {
+      Matrix3 d_rotated_dv = -2.0 * w * skew(point_) +
+                             2.0 * (v.dot(point_) * Matrix3::Identity() + v * point_.transpose() -
+                                    2.0 * point_ * v.transpose());
+      const Eigen::RowVector3d dv = u_flange * d_rotated_dv;
+      const double dw = u_flange.dot(2.0 * v_cross_p);
+      jacobians[0][0] = dv(0);
+      jacobians[0][1] = dv(1);
+      jacobians[0][2] = dv(2);
+      jacobians[0][3] = dw;
+    }
+    if (jacobians[1]) Eigen::Map<Eigen::RowVector3d>{jacobians[1]} = u_flange;
+    if (jacobians[2]) Eigen::Map<Eigen::RowVector3d>{jacobians[2]} = -u.transpose();
+    if (jacobians[3]) Eigen::Map<Eigen::RowVector3d>{jacobians[3]} = u.transpose();
+    if (jacobians[4]) jacobians[4][0] = -inverse_sigma_;
+    return true;
+  }
+
+ private:
+  Matrix3 flange_rotation_;
+  Vector3 flange_translation_;
+  Vector3 point_;
+  double inverse_sigma_;
+};
+
+// A Gaussian prior (x − mean) / σ on an N-vector.
+template <int N>
+class GaussianPriorCost final : public ceres::SizedCostFunction<N, N> {
+ public:
+  GaussianPriorCost(const Eigen::Matrix<double, N, 1>& mean, double sigma) : mean_(mean), inverse_sigma_(1.0 / sigma) {}
+  static ceres::CostFunction* Create(const Eigen::Matrix<double, N, 1>& mean, double sigma) {
+    return new GaussianPriorCost(mean, sigma);
+  }
+  bool Evaluate(double const* const* parameters, double* residuals, double** jacobians) const override {
+    for (int k = 0; k < N; ++k) residuals[k] = (parameters[0][k] - mean_(k)) * inverse_sigma_;
+    if (jacobians && jacobians[0]) {
+      Eigen::Map<Eigen::Matrix<double, N, N, Eigen::RowMajor>>{jacobians[0]} =
+          Eigen::Matrix<double, N, N>::Identity() * inverse_sigma_;
+    }
+    return true;
+  }
+
+ private:
+  Eigen::Matrix<double, N, 1> mean_;
+  double inverse_sigma_;
+};
+
+// The paper's eq. (14) residual, |M·X·p − c|² − r², with X's rotation in ABB Euler ZYX angles.
+struct PaperAlgebraicSphereCost {
+  PaperAlgebraicSphereCost(const Eigen::Matrix4d& base_from_flange, const Vector3& point_mm, double radius_mm)
+      : base_from_flange_(base_from_flange), point_(point_mm), radius_(radius_mm) {}
+
+  template <typename T>
+  bool operator()(const T* euler_zyx, const T* t, const T* c, T* residual) const {
+    // R = Rz(a)·Ry(b)·Rx(g).
+    const T ca = cos(euler_zyx[0]), sa = sin(euler_zyx[0]);
+    const T cb = cos(euler_zyx[1]), sb = sin(euler_zyx[1]);
+    const T cg = cos(euler_zyx[2]), sg = sin(euler_zyx[2]);
+    const T r[9] = {ca * cb, ca * sb * sg - sa * cg, ca * sb * cg + sa * sg,
+                    sa * cb, sa * sb * sg + ca * cg, sa * sb * cg - ca * sg,
+                    -sb,     cb * sg,                cb * cg};
+    T flange[3];
+    for (int row = 0; row < 3; ++row) {
+      flange[row] = r[3 * row] * T(point_.x()) + r[3 * row + 1] * T(point_.y()) + r[3 * row + 2] * T(point_.z()) + t[row];
+    }
+    T squared = T(0.0);
+    for (int row = 0; row < 3; ++row) {
+      const T base = T(base_from_flange_(row, 0)) * flange[0] + T(base_from_flange_(row, 1)) * flange[1] +
+                     T(base_from_flange_(row, 2)) * flange[2] + T(base_from_flange_(row, 3)) - c[row];
+      squared += base * base;
+    }
+    residual[0] = squared - T(radius_ * radius_);
+    return true;
+  }
+
+  static ceres::CostFunction* Create(const Isometry3& base_from_flange, const Vector3& point_mm, double radius_mm) {
+    return new ceres::AutoDiffCostFunction<PaperAlgebraicSphereCost, 1, 3, 3, 3>(
+        new PaperAlgebraicSphereCost(base_from_flange.matrix(), point_mm, radius_mm));
+  }
+
+ private:
+  Eigen::Matrix4d base_from_flange_;
+  Vector3 point_;
+  double radius_;
+};
+
+// Centre-level residual of the initial value: R_i·(R·s_i + t) + t_i − c, s_i the sphere centre one profile
+// gives in the scanner frame.
+struct SphereCentreConsistencyCost {
+  SphereCentreConsistencyCost(const Isometry3& base_from_flange, const Vector3& centre_scanner_mm)
+      : base_from_flange_(base_from_flange.matrix()), centre_(centre_scanner_mm) {}
+  template <typename T>
+  bool operator()(const T* q, const T* t, const T* c, T* residual) const {
+    // q in Eigen's x,y,z,w order; ceres::QuaternionRotatePoint wants w,x,y,z.
+    const T q_wxyz[4] = {q[3], q[0], q[1], q[2]};
+    const T s[3] = {T(centre_.x()), T(centre_.y()), T(centre_.z())};
+    T rotated[3];
+    ceres::UnitQuaternionRotatePoint(q_wxyz, s, rotated);
+    const T flange[3] = {rotated[0] + t[0], rotated[1] + t[1], rotated[2] + t[2]};
+    for (int row = 0; row < 3; ++row) {
+      residual[row] = T(base_from_flange_(row, 0)) * flange[0] + T(base_from_flange_(row, 1)) * flange[1] +
+                      T(base_from_flange_(row, 2)) * flange[2] + T(base_from_flange_(row, 3)) - c[row];
+    }
+    return true;
+  }
+  static ceres::CostFunction* Create(const Isometry3& base_from_flange, const Vector3& centre_scanner_mm) {
+    return new ceres::AutoDiffCostFunction<SphereCentreConsistencyCost, 3, 4, 3, 3>(
+        new SphereCentreConsistencyCost(base_from_flange, centre_scanner_mm));
+  }
+
+ private:
+  Eigen::Matrix4d base_from_flange_;
+  Vector3 centre_;
+};
+
+ceres::Solver::Options solver_options_for(int max_iterations, bool schur) {
+  ceres::Solver::Options options;
+  options.max_num_iterations = max_iterations;
+  options.linear_solver_type = schur ? ceres::DENSE_SCHUR : ceres::DENSE_QR;
+  options.num_threads = 1;
+  options.logging_type = ceres::SILENT;
+  options.function_tolerance = 1e-12;
+  options.gradient_tolerance = 1e-14;
+  options.parameter_tolerance = 1e-12;
+  return options;
+}
+
+std::vector<TcpObservation> usable_observations(const std::vector<TcpObservation>& observations,
+                                                const ObservabilityOptions& options) {
+  std::vector<TcpObservation> usable;
+  for (const auto& observation : observations) {
+    if (observation.points_scanner_mm.size() >= options.min_points_per_observation) usable.push_back(observation);
+  }
+  return usable;
+}
+
+void check_observations(const std::vector<TcpObservation>& observations) {
+  if (observations.empty()) throw std::invalid_argument("TCP calibration: no observations");
+  for (std::size_t i = 0; i < observations.size(); ++i) {
+    const auto& pose = observations[i].base_from_flange;
+    if (!pose.matrix().allFinite() || !geometry::is_proper_rotation(pose.linear(), 1e-6)) {
+      throw std::invalid_argument("TCP calibration: observation " + std::to_string(i) +
+                                  " has a flange pose that is not a finite proper rigid transform");
+    }
+    check_finite_points(observations[i].points_scanner_mm, "TCP calibration: observation " + std::to_string(i));
+  }
+}
+
+Quaternion random_rotation(std::mt19937_64& rng) {
+  // Shoemake's uniform sampling of unit quaternions.
+  std::uniform_real_distribution<double> uniform(0.0, 1.0);
+  const double u1 = uniform(rng), u2 = uniform(rng), u3 = uniform(rng);
+  const double a = std::sqrt(1.0 - u1), b = std::sqrt(u1);
+  return Quaternion(b * std::cos(2.0 * geometry::kPi * u3), a * std::sin(2.0 * geometry::kPi * u2),
+                    a * std::cos(2.0 * geometry::kPi * u2), b * std::sin(2.0 * geometry::kPi * u3));
+}
+
+// One profile's circle: the sphere centre lies at centre ± half_height·normal (scanner frame).
+struct ProfileCircle {
+  Isometry3 base_from_flange;
+  Vector3 center_mm;
+  Vector3 normal;
+  double half_height_mm;  // √(r² − ρ²)
+};
+
+// Linear solve of R_i·(R·(q_i + s_i·n_i) + t) + t_i = c for (t, c), with the unknown s_i projected out:
+// each pose constrains (t, c) across the line direction v_i = R_i·R·n_i. Returns the cost, x = (t, c).
+double solve_translation_and_centre(const std::vector<ProfileCircle>& circles, const Matrix3& rotation, Vector6* x) {
+  Matrix6 normal_matrix = Matrix6::Zero();
+  Vector6 rhs = Vector6::Zero();
+  double bb = 0.0;
+  for (const auto& circle : circles) {
+    const Matrix3& flange_rotation = circle.base_from_flange.linear();
+    const Vector3 v = flange_rotation * (rotation * circle.normal);
+    const Matrix3 projector = Matrix3::Identity() - v * v.transpose();
+    const Vector3 b = -circle.base_from_flange.translation() - flange_rotation * (rotation * circle.center_mm);
+    const Matrix3 rt_p = flange_rotation.transpose() * projector;
+    normal_matrix.block<3, 3>(0, 0) += rt_p * flange_rotation;
+    normal_matrix.block<3, 3>(0, 3) -= rt_p;
+    normal_matrix.block<3, 3>(3, 0) -= projector * flange_rotation;
+    normal_matrix.block<3, 3>(3, 3) += projector;
+    const Vector3 pb = projector * b;
+    rhs.head<3>() += flange_rotation.transpose() * pb;
+    rhs.tail<3>() -= pb;
+    bb += b.dot(pb);
+  }
+  // The component of t along X's laser-plane normal is not seen here (it trades with every s_i): a tiny
+  // ridge picks the minimum-norm solution; the side resolution below fixes it.
+  const double ridge = 1e-9 * std::max(normal_matrix.trace(), 1.0);
+  *x = (normal_matrix + ridge * Matrix6::Identity()).ldlt().solve(rhs);
+  return std::max(0.0, bb - 2.0 * x->dot(rhs) + x->dot(normal_matrix * *x));
+}
+
+}  // namespace
+
+const char* to_string(TcpStatus status) {
+  switch (status) {
+    case TcpStatus::kOk: return "ok";
+    case TcpStatus::kTooFewObservations: return "too few observations";
+    case TcpStatus::kPureTranslation: return "pure translation";
+    case TcpStatus::kInsufficientRotation: return "insufficient rotation";
+    case TcpStatus::kIllConditioned: return "ill-conditioned";
+    case TcpStatus::kNoInitialValue: return "no initial value";
+    case TcpStatus::kSolverFailed: return "solver failed";
+  }
+  return "unknown";
+}
+
+void ObservabilityOptions::Check() const {
+  if (min_observations < 3) throw std::invalid_argument("observability: min_observations must be >= 3");
+  if (min_points_per_observation < 3) throw std::invalid_argument("observability: min_points_per_observation must be >= 3");
+  if (!(min_rotation_spread_deg >= 0.0) || !(min_off_axis_rotation_deg >= 0.0)) {
+    throw std::invalid_argument("observability: rotation limits must be >= 0");
+  }
+  if (!(max_condition_number > 1.0)) throw std::invalid_argument("observability: max_condition_number must be > 1");
+}
+
+void TcpCalibrationOptions::Check() const {
+  if (!(std::isfinite(sphere_radius_mm) && sphere_radius_mm > 0.0)) {
+    throw std::invalid_argument("TCP calibration: sphere_radius_mm must be a positive number");
+  }
+  if (!(radius_prior_sigma_mm > 0.0)) throw std::invalid_argument("TCP calibration: radius_prior_sigma_mm must be > 0");
+  if (!(sensor_sigma_mm > 0.0)) throw std::invalid_argument("TCP calibration: sensor_sigma_mm must be > 0");
+  if (!(robot_translation_sigma_mm > 0.0)) {
+    throw std::invalid_argument("TCP calibration: robot_translation_sigma_mm must be > 0");
+  }
+  if (!(huber_threshold_sigmas >= 0.0)) throw std::invalid_argument("TCP calibration: huber_threshold_sigmas must be >= 0");
+  if (coarse_rotation_samples < 1) throw std::invalid_argument("TCP calibration: coarse_rotation_samples must be >= 1");
+  if (!(weak_translation_prior_sigma_mm > 0.0)) {
+    throw std::invalid_argument("TCP calibration: weak_translation_prior_sigma_mm must be > 0");
+  }
+  if (max_iterations < 1) throw std::invalid_argument("TCP calibration: max_iterations must be >= 1");
+  if (initial_flange_from_scanner && !geometry::is_proper_rotation(initial_flange_from_scanner->linear(), 1e-6)) {
+    throw std::invalid_argument("TCP calibration: initial_flange_from_scanner is not a proper rigid transform");
+  }
+  observability.Check();
+}
+
+ObservabilityReport assess_pose_rotations(const std::vector<TcpObservation>& observations,
+                                          const ObservabilityOptions& options) {
+  options.Check();
+  ObservabilityReport report;
+  const auto usable = usable_observations(observations, options);
+  report.num_usable_observations = usable.size();
+  if (usable.size() < options.min_observations) {
+    report.status = TcpStatus::kTooFewObservations;
+    report.message = std::to_string(usable.size()) + " usable poses (with >= " +
+                     std::to_string(options.min_points_per_observation) + " points), need " +
+                     std::to_string(options.min_observations);
+    return report;
+  }
+  // Rotation vectors of every pose relative to the first, in the base frame: for rotation about one axis
+  // only they are all parallel to it.
+  const Matrix3 first = usable.front().base_from_flange.linear();
+  Eigen::MatrixXd vectors(usable.size(), 3);
+  for (std::size_t i = 0; i < usable.size(); ++i) {
+    const Eigen::AngleAxisd relative(Matrix3(usable[i].base_from_flange.linear() * first.transpose()));
+    vectors.row(static_cast<Eigen::Index>(i)) = (relative.angle() * relative.axis()).transpose();
+    report.rotation_spread_deg = std::max(report.rotation_spread_deg, geometry::degrees_from_radians(relative.angle()));
+  }
+  const Eigen::JacobiSVD<Eigen::MatrixXd> svd(vectors);
+  const Eigen::Vector3d singular = svd.singularValues();
+  report.off_axis_rotation_deg = geometry::degrees_from_radians(
+      std::sqrt((singular(1) * singular(1) + singular(2) * singular(2)) / static_cast<double>(usable.size())));
+  if (report.rotation_spread_deg < options.min_rotation_spread_deg) {
+    report.status = TcpStatus::kPureTranslation;
+    report.message = "the flange rotates by at most " + std::to_string(report.rotation_spread_deg) +
+                     " deg: X's translation and the sphere centre cannot be told apart";
+  } else if (report.off_axis_rotation_deg < options.min_off_axis_rotation_deg) {
+    report.status = TcpStatus::kInsufficientRotation;
+    report.message = "the flange rotates about one axis only (" + std::to_string(report.off_axis_rotation_deg) +
+                     " deg RMS off it): X's translation along that axis is not observable";
+  }
+  return report;
+}
+
+ObservabilityReport assess_tcp_observability(const std::vector<TcpObservation>& observations,
+                                             const Isometry3& flange_from_scanner,
+                                             const Vector3& sphere_center_base_mm, double sphere_radius_mm,
+                                             const ObservabilityOptions& options) {
+  ObservabilityReport report = assess_pose_rotations(observations, options);
+  if (!report.ok()) return report;
+  (void)sphere_radius_mm;  // the Jacobian's rows do not depend on r (it only enters the residual's value)
+  // J^T J of the point residuals with respect to (ω, t, c), columns scaled to unit norm.
+  Eigen::Matrix<double, 9, 9> information = Eigen::Matrix<double, 9, 9>::Zero();
+  std::size_t num_points = 0;
+  for (const auto& observation : observations) {
+    if (observation.points_scanner_mm.size() < options.min_points_per_observation) continue;
+    const Matrix3& flange_rotation = observation.base_from_flange.linear();
+    for (const auto& p : observation.points_scanner_mm) {
+      const Vector3 rotated = flange_from_scanner.linear() * p;
+      const Vector3 d = observation.base_from_flange * (flange_from_scanner * p) - sphere_center_base_mm;
+      const Vector3 u = d.normalized();
+      const Vector3 u_flange = flange_rotation.transpose() * u;
+      Eigen::Matrix<double, 9, 1> row;
+      row << rotated.cross(u_flange), u_flange, -u;
+      information += row * row.transpose();
+      ++num_points;
+    }
+  }
+  const Eigen::Matrix<double, 9, 1> scale = information.diagonal().cwiseMax(1e-300).cwiseSqrt().cwiseInverse();
+  const Eigen::Matrix<double, 9, 9> scaled = scale.asDiagonal() * information * scale.asDiagonal();
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 9, 9>> eigen(scaled);
+  const double smallest = std::max(eigen.eigenvalues()(0), 0.0);
+  const double largest = eigen.eigenvalues()(8);
+  report.smallest_singular_value = std::sqrt(smallest / static_cast<double>(std::max<std::size_t>(num_points, 1)));
+  report.condition_number = smallest > 0.0 ? std::sqrt(largest / smallest) : std::numeric_limits<double>::infinity();
+  if (!(report.condition_number <= options.max_condition_number)) {
+    report.status = TcpStatus::kIllConditioned;
+    report.message = "condition number of the scaled Jacobian " + std::to_string(report.condition_number) +
+                     " exceeds " + std::to_string(options.max_condition_number) +
+                     ": the pose set does not determine X (more rotation, offsets on both sides of the centre)";
+  }
+  return report;
+}
+
+std::optional<TcpInitialValue> find_initial_flange_from_scanner(const std::vector<TcpObservation>& observations,
+                                                                const TcpCalibrationOptions& options) {
+  options.Check();
+  const double radius = options.sphere_radius_mm;
+  // 1. One circle per profile; a few hundred points are plenty for an initial value.
+  std::vector<ProfileCircle> circles;
+  constexpr std::size_t kMaxPointsPerCircle = 300;
+  CircleFitOptions circle_options;
+  for (const auto& observation : observations) {
+    const auto& points = observation.points_scanner_mm;
+    if (points.size() < options.observability.min_points_per_observation) continue;
+    std::vector<Vector3> subset;
+    const std::size_t stride = (points.size() + kMaxPointsPerCircle - 1) / kMaxPointsPerCircle;
+    for (std::size_t k = 0; k < points.size(); k += stride) subset.push_back(points[k]);
+    try {
+      const Circle3d circle = fit_circle_3d(subset, circle_options);
+      if (!(circle.radius_mm > 0.0) || circle.radius_mm > 1.5 * radius) continue;
+      ProfileCircle profile{observation.base_from_flange, circle.center_mm, circle.normal,
+                            std::sqrt(std::max(0.0, radius * radius - circle.radius_mm * circle.radius_mm))};
+      circles.push_back(profile);
+    } catch (const std::invalid_argument&) {
+      continue;  // a collinear or tiny profile gives no circle; the pose still counts in the final solve
+    }
+  }
+  if (circles.size() < 3) return std::nullopt;
+  // All profiles lie in the one laser plane: give their normals one sign.
+  for (auto& circle : circles) {
+    if (circle.normal.dot(circles.front().normal) < 0.0) circle.normal = -circle.normal;
+  }
+
+  // 2. Coarse search over SO(3): seeded random rotations, each with the linear solve for (t, c).
+  struct Candidate {
+    double cost;
+    Quaternion rotation;
+  };
+  std::vector<Candidate> best;
+  constexpr std::size_t kCandidates = 4;
+  std::mt19937_64 rng(options.coarse_search_seed);
+  Vector6 x;
+  for (int k = 0; k < options.coarse_rotation_samples; ++k) {
+    const Quaternion rotation = random_rotation(rng);
+    const double cost = solve_translation_and_centre(circles, rotation.toRotationMatrix(), &x);
+    if (best.size() < kCandidates || cost < best.back().cost) {
+      best.push_back({cost, rotation});
+      std::sort(best.begin(), best.end(), [](const Candidate& a, const Candidate& b) { return a.cost < b.cost; });
+      if (best.size() > kCandidates) best.pop_back();
+    }
+  }
+
+  // 3. For each candidate: resolve which side of the laser plane the centre lies on, refine on the centres.
+  std::optional<TcpInitialValue> result;
+  double result_cost = std::numeric_limits<double>::infinity();
+  for (const auto& candidate : best) {
+    const Matrix3 rotation = candidate.rotation.toRotationMatrix();
+    solve_translation_and_centre(circles, rotation, &x);
+    Vector3 t = x.head<3>();
+    const Vector3 c = x.tail<3>();
+    // s_i, the signed offset of the centre along n_i, up to the common shift α of the unseen direction.
+    std::vector<double> offsets;
+    for (const auto& circle : circles) {
+      const Matrix3& flange_rotation = circle.base_from_flange.linear();
+      const Vector3 v = flange_rotation * (rotation * circle.normal);
+      offsets.push_back(v.dot(c - circle.base_from_flange.translation() -
+                              flange_rotation * (rotation * circle.center_mm + t)));
+    }
+    // α so that |s_i + α| best matches the half heights √(r² − ρ_i²): the candidates are the exact matches.
+    double best_alpha = 0.0, best_alpha_cost = std::numeric_limits<double>::infinity();
+    for (std::size_t j = 0; j < circles.size(); ++j) {
+      for (const double alpha : {circles[j].half_height_mm - offsets[j], -circles[j].half_height_mm - offsets[j]}) {
+        double cost = 0.0;
+        for (std::size_t i = 0; i < circles.size(); ++i) {
+          const double e = std::abs(offsets[i] + alpha) - circles[i].half_height_mm;
+          cost += e * e;
+        }
+        if (cost < best_alpha_cost) {
+          best_alpha_cost = cost;
+          best_alpha = alpha;
+        }
+      }
+    }
+    // The shift moves t along X's laser-plane normal: t − α·R·n.
+    t -= best_alpha * (rotation * circles.front().normal);
+    double q[4] = {candidate.rotation.x(), candidate.rotation.y(), candidate.rotation.z(), candidate.rotation.w()};
+    double translation[3] = {t.x(), t.y(), t.z()};
+    double centre[3] = {c.x(), c.y(), c.z()};
+    ceres::Problem problem;
+    for (std::size_t i = 0; i < circles.size(); ++i) {
+      const double side = offsets[i] + best_alpha >= 0.0 ? 1.0 : -1.0;
+      const Vector3 sphere_centre = circles[i].center_mm + side * circles[i].half_height_mm * circles[i].normal;
+      problem.AddResidualBlock(SphereCentreConsistencyCost::Create(circles[i].base_from_flange, sphere_centre),
+                               new ceres::HuberLoss(1.0), q, translation, centre);
+    }
+    problem.SetManifold(q, new ceres::EigenQuaternionManifold());
+    ceres::Solver::Summary summary;
+    ceres::Solve(solver_options_for(50, false), &problem, &summary);
+    if (!summary.IsSolutionUsable() || summary.final_cost >= result_cost) continue;
+    result_cost = summary.final_cost;
+    TcpInitialValue value;
+    value.flange_from_scanner = geometry::make_isometry(Quaternion(q[3], q[0], q[1], q[2]),
+                                                        Vector3(translation[0], translation[1], translation[2]));
+    value.sphere_center_base_mm = Vector3(centre[0], centre[1], centre[2]);
+    result = value;
+  }
+  return result;
+}
+
+namespace {
+
+// Fills the report's covariances: the pose-clustered sandwich H⁻¹·(Σ_i g_i g_iᵀ)·H⁻¹ with one cluster per pose
+// (the per-pose corrections τ_i profiled out of H by their Schur complement), and the naive σ̂²·(JᵀJ)⁻¹.
+void compute_covariances(const std::vector<TcpObservation>& observations, const Isometry3& flange_from_scanner,
+                         const Vector3& centre, double radius, const std::vector<Vector3>& corrections,
+                         const TcpCalibrationOptions& options, TcpCalibrationReport* report) {
+  const int n = options.estimate_radius ? 10 : 9;
+  Eigen::MatrixXd profiled = Eigen::MatrixXd::Zero(n, n);
+  Eigen::MatrixXd plain = Eigen::MatrixXd::Zero(n, n);
+  Eigen::MatrixXd meat = Eigen::MatrixXd::Zero(n, n);
+  double sum_squares = 0.0;
+  std::size_t num_points = 0;
+  const double inverse_sigma = 1.0 / options.sensor_sigma_mm;
+  for (std::size_t i = 0; i < observations.size(); ++i) {
+    const auto& observation = observations[i];
+    const Matrix3& flange_rotation = observation.base_from_flange.linear();
+    Eigen::MatrixXd a_t_a = Eigen::MatrixXd::Zero(n, n);
+    Eigen::MatrixXd a_t_b = Eigen::MatrixXd::Zero(n, 3);
+    Matrix3 b_t_b = Matrix3::Zero();
+    Eigen::VectorXd score = Eigen::VectorXd::Zero(n);
+    for (const auto& p : observation.points_scanner_mm) {
+      const Vector3 rotated = flange_from_scanner.linear() * p;
+      const Vector3 d = observation.base_from_flange * (flange_from_scanner * p) + corrections[i] - centre;
+      const double distance = d.norm();
+      const Vector3 u = d / distance * inverse_sigma;
+      const Vector3 u_flange = flange_rotation.transpose() * u;
+      Eigen::VectorXd row(n);
+      row.head<9>() << rotated.cross(u_flange), u_flange, -u;
+      if (n == 10) row(9) = -inverse_sigma;
+      const double residual = (distance - radius) * inverse_sigma;
+      a_t_a += row * row.transpose();
+      a_t_b += row * u.transpose();
+      b_t_b += u * u.transpose();
+      score += row * residual;
+      // The naive covariance's residual leaves the per-pose correction out, as a per-point fit would.
+      const double plain_residual =
+          ((observation.base_from_flange * (flange_from_scanner * p) - centre).norm() - radius) * inverse_sigma;
+      sum_squares += plain_residual * plain_residual;
+      ++num_points;
+    }
+    plain += a_t_a;
+    if (options.model_pose_error) {
+      const Matrix3 tau_information =
+          b_t_b + Matrix3::Identity() / (options.robot_translation_sigma_mm * options.robot_translation_sigma_mm);
+      profiled += a_t_a - a_t_b * tau_information.inverse() * a_t_b.transpose();
+    } else {
+      profiled += a_t_a;
+    }
+    meat += score * score.transpose();
+  }
+  const double clusters = static_cast<double>(observations.size());
+  // The usual small-sample factor of cluster-robust covariances, G/(G − 1). (G/(G − p) overstated the
+  // Monte-Carlo spread by ~1.3× in the test against ground truth.)
+  const double correction = clusters / std::max(clusters - 1.0, 1.0);
+  const Eigen::MatrixXd bread = profiled.ldlt().solve(Eigen::MatrixXd::Identity(n, n));
+  const Eigen::MatrixXd sandwich = correction * bread * meat * bread;
+  const double variance = sum_squares / std::max(static_cast<double>(num_points) - n, 1.0);
+  const Eigen::MatrixXd naive = variance * plain.ldlt().solve(Eigen::MatrixXd::Identity(n, n));
+  report->covariance = sandwich.topLeftCorner<6, 6>();
+  report->naive_covariance = naive.topLeftCorner<6, 6>();
+  report->rotation_sigma_deg = geometry::degrees_from_radians(std::sqrt(report->covariance.topLeftCorner<3, 3>().trace()));
+  report->translation_sigma_mm = std::sqrt(report->covariance.bottomRightCorner<3, 3>().trace());
+}
+
+double rms_point_residual(const std::vector<TcpObservation>& observations, const Isometry3& flange_from_scanner,
+                          const Vector3& centre, double radius, std::size_t* num_points) {
+  double sum = 0.0;
+  std::size_t count = 0;
+  for (const auto& observation : observations) {
+    const Isometry3 base_from_scanner = observation.base_from_flange * flange_from_scanner;
+    for (const auto& p : observation.points_scanner_mm) {
+      const double r = (base_from_scanner * p - centre).norm() - radius;
+      sum += r * r;
+      ++count;
+    }
+  }
+  *num_points = count;
+  return count ? std::sqrt(sum / static_cast<double>(count)) : 0.0;
+}
+
+// Shared front half of both solvers: validation, the pose-set checks and the initial value. Returns false
+// (with the report filled in) when the pose set is refused.
+bool prepare(const std::vector<TcpObservation>& observations, const TcpCalibrationOptions& options,
+             std::vector<TcpObservation>* usable, TcpInitialValue* initial, TcpCalibrationReport* report) {
+  options.Check();
+  check_observations(observations);
+  *usable = usable_observations(observations, options.observability);
+  report->num_observations = usable->size();
+  report->observability = assess_pose_rotations(observations, options.observability);
+  if (!report->observability.ok()) {
+    report->status = report->observability.status;
+    report->message = report->observability.message;
+    return false;
+  }
+  if (options.initial_flange_from_scanner) {
+    // With a given X the centre follows from a sphere fit of all points mapped to the base frame.
+    std::vector<Vector3> base_points;
+    for (const auto& observation : *usable) {
+      for (const auto& p : observation.points_scanner_mm) {
+        base_points.push_back(observation.base_from_flange * (*options.initial_flange_from_scanner * p));
+      }
+    }
+    SphereFitOptions sphere_options;
+    sphere_options.known_radius_mm = options.sphere_radius_mm;
+    initial->flange_from_scanner = *options.initial_flange_from_scanner;
+    initial->sphere_center_base_mm = fit_sphere(base_points, sphere_options).center_mm;
+  } else {
+    const auto found = find_initial_flange_from_scanner(*usable, options);
+    if (!found) {
+      report->status = TcpStatus::kNoInitialValue;
+      report->message = "no profile gave a usable circle of the sphere";
+      return false;
+    }
+    *initial = *found;
+  }
+  report->initial_flange_from_scanner = initial->flange_from_scanner;
+  return true;
+}
+
+// Shared back half: residual, the Jacobian-based observability check (refuse without a result), the result.
+void finish(const std::vector<TcpObservation>& usable, const Isometry3& flange_from_scanner, const Vector3& centre,
+            double radius, const TcpCalibrationOptions& options, TcpCalibrationReport* report) {
+  report->sphere_center_base_mm = centre;
+  report->sphere_radius_mm = radius;
+  report->rms_residual_mm = rms_point_residual(usable, flange_from_scanner, centre, radius, &report->num_points);
+  report->observability = assess_tcp_observability(usable, flange_from_scanner, centre, radius, options.observability);
+  if (!report->observability.ok()) {
+    report->status = report->observability.status;
+    report->message = report->observability.message;
+    return;
+  }
+  report->status = TcpStatus::kOk;
+  report->flange_from_scanner = flange_from_scanner;
+}
+
+}  // namespace
+
+TcpCalibrationReport calibrate_tcp(const std::vector<TcpObservation>& observations,
+                                   const TcpCalibrationOptions& options) {
+  TcpCalibrationReport report;
+  std::vector<TcpObservation> usable;
+  TcpInitialValue initial;
+  if (!prepare(observations, options, &usable, &initial, &report)) return report;
+
+  const Quaternion initial_rotation(initial.flange_from_scanner.linear());
+  double q[4] = {initial_rotation.x(), initial_rotation.y(), initial_rotation.z(), initial_rotation.w()};
+  Eigen::Vector3d t = initial.flange_from_scanner.translation();
+  Eigen::Vector3d c = initial.sphere_center_base_mm;
+  double radius = options.sphere_radius_mm;
+  std::vector<Vector3> corrections(usable.size(), Vector3::Zero());
+
+  // Three stages: (1) per-point plain least squares from the initial value; (2) with the per-pose
+  // corrections (errors in variables), still plain; (3) the same with a Huber loss at ~3σ of stage 2's
+  // residuals. Huber only after a plain fit: a robust loss from a far start stalls (and Cauchy diverges).
+  auto solve_stage = [&](bool with_corrections, double huber_threshold) {
+    ceres::Problem::Options problem_options;
+    problem_options.cost_function_ownership = ceres::TAKE_OWNERSHIP;
+    ceres::Problem problem(problem_options);
+    auto* ordering = new ceres::ParameterBlockOrdering;
+    for (std::size_t i = 0; i < usable.size(); ++i) {
+      for (const auto& p : usable[i].points_scanner_mm) {
+        problem.AddResidualBlock(TcpSphereDistanceCost::Create(usable[i].base_from_flange, p, options.sensor_sigma_mm),
+                                 huber_threshold > 0.0 ? new ceres::HuberLoss(huber_threshold) : nullptr, q, t.data(),
+                                 c.data(), corrections[i].data(), &radius);
+      }
+      if (with_corrections) {
+        problem.AddResidualBlock(GaussianPriorCost<3>::Create(Vector3::Zero(), options.robot_translation_sigma_mm),
+                                 nullptr, corrections[i].data());
+        ordering->AddElementToGroup(corrections[i].data(), 0);
+      } else {
+        problem.SetParameterBlockConstant(corrections[i].data());
+      }
+    }
+    problem.AddResidualBlock(
+        GaussianPriorCost<3>::Create(initial.flange_from_scanner.translation(), options.weak_translation_prior_sigma_mm),
+        nullptr, t.data());
+    if (options.estimate_radius) {
+      problem.AddResidualBlock(
+          GaussianPriorCost<1>::Create(Eigen::Matrix<double, 1, 1>(options.sphere_radius_mm), options.radius_prior_sigma_mm),
+          nullptr, &radius);
+    } else {
+      problem.SetParameterBlockConstant(&radius);
+    }
+    problem.SetManifold(q, new ceres::EigenQuaternionManifold());
+    ceres::Solver::Options solver_options = solver_options_for(options.max_iterations, with_corrections);
+    if (with_corrections) {
+      for (double* block : {q, t.data(), c.data(), &radius}) ordering->AddElementToGroup(block, 1);
+      solver_options.linear_solver_ordering.reset(ordering);
+    } else {
+      delete ordering;
+      solver_options.linear_solver_type = ceres::DENSE_NORMAL_CHOLESKY;
+    }
+    ceres::Solver::Summary summary;
+    ceres::Solve(solver_options, &problem, &summary);
+    return summary.IsSolutionUsable();
+  };
+  auto normalised_residuals = [&] {
+    std::vector<double> residuals;
+    const Isometry3 x = geometry::make_isometry(Quaternion(q[3], q[0], q[1], q[2]), t);
+    for (std::size_t i = 0; i < usable.size(); ++i) {
+      for (const auto& p : usable[i].points_scanner_mm) {
+        residuals.push_back(((usable[i].base_from_flange * (x * p) + corrections[i] - c).norm() - radius) /
+                            options.sensor_sigma_mm);
+      }
+    }
+    return residuals;
+  };
+
+  bool usable_solution = solve_stage(false, 0.0);
+  if (usable_solution && options.model_pose_error) usable_solution = solve_stage(true, 0.0);
+  if (usable_solution && options.huber_threshold_sigmas > 0.0) {
+    const double sigma = robust_sigma(normalised_residuals());
+    if (sigma > 0.0) usable_solution = solve_stage(options.model_pose_error, options.huber_threshold_sigmas * sigma);
+  }
+  if (!usable_solution) {
+    report.status = TcpStatus::kSolverFailed;
+    report.message = "the solver did not reach a usable solution";
+    return report;
+  }
+  const Isometry3 flange_from_scanner = geometry::make_isometry(Quaternion(q[3], q[0], q[1], q[2]), t);
+  finish(usable, flange_from_scanner, c, radius, options, &report);
+  if (report.flange_from_scanner && options.compute_covariance) {
+    compute_covariances(usable, flange_from_scanner, c, radius, corrections, options, &report);
+  }
+  return report;
+}
+
+TcpCalibrationReport calibrate_tcp_paper(const std::vector<TcpObservation>& observations,
+                                         const TcpCalibrationOptions& options) {
+  TcpCalibrationReport report;
+  std::vector<TcpObservation> usable;
+  TcpInitialValue initial;
+  if (!prepare(observations, options, &usable, &initial, &report)) return report;
+  const auto euler = geometry::euler_zyx_from_rotation(initial.flange_from_scanner.linear());
+  double angles[3] = {euler.anglez_rad, euler.angley_rad, euler.anglex_rad};
+  Eigen::Vector3d t = initial.flange_from_scanner.translation();
+  Eigen::Vector3d c = initial.sphere_center_base_mm;
+  ceres::Problem problem;
+  for (const auto& observation : usable) {
+    for (const auto& p : observation.points_scanner_mm) {
+      problem.AddResidualBlock(
+          PaperAlgebraicSphereCost::Create(observation.base_from_flange, p, options.sphere_radius_mm), nullptr, angles,
+          t.data(), c.data());
+    }
+  }
+  ceres::Solver::Options solver_options = solver_options_for(options.max_iterations, false);
+  solver_options.linear_solver_type = ceres::DENSE_NORMAL_CHOLESKY;
+  ceres::Solver::Summary summary;
+  ceres::Solve(solver_options, &problem, &summary);
+  if (!summary.IsSolutionUsable()) {
+    report.status = TcpStatus::kSolverFailed;
+    report.message = "the solver did not reach a usable solution";
+    return report;
+  }
+  const Isometry3 flange_from_scanner =
+      geometry::make_isometry(geometry::rotation_from_euler_zyx(angles[0], angles[1], angles[2]), t);
+  finish(usable, flange_from_scanner, c, options.sphere_radius_mm, options, &report);
+  return report;
+}
+
+}  // namespace scancell::calib

@@ -1,0 +1,156 @@
+#pragma once
+// Scanner-to-flange ("TCP") calibration from laser profiles of a fixed sphere seen from many flange poses
+// (paper 2.2 and 4.2, DESIGN.md §2.3). Two solvers on the same data:
+//  - calibrate_tcp_paper: the paper's formulation, eq. (14): E = Σ (|M·X·p − c|² − r²)², X in Euler angles,
+//    one algebraic residual per point. Kept as the reference.
+//  - calibrate_tcp: the improved one: rotation as a quaternion on ceres::EigenQuaternionManifold, geometric
+//    residual |M_i·X·p − c| − r, a per-pose translation correction with a prior of the robot's repeatability
+//    (errors in variables: the robot's error is one rigid shift shared by all points of a pose), an initial
+//    value found without a user's guess, plain least squares then a Huber loss, a pose-clustered covariance
+//    and an observability report. A degenerate pose set is refused with its status, never returned.
+
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "geometry/rigid_transform.h"
+
+namespace scancell::calib {
+
+using geometry::Isometry3;
+using geometry::Vector3;
+
+// One flange pose and the laser points seen from it (one or several profiles taken at that pose), in the
+// scanner frame.
+struct TcpObservation {
+  Isometry3 base_from_flange = Isometry3::Identity();
+  std::vector<Vector3> points_scanner_mm;
+};
+
+enum class TcpStatus {
+  kOk,
+  kTooFewObservations,    // fewer usable poses than ObservabilityOptions::min_observations
+  kPureTranslation,       // the flange never rotates: X's translation and the centre trade off exactly
+  kInsufficientRotation,  // rotation about one axis only: one direction of the translation is not seen
+  kIllConditioned,        // the scaled Jacobian's condition number is above the limit
+  kNoInitialValue,        // no profile gave a usable circle
+  kSolverFailed,
+};
+const char* to_string(TcpStatus status);
+
+struct ObservabilityOptions {
+  // Refuse fewer usable poses than this (DESIGN.md §2.3 asks for >= 30 for a calibration).
+  std::size_t min_observations = 30;
+  // A usable pose needs at least this many points.
+  std::size_t min_points_per_observation = 10;
+  // Refuse when the largest rotation between any pose and the first is below this (pure translation).
+  double min_rotation_spread_deg = 5.0;
+  // Refuse when the rotations are all about one axis: the RMS of the rotation vectors' component off their
+  // principal axis (relative to the first pose) must reach this.
+  double min_off_axis_rotation_deg = 3.0;
+  // Refuse when the condition number of the column-scaled Jacobian of the point residuals with respect to
+  // (rotation, translation, centre) exceeds this.
+  double max_condition_number = 2000.0;
+
+  void Check() const;  // throws std::invalid_argument
+};
+
+struct ObservabilityReport {
+  TcpStatus status = TcpStatus::kOk;
+  std::string message;                   // empty when ok, else why the pose set is refused
+  std::size_t num_usable_observations = 0;
+  double rotation_spread_deg = 0.0;      // largest rotation of any pose relative to the first
+  double off_axis_rotation_deg = 0.0;    // RMS of the rotation vectors off their principal axis
+  double condition_number = 0.0;         // of the column-scaled Jacobian (0 when not computed)
+  double smallest_singular_value = 0.0;  // of the column-scaled Jacobian, per √(points)
+  bool ok() const { return status == TcpStatus::kOk; }
+};
+
+// Pose-set checks (counts, rotation spread, single axis) and, at the given parameters, the conditioning of
+// the point residuals' Jacobian. The planner calls this on simulated profiles before any robot moves.
+ObservabilityReport assess_tcp_observability(const std::vector<TcpObservation>& observations,
+                                             const Isometry3& flange_from_scanner,
+                                             const Vector3& sphere_center_base_mm, double sphere_radius_mm,
+                                             const ObservabilityOptions& options);
+
+// The pose-set checks alone (no Jacobian): counts, pure translation, single axis.
+ObservabilityReport assess_pose_rotations(const std::vector<TcpObservation>& observations,
+                                          const ObservabilityOptions& options);
+
+struct TcpCalibrationOptions {
+  // Radius of the sphere (mm), required. With estimate_radius it is the prior's mean.
+  double sphere_radius_mm = 0.0;
+  // Estimate the radius too, with a Gaussian prior of radius_prior_sigma_mm around sphere_radius_mm.
+  bool estimate_radius = false;
+  double radius_prior_sigma_mm = 0.05;
+  // The sensor's point noise (mm, per point) and the robot's pose repeatability (mm, per axis, one rigid
+  // translation per pose): they weight the point residuals against the per-pose correction's prior.
+  double sensor_sigma_mm = 0.01;
+  double robot_translation_sigma_mm = 0.02;
+  // Model the per-pose robot error (errors in variables). Off: one residual per point, each independent.
+  bool model_pose_error = true;
+  // The robust refit's Huber threshold, in robust sigmas of the previous stage's residuals (0: no refit).
+  double huber_threshold_sigmas = 3.0;
+  // Coarse search over SO(3) for the initial value: this many seeded random rotations.
+  int coarse_rotation_samples = 4096;
+  std::uint64_t coarse_search_seed = 1;
+  // Skip the coarse search and start here (e.g. from a previous calibration).
+  std::optional<Isometry3> initial_flange_from_scanner;
+  // A weak prior (mm) on X's translation around its initial value: it holds a direction the data do not
+  // see, so the solver cannot run away; far weaker than what a good pose set determines.
+  double weak_translation_prior_sigma_mm = 1000.0;
+  int max_iterations = 100;
+  // Compute the pose-clustered covariance (and the naive per-point one).
+  bool compute_covariance = true;
+  ObservabilityOptions observability;
+
+  void Check() const;  // throws std::invalid_argument
+};
+
+struct TcpCalibrationReport {
+  TcpStatus status = TcpStatus::kOk;
+  std::string message;
+  // The calibration; empty whenever status is not kOk (a refused pose set never yields a result).
+  std::optional<Isometry3> flange_from_scanner;
+  Vector3 sphere_center_base_mm = Vector3::Zero();
+  double sphere_radius_mm = 0.0;
+  // RMS of the geometric point residuals without the per-pose corrections (what a user would check).
+  double rms_residual_mm = 0.0;
+  std::size_t num_points = 0;
+  std::size_t num_observations = 0;
+  // Covariance of X's error as [rotation vector (rad), translation (mm)], the rotation a left perturbation
+  // R_X ← exp(ω)·R_X in the flange frame. `covariance` is pose-clustered (a sandwich estimator with one
+  // cluster per pose); `naive_covariance` treats every point as independent and underestimates.
+  Eigen::Matrix<double, 6, 6> covariance = Eigen::Matrix<double, 6, 6>::Zero();
+  Eigen::Matrix<double, 6, 6> naive_covariance = Eigen::Matrix<double, 6, 6>::Zero();
+  double translation_sigma_mm = 0.0;  // √trace of the translation block of `covariance`
+  double rotation_sigma_deg = 0.0;    // √trace of the rotation block of `covariance`
+  ObservabilityReport observability;
+  // The initial value the coarse search found (for diagnostics).
+  Isometry3 initial_flange_from_scanner = Isometry3::Identity();
+};
+
+// The improved solver. Throws std::invalid_argument on bad input (no observations, non-finite numbers,
+// bad options); returns a report with a non-ok status for a pose set it refuses.
+TcpCalibrationReport calibrate_tcp(const std::vector<TcpObservation>& observations,
+                                   const TcpCalibrationOptions& options);
+
+// The paper's eq. (14) with Euler angles (ABB ZYX) and the same initial value; no per-pose model, no
+// covariance. The same refusal rules apply.
+TcpCalibrationReport calibrate_tcp_paper(const std::vector<TcpObservation>& observations,
+                                         const TcpCalibrationOptions& options);
+
+// The initial value alone: per-profile circles, the coarse rotation search with a linear solve for X's
+// translation and the centre at each rotation, the circle-side ambiguity resolved, then a refinement on the
+// per-pose sphere centres. Empty when no profile gives a usable circle.
+struct TcpInitialValue {
+  Isometry3 flange_from_scanner = Isometry3::Identity();
+  Vector3 sphere_center_base_mm = Vector3::Zero();
+};
+std::optional<TcpInitialValue> find_initial_flange_from_scanner(const std::vector<TcpObservation>& observations,
+                                                                const TcpCalibrationOptions& options);
+
+}  // namespace scancell::calib

@@ -1,0 +1,3 @@
+scancell_add_test(NAME calib_tests
+  SOURCES tcp_calibration_test.cc
+  LIBS scancell::calib)

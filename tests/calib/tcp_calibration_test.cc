@@ -1,0 +1,235 @@
+// TCP calibration against ground truth: the paper's flange_from_scanner, a 15.38 mm sphere, the planner's
+// poses, simulated profiles with sensor and robot noise (DESIGN.md §2.3). Every random test is seeded.
+#include "calib/tcp_calibration.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+
+#include "calib/sphere_pose_planner.h"
+#include "calib/synthetic_sphere_scan.h"
+
+namespace scancell::calib {
+namespace {
+
+constexpr double kRadiusMm = 15.38;
+const Vector3 kSphereCenterBase(1250.0, 150.0, 450.0);
+
+std::vector<Isometry3> planned_poses(std::size_t count = 40) {
+  TcpPosePlanOptions options;
+  options.num_poses = count;
+  const auto plan = plan_tcp_poses(kSphereCenterBase, kRadiusMm, paper_flange_from_scanner(),
+                                   SyntheticScannerModel::paper_like(), options);
+  EXPECT_TRUE(plan.ok) << plan.message;
+  return plan.base_from_flange;
+}
+
+TcpCalibrationOptions default_options() {
+  TcpCalibrationOptions options;
+  options.sphere_radius_mm = kRadiusMm;
+  return options;
+}
+
+// Largest error of a scanned point anywhere in the measuring field (the field's corners, in the laser plane).
+double field_point_error_mm(const Isometry3& estimate, const Isometry3& truth) {
+  const auto scanner = SyntheticScannerModel::paper_like();
+  double worst = 0.0;
+  for (double a : {-1.0, 0.0, 1.0}) {
+    for (double b : {-1.0, 0.0, 1.0}) {
+      const Vector3 p = scanner.field_center_mm + a * scanner.half_width_mm * scanner.width_direction +
+                        b * scanner.half_depth_mm * scanner.depth_direction();
+      worst = std::max(worst, (estimate * p - truth * p).norm());
+    }
+  }
+  return worst;
+}
+
+std::vector<TcpObservation> simulate(const std::vector<Isometry3>& poses, const SphereScanNoise& noise,
+                                     std::mt19937_64& rng, std::size_t profiles_per_pose = 1) {
+  return tcp_observations(simulate_sphere_scan(SyntheticScannerModel::paper_like(), paper_flange_from_scanner(),
+                                               kSphereCenterBase, kRadiusMm, poses, noise, profiles_per_pose, rng));
+}
+
+TEST(TcpCalibration, PaperTruthIsAProperRotation) {
+  const Isometry3 truth = paper_flange_from_scanner();
+  EXPECT_TRUE(geometry::is_proper_rotation(truth.linear(), 1e-12));
+  EXPECT_NEAR(truth.translation().x(), 527.215, 1e-12);
+  EXPECT_NEAR(truth(1, 0), 0.1476, 2e-3);  // the projection moves the printed entries by rounding only
+}
+
+TEST(TcpCalibration, ZeroNoiseRecoversTruth) {
+  std::mt19937_64 rng(7);
+  const auto observations = simulate(planned_poses(), SphereScanNoise{}, rng);
+  const auto report = calibrate_tcp(observations, default_options());
+  ASSERT_EQ(report.status, TcpStatus::kOk) << report.message;
+  const auto error = geometry::difference(*report.flange_from_scanner, paper_flange_from_scanner());
+  EXPECT_LT(error.translation_mm, 1e-6);
+  EXPECT_LT(error.rotation_rad, 1e-8);
+  EXPECT_LT((report.sphere_center_base_mm - kSphereCenterBase).norm(), 1e-6);
+}
+
+TEST(TcpCalibration, MonteCarloAgainstTruth) {
+  // 50 seeded trials: 0.01 mm sensor noise, 0.02 mm robot noise (one rigid shift per pose), 40 planned poses.
+  constexpr int kTrials = 50;
+  const auto poses = planned_poses(40);
+  const Isometry3 truth = paper_flange_from_scanner();
+  SphereScanNoise noise;
+  noise.sensor_sigma_mm = 0.01;
+  noise.robot_translation_sigma_mm = 0.02;
+  double sum_t = 0, sum_r = 0, sum_field = 0, sum_paper_t = 0, sum_sigma_t2 = 0, sum_sigma_r2 = 0, sum_naive_t2 = 0;
+  for (int trial = 0; trial < kTrials; ++trial) {
+    std::mt19937_64 rng(1000 + trial);
+    const auto observations = simulate(poses, noise, rng);
+    const auto report = calibrate_tcp(observations, default_options());
+    ASSERT_EQ(report.status, TcpStatus::kOk) << report.message;
+    const auto paper = calibrate_tcp_paper(observations, default_options());
+    ASSERT_EQ(paper.status, TcpStatus::kOk) << paper.message;
+    const auto error = geometry::difference(*report.flange_from_scanner, truth);
+    const auto paper_error = geometry::difference(*paper.flange_from_scanner, truth);
+    sum_t += error.translation_mm * error.translation_mm;
+    sum_r += error.rotation_rad * error.rotation_rad;
+    const double field = field_point_error_mm(*report.flange_from_scanner, truth);
+    sum_field += field * field;
+    sum_paper_t += paper_error.translation_mm * paper_error.translation_mm;
+    sum_sigma_t2 += report.translation_sigma_mm * report.translation_sigma_mm;
+    sum_sigma_r2 += report.rotation_sigma_deg * report.rotation_sigma_deg;
+    sum_naive_t2 += report.naive_covariance.bottomRightCorner<3, 3>().trace();
+  }
+  const double rms_t = std::sqrt(sum_t / kTrials);
+  const double rms_r_deg = geometry::degrees_from_radians(std::sqrt(sum_r / kTrials));
+  const double rms_field = std::sqrt(sum_field / kTrials);
+  const double rms_paper_t = std::sqrt(sum_paper_t / kTrials);
+  const double sigma_t = std::sqrt(sum_sigma_t2 / kTrials);
+  const double sigma_r = std::sqrt(sum_sigma_r2 / kTrials);
+  const double naive_t = std::sqrt(sum_naive_t2 / kTrials);
+  std::printf("TCP Monte Carlo (%d trials): translation RMS %.4f mm, rotation RMS %.4f deg, field point RMS %.4f mm\n"
+              "  paper formulation translation RMS %.4f mm (ratio %.2f)\n"
+              "  reported 1 sigma: translation %.4f mm (MC/reported %.2f), rotation %.4f deg (MC/reported %.2f); "
+              "naive per-point sigma %.4f mm\n",
+              kTrials, rms_t, rms_r_deg, rms_field, rms_paper_t, rms_t / rms_paper_t, sigma_t, rms_t / sigma_t, sigma_r,
+              rms_r_deg / sigma_r, naive_t);
+  EXPECT_LE(rms_t, 0.08);
+  EXPECT_LE(rms_r_deg, 0.05);
+  EXPECT_LE(rms_field, 0.03);
+  EXPECT_LE(rms_t, 0.7 * rms_paper_t);
+  EXPECT_LT(rms_t / sigma_t, 1.5);
+  EXPECT_GT(rms_t / sigma_t, 1.0 / 1.5);
+  EXPECT_LT(rms_r_deg / sigma_r, 1.5);
+  EXPECT_GT(rms_r_deg / sigma_r, 1.0 / 1.5);
+}
+
+}  // namespace
+}  // namespace scancell::calib
+
+namespace scancell::calib {
+namespace {
+
+std::vector<Isometry3> poses_with(double max_yaw_deg, double tilt_deg) {
+  TcpPosePlanOptions options;
+  options.num_poses = 40;
+  options.max_yaw_deg = max_yaw_deg;
+  options.min_tilt_deg = tilt_deg;
+  options.max_tilt_deg = tilt_deg;
+  return plan_tcp_poses(kSphereCenterBase, kRadiusMm, paper_flange_from_scanner(), SyntheticScannerModel::paper_like(),
+                        options)
+      .base_from_flange;
+}
+
+TEST(TcpCalibration, SingleAxisPoseSetIsRefused) {
+  // Yaw about base z only: X's translation along that axis trades with the centre.
+  std::mt19937_64 rng(11);
+  SphereScanNoise noise{0.01, 0.02, 0.0};
+  const auto observations = simulate(poses_with(90.0, 0.0), noise, rng);
+  const auto report = calibrate_tcp(observations, default_options());
+  EXPECT_EQ(report.status, TcpStatus::kInsufficientRotation) << report.message;
+  EXPECT_FALSE(report.flange_from_scanner.has_value());
+  EXPECT_EQ(calibrate_tcp_paper(observations, default_options()).status, TcpStatus::kInsufficientRotation);
+  // With the pose-set rule switched off, the Jacobian's conditioning still refuses it.
+  auto options = default_options();
+  options.observability.min_off_axis_rotation_deg = 0.0;
+  const auto by_conditioning = calibrate_tcp(observations, options);
+  EXPECT_EQ(by_conditioning.status, TcpStatus::kIllConditioned) << by_conditioning.observability.condition_number;
+  EXPECT_FALSE(by_conditioning.flange_from_scanner.has_value());
+  EXPECT_GT(by_conditioning.observability.condition_number, options.observability.max_condition_number);
+}
+
+TEST(TcpCalibration, PureTranslationPoseSetIsRefused) {
+  std::mt19937_64 rng(12);
+  SphereScanNoise noise{0.01, 0.02, 0.0};
+  const auto observations = simulate(poses_with(0.0, 0.0), noise, rng);
+  const auto report = calibrate_tcp(observations, default_options());
+  EXPECT_EQ(report.status, TcpStatus::kPureTranslation) << report.message;
+  EXPECT_FALSE(report.flange_from_scanner.has_value());
+  auto options = default_options();
+  options.observability.min_rotation_spread_deg = 0.0;
+  options.observability.min_off_axis_rotation_deg = 0.0;
+  const auto by_conditioning = calibrate_tcp(observations, options);
+  EXPECT_EQ(by_conditioning.status, TcpStatus::kIllConditioned);
+  EXPECT_FALSE(by_conditioning.flange_from_scanner.has_value());
+}
+
+TEST(TcpCalibration, TooFewPosesAreRefused) {
+  std::mt19937_64 rng(13);
+  auto poses = planned_poses();
+  poses.resize(10);
+  const auto report = calibrate_tcp(simulate(poses, SphereScanNoise{}, rng), default_options());
+  EXPECT_EQ(report.status, TcpStatus::kTooFewObservations);
+  EXPECT_FALSE(report.flange_from_scanner.has_value());
+}
+
+TEST(TcpCalibration, BadInputIsRejectedWithAClearError) {
+  auto options = default_options();
+  EXPECT_THROW(calibrate_tcp({}, options), std::invalid_argument);
+  std::mt19937_64 rng(14);
+  auto observations = simulate(planned_poses(), SphereScanNoise{}, rng);
+  observations[3].points_scanner_mm[0].x() = std::nan("");
+  EXPECT_THROW(calibrate_tcp(observations, options), std::invalid_argument);
+  options.sphere_radius_mm = -1.0;
+  EXPECT_THROW(calibrate_tcp(observations, options), std::invalid_argument);
+}
+
+TEST(TcpCalibration, FreeRadiusAndSeveralProfilesPerPose) {
+  std::mt19937_64 rng(15);
+  SphereScanNoise noise{0.01, 0.02, 0.0};
+  const auto observations = simulate(planned_poses(), noise, rng, 5);
+  auto options = default_options();
+  options.estimate_radius = true;
+  options.sphere_radius_mm = kRadiusMm + 0.03;  // the prior's mean, a little off
+  options.radius_prior_sigma_mm = 0.1;
+  const auto report = calibrate_tcp(observations, options);
+  ASSERT_EQ(report.status, TcpStatus::kOk) << report.message;
+  EXPECT_NEAR(report.sphere_radius_mm, kRadiusMm, 0.01);
+  EXPECT_LT(field_point_error_mm(*report.flange_from_scanner, paper_flange_from_scanner()), 0.05);
+}
+
+TEST(TcpCalibration, HuberStageResistsOutliers) {
+  std::mt19937_64 rng(16);
+  SphereScanNoise noise{0.01, 0.02, 0.0};
+  auto observations = simulate(planned_poses(), noise, rng);
+  // 2 % of the points thrown 0.5–2 mm off (reflections).
+  std::uniform_real_distribution<double> size(0.5, 2.0);
+  std::size_t k = 0;
+  for (auto& observation : observations) {
+    for (auto& p : observation.points_scanner_mm) {
+      if (++k % 50 == 0) p += size(rng) * Vector3(0.3, 0.5, 0.8).normalized();
+    }
+  }
+  const auto report = calibrate_tcp(observations, default_options());
+  ASSERT_EQ(report.status, TcpStatus::kOk) << report.message;
+  EXPECT_LT(field_point_error_mm(*report.flange_from_scanner, paper_flange_from_scanner()), 0.06);
+}
+
+TEST(TcpCalibration, InitialValueNeedsNoGuess) {
+  // The coarse search alone lands within a few degrees and millimetres of the truth.
+  std::mt19937_64 rng(17);
+  SphereScanNoise noise{0.01, 0.02, 0.0};
+  const auto initial = find_initial_flange_from_scanner(simulate(planned_poses(), noise, rng), default_options());
+  ASSERT_TRUE(initial.has_value());
+  const auto error = geometry::difference(initial->flange_from_scanner, paper_flange_from_scanner());
+  EXPECT_LT(geometry::degrees_from_radians(error.rotation_rad), 2.0);
+  EXPECT_LT(error.translation_mm, 5.0);
+}
+
+}  // namespace
+}  // namespace scancell::calib
