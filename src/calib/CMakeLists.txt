@@ -1,10 +1,12 @@
-# src/calib: fits, TCP and turntable calibration, pose planning, Ceres cost functions (DESIGN.md §2.3–2.4).
+# src/calib: fits (plane, circle, sphere), scanner, TCP and turntable calibration, pose planning, Ceres cost
+# functions (DESIGN.md §2, §3).
 scancell_add_library(NAME calib
   SOURCES
+    plane_fit.cc
     sphere_fit.cc
     circle_fit.cc
     tcp_calibration.cc
     synthetic_sphere_scan.cc
     sphere_pose_planner.cc
-  DEPENDS geometry
-  LIBS Ceres::ceres Eigen3::Eigen)
+  DEPENDS geometry optics
+  LIBS Eigen3::Eigen Ceres::ceres)

@@ -7,6 +7,7 @@
 #include <limits>
 #include <stdexcept>
 
+#include "calib/plane_fit.h"
 #include "calib/sphere_fit.h"
 
 namespace scancell::calib {
@@ -60,23 +61,6 @@ ceres::Solver::Options small_problem_options(int max_iterations) {
   options.num_threads = 1;
   options.logging_type = ceres::SILENT;
   return options;
-}
-
-// LOCAL PLANE STEP, TO BE REPLACED: issue 3 owns the plane fit (calib/plane_fit.h, fit_plane) and it is not
-// on main yet. This is the plain total-least-squares plane (centroid + smallest principal axis), used only
-// as the initial plane of the 3D circle fit; the circle's geometric refinement below re-estimates the normal.
-void initial_plane_of_points(const std::vector<Vector3>& points_mm, Vector3* centroid, Vector3* normal,
-                             double* in_plane_extent_ratio) {
-  Vector3 mean = Vector3::Zero();
-  for (const auto& p : points_mm) mean += p;
-  mean /= static_cast<double>(points_mm.size());
-  Eigen::Matrix3d scatter = Eigen::Matrix3d::Zero();
-  for (const auto& p : points_mm) scatter += (p - mean) * (p - mean).transpose();
-  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eigen(scatter);
-  *centroid = mean;
-  *normal = eigen.eigenvectors().col(0);
-  // Second-smallest over largest spread: near 0 for collinear points.
-  *in_plane_extent_ratio = eigen.eigenvalues()(2) > 0.0 ? eigen.eigenvalues()(1) / eigen.eigenvalues()(2) : 0.0;
 }
 
 }  // namespace
@@ -147,10 +131,11 @@ Circle3d fit_circle_3d(const std::vector<Vector3>& points_mm, const CircleFitOpt
   options.Check();
   if (points_mm.size() < 3) throw std::invalid_argument("circle fit: needs at least 3 points");
   check_finite_points(points_mm, "circle fit");
-  Vector3 centroid, normal;
-  double extent_ratio = 0.0;
-  initial_plane_of_points(points_mm, &centroid, &normal, &extent_ratio);
-  if (extent_ratio < 1e-12) throw std::invalid_argument("circle fit: points are collinear");
+  // The initial plane from the plain least-squares plane fit (it throws for collinear points); the
+  // circle's geometric refinement below re-estimates the normal.
+  const PlaneFitReport plane = fit_plane(points_mm);
+  const Vector3 centroid = plane.centroid_mm;
+  const Vector3 normal = plane.plane.normal;
   // Circle in the initial plane, in an orthonormal basis (u, v) of it.
   const Vector3 u = normal.unitOrthogonal();
   const Vector3 v = normal.cross(u);
