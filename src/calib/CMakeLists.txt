@@ -1,5 +1,12 @@
-# src/calib: fits (plane, circle, sphere), scanner, TCP and turntable calibration (DESIGN.md §2, §3).
+# src/calib: fits (plane, circle, sphere), scanner, TCP and turntable calibration, pose planning, Ceres cost
+# functions (DESIGN.md §2, §3).
 scancell_add_library(NAME calib
-  SOURCES plane_fit.cc
+  SOURCES
+    plane_fit.cc
+    sphere_fit.cc
+    circle_fit.cc
+    tcp_calibration.cc
+    synthetic_sphere_scan.cc
+    sphere_pose_planner.cc
   DEPENDS geometry optics
   LIBS Eigen3::Eigen Ceres::ceres)
