@@ -1,5 +1,6 @@
 # simulators/: the simulated cell (issue 5) — world clock, robot, axes, renderer and the device servers.
 scancell_add_library(NAME simulators INCLUDE_ROOT "${PROJECT_SOURCE_DIR}"
   SOURCES world_clock.cc motion_profile.cc irb4400_kinematics.cc simulated_robot.cc
+          abb_link_protocol.cc abb_link_server.cc
   DEPENDS geometry
-  LIBS Eigen3::Eigen)
+  LIBS Eigen3::Eigen scancell_asio)

@@ -1,0 +1,458 @@
+#include "simulators/abb_link_server.h"
+
+#include <array>
+#include <atomic>
+#include <cmath>
+#include <deque>
+#include <mutex>
+#include <stdexcept>
+#include <thread>
+#include <vector>
+
+#include <boost/asio/io_context.hpp>
+#include <boost/asio/ip/tcp.hpp>
+#include <boost/asio/post.hpp>
+#include <boost/asio/read.hpp>
+#include <boost/asio/steady_timer.hpp>
+#include <boost/asio/write.hpp>
+
+#include "simulators/abb_link_protocol.h"
+
+namespace scancell::simulators {
+
+using boost::asio::ip::tcp;
+namespace link = abb_link;
+
+namespace {
+
+// How often the controller looks for an ended move to report (wall time). The MOTION_DONE stamp is the
+// exact end time whatever the poll period.
+constexpr std::chrono::milliseconds kMotionPollPeriod(1);
+// A stream client that does not read: samples are skipped (not queued) past this many waiting bytes.
+constexpr std::size_t kMaxQueuedBytes = 256 * 1024;
+
+enum class Port { kCommand, kStream };
+
+bool served_on(std::uint16_t type, Port port) {
+  switch (type) {
+    case link::kPing:
+    case link::kStop:
+      return true;
+    case link::kInfo:
+    case link::kGetPose:
+    case link::kMoveL:
+    case link::kMoveJ:
+    case link::kStatus:
+    case link::kClock:
+      return port == Port::kCommand;
+    case link::kStreamStart:
+    case link::kStreamStop:
+      return port == Port::kStream;
+    default:
+      return false;
+  }
+}
+
+std::size_t request_payload_bytes(std::uint16_t type) {
+  switch (type) {
+    case link::kMoveL:
+      return 32;
+    case link::kMoveJ:
+      return 28;
+    case link::kStreamStart:
+      return 4;
+    default:
+      return 0;
+  }
+}
+
+}  // namespace
+
+void AbbLinkServerOptions::Check() const {
+  if (address.empty()) throw std::invalid_argument("abb link: address is empty");
+  if (command_port != 0 && command_port == stream_port) {
+    throw std::invalid_argument("abb link: command_port and stream_port must differ");
+  }
+}
+
+class Connection;
+
+struct AbbLinkServer::Impl : std::enable_shared_from_this<AbbLinkServer::Impl> {
+  Impl(SimulatedRobot& simulated_robot, const WorldClock& world_clock, const AbbLinkServerOptions& server_options)
+      : robot(simulated_robot), clock(world_clock), options(server_options), command_acceptor(io),
+        stream_acceptor(io), poll_timer(io) {}
+
+  void open(tcp::acceptor& acceptor, std::uint16_t port, const char* name);
+  void accept(tcp::acceptor& acceptor, Port port);
+  void poll_motion();
+  void connection_closed(Connection* connection);
+  void close_all();
+
+  SimulatedRobot& robot;
+  const WorldClock& clock;
+  AbbLinkServerOptions options;
+  boost::asio::io_context io;
+  tcp::acceptor command_acceptor;
+  tcp::acceptor stream_acceptor;
+  boost::asio::steady_timer poll_timer;
+  std::shared_ptr<Connection> command_connection;
+  std::shared_ptr<Connection> stream_connection;
+  std::thread thread;
+  std::atomic<bool> link_down{false};
+  std::atomic<double> reply_delay_ms{0.0};
+  std::atomic<int> replies_to_drop{0};
+  bool stopped = false;
+};
+
+class Connection : public std::enable_shared_from_this<Connection> {
+ public:
+  Connection(AbbLinkServer::Impl& server, tcp::socket socket, Port port)
+      : server_(server), socket_(std::move(socket)), port_(port), stream_timer_(server.io) {
+    socket_.set_option(tcp::no_delay(true));
+  }
+
+  void start() { read_header(); }
+
+  void close() {
+    if (closed_) return;
+    auto self = shared_from_this();  // the server may drop its reference below
+    closed_ = true;
+    boost::system::error_code ignored;
+    socket_.shutdown(tcp::socket::shutdown_both, ignored);
+    socket_.close(ignored);
+    stream_timer_.cancel();
+    server_.connection_closed(this);
+  }
+
+  bool closed() const { return closed_; }
+
+  // Controller → client messages (MOTION_DONE, POSE_SAMPLE): never delayed or dropped by the reply faults.
+  void send_unsolicited(std::vector<std::uint8_t> frame) { enqueue(std::move(frame)); }
+
+ private:
+  void read_header() {
+    auto self = shared_from_this();
+    boost::asio::async_read(socket_, boost::asio::buffer(header_bytes_),
+                            [this, self](const boost::system::error_code& error, std::size_t) {
+                              if (error) return close();
+                              on_header();
+                            });
+  }
+
+  void on_header() {
+    const link::Header header = link::decode_header(header_bytes_.data());
+    if (header.length < link::kMinLength || header.length > link::kMaxLength) {
+      // Cannot be resynchronised: answer −1 with what the header said, then close (abb-link.md).
+      reply(header, kAbbBadMessage, {}, true);
+      return;
+    }
+    payload_.resize(header.length - link::kMinLength);
+    if (payload_.empty()) return on_frame(header);
+    auto self = shared_from_this();
+    boost::asio::async_read(socket_, boost::asio::buffer(payload_),
+                            [this, self, header](const boost::system::error_code& error, std::size_t) {
+                              if (error) return close();
+                              on_frame(header);
+                            });
+  }
+
+  void on_frame(const link::Header& header) {
+    // Checks in the order of abb-link.md: length (done), version, type and port, request status, payload
+    // size, values, state, limits and reachability.
+    if (header.version != link::kVersion) return reply(header, kAbbBadMessage, {}, true);
+    if (!served_on(header.type, port_)) return finish(header, kAbbUnknownType);
+    if (header.status != 0) return finish(header, kAbbBadMessage);
+    if (payload_.size() != request_payload_bytes(header.type)) return finish(header, kAbbBadMessage);
+    handle(header);
+    read_header();
+  }
+
+  void finish(const link::Header& header, std::int32_t status) {
+    reply(header, status);
+    read_header();
+  }
+
+  void handle(const link::Header& header) {
+    SimulatedRobot& robot = server_.robot;
+    const double now = server_.clock.now_s();
+    link::PayloadReader reader(payload_.data(), payload_.size());
+    switch (header.type) {
+      case link::kPing:
+        return reply(header, kAbbOk);
+      case link::kInfo: {
+        if (robot.moving(now)) return reply(header, kAbbBusy);
+        link::PayloadWriter payload;
+        const RobotOptions& options = robot.options();
+        std::string text = "robot_type=" + options.robot_type + ";serial=" + options.serial +
+                           ";robotware=" + options.robotware + ";module=" + server_.options.module;
+        if (text.size() > 256) text.resize(256);
+        payload.bytes(text);
+        return reply(header, kAbbOk, payload.data());
+      }
+      case link::kGetPose: {
+        const RobotSample sample = robot.sample(now);
+        link::PayloadWriter payload;
+        payload.time(sample.controller_time_s);
+        payload.pose(sample.pose);
+        payload.joints(sample.joints_deg);
+        return reply(header, kAbbOk, payload.data());
+      }
+      case link::kMoveL: {
+        const geometry::AbbPose pose = reader.pose();
+        const double speed_mm_s = reader.f32();
+        if (!geometry::check_abb_pose(pose).empty() || !std::isfinite(speed_mm_s) || speed_mm_s <= 0.0) {
+          return reply(header, kAbbBadMessage);
+        }
+        return reply(header, robot.start_linear(geometry::isometry_from_abb_pose(pose), speed_mm_s,
+                                                header.sequence, now));
+      }
+      case link::kMoveJ: {
+        const JointsDeg joints = reader.joints();
+        const double speed_percent = reader.f32();
+        for (double joint : joints) {
+          if (!std::isfinite(joint)) return reply(header, kAbbBadMessage);
+        }
+        if (!std::isfinite(speed_percent) || speed_percent <= 0.0 || speed_percent > 100.0) {
+          return reply(header, kAbbBadMessage);
+        }
+        return reply(header, robot.start_joint(joints, speed_percent, header.sequence, now));
+      }
+      case link::kStop:
+        // Answered first; the move's MOTION_DONE −7 follows from the motion poll.
+        reply(header, kAbbOk);
+        robot.stop(now);
+        return;
+      case link::kStatus: {
+        link::PayloadWriter payload;
+        payload.u32(robot.flags(now));
+        payload.i32(robot.last_move_status());
+        return reply(header, kAbbOk, payload.data());
+      }
+      case link::kClock: {
+        link::PayloadWriter payload;
+        payload.time(robot.controller_time_s(now));
+        return reply(header, kAbbOk, payload.data());
+      }
+      case link::kStreamStart: {
+        const std::uint32_t period_ms = reader.u32();
+        if (period_ms < 4) return reply(header, kAbbBadMessage);
+        reply(header, kAbbOk);
+        start_stream(period_ms * 1e-3);
+        return;
+      }
+      case link::kStreamStop:
+        streaming_ = false;
+        stream_timer_.cancel();
+        return reply(header, kAbbOk);
+      default:
+        return reply(header, kAbbUnknownType);
+    }
+  }
+
+  void start_stream(double period_s) {
+    // STREAM_START while streaming changes the period and restarts the count.
+    streaming_ = true;
+    stream_period_s_ = period_s;
+    sample_count_ = 0;
+    next_sample_world_s_ = server_.clock.now_s();
+    ++stream_generation_;
+    schedule_sample();
+  }
+
+  void schedule_sample() {
+    stream_timer_.expires_at(server_.clock.wall_at(next_sample_world_s_));
+    auto self = shared_from_this();
+    const std::uint64_t generation = stream_generation_;
+    stream_timer_.async_wait([this, self, generation](const boost::system::error_code& error) {
+      if (error || closed_ || !streaming_ || generation != stream_generation_) return;
+      // `time` is when the pose was read (abb-link.md), not the nominal tick.
+      const double now = server_.clock.now_s();
+      const RobotSample sample = server_.robot.sample(now);
+      if (queued_bytes_ < kMaxQueuedBytes) {
+        link::PayloadWriter payload;
+        payload.time(sample.controller_time_s);
+        payload.pose(sample.pose);
+        payload.joints(sample.joints_deg);
+        payload.u32(sample.flags);
+        enqueue(link::encode_frame(link::kPoseSample, sample_count_, kAbbOk, payload.data()));
+      }
+      ++sample_count_;
+      next_sample_world_s_ += stream_period_s_;
+      if (next_sample_world_s_ < now) next_sample_world_s_ = now + stream_period_s_;  // fell behind: skip
+      schedule_sample();
+    });
+  }
+
+  void reply(const link::Header& request, std::int32_t status, const std::vector<std::uint8_t>& payload = {},
+             bool close_after = false) {
+    auto frame = link::encode_frame(request.type, request.sequence, status, payload);
+    if (close_after) {
+      close_after_write_ = true;
+    }
+    int to_drop = server_.replies_to_drop.load();
+    while (to_drop > 0 && !server_.replies_to_drop.compare_exchange_weak(to_drop, to_drop - 1)) {
+    }
+    if (to_drop > 0) {
+      if (close_after) close();
+      return;
+    }
+    const double delay_ms = server_.reply_delay_ms.load();
+    if (delay_ms > 0.0) {
+      auto timer = std::make_shared<boost::asio::steady_timer>(server_.io);
+      timer->expires_after(std::chrono::microseconds(static_cast<long long>(delay_ms * 1000.0)));
+      auto self = shared_from_this();
+      timer->async_wait([this, self, timer, frame = std::move(frame)](const boost::system::error_code& error) mutable {
+        if (!error && !closed_) enqueue(std::move(frame));
+      });
+      return;
+    }
+    enqueue(std::move(frame));
+  }
+
+  void enqueue(std::vector<std::uint8_t> frame) {
+    if (closed_) return;
+    queued_bytes_ += frame.size();
+    queue_.push_back(std::move(frame));
+    if (queue_.size() == 1) write_next();
+  }
+
+  void write_next() {
+    auto self = shared_from_this();
+    boost::asio::async_write(socket_, boost::asio::buffer(queue_.front()),
+                             [this, self](const boost::system::error_code& error, std::size_t) {
+                               if (error) return close();
+                               queued_bytes_ -= queue_.front().size();
+                               queue_.pop_front();
+                               if (!queue_.empty()) return write_next();
+                               if (close_after_write_) close();
+                             });
+  }
+
+  AbbLinkServer::Impl& server_;
+  tcp::socket socket_;
+  Port port_;
+  std::array<std::uint8_t, link::kHeaderBytes> header_bytes_{};
+  std::vector<std::uint8_t> payload_;
+  std::deque<std::vector<std::uint8_t>> queue_;
+  std::size_t queued_bytes_ = 0;
+  bool closed_ = false;
+  bool close_after_write_ = false;
+  boost::asio::steady_timer stream_timer_;
+  bool streaming_ = false;
+  double stream_period_s_ = 0.004;
+  double next_sample_world_s_ = 0.0;
+  std::uint32_t sample_count_ = 0;
+  std::uint64_t stream_generation_ = 0;
+};
+
+void AbbLinkServer::Impl::open(tcp::acceptor& acceptor, std::uint16_t port, const char* name) {
+  boost::system::error_code error;
+  const tcp::endpoint endpoint(boost::asio::ip::make_address(options.address, error), port);
+  if (error) throw std::runtime_error("abb link: bad address '" + options.address + "': " + error.message());
+  acceptor.open(endpoint.protocol(), error);
+  if (!error) acceptor.set_option(tcp::acceptor::reuse_address(true), error);
+  if (!error) acceptor.bind(endpoint, error);
+  if (!error) acceptor.listen(4, error);
+  if (error) {
+    throw std::runtime_error(std::string("abb link: cannot listen on ") + options.address + ":" +
+                             std::to_string(port) + " (" + name + " port): " + error.message());
+  }
+}
+
+void AbbLinkServer::Impl::accept(tcp::acceptor& acceptor, Port port) {
+  auto self = shared_from_this();
+  acceptor.async_accept([this, self, &acceptor, port](const boost::system::error_code& error, tcp::socket socket) {
+    if (error) {
+      if (error == boost::asio::error::operation_aborted || stopped) return;
+      return accept(acceptor, port);
+    }
+    if (link_down.load()) {
+      boost::system::error_code ignored;
+      socket.close(ignored);
+      return accept(acceptor, port);
+    }
+    auto& slot = port == Port::kCommand ? command_connection : stream_connection;
+    // A second connection on a port replaces the first, which counts as a drop.
+    if (slot) slot->close();
+    slot = std::make_shared<Connection>(*this, std::move(socket), port);
+    slot->start();
+    accept(acceptor, port);
+  });
+}
+
+void AbbLinkServer::Impl::connection_closed(Connection* connection) {
+  // If either connection drops while a move runs, the controller stops the move without a MOTION_DONE.
+  const double now = clock.now_s();
+  if (robot.moving(now)) robot.drop(now);
+  if (command_connection.get() == connection) command_connection.reset();
+  if (stream_connection.get() == connection) stream_connection.reset();
+}
+
+void AbbLinkServer::Impl::poll_motion() {
+  poll_timer.expires_after(kMotionPollPeriod);
+  auto self = shared_from_this();
+  poll_timer.async_wait([this, self](const boost::system::error_code& error) {
+    if (error || stopped) return;
+    if (auto done = robot.take_motion_done(clock.now_s())) {
+      if (command_connection) {
+        link::PayloadWriter payload;
+        payload.time(done->controller_time_s);
+        payload.pose(done->pose);
+        if (done->status == kAbbControllerError) payload.i32(done->rapid_error);
+        command_connection->send_unsolicited(
+            link::encode_frame(link::kMotionDone, done->sequence, done->status, payload.data()));
+      }
+    }
+    poll_motion();
+  });
+}
+
+void AbbLinkServer::Impl::close_all() {
+  if (command_connection) command_connection->close();
+  if (stream_connection) stream_connection->close();
+}
+
+AbbLinkServer::AbbLinkServer(SimulatedRobot& robot, const WorldClock& clock, const AbbLinkServerOptions& options) {
+  options.Check();
+  if (clock.is_manual()) throw std::invalid_argument("abb link: the server needs a running world clock");
+  impl_ = std::make_shared<Impl>(robot, clock, options);
+  impl_->open(impl_->command_acceptor, options.command_port, "command");
+  impl_->open(impl_->stream_acceptor, options.stream_port, "stream");
+  impl_->accept(impl_->command_acceptor, Port::kCommand);
+  impl_->accept(impl_->stream_acceptor, Port::kStream);
+  impl_->poll_motion();
+  impl_->thread = std::thread([impl = impl_] { impl->io.run(); });
+}
+
+AbbLinkServer::~AbbLinkServer() { stop(); }
+
+std::uint16_t AbbLinkServer::command_port() const { return impl_->command_acceptor.local_endpoint().port(); }
+std::uint16_t AbbLinkServer::stream_port() const { return impl_->stream_acceptor.local_endpoint().port(); }
+
+void AbbLinkServer::stop() {
+  if (!impl_ || !impl_->thread.joinable()) return;
+  boost::asio::post(impl_->io, [impl = impl_] {
+    impl->stopped = true;
+    boost::system::error_code ignored;
+    impl->command_acceptor.close(ignored);
+    impl->stream_acceptor.close(ignored);
+    impl->poll_timer.cancel();
+    impl->close_all();
+  });
+  impl_->thread.join();
+}
+
+void AbbLinkServer::drop_links() {
+  boost::asio::post(impl_->io, [impl = impl_] { impl->close_all(); });
+}
+
+void AbbLinkServer::set_link_down(bool down) {
+  impl_->link_down = down;
+  if (down) drop_links();
+}
+
+void AbbLinkServer::set_reply_delay_ms(double delay_ms) { impl_->reply_delay_ms = std::max(0.0, delay_ms); }
+
+void AbbLinkServer::drop_next_replies(int count) { impl_->replies_to_drop = std::max(0, count); }
+
+}  // namespace scancell::simulators

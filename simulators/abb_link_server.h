@@ -1,0 +1,58 @@
+#pragma once
+// The simulated IRC5 controller's side of the ABB link (abb-link.md): the command port (motion task) and the
+// stream port (background task) on loopback, served by one io_context thread, with the SimulatedRobot behind
+// them. Faults: dropped links, a link that refuses service, delayed and missing replies; robot-side faults
+// (unreachable targets, motors off, controller errors) are set on the robot.
+
+#include <cstdint>
+#include <memory>
+#include <string>
+
+#include "simulators/simulated_robot.h"
+#include "simulators/world_clock.h"
+
+namespace scancell::simulators {
+
+struct AbbLinkServerOptions {
+  // Address to listen on; loopback unless told otherwise.
+  std::string address = "127.0.0.1";
+  // Command port (abb-link.md: 5000) and stream port (5001); 0 = any free port.
+  std::uint16_t command_port = 5000;
+  std::uint16_t stream_port = 5001;
+  // The `module=` field of the INFO reply.
+  std::string module = "scanlink-sim 1";
+  // Throws std::invalid_argument when a field is unusable.
+  void Check() const;
+};
+
+class AbbLinkServer {
+ public:
+  // Binds both ports and starts serving on its own thread. Throws std::runtime_error naming the port when
+  // a bind fails, std::invalid_argument for a manual clock (the stream needs a clock that runs).
+  AbbLinkServer(SimulatedRobot& robot, const WorldClock& clock, const AbbLinkServerOptions& options);
+  ~AbbLinkServer();
+  AbbLinkServer(const AbbLinkServer&) = delete;
+  AbbLinkServer& operator=(const AbbLinkServer&) = delete;
+
+  std::uint16_t command_port() const;
+  std::uint16_t stream_port() const;
+  // Closes both connections and stops the thread (also done by the destructor).
+  void stop();
+
+  // Faults, live (thread-safe):
+  // closes both connections now, as a broken cable would (the robot stops its move, no MOTION_DONE).
+  void drop_links();
+  // while down, every new connection is accepted and closed at once (a controller that is off the net).
+  void set_link_down(bool down);
+  // every reply waits this long (wall milliseconds) before it is sent; 0 = none.
+  void set_reply_delay_ms(double delay_ms);
+  // the next `count` replies are never sent (the request is still carried out).
+  void drop_next_replies(int count);
+
+  struct Impl;  // defined in abb_link_server.cc
+
+ private:
+  std::shared_ptr<Impl> impl_;
+};
+
+}  // namespace scancell::simulators
