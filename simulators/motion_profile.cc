@@ -23,6 +23,20 @@ TrapezoidProfile::TrapezoidProfile(double distance, double speed, double acceler
   nominal_end_s_ = cruise_end_s_ + peak_speed_ / deceleration;
 }
 
+TrapezoidProfile TrapezoidProfile::deceleration_from(double speed, double deceleration) {
+  if (!(speed >= 0.0) || !(deceleration > 0.0)) {
+    throw std::invalid_argument("trapezoid profile: deceleration_from needs speed >= 0 and deceleration > 0");
+  }
+  TrapezoidProfile profile;
+  profile.deceleration_ = deceleration;
+  profile.peak_speed_ = speed;
+  profile.distance_ = speed * speed / (2.0 * deceleration);
+  profile.accel_end_s_ = 0.0;
+  profile.cruise_end_s_ = 0.0;
+  profile.nominal_end_s_ = speed / deceleration;
+  return profile;
+}
+
 double TrapezoidProfile::nominal_position_at(double t) const {
   if (t <= 0.0) return 0.0;
   if (t >= nominal_end_s_) return distance_;

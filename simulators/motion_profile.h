@@ -11,6 +11,9 @@ class TrapezoidProfile {
   // Throws std::invalid_argument unless distance >= 0 and speed, acceleration and deceleration > 0.
   TrapezoidProfile(double distance, double speed, double acceleration, double deceleration);
 
+  // A move already at `speed` that only decelerates to rest (a quick stop of a running drive).
+  static TrapezoidProfile deceleration_from(double speed, double deceleration);
+
   // Time from start to rest (after stop_at(), to the stopped rest).
   double duration_s() const;
   // Distance covered at time t after the start, clamped to [0, end distance].
