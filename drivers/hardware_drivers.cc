@@ -1,9 +1,15 @@
+#include <nlohmann/json.hpp>
+
+#include "drivers/abb/abb_robot.h"
 #include "drivers/driver_registry.h"
 
 namespace scancell::drivers {
 
-// The real drivers ("aravis", "abb", "modbus") register here as they land (issue 6); until then the
-// registry knows only what other layers add (the simulators' "simulated").
-void register_hardware_drivers(DriverRegistry& /*registry*/) {}
+// The real drivers. "aravis" (camera) and "modbus" (axes) register here as they land (issue 6).
+void register_hardware_drivers(DriverRegistry& registry) {
+  registry.add_robot_driver("abb", [](const std::string& name, const nlohmann::json& settings) {
+    return std::make_unique<abb::AbbRobot>(name, abb::AbbRobotOptions::from_json(settings));
+  });
+}
 
 }  // namespace scancell::drivers

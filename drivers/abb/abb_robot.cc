@@ -1,0 +1,543 @@
+#include "drivers/abb/abb_robot.h"
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+
+#include <nlohmann/json.hpp>
+
+#include "drivers/device_error.h"
+#include "drivers/settings_reader.h"
+#include "geometry/abb_pose.h"
+
+namespace scancell::drivers::abb {
+namespace {
+
+// How long disconnect() waits for the controller to acknowledge a STOP of a running move.
+constexpr std::chrono::milliseconds kStopOnDisconnectBudget{500};
+// MOTION_DONE frames that came before their move's reply was processed are kept this many at most.
+constexpr std::size_t kUnclaimedMotionDoneLimit = 8;
+
+double read_controller_time(PayloadReader& reader) {
+  const double seconds = reader.u32();
+  const double microseconds = reader.u32();
+  return seconds + microseconds * 1e-6;
+}
+
+geometry::Isometry3 read_pose(PayloadReader& reader) {
+  geometry::AbbPose pose;
+  pose.x_mm = reader.f32();
+  pose.y_mm = reader.f32();
+  pose.z_mm = reader.f32();
+  pose.q1 = reader.f32();
+  pose.q2 = reader.f32();
+  pose.q3 = reader.f32();
+  pose.q4 = reader.f32();
+  return geometry::isometry_from_abb_pose(pose);  // throws std::invalid_argument on a bad quaternion
+}
+
+JointsDeg read_joints(PayloadReader& reader) {
+  JointsDeg joints{};
+  for (double& joint : joints) joint = reader.f32();
+  return joints;
+}
+
+}  // namespace
+
+void AbbRobotOptions::Check() const {
+  if (host.empty()) throw std::invalid_argument("'host' (the controller's address) is required");
+  if (command_port == stream_port) throw std::invalid_argument("'command_port' and 'stream_port' must differ");
+  if (connect_timeout_ms < 1) throw std::invalid_argument("'connect_timeout_ms' must be >= 1");
+  if (reconnect_initial_ms < 1 || reconnect_max_ms < reconnect_initial_ms) {
+    throw std::invalid_argument("need 1 <= 'reconnect_initial_ms' <= 'reconnect_max_ms'");
+  }
+  if (history_samples < 1) throw std::invalid_argument("'history_samples' must be >= 1");
+  if (!(max_speed_mm_s > 0.0)) throw std::invalid_argument("'max_speed_mm_s' must be > 0");
+  if (workspace_min_mm.has_value() != workspace_max_mm.has_value()) {
+    throw std::invalid_argument("'workspace_min_mm' and 'workspace_max_mm' go together");
+  }
+  if (workspace_min_mm) {
+    for (int i = 0; i < 3; ++i) {
+      if ((*workspace_min_mm)[i] >= (*workspace_max_mm)[i]) {
+        throw std::invalid_argument("'workspace_min_mm' must be below 'workspace_max_mm' on every axis");
+      }
+    }
+  }
+  clock.Check();
+}
+
+AbbRobotOptions AbbRobotOptions::from_json(const nlohmann::json& settings) {
+  AbbRobotOptions options;
+  SettingsReader reader(settings);
+  reader.text("host", options.host);
+  reader.port("command_port", options.command_port);
+  reader.port("stream_port", options.stream_port);
+  reader.integer("connect_timeout_ms", options.connect_timeout_ms, 1, 600000);
+  reader.flag("reconnect", options.reconnect);
+  reader.integer("reconnect_initial_ms", options.reconnect_initial_ms, 1, 600000);
+  reader.integer("reconnect_max_ms", options.reconnect_max_ms, 1, 600000);
+  reader.integer("history_samples", options.history_samples, 1, 10000000);
+  reader.number("max_speed_mm_s", options.max_speed_mm_s, 0.0, 10000.0);
+  reader.vector3("workspace_min_mm", options.workspace_min_mm);
+  reader.vector3("workspace_max_mm", options.workspace_max_mm);
+  reader.number("clock_window_s", options.clock.window_s, 1.0, 86400.0);
+  reader.refuse_unknown();
+  options.Check();
+  return options;
+}
+
+AbbRobot::AbbRobot(std::string name, AbbRobotOptions options)
+    : Robot(std::move(name)),
+      options_((options.Check(), std::move(options))),
+      command_link_(
+          this->name(), "command port " + std::to_string(options_.command_port),
+          [this](const Frame& frame, double receive_s) { on_frame(frame, receive_s); },
+          [this](const std::string& why) { on_lost(why); }),
+      stream_link_(
+          this->name(), "stream port " + std::to_string(options_.stream_port),
+          [this](const Frame& frame, double receive_s) { on_frame(frame, receive_s); },
+          [this](const std::string& why) { on_lost(why); }),
+      clock_(options_.clock) {
+  if (options_.reconnect) reconnect_thread_ = std::thread([this] { reconnect_loop(); });
+}
+
+AbbRobot::~AbbRobot() {
+  {
+    std::lock_guard lock(mutex_);
+    shutting_down_ = true;
+    changed_.notify_all();
+  }
+  if (reconnect_thread_.joinable()) reconnect_thread_.join();
+  disconnect();
+}
+
+void AbbRobot::open_links(Deadline deadline) {
+  // Called with connect_mutex_ held and mutex_ not held.
+  command_link_.open(options_.host, options_.command_port, deadline);
+  stream_link_.open(options_.host, options_.stream_port, deadline);
+  // After every (re)connect: PING first, then the state, before anything may move (abb-link.md).
+  require_ok(command_link_.request(MessageType::ping, {}, deadline), "PING (command port)");
+  require_ok(stream_link_.request(MessageType::ping, {}, deadline), "PING (stream port)");
+  Reply status_reply = command_link_.request(MessageType::status, {}, deadline);
+  require_ok(status_reply, "STATUS");
+  const Reply clock_reply = command_link_.request(MessageType::clock, {}, deadline);
+  require_ok(clock_reply, "CLOCK");
+  PayloadReader clock_reader(clock_reply.payload);
+  const double controller_time_s = read_controller_time(clock_reader);
+  std::string info;
+  {
+    const Reply info_reply = command_link_.request(MessageType::info, {}, deadline);
+    // INFO is answered −3 while a move runs (the controller is stopping one the old link left).
+    if (info_reply.header.status == status::ok) info.assign(info_reply.payload.begin(), info_reply.payload.end());
+  }
+  int period_ms = 0;
+  {
+    std::lock_guard lock(mutex_);
+    clock_.observe(controller_time_s, clock_reply.receive_s);
+    if (!info.empty()) info_ = info;
+    period_ms = stream_period_ms_;
+  }
+  if (period_ms > 0) {
+    PayloadWriter payload;
+    payload.u32(static_cast<std::uint32_t>(period_ms));
+    require_ok(stream_link_.request(MessageType::stream_start, payload.bytes(), deadline), "STREAM_START");
+  }
+  std::lock_guard lock(mutex_);
+  ++generation_;
+  links_lost_ = false;
+  state_read_ = true;
+  wanted_connected_ = true;
+  state_ = DeviceState::ready;
+  PayloadReader status_reader(status_reply.payload);
+  const RobotFlags flags = RobotFlags::from_bits(status_reader.u32());
+  const std::int32_t last_move_status = status_reader.i32();
+  detail_ = info_ + (flags.motors_on ? "" : " [motors off]") + (flags.automatic ? "" : " [not automatic]") +
+            (last_move_status != 0 ? " [last move: " + status_text(last_move_status) + "]" : "");
+}
+
+void AbbRobot::connect(Deadline deadline) {
+  std::lock_guard connect_lock(connect_mutex_);
+  {
+    std::lock_guard lock(mutex_);
+    state_ = DeviceState::connecting;
+  }
+  try {
+    open_links(deadline);
+  } catch (...) {
+    command_link_.close();
+    stream_link_.close();
+    std::lock_guard lock(mutex_);
+    state_ = DeviceState::disconnected;
+    wanted_connected_ = false;
+    throw;
+  }
+}
+
+void AbbRobot::disconnect() {
+  bool moving = false;
+  {
+    std::lock_guard lock(mutex_);
+    wanted_connected_ = false;
+    moving = move_ && !move_->ended && !move_->link_lost;
+  }
+  if (moving) {
+    try {
+      stop(deadline_in(kStopOnDisconnectBudget));
+    } catch (const DeviceError&) {
+      // Closing the link makes the controller stop the move anyway (abb-link.md).
+    }
+  }
+  std::lock_guard connect_lock(connect_mutex_);
+  command_link_.close();
+  stream_link_.close();
+  std::lock_guard lock(mutex_);
+  state_ = DeviceState::disconnected;
+  state_read_ = false;
+  stream_period_ms_ = 0;
+  if (move_ && !move_->ended) move_->link_lost = true;
+  changed_.notify_all();
+}
+
+DeviceState AbbRobot::state() const {
+  std::lock_guard lock(mutex_);
+  if (state_ == DeviceState::ready && ((move_ && !move_->ended && !move_->link_lost) || stream_period_ms_ > 0)) {
+    return DeviceState::busy;
+  }
+  return state_;
+}
+
+std::string AbbRobot::state_detail() const {
+  std::lock_guard lock(mutex_);
+  return detail_;
+}
+
+ClockMapper AbbRobot::clock_mapper() const {
+  std::lock_guard lock(mutex_);
+  return clock_;
+}
+
+void AbbRobot::on_lost(const std::string& why) {
+  std::lock_guard lock(mutex_);
+  if (!wanted_connected_) return;
+  links_lost_ = true;
+  state_read_ = false;
+  state_ = options_.reconnect ? DeviceState::connecting : DeviceState::fault;
+  detail_ = "link lost: " + why;
+  if (move_ && !move_->ended) move_->link_lost = true;
+  changed_.notify_all();
+}
+
+void AbbRobot::reconnect_loop() {
+  std::unique_lock lock(mutex_);
+  for (;;) {
+    changed_.wait(lock, [&] { return shutting_down_ || (links_lost_ && wanted_connected_); });
+    if (shutting_down_) return;
+    int backoff_ms = options_.reconnect_initial_ms;
+    while (!shutting_down_ && links_lost_ && wanted_connected_) {
+      lock.unlock();
+      bool connected = false;
+      std::string failure;
+      {
+        std::lock_guard connect_lock(connect_mutex_);
+        command_link_.close();
+        stream_link_.close();
+        try {
+          std::unique_lock check(mutex_);
+          const bool still_wanted = wanted_connected_ && !shutting_down_;
+          check.unlock();
+          if (still_wanted) {
+            open_links(deadline_in(std::chrono::milliseconds(options_.connect_timeout_ms)));
+            connected = true;
+          }
+        } catch (const std::exception& error) {
+          failure = error.what();
+          command_link_.close();
+          stream_link_.close();
+        }
+      }
+      lock.lock();
+      if (connected) {
+        ++reconnects_;
+        break;
+      }
+      if (!failure.empty()) detail_ = "reconnecting: " + failure;
+      changed_.wait_for(lock, std::chrono::milliseconds(backoff_ms), [&] { return shutting_down_ || !wanted_connected_; });
+      backoff_ms = std::min(backoff_ms * 2, options_.reconnect_max_ms);
+    }
+  }
+}
+
+void AbbRobot::require_ok(const Reply& reply, const char* what) const {
+  if (reply.header.status == status::ok) return;
+  std::string message = std::string(what) + " refused: " + status_text(reply.header.status);
+  if (reply.header.status == status::controller_error && reply.payload.size() >= 4) {
+    PayloadReader reader(reply.payload);
+    message += " (RAPID error " + std::to_string(reader.i32()) + ")";
+  }
+  throw DeviceError(name(), DeviceErrorKind::refused, message, reply.header.status);
+}
+
+Reply AbbRobot::command(MessageType type, const std::vector<std::uint8_t>& payload, Deadline deadline) {
+  {
+    std::lock_guard lock(mutex_);
+    if (!wanted_connected_) throw DeviceError(name(), DeviceErrorKind::not_connected, "not connected");
+  }
+  return command_link_.request(type, payload, deadline);
+}
+
+double AbbRobot::map_controller_time(double controller_time_s, double receive_s) {
+  // Called with mutex_ held.
+  clock_.observe(controller_time_s, receive_s);
+  return clock_.host_time_or_throw(controller_time_s);
+}
+
+void AbbRobot::on_frame(const Frame& frame, double receive_s) {
+  const auto type = static_cast<MessageType>(frame.header.type);
+  try {
+    PayloadReader reader(frame.payload);
+    if (type == MessageType::pose_sample) {
+      if (frame.payload.size() != kPoseSampleBytes) return;
+      RobotSample sample;
+      sample.controller_time_s = read_controller_time(reader);
+      sample.base_from_flange = read_pose(reader);
+      sample.joints_deg = read_joints(reader);
+      sample.flags = RobotFlags::from_bits(reader.u32());
+      sample.sequence = frame.header.sequence;
+      std::lock_guard lock(mutex_);
+      sample.time_s = map_controller_time(sample.controller_time_s, receive_s);
+      history_.push_back(sample);
+      while (history_.size() > static_cast<std::size_t>(options_.history_samples)) history_.pop_front();
+      changed_.notify_all();
+    } else if (type == MessageType::motion_done) {
+      ActiveMove done;
+      done.sequence = frame.header.sequence;
+      done.end_status = frame.header.status;
+      if (frame.payload.size() >= kMotionDoneBytes) {
+        done.end.controller_time_s = read_controller_time(reader);
+        done.end.base_from_flange = read_pose(reader);
+        if (done.end_status == status::controller_error && reader.remaining() >= 4) done.rapid_error = reader.i32();
+      }
+      std::lock_guard lock(mutex_);
+      if (frame.payload.size() >= kMotionDoneBytes) {
+        done.end.time_s = map_controller_time(done.end.controller_time_s, receive_s);
+      }
+      if (move_ && !move_->ended && move_->sequence == done.sequence && move_->generation == generation_) {
+        move_->ended = true;
+        move_->end_status = done.end_status;
+        move_->rapid_error = done.rapid_error;
+        move_->end = done.end;
+      } else {
+        // The reply to the move may not have been processed yet: keep it for start_move().
+        done.generation = generation_;
+        done.ended = true;
+        unclaimed_done_.push_back(done);
+        if (unclaimed_done_.size() > kUnclaimedMotionDoneLimit) unclaimed_done_.pop_front();
+      }
+      changed_.notify_all();
+    }
+  } catch (const std::exception&) {
+    // A sample with a broken quaternion or a short payload is dropped, never stamped with a guess.
+  }
+}
+
+std::string AbbRobot::info(Deadline deadline) {
+  const Reply reply = command(MessageType::info, {}, deadline);
+  require_ok(reply, "INFO");
+  std::string text(reply.payload.begin(), reply.payload.end());
+  std::lock_guard lock(mutex_);
+  info_ = text;
+  return text;
+}
+
+RobotStatus AbbRobot::status(Deadline deadline) {
+  const Reply reply = command(MessageType::status, {}, deadline);
+  require_ok(reply, "STATUS");
+  if (reply.payload.size() != 8) {
+    throw DeviceError(name(), DeviceErrorKind::protocol, "STATUS reply of " + std::to_string(reply.payload.size()) + " bytes");
+  }
+  PayloadReader reader(reply.payload);
+  RobotStatus result;
+  result.flags = RobotFlags::from_bits(reader.u32());
+  result.last_move_status = reader.i32();
+  return result;
+}
+
+RobotSample AbbRobot::get_pose(Deadline deadline) {
+  const Reply reply = command(MessageType::get_pose, {}, deadline);
+  require_ok(reply, "GET_POSE");
+  if (reply.payload.size() != kGetPoseReplyBytes) {
+    throw DeviceError(name(), DeviceErrorKind::protocol,
+                      "GET_POSE reply of " + std::to_string(reply.payload.size()) + " bytes, expected 60");
+  }
+  PayloadReader reader(reply.payload);
+  RobotSample sample;
+  sample.controller_time_s = read_controller_time(reader);
+  try {
+    sample.base_from_flange = read_pose(reader);
+  } catch (const std::invalid_argument& error) {
+    throw DeviceError(name(), DeviceErrorKind::protocol, std::string("GET_POSE: ") + error.what());
+  }
+  sample.joints_deg = read_joints(reader);
+  std::lock_guard lock(mutex_);
+  sample.time_s = map_controller_time(sample.controller_time_s, reply.receive_s);
+  return sample;
+}
+
+void AbbRobot::require_ready_for_motion() {
+  std::lock_guard lock(mutex_);
+  if (!wanted_connected_) throw DeviceError(name(), DeviceErrorKind::not_connected, "not connected");
+  if (links_lost_ || !state_read_) {
+    throw DeviceError(name(), DeviceErrorKind::link_lost,
+                      "the link is being re-established; no move before the state has been read again");
+  }
+  if (move_ && !move_->ended && !move_->link_lost) {
+    throw DeviceError(name(), DeviceErrorKind::refused, "a move is already running", status::busy);
+  }
+}
+
+MoveId AbbRobot::start_move(MessageType type, const std::vector<std::uint8_t>& payload, Deadline deadline) {
+  require_ready_for_motion();
+  std::uint32_t sequence = 0;
+  std::uint64_t generation = 0;
+  {
+    std::lock_guard lock(mutex_);
+    generation = generation_;
+  }
+  const Reply reply = command_link_.request(type, payload, deadline, sequence);
+  require_ok(reply, type == MessageType::move_l ? "MOVE_L" : "MOVE_J");
+  std::lock_guard lock(mutex_);
+  ActiveMove move;
+  move.id = next_move_id_++;
+  move.sequence = sequence;
+  move.generation = generation;
+  // The link may have dropped between the reply and here (and perhaps come back already).
+  if (generation != generation_ || links_lost_) move.link_lost = true;
+  for (auto it = unclaimed_done_.begin(); it != unclaimed_done_.end(); ++it) {
+    if (it->sequence == sequence && it->generation == generation) {
+      move.ended = true;
+      move.end_status = it->end_status;
+      move.rapid_error = it->rapid_error;
+      move.end = it->end;
+      unclaimed_done_.erase(it);
+      break;
+    }
+  }
+  move_ = move;
+  return move.id;
+}
+
+MoveId AbbRobot::move_linear(const geometry::Isometry3& base_from_flange, double speed_mm_s, Deadline deadline) {
+  if (!std::isfinite(speed_mm_s) || speed_mm_s <= 0.0 || speed_mm_s > options_.max_speed_mm_s) {
+    throw DeviceError(name(), DeviceErrorKind::refused,
+                      "speed " + std::to_string(speed_mm_s) + " mm/s is outside the driver's limit (0, " +
+                          std::to_string(options_.max_speed_mm_s) + "]",
+                      status::outside_limits);
+  }
+  const geometry::AbbPose pose = geometry::abb_pose_from_isometry(base_from_flange);
+  if (const std::string problem = geometry::check_abb_pose(pose); !problem.empty()) {
+    throw DeviceError(name(), DeviceErrorKind::refused, "target pose: " + problem, status::bad_message);
+  }
+  if (options_.workspace_min_mm) {
+    const double position[3] = {pose.x_mm, pose.y_mm, pose.z_mm};
+    for (int i = 0; i < 3; ++i) {
+      if (position[i] < (*options_.workspace_min_mm)[i] || position[i] > (*options_.workspace_max_mm)[i]) {
+        throw DeviceError(name(), DeviceErrorKind::refused,
+                          "target outside the driver's workspace box on axis " + std::string(1, "xyz"[i]),
+                          status::outside_limits);
+      }
+    }
+  }
+  PayloadWriter payload;
+  payload.f32(pose.x_mm).f32(pose.y_mm).f32(pose.z_mm).f32(pose.q1).f32(pose.q2).f32(pose.q3).f32(pose.q4);
+  payload.f32(speed_mm_s);
+  return start_move(MessageType::move_l, payload.bytes(), deadline);
+}
+
+MoveId AbbRobot::move_joints(const JointsDeg& joints_deg, double speed_percent, Deadline deadline) {
+  if (!std::isfinite(speed_percent) || speed_percent <= 0.0 || speed_percent > 100.0) {
+    throw DeviceError(name(), DeviceErrorKind::refused, "speed_percent must be in (0, 100]", status::bad_message);
+  }
+  PayloadWriter payload;
+  for (double joint : joints_deg) {
+    if (!std::isfinite(joint)) throw DeviceError(name(), DeviceErrorKind::refused, "joint target not finite");
+    payload.f32(joint);
+  }
+  payload.f32(speed_percent);
+  return start_move(MessageType::move_j, payload.bytes(), deadline);
+}
+
+RobotMoveResult AbbRobot::wait_move(MoveId move, Deadline deadline) {
+  std::unique_lock lock(mutex_);
+  if (!move_ || move_->id != move) {
+    throw std::invalid_argument("robot: move " + std::to_string(move) + " is not the latest move");
+  }
+  const bool finished = changed_.wait_until(lock, deadline, [&] { return move_->ended || move_->link_lost; });
+  if (!finished) {
+    throw DeviceError(name(), DeviceErrorKind::timeout, "move still running at the deadline (not stopped)");
+  }
+  if (!move_->ended) {
+    throw DeviceError(name(), DeviceErrorKind::link_lost,
+                      "the link dropped during the move; the controller stops it (" + detail_ + ")");
+  }
+  if (move_->end_status == status::ok || move_->end_status == status::stopped) {
+    return RobotMoveResult{move_->end_status == status::ok, move_->end};
+  }
+  std::string message = "move ended with " + status_text(move_->end_status);
+  if (move_->end_status == status::controller_error) message += " (RAPID error " + std::to_string(move_->rapid_error) + ")";
+  throw DeviceError(name(), DeviceErrorKind::motion_failed, message, move_->end_status);
+}
+
+void AbbRobot::stop(Deadline deadline) {
+  {
+    std::lock_guard lock(mutex_);
+    if (!wanted_connected_) throw DeviceError(name(), DeviceErrorKind::not_connected, "not connected");
+  }
+  // The stream port first: its task is never blocked by a move.
+  ScanlinkConnection& link = stream_link_.is_open() ? stream_link_ : command_link_;
+  require_ok(link.request(MessageType::stop, {}, deadline), "STOP");
+}
+
+void AbbRobot::start_pose_stream(int period_ms, Deadline deadline) {
+  if (period_ms < 4) throw std::invalid_argument("robot: pose stream period must be >= 4 ms");
+  {
+    std::lock_guard lock(mutex_);
+    if (!wanted_connected_) throw DeviceError(name(), DeviceErrorKind::not_connected, "not connected");
+  }
+  PayloadWriter payload;
+  payload.u32(static_cast<std::uint32_t>(period_ms));
+  require_ok(stream_link_.request(MessageType::stream_start, payload.bytes(), deadline), "STREAM_START");
+  std::lock_guard lock(mutex_);
+  stream_period_ms_ = period_ms;
+}
+
+void AbbRobot::stop_pose_stream(Deadline deadline) {
+  {
+    std::lock_guard lock(mutex_);
+    stream_period_ms_ = 0;
+    if (!wanted_connected_) return;
+  }
+  require_ok(stream_link_.request(MessageType::stream_stop, {}, deadline), "STREAM_STOP");
+}
+
+std::vector<RobotSample> AbbRobot::pose_samples(double from_s, double to_s) const {
+  std::lock_guard lock(mutex_);
+  std::vector<RobotSample> result;
+  for (RobotSample sample : history_) {
+    // Stamped again with the mapping in force now: the offset and drift estimates only get better, and a
+    // whole pass is then on one consistent mapping.
+    sample.time_s = clock_.host_time_or_throw(sample.controller_time_s);
+    if (sample.time_s >= from_s && sample.time_s <= to_s) result.push_back(sample);
+  }
+  // Mapped times follow the controller's clock, which only moves forward; keep them sorted regardless.
+  std::stable_sort(result.begin(), result.end(), [](const RobotSample& a, const RobotSample& b) { return a.time_s < b.time_s; });
+  return result;
+}
+
+bool AbbRobot::wait_for_sample_after(double time_s, Deadline deadline) {
+  std::unique_lock lock(mutex_);
+  return changed_.wait_until(lock, deadline, [&] {
+    return !history_.empty() && clock_.host_time_or_throw(history_.back().controller_time_s) >= time_s;
+  });
+}
+
+}  // namespace scancell::drivers::abb

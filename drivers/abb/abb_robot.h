@@ -1,0 +1,123 @@
+#pragma once
+// The ABB robot through scanlink (abb-link.md): the client side of the RAPID modules in rapid/.
+// Command port: INFO, STATUS, GET_POSE, CLOCK, moves (answered at once, completed by MOTION_DONE).
+// Stream port: STOP (so a stop gets through while the command port is busy) and the pose stream, whose
+// controller times are mapped to the host's monotonic clock by a ClockMapper.
+// A dropped link is reconnected in the background with exponential backoff; after a reconnect the first
+// request on each port is a PING and the status is read again before a move is accepted; a move that was
+// running when the link dropped is reported as link_lost (the controller stops it on its side).
+
+#include <array>
+#include <atomic>
+#include <condition_variable>
+#include <deque>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <string>
+#include <thread>
+
+#include <nlohmann/json_fwd.hpp>
+
+#include "drivers/abb/scanlink_connection.h"
+#include "drivers/clock_mapper.h"
+#include "drivers/robot.h"
+
+namespace scancell::drivers::abb {
+
+// The driver's settings: the keys of devices.robot when driver = "abb" (config/README.md).
+struct AbbRobotOptions {
+  std::string host;                       // controller address (required)
+  std::uint16_t command_port = 5000;
+  std::uint16_t stream_port = 5001;
+  int connect_timeout_ms = 3000;          // per connection attempt
+  bool reconnect = true;                  // reconnect in the background after a dropped link
+  int reconnect_initial_ms = 200;         // first backoff; doubles up to reconnect_max_ms
+  int reconnect_max_ms = 5000;
+  int history_samples = 30000;            // pose-stream samples kept (2 minutes at 250 Hz)
+  // The driver's own safety limits, checked before anything is sent (the controller's are the second line).
+  double max_speed_mm_s = 500.0;
+  std::optional<std::array<double, 3>> workspace_min_mm;  // flange position box in the base frame
+  std::optional<std::array<double, 3>> workspace_max_mm;
+  ClockMapperOptions clock;
+
+  void Check() const;  // throws std::invalid_argument naming the field
+  // Reads the keys above (snake case, "workspace_min_mm": [x, y, z]); unknown keys are refused.
+  static AbbRobotOptions from_json(const nlohmann::json& settings);
+};
+
+class AbbRobot final : public Robot {
+ public:
+  AbbRobot(std::string name, AbbRobotOptions options);
+  ~AbbRobot() override;
+
+  void connect(Deadline deadline) override;
+  void disconnect() override;
+  DeviceState state() const override;
+  std::string state_detail() const override;
+
+  std::string info(Deadline deadline) override;
+  RobotStatus status(Deadline deadline) override;
+  RobotSample get_pose(Deadline deadline) override;
+  MoveId move_linear(const geometry::Isometry3& base_from_flange, double speed_mm_s, Deadline deadline) override;
+  MoveId move_joints(const JointsDeg& joints_deg, double speed_percent, Deadline deadline) override;
+  RobotMoveResult wait_move(MoveId move, Deadline deadline) override;
+  void stop(Deadline deadline) override;
+  void start_pose_stream(int period_ms, Deadline deadline) override;
+  void stop_pose_stream(Deadline deadline) override;
+  std::vector<RobotSample> pose_samples(double from_s, double to_s) const override;
+  bool wait_for_sample_after(double time_s, Deadline deadline) override;
+
+  // Completed reconnects since construction (for tests and the status line).
+  int reconnects() const { return reconnects_.load(); }
+  // The clock mapping in force.
+  ClockMapper clock_mapper() const;
+
+ private:
+  struct ActiveMove {
+    MoveId id = 0;
+    std::uint32_t sequence = 0;
+    std::uint64_t generation = 0;
+    bool ended = false;
+    bool link_lost = false;
+    std::int32_t end_status = 0;
+    std::int32_t rapid_error = 0;
+    RobotSample end;
+  };
+
+  void open_links(Deadline deadline);
+  void on_frame(const Frame& frame, double receive_s);
+  void on_lost(const std::string& why);
+  void reconnect_loop();
+  Reply command(MessageType type, const std::vector<std::uint8_t>& payload, Deadline deadline);
+  void require_ok(const Reply& reply, const char* what) const;
+  void require_ready_for_motion();
+  MoveId start_move(MessageType type, const std::vector<std::uint8_t>& payload, Deadline deadline);
+  double map_controller_time(double controller_time_s, double receive_s);
+
+  AbbRobotOptions options_;
+  ScanlinkConnection command_link_;
+  ScanlinkConnection stream_link_;
+
+  mutable std::mutex mutex_;
+  std::condition_variable changed_;
+  DeviceState state_ = DeviceState::disconnected;
+  std::string detail_;
+  std::string info_;
+  bool wanted_connected_ = false;   // connect() succeeded and disconnect() not called
+  bool links_lost_ = false;         // a link dropped; the reconnect thread works on it
+  bool state_read_ = false;         // PING + STATUS done since the last (re)connect
+  std::uint64_t generation_ = 0;    // increments at every (re)connect
+  std::uint64_t next_move_id_ = 1;
+  std::optional<ActiveMove> move_;
+  std::deque<ActiveMove> unclaimed_done_;  // MOTION_DONE that came before its move was recorded
+  int stream_period_ms_ = 0;        // 0: not streaming
+  std::deque<RobotSample> history_;
+  ClockMapper clock_;
+  std::atomic<int> reconnects_{0};
+  bool shutting_down_ = false;
+  std::thread reconnect_thread_;
+  std::mutex connect_mutex_;        // one connect (user or background) at a time
+};
+
+}  // namespace scancell::drivers::abb

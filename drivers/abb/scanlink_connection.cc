@@ -1,0 +1,258 @@
+#include "drivers/abb/scanlink_connection.h"
+
+#include <arpa/inet.h>
+#include <fcntl.h>
+#include <netdb.h>
+#include <netinet/in.h>
+#include <netinet/tcp.h>
+#include <poll.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cstring>
+
+#include "drivers/device_error.h"
+
+namespace scancell::drivers::abb {
+namespace {
+
+// Reads exactly `size` bytes; false on EOF or error (errno kept).
+bool read_exactly(int fd, std::uint8_t* data, std::size_t size) {
+  std::size_t done = 0;
+  while (done < size) {
+    const ssize_t n = ::recv(fd, data + done, size - done, 0);
+    if (n == 0) {
+      errno = 0;
+      return false;
+    }
+    if (n < 0) {
+      if (errno == EINTR) continue;
+      return false;
+    }
+    done += static_cast<std::size_t>(n);
+  }
+  return true;
+}
+
+int milliseconds_until(Deadline deadline) {
+  const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - HostClock::now()).count();
+  return left <= 0 ? 0 : static_cast<int>(std::min<long long>(left, 1 << 30));
+}
+
+}  // namespace
+
+ScanlinkConnection::ScanlinkConnection(std::string device, std::string label, UnsolicitedHandler on_frame,
+                                       LostHandler on_lost)
+    : device_(std::move(device)), label_(std::move(label)), on_frame_(std::move(on_frame)),
+      on_lost_(std::move(on_lost)) {}
+
+ScanlinkConnection::~ScanlinkConnection() { close(); }
+
+void ScanlinkConnection::open(const std::string& host, std::uint16_t port, Deadline deadline) {
+  close();
+  addrinfo hints{};
+  hints.ai_family = AF_UNSPEC;
+  hints.ai_socktype = SOCK_STREAM;
+  addrinfo* addresses = nullptr;
+  const std::string service = std::to_string(port);
+  if (const int rc = ::getaddrinfo(host.c_str(), service.c_str(), &hints, &addresses); rc != 0) {
+    throw DeviceError(device_, DeviceErrorKind::link_lost,
+                      label_ + ": cannot resolve '" + host + "': " + ::gai_strerror(rc));
+  }
+  std::string failure = "no address";
+  int fd = -1;
+  bool timed_out = false;
+  for (addrinfo* address = addresses; address && fd < 0; address = address->ai_next) {
+    fd = ::socket(address->ai_family, address->ai_socktype | SOCK_CLOEXEC | SOCK_NONBLOCK, address->ai_protocol);
+    if (fd < 0) {
+      failure = std::strerror(errno);
+      continue;
+    }
+    int rc = ::connect(fd, address->ai_addr, address->ai_addrlen);
+    if (rc != 0 && errno == EINPROGRESS) {
+      pollfd waiting{fd, POLLOUT, 0};
+      rc = ::poll(&waiting, 1, milliseconds_until(deadline));
+      if (rc == 0) {
+        timed_out = true;
+        failure = "no answer";
+        rc = -1;
+      } else if (rc > 0) {
+        int error = 0;
+        socklen_t length = sizeof error;
+        ::getsockopt(fd, SOL_SOCKET, SO_ERROR, &error, &length);
+        rc = error == 0 ? 0 : -1;
+        if (error != 0) failure = std::strerror(error);
+      } else {
+        failure = std::strerror(errno);
+      }
+    } else if (rc != 0) {
+      failure = std::strerror(errno);
+    }
+    if (rc != 0) {
+      ::close(fd);
+      fd = -1;
+    }
+  }
+  ::freeaddrinfo(addresses);
+  if (fd < 0) {
+    throw DeviceError(device_, timed_out ? DeviceErrorKind::timeout : DeviceErrorKind::link_lost,
+                      label_ + ": cannot connect to " + host + ":" + service + ": " + failure);
+  }
+  ::fcntl(fd, F_SETFL, ::fcntl(fd, F_GETFL) & ~O_NONBLOCK);
+  const int one = 1;
+  ::setsockopt(fd, IPPROTO_TCP, TCP_NODELAY, &one, sizeof one);
+  // A send that cannot go out within this is a dead link (frames are tiny; the kernel buffer takes them).
+  timeval send_timeout{2, 0};
+  ::setsockopt(fd, SOL_SOCKET, SO_SNDTIMEO, &send_timeout, sizeof send_timeout);
+  {
+    std::lock_guard lock(mutex_);
+    socket_fd_ = fd;
+    open_ = true;
+    closing_ = false;
+    lost_reason_.clear();
+  }
+  reader_ = std::thread([this, fd] { read_loop(fd); });
+}
+
+void ScanlinkConnection::close() {
+  int fd = -1;
+  {
+    std::lock_guard lock(mutex_);
+    closing_ = true;
+    fd = socket_fd_;
+    if (fd >= 0) ::shutdown(fd, SHUT_RDWR);
+  }
+  if (reader_.joinable()) reader_.join();
+  std::lock_guard write_lock(write_mutex_);
+  std::lock_guard lock(mutex_);
+  if (socket_fd_ >= 0) ::close(socket_fd_);
+  socket_fd_ = -1;
+  open_ = false;
+  if (lost_reason_.empty()) lost_reason_ = "closed";
+  replied_.notify_all();
+}
+
+bool ScanlinkConnection::is_open() const {
+  std::lock_guard lock(mutex_);
+  return open_;
+}
+
+std::uint64_t ScanlinkConnection::late_replies() const {
+  std::lock_guard lock(mutex_);
+  return late_replies_;
+}
+
+void ScanlinkConnection::fail_pending(const std::string& why) {
+  // Called with mutex_ held.
+  open_ = false;
+  lost_reason_ = why;
+  replied_.notify_all();
+}
+
+void ScanlinkConnection::read_loop(int fd) {
+  std::string why;
+  for (;;) {
+    std::uint8_t header_bytes[kHeaderBytes];
+    if (!read_exactly(fd, header_bytes, kHeaderBytes)) {
+      why = errno == 0 ? "the controller closed the connection" : std::string("read failed: ") + std::strerror(errno);
+      break;
+    }
+    Frame frame;
+    frame.header = decode_header(header_bytes);
+    if (frame.header.length < kMinLength || frame.header.length > kMaxLength) {
+      why = "frame length " + std::to_string(frame.header.length) + " outside 12..1020";
+      break;
+    }
+    if (frame.header.version != kProtocolVersion) {
+      why = "protocol version " + std::to_string(frame.header.version) + ", expected 1";
+      break;
+    }
+    frame.payload.resize(frame.header.length - kMinLength);
+    if (!frame.payload.empty() && !read_exactly(fd, frame.payload.data(), frame.payload.size())) {
+      why = "the controller closed the connection inside a frame";
+      break;
+    }
+    const double receive_s = host_monotonic_s();
+    const auto type = static_cast<MessageType>(frame.header.type);
+    if (type == MessageType::pose_sample || type == MessageType::motion_done) {
+      if (on_frame_) on_frame_(frame, receive_s);
+      continue;
+    }
+    std::lock_guard lock(mutex_);
+    if (waiting_.count(frame.header.sequence)) {
+      replies_[frame.header.sequence] = Reply{frame.header, std::move(frame.payload), receive_s};
+      replied_.notify_all();
+    } else {
+      ++late_replies_;
+    }
+  }
+  bool report = false;
+  {
+    std::lock_guard lock(mutex_);
+    report = !closing_;
+    fail_pending(closing_ ? "closed" : why);
+  }
+  if (report && on_lost_) on_lost_(label_ + ": " + why);
+}
+
+Reply ScanlinkConnection::request(MessageType type, const std::vector<std::uint8_t>& payload, Deadline deadline) {
+  std::uint32_t sequence = 0;
+  return request(type, payload, deadline, sequence);
+}
+
+Reply ScanlinkConnection::request(MessageType type, const std::vector<std::uint8_t>& payload, Deadline deadline,
+                                  std::uint32_t& sequence) {
+  auto forget = [&] {
+    waiting_.erase(sequence);
+    replies_.erase(sequence);
+  };
+  {
+    // The write lock also keeps close() from closing the descriptor under the send.
+    std::lock_guard write_lock(write_mutex_);
+    int fd = -1;
+    std::vector<std::uint8_t> frame;
+    {
+      std::lock_guard lock(mutex_);
+      if (!open_) {
+        throw DeviceError(device_, DeviceErrorKind::link_lost,
+                          label_ + " is not connected" + (lost_reason_.empty() ? "" : " (" + lost_reason_ + ")"));
+      }
+      sequence = next_sequence_++;
+      if (next_sequence_ == 0) next_sequence_ = 1;
+      waiting_[sequence] = true;
+      fd = socket_fd_;
+      frame = encode_frame(static_cast<std::uint16_t>(type), sequence, 0, payload);
+    }
+    std::size_t sent = 0;
+    while (sent < frame.size()) {
+      const ssize_t n = ::send(fd, frame.data() + sent, frame.size() - sent, MSG_NOSIGNAL);
+      if (n < 0 && errno == EINTR) continue;
+      if (n <= 0) {
+        const std::string why = std::string("send failed: ") + std::strerror(errno);
+        std::lock_guard lock(mutex_);
+        forget();
+        ::shutdown(fd, SHUT_RDWR);  // the reader reports the loss
+        throw DeviceError(device_, DeviceErrorKind::link_lost, label_ + ": " + why);
+      }
+      sent += static_cast<std::size_t>(n);
+    }
+  }
+  std::unique_lock lock(mutex_);
+  const bool answered = replied_.wait_until(lock, deadline, [&] { return replies_.count(sequence) || !open_; });
+  if (auto it = replies_.find(sequence); it != replies_.end()) {
+    Reply reply = std::move(it->second);
+    forget();
+    return reply;
+  }
+  forget();
+  if (!open_) {
+    throw DeviceError(device_, DeviceErrorKind::link_lost, label_ + ": " + lost_reason_);
+  }
+  (void)answered;
+  throw DeviceError(device_, DeviceErrorKind::timeout,
+                    label_ + ": no reply to message type " + std::to_string(static_cast<int>(type)) +
+                        " (sequence " + std::to_string(sequence) + ") before the deadline");
+}
+
+}  // namespace scancell::drivers::abb

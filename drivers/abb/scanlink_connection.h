@@ -1,0 +1,83 @@
+#pragma once
+// One scanlink TCP connection (abb-link.md): requests matched to replies by sequence number with a
+// deadline each, and the frames the controller sends on its own (POSE_SAMPLE, MOTION_DONE) handed to a
+// callback with their receive time. A reader thread per connection; plain POSIX sockets rather than Asio
+// because every caller is a device or job thread that blocks on a deadline anyway, and a reader thread
+// with a condition variable is the whole of what is needed (no io_context to own and stop).
+
+#include <condition_variable>
+#include <cstdint>
+#include <functional>
+#include <map>
+#include <mutex>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "drivers/abb/scanlink_protocol.h"
+#include "drivers/host_clock.h"
+
+namespace scancell::drivers::abb {
+
+struct Reply {
+  FrameHeader header;
+  std::vector<std::uint8_t> payload;
+  double receive_s = 0.0;  // host_monotonic_s() when the frame was read
+};
+
+class ScanlinkConnection {
+ public:
+  // Called on the reader thread for POSE_SAMPLE and MOTION_DONE frames.
+  using UnsolicitedHandler = std::function<void(const Frame& frame, double receive_s)>;
+  // Called on the reader thread once when an open link drops (peer closed, socket error, a frame that
+  // breaks the protocol); not called for close().
+  using LostHandler = std::function<void(const std::string& why)>;
+
+  // `device` names the device in errors, `label` the port ("command port 5000").
+  ScanlinkConnection(std::string device, std::string label, UnsolicitedHandler on_frame, LostHandler on_lost);
+  ~ScanlinkConnection();
+  ScanlinkConnection(const ScanlinkConnection&) = delete;
+  ScanlinkConnection& operator=(const ScanlinkConnection&) = delete;
+
+  // Connects within the deadline; throws DeviceError(link_lost) when refused or unreachable,
+  // (timeout) when the deadline passes. Closes a previous connection first.
+  void open(const std::string& host, std::uint16_t port, Deadline deadline);
+  void close();
+  bool is_open() const;
+
+  // Sends a request and waits for the reply with its sequence number. Throws DeviceError(timeout) at the
+  // deadline (a late reply is then dropped) and (link_lost) when the link drops or is not open. The
+  // reply's status is not interpreted here.
+  Reply request(MessageType type, const std::vector<std::uint8_t>& payload, Deadline deadline);
+  // As request(), also returning the sequence number the request went out with.
+  Reply request(MessageType type, const std::vector<std::uint8_t>& payload, Deadline deadline,
+                std::uint32_t& sequence);
+
+  // Replies that came after their request had timed out (for diagnostics).
+  std::uint64_t late_replies() const;
+
+ private:
+  void read_loop(int socket_fd);
+  void fail_pending(const std::string& why);
+
+  std::string device_;
+  std::string label_;
+  UnsolicitedHandler on_frame_;
+  LostHandler on_lost_;
+
+  mutable std::mutex mutex_;
+  std::condition_variable replied_;
+  int socket_fd_ = -1;
+  bool open_ = false;
+  bool closing_ = false;
+  std::string lost_reason_;
+  std::uint32_t next_sequence_ = 1;
+  // Sequence numbers waited for, and the replies that came for them.
+  std::map<std::uint32_t, bool> waiting_;
+  std::map<std::uint32_t, Reply> replies_;
+  std::uint64_t late_replies_ = 0;
+  std::mutex write_mutex_;
+  std::thread reader_;
+};
+
+}  // namespace scancell::drivers::abb

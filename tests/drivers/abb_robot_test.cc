@@ -1,0 +1,214 @@
+// The scanlink client against a scripted peer (framing, replies, moves, stop, stream, clock mapping,
+// timeouts, a link dropped during a move, reconnect). The test against the simulated cell is in
+// abb_robot_simulator_test.cc.
+#include "drivers/abb/abb_robot.h"
+
+#include <thread>
+
+#include <nlohmann/json.hpp>
+
+#include <gtest/gtest.h>
+
+#include "drivers/device_error.h"
+#include "scripted_abb_controller.h"
+
+namespace scancell::drivers::abb {
+namespace {
+
+using namespace std::chrono_literals;
+using testing::ScriptedAbbController;
+
+AbbRobotOptions options_for(const ScriptedAbbController& controller) {
+  AbbRobotOptions options;
+  options.host = "127.0.0.1";
+  options.command_port = controller.command_port();
+  options.stream_port = controller.stream_port();
+  options.connect_timeout_ms = 500;
+  options.reconnect_initial_ms = 20;
+  options.reconnect_max_ms = 200;
+  return options;
+}
+
+DeviceErrorKind kind_of(const std::function<void()>& call) {
+  try {
+    call();
+  } catch (const DeviceError& error) {
+    return error.kind();
+  }
+  ADD_FAILURE() << "no DeviceError";
+  return DeviceErrorKind::protocol;
+}
+
+TEST(AbbRobot, ConnectsPingsFirstAndReadsTheState) {
+  ScriptedAbbController controller;
+  AbbRobot robot("robot", options_for(controller));
+  robot.connect(deadline_in(2s));
+  EXPECT_EQ(robot.state(), DeviceState::ready);
+  const auto types = controller.command_types();
+  ASSERT_GE(types.size(), 2u);
+  EXPECT_EQ(types[0], static_cast<std::uint16_t>(MessageType::ping));
+  EXPECT_EQ(types[1], static_cast<std::uint16_t>(MessageType::status));
+  EXPECT_NE(robot.info(deadline_in(1s)).find("robot_type=scripted"), std::string::npos);
+  const RobotStatus status = robot.status(deadline_in(1s));
+  EXPECT_TRUE(status.flags.motors_on);
+  EXPECT_TRUE(status.flags.in_position);
+  const RobotSample pose = robot.get_pose(deadline_in(1s));
+  EXPECT_NEAR(pose.base_from_flange.translation().x(), 1220.0, 1e-3);
+  // The controller runs 1000 s ahead; the mapped time is the host time of the read, not 1000 s off.
+  EXPECT_NEAR(pose.time_s, host_monotonic_s(), 0.05);
+  EXPECT_NEAR(pose.controller_time_s - pose.time_s, ScriptedAbbController::kClockLead_s, 0.01);
+}
+
+TEST(AbbRobot, MoveIsAnsweredThenCompleted) {
+  ScriptedAbbController controller;
+  controller.move_duration_ms = 150;
+  AbbRobot robot("robot", options_for(controller));
+  robot.connect(deadline_in(2s));
+  geometry::Isometry3 target = robot.get_pose(deadline_in(1s)).base_from_flange;
+  target.translation().z() -= 50.0;
+  const auto start = HostClock::now();
+  const MoveId move = robot.move_linear(target, 100.0, deadline_in(1s));
+  EXPECT_LT(HostClock::now() - start, 100ms) << "the move must be answered at once, not when done";
+  EXPECT_EQ(robot.state(), DeviceState::busy);
+  // A second move while one runs is refused by the driver itself.
+  EXPECT_EQ(kind_of([&] { robot.move_linear(target, 100.0, deadline_in(1s)); }), DeviceErrorKind::refused);
+  const RobotMoveResult result = robot.wait_move(move, deadline_in(2s));
+  EXPECT_TRUE(result.reached);
+  EXPECT_GE(HostClock::now() - start, 140ms);
+  EXPECT_EQ(robot.state(), DeviceState::ready);
+}
+
+TEST(AbbRobot, StopGoesThroughTheStreamPortAndEndsTheMoveStopped) {
+  ScriptedAbbController controller;
+  controller.move_duration_ms = 5000;
+  AbbRobot robot("robot", options_for(controller));
+  robot.connect(deadline_in(2s));
+  const MoveId move = robot.move_joints({0, 10, 0, 0, 30, 0}, 20.0, deadline_in(1s));
+  controller.clear_command_types();
+  robot.stop(deadline_in(1s));
+  const RobotMoveResult result = robot.wait_move(move, deadline_in(1s));
+  EXPECT_FALSE(result.reached);
+  for (auto type : controller.command_types()) EXPECT_NE(type, static_cast<std::uint16_t>(MessageType::stop));
+}
+
+TEST(AbbRobot, RefusalsAndSafetyLimitsGiveRefused) {
+  ScriptedAbbController controller;
+  auto options = options_for(controller);
+  options.max_speed_mm_s = 250.0;
+  options.workspace_min_mm = std::array<double, 3>{0, -1000, 0};
+  options.workspace_max_mm = std::array<double, 3>{2000, 1000, 2000};
+  AbbRobot robot("robot", options);
+  robot.connect(deadline_in(2s));
+  geometry::Isometry3 target = robot.get_pose(deadline_in(1s)).base_from_flange;
+  controller.clear_command_types();
+  EXPECT_EQ(kind_of([&] { robot.move_linear(target, 300.0, deadline_in(1s)); }), DeviceErrorKind::refused);
+  geometry::Isometry3 outside = target;
+  outside.translation().z() = 2500.0;
+  EXPECT_EQ(kind_of([&] { robot.move_linear(outside, 100.0, deadline_in(1s)); }), DeviceErrorKind::refused);
+  EXPECT_TRUE(controller.command_types().empty()) << "a move the driver's limits reject must never be sent";
+  controller.refuse_moves_unreachable = true;
+  try {
+    robot.move_linear(target, 100.0, deadline_in(1s));
+    FAIL();
+  } catch (const DeviceError& error) {
+    EXPECT_EQ(error.kind(), DeviceErrorKind::refused);
+    EXPECT_EQ(error.code(), status::unreachable);
+  }
+}
+
+TEST(AbbRobot, ReplyThatNeverComesTimesOutInBoundedTime) {
+  ScriptedAbbController controller;
+  controller.swallow_get_pose = true;
+  AbbRobot robot("robot", options_for(controller));
+  robot.connect(deadline_in(2s));
+  const auto start = HostClock::now();
+  EXPECT_EQ(kind_of([&] { robot.get_pose(deadline_in(200ms)); }), DeviceErrorKind::timeout);
+  EXPECT_LT(HostClock::now() - start, 400ms);
+  // The link is still good for the next request.
+  EXPECT_TRUE(robot.status(deadline_in(1s)).flags.motors_on);
+}
+
+TEST(AbbRobot, LinkDroppedDuringMoveFailsTheWaitAndReconnectsBeforeMoving) {
+  ScriptedAbbController controller;
+  controller.move_duration_ms = 5000;
+  controller.drop_command_link_on_move = true;
+  AbbRobot robot("robot", options_for(controller));
+  robot.connect(deadline_in(2s));
+  const MoveId move = robot.move_linear(robot.get_pose(deadline_in(1s)).base_from_flange, 50.0, deadline_in(1s));
+  const auto start = HostClock::now();
+  EXPECT_EQ(kind_of([&] { robot.wait_move(move, deadline_in(3s)); }), DeviceErrorKind::link_lost);
+  EXPECT_LT(HostClock::now() - start, 1s);
+  // The driver reconnects on its own; the first requests after it are PING then STATUS.
+  controller.drop_command_link_on_move = false;
+  controller.clear_command_types();
+  const auto reconnect_deadline = HostClock::now() + 3s;
+  while (robot.reconnects() < 1 && HostClock::now() < reconnect_deadline) std::this_thread::sleep_for(10ms);
+  ASSERT_EQ(robot.reconnects(), 1);
+  const auto types = controller.command_types();
+  ASSERT_GE(types.size(), 2u);
+  EXPECT_EQ(types[0], static_cast<std::uint16_t>(MessageType::ping));
+  EXPECT_EQ(types[1], static_cast<std::uint16_t>(MessageType::status));
+  EXPECT_EQ(robot.status(deadline_in(1s)).last_move_status, status::stopped);
+  controller.move_duration_ms = 50;
+  const MoveId again = robot.move_linear(robot.get_pose(deadline_in(1s)).base_from_flange, 50.0, deadline_in(1s));
+  EXPECT_TRUE(robot.wait_move(again, deadline_in(2s)).reached);
+}
+
+TEST(AbbRobot, ControllerGoneGivesLinkLostThenComesBack) {
+  ScriptedAbbController controller;
+  AbbRobot robot("robot", options_for(controller));
+  robot.connect(deadline_in(2s));
+  controller.set_offline(true);
+  const auto start = HostClock::now();
+  // The request either hits the dropped link or a closed one: link_lost, fast.
+  const auto deadline = HostClock::now() + 1s;
+  DeviceErrorKind kind = DeviceErrorKind::timeout;
+  while (HostClock::now() < deadline) {
+    try {
+      robot.status(deadline_in(200ms));
+      std::this_thread::sleep_for(10ms);
+    } catch (const DeviceError& error) {
+      kind = error.kind();
+      break;
+    }
+  }
+  EXPECT_EQ(kind, DeviceErrorKind::link_lost);
+  EXPECT_LT(HostClock::now() - start, 1s);
+  EXPECT_NE(robot.state(), DeviceState::ready);
+  EXPECT_EQ(kind_of([&] { robot.move_joints({0, 0, 0, 0, 0, 0}, 10.0, deadline_in(200ms)); }), DeviceErrorKind::link_lost);
+  controller.set_offline(false);
+  const auto back = HostClock::now() + 3s;
+  while (robot.state() != DeviceState::ready && HostClock::now() < back) std::this_thread::sleep_for(10ms);
+  EXPECT_EQ(robot.state(), DeviceState::ready);
+  EXPECT_TRUE(robot.status(deadline_in(1s)).flags.motors_on);
+}
+
+TEST(AbbRobot, PoseStreamSamplesAreMappedToTheHostClock) {
+  ScriptedAbbController controller;
+  AbbRobot robot("robot", options_for(controller));
+  robot.connect(deadline_in(2s));
+  const double start_s = host_monotonic_s();
+  robot.start_pose_stream(4, deadline_in(1s));
+  ASSERT_TRUE(robot.wait_for_sample_after(start_s + 0.3, deadline_in(2s)));
+  robot.stop_pose_stream(deadline_in(1s));
+  const auto samples = robot.pose_samples(start_s - 1.0, host_monotonic_s());
+  ASSERT_GT(samples.size(), 30u);
+  for (std::size_t i = 1; i < samples.size(); ++i) EXPECT_GT(samples[i].time_s, samples[i - 1].time_s);
+  // Mapped time = controller time − 1000 s, to within the loopback's delay.
+  for (const RobotSample& sample : samples) {
+    EXPECT_NEAR(sample.time_s, sample.controller_time_s - ScriptedAbbController::kClockLead_s, 0.002);
+  }
+  EXPECT_EQ(timed_poses(samples).size(), samples.size());
+}
+
+TEST(AbbRobotOptions, FromJsonChecksKeys) {
+  EXPECT_THROW(AbbRobotOptions::from_json(nlohmann::json({{"command_port", 5000}})), std::invalid_argument);  // no host
+  EXPECT_THROW(AbbRobotOptions::from_json(nlohmann::json({{"host", "10.0.0.5"}, {"hots", 1}})), std::invalid_argument);
+  EXPECT_THROW(AbbRobotOptions::from_json(nlohmann::json({{"host", "10.0.0.5"}, {"stream_port", 70000}})), std::invalid_argument);
+  const auto options = AbbRobotOptions::from_json(nlohmann::json({{"host", "10.0.0.5"}, {"max_speed_mm_s", 200}}));
+  EXPECT_EQ(options.command_port, 5000);
+  EXPECT_DOUBLE_EQ(options.max_speed_mm_s, 200.0);
+}
+
+}  // namespace
+}  // namespace scancell::drivers::abb
