@@ -14,7 +14,7 @@ packages=(
   libsqlite3-dev libsystemd-dev
   # third-party peers used by the tests and the demo (Debian 12 ships arv-fake-gv-camera-0.8 in
   # aravis-tools, not in aravis-tools-cli)
-  aravis-tools-cli aravis-tools mbpoll python3 python3-pymodbus iproute2 util-linux procps
+  aravis-tools-cli aravis-tools mbpoll python3 python3-pymodbus python3-serial python3-serial-asyncio iproute2 util-linux procps
 )
 
 missing=()
