@@ -130,13 +130,13 @@ std::int64_t JobRunner::submit(const std::string& kind_name, const Json& request
   kind->validate(request);  // throws: nothing stored
   const Json calibrations = kind->calibrations_used(request);
   const std::int64_t id = store_.create_job(kind_name, request, calibrations);
+  notify(id);  // before a worker can pick it up, so listeners always hear `queued` first
   {
     std::lock_guard lock(mutex_);
     active_[id] = ActiveJob{std::make_shared<std::atomic<bool>>(false), kind};
     (kind->uses_hardware() ? *hardware_lane_ : *offline_lane_).queue.push_back(id);
   }
   changed_.notify_all();
-  notify(id);
   return id;
 }
 
