@@ -128,12 +128,13 @@ LoadedConfig parse_daemon_config(const Json& document) {
   }
   if (const Json* devices = root.object("devices")) {
     ObjectReader reader(*devices, "devices", loaded.warnings);
-    read_device(reader, "camera", {"simulated", "aravis"}, config.camera);
-    read_device(reader, "robot", {"simulated", "abb"}, config.robot);
-    read_device(reader, "turntable", {"simulated", "modbus"}, config.turntable);
-    read_device(reader, "stage", {"simulated", "modbus"}, config.stage);
+    read_device(reader, "camera", {"none", "simulated", "aravis"}, config.camera);
+    read_device(reader, "robot", {"none", "simulated", "abb"}, config.robot);
+    read_device(reader, "turntable", {"none", "simulated", "modbus"}, config.turntable);
+    read_device(reader, "stage", {"none", "simulated", "modbus"}, config.stage);
     reader.warn_unknown();
   }
+  if (const Json* safety = root.object("safety")) config.safety = *safety;
   root.warn_unknown();
   return loaded;
 }
@@ -172,6 +173,7 @@ nlohmann::json to_json(const DaemonConfig& config) {
               {"state_directory", config.state_directory},
               {"log_level", config.log_level},
               {"cell", {{"name", config.cell_name}}},
+              {"safety", config.safety},
               {"devices",
                {{"camera", device(config.camera)},
                 {"robot", device(config.robot)},

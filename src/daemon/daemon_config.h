@@ -21,10 +21,10 @@ struct ApiConfig {
   std::string token_file = "/etc/scancell/token";
 };
 
-// One device: which driver serves it ("simulated" or the real one) and the driver's own settings, which
-// the driver validates when it is created.
+// One device: which driver serves it ("none": not configured, "simulated": the in-process fake, or the
+// real driver's name) and the driver's own settings, which the driver validates when it is created.
 struct DeviceConfig {
-  std::string driver = "simulated";
+  std::string driver = "none";
   nlohmann::json settings = nlohmann::json::object();
 };
 
@@ -37,6 +37,8 @@ struct DaemonConfig {
   DeviceConfig robot;
   DeviceConfig turntable;
   DeviceConfig stage;
+  // The cell's safety limits (jobs::parse_safety_limits checks them); {} = the documented defaults.
+  nlohmann::json safety = nlohmann::json::object();
 };
 
 struct LoadedConfig {

@@ -1,8 +1,8 @@
 // scancelld: the scanning-cell daemon. Loads its config, serves JSON-RPC over TCP, tells systemd when it
 // is ready and exits cleanly on SIGTERM.
 //
-// The device drivers are wired in with issue 7: until then cell.status reports each configured device as
-// "not_connected", which is the truth, and no job kind that needs hardware is registered.
+// Devices come from config through the driver registry and are kept connected by a supervisor thread.
+// The job kinds that drive them are registered as they land (issue 7).
 
 #include <sys/stat.h>
 #include <systemd/sd-daemon.h>
@@ -27,7 +27,11 @@
 #include "api/json_rpc.h"
 #include "api/json_rpc_server.h"
 #include "daemon/daemon_config.h"
+#include "drivers/driver_registry.h"
+#include "jobs/cell_devices.h"
+#include "jobs/device_supervisor.h"
 #include "jobs/job_runner.h"
+#include "jobs/safety_limits.h"
 #include "store/cell_store.h"
 
 namespace {
@@ -146,8 +150,38 @@ std::string read_or_create_token(const std::string& path) {
   return token;
 }
 
-Json device_status(const scancell::daemon::DeviceConfig& device) {
-  return Json{{"driver", device.driver}, {"state", "not_connected"}};
+Json device_json(const scancell::daemon::DeviceConfig& device) {
+  Json out = device.settings;
+  out["driver"] = device.driver;
+  return out;
+}
+
+// Creates the configured devices (none is touched yet: connecting is the supervisor's). Throws
+// std::invalid_argument naming the device and the bad setting.
+scancell::jobs::CellDevices make_devices(const scancell::daemon::DaemonConfig& config) {
+  scancell::drivers::DriverRegistry registry;
+  scancell::drivers::register_hardware_drivers(registry);
+  scancell::jobs::CellDevices devices;
+  auto wrap = [](const char* name, auto&& make) {
+    try {
+      return make();
+    } catch (const std::exception& error) {
+      throw std::invalid_argument(std::string("devices.") + name + ": " + error.what());
+    }
+  };
+  if (config.camera.driver != "none") {
+    devices.camera = wrap("camera", [&] { return registry.make_camera("camera", device_json(config.camera)); });
+  }
+  if (config.robot.driver != "none") {
+    devices.robot = wrap("robot", [&] { return registry.make_robot("robot", device_json(config.robot)); });
+  }
+  if (config.turntable.driver != "none") {
+    devices.turntable = wrap("turntable", [&] { return registry.make_axis("turntable", device_json(config.turntable)); });
+  }
+  if (config.stage.driver != "none") {
+    devices.stage = wrap("stage", [&] { return registry.make_axis("stage", device_json(config.stage)); });
+  }
+  return devices;
 }
 
 }  // namespace
@@ -185,6 +219,16 @@ int main(int argc, char** argv) {
   spdlog::set_level(spdlog::level::from_str(config.log_level));
   for (const auto& warning : loaded.warnings) spdlog::warn("{}", warning);
 
+  scancell::jobs::CellDevices devices;
+  scancell::jobs::SafetyLimits safety;
+  try {
+    safety = scancell::jobs::parse_safety_limits(config.safety);
+    devices = make_devices(config);
+  } catch (const std::exception& error) {
+    spdlog::critical("config: {}", error.what());
+    return 1;
+  }
+
   boost::asio::io_context io;
   const auto started = std::chrono::steady_clock::now();
 
@@ -215,11 +259,13 @@ int main(int argc, char** argv) {
   info.cell_name = config.cell_name;
   info.version = kVersion;
   info.uptime_s = [started] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count(); };
-  info.device_status = [&config] {
-    return Json{{"camera", device_status(config.camera)},
-                {"robot", device_status(config.robot)},
-                {"turntable", device_status(config.turntable)},
-                {"stage", device_status(config.stage)}};
+  info.device_status = [&devices, &config] {
+    Json status = devices.status();
+    status["camera"]["driver"] = config.camera.driver;
+    status["robot"]["driver"] = config.robot.driver;
+    status["turntable"]["driver"] = config.turntable.driver;
+    status["stage"]["driver"] = config.stage.driver;
+    return status;
   };
   scancell::api::register_cell_methods(methods, runner, *store, info);
 
@@ -239,7 +285,17 @@ int main(int argc, char** argv) {
     return 1;
   }
   server_for_notifications = &*server;
+  scancell::jobs::DeviceSupervisor supervisor(
+      devices, [&runner] { return !runner.running_hardware_job().has_value(); },
+      [&io, &server_for_notifications](const std::string& device, const Json& status) {
+        Json params = status;
+        params["device"] = device;
+        boost::asio::post(io, [&server_for_notifications, params = std::move(params)] {
+          if (server_for_notifications) server_for_notifications->broadcast("device.state", params);
+        });
+      });
   runner.start();
+  supervisor.start();
   const std::string listening = "listening on " + config.api.host + ":" + std::to_string(server->port());
   spdlog::info("scancelld {} {}", kVersion, listening);
   if (command_line->port_file) {
@@ -285,6 +341,14 @@ int main(int argc, char** argv) {
   sd_notifyf(0, "READY=1\nSTATUS=%s", listening.c_str());
   io.run();
   runner.stop();
+  supervisor.stop();
+  if (const std::string problems = devices.stop_motion(); !problems.empty()) {
+    spdlog::warn("at shutdown, could not stop: {}", problems);
+  }
+  for (scancell::drivers::Device* device : std::initializer_list<scancell::drivers::Device*>{
+           devices.camera.get(), devices.robot.get(), devices.turntable.get(), devices.stage.get()}) {
+    if (device) device->disconnect();
+  }
   server.reset();
   spdlog::info("scancelld stopped");
   return 0;

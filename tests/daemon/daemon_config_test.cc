@@ -15,14 +15,19 @@ TEST(DaemonConfig, EmptyObjectGivesTheDefaults) {
   const LoadedConfig loaded = parse_daemon_config(Json::object());
   EXPECT_EQ(loaded.config.api.host, "127.0.0.1");
   EXPECT_EQ(loaded.config.api.port, 7450);
-  EXPECT_EQ(loaded.config.camera.driver, "simulated");
+  EXPECT_EQ(loaded.config.camera.driver, "none");
   EXPECT_TRUE(loaded.warnings.empty());
 }
 
-TEST(DaemonConfig, TheShippedDefaultFileMatchesTheBuiltInDefaults) {
-  const LoadedConfig shipped = load_daemon_config(SCANCELL_SOURCE_DIR "/config/scancelld.json");
-  EXPECT_TRUE(shipped.warnings.empty());
-  EXPECT_EQ(to_json(shipped.config), to_json(parse_daemon_config(Json::object()).config));
+TEST(DaemonConfig, TheShippedFilesLoadWithoutWarnings) {
+  for (const char* name : {"/config/scancelld.json", "/config/simulated-cell.json"}) {
+    const LoadedConfig shipped = load_daemon_config(std::string(SCANCELL_SOURCE_DIR) + name);
+    EXPECT_TRUE(shipped.warnings.empty()) << name << ": " << shipped.warnings.front();
+    // The installed config spells out the built-in API defaults.
+    if (std::string(name) == "/config/scancelld.json") {
+      EXPECT_EQ(to_json(shipped.config)["api"], to_json(parse_daemon_config(Json::object()).config)["api"]);
+    }
+  }
 }
 
 TEST(DaemonConfig, WrongTypesAndRangesNameTheKey) {
