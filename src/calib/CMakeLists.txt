@@ -8,5 +8,6 @@ scancell_add_library(NAME calib
     tcp_calibration.cc
     synthetic_sphere_scan.cc
     sphere_pose_planner.cc
+    turntable_calibration.cc
   DEPENDS geometry optics
   LIBS Eigen3::Eigen Ceres::ceres)

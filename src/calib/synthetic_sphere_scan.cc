@@ -3,6 +3,8 @@
 #include <cmath>
 #include <stdexcept>
 
+#include "calib/sphere_pose_planner.h"
+
 namespace scancell::calib {
 
 void SyntheticScannerModel::Check() const {
@@ -128,6 +130,31 @@ std::vector<TcpObservation> tcp_observations(const std::vector<SyntheticObservat
     result.push_back({observation.reported_base_from_flange, observation.points_scanner_mm});
   }
   return result;
+}
+
+std::vector<TurntableObservation> simulate_turntable_scan(const SyntheticScannerModel& scanner,
+                                                          const Isometry3& flange_from_scanner,
+                                                          const SyntheticTurntableScene& scene,
+                                                          std::size_t profiles_per_sphere, const SphereScanNoise& noise,
+                                                          std::mt19937_64& rng) {
+  if (!scene.angle_errors_rad.empty() && scene.angle_errors_rad.size() != scene.commanded_angles_rad.size()) {
+    throw std::invalid_argument("turntable scene: one angle error per commanded angle, or none");
+  }
+  std::vector<TurntableObservation> observations;
+  for (std::size_t k = 0; k < scene.commanded_angles_rad.size(); ++k) {
+    const double actual = scene.commanded_angles_rad[k] + (scene.angle_errors_rad.empty() ? 0.0 : scene.angle_errors_rad[k]);
+    for (std::size_t j = 0; j < scene.sphere_centers_table_mm.size(); ++j) {
+      const Vector3 centre_base = scene.base_from_table * (geometry::rotation_about_z(actual) * scene.sphere_centers_table_mm[j]);
+      const auto poses = plan_sphere_sweep(centre_base, scene.sphere_radius_mm, flange_from_scanner, scanner,
+                                           profiles_per_sphere);
+      for (auto& observation : simulate_sphere_scan(scanner, flange_from_scanner, centre_base, scene.sphere_radius_mm,
+                                                    poses, noise, 1, rng)) {
+        observations.push_back({observation.reported_base_from_flange, std::move(observation.points_scanner_mm),
+                                scene.commanded_angles_rad[k], static_cast<int>(j)});
+      }
+    }
+  }
+  return observations;
 }
 
 Isometry3 paper_flange_from_scanner() {

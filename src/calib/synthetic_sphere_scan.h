@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "calib/tcp_calibration.h"
+#include "calib/turntable_calibration.h"
 #include "geometry/rigid_transform.h"
 
 namespace scancell::calib {
@@ -74,6 +75,24 @@ std::vector<SyntheticObservation> simulate_sphere_scan(const SyntheticScannerMod
 
 // The TCP calibration's input from simulated poses (reported poses and the points).
 std::vector<TcpObservation> tcp_observations(const std::vector<SyntheticObservation>& observations);
+
+// Spheres standing on a turntable: their centres in the table frame at θ = 0, the true table pose, and per
+// commanded angle the angle the table really reached (a cheap table's step error).
+struct SyntheticTurntableScene {
+  Isometry3 base_from_table = Isometry3::Identity();
+  std::vector<Vector3> sphere_centers_table_mm;  // index = TurntableObservation::sphere
+  double sphere_radius_mm = 15.38;
+  std::vector<double> commanded_angles_rad;
+  std::vector<double> angle_errors_rad;  // empty: the table reaches every commanded angle exactly
+};
+
+// Scans every sphere at every commanded angle with a sweep of `profiles_per_sphere` poses
+// (plan_sphere_sweep, the scanner looking down), with the given noise.
+std::vector<TurntableObservation> simulate_turntable_scan(const SyntheticScannerModel& scanner,
+                                                          const Isometry3& flange_from_scanner,
+                                                          const SyntheticTurntableScene& scene,
+                                                          std::size_t profiles_per_sphere, const SphereScanNoise& noise,
+                                                          std::mt19937_64& rng);
 
 // The paper's flange_from_scanner (section 4.2), projected to the nearest rotation: the printed 3×3 block is
 // only orthonormal to ~1e-3.

@@ -11,6 +11,7 @@
 #include <stdexcept>
 
 #include "calib/circle_fit.h"
+#include "calib/prior_cost.h"
 #include "calib/sphere_fit.h"
 #include "geometry/abb_pose.h"
 
@@ -83,28 +84,6 @@ class TcpSphereDistanceCost final : public ceres::SizedCostFunction<1, 4, 3, 3, 
   Matrix3 flange_rotation_;
   Vector3 flange_translation_;
   Vector3 point_;
-  double inverse_sigma_;
-};
-
-// A Gaussian prior (x − mean) / σ on an N-vector.
-template <int N>
-class GaussianPriorCost final : public ceres::SizedCostFunction<N, N> {
- public:
-  GaussianPriorCost(const Eigen::Matrix<double, N, 1>& mean, double sigma) : mean_(mean), inverse_sigma_(1.0 / sigma) {}
-  static ceres::CostFunction* Create(const Eigen::Matrix<double, N, 1>& mean, double sigma) {
-    return new GaussianPriorCost(mean, sigma);
-  }
-  bool Evaluate(double const* const* parameters, double* residuals, double** jacobians) const override {
-    for (int k = 0; k < N; ++k) residuals[k] = (parameters[0][k] - mean_(k)) * inverse_sigma_;
-    if (jacobians && jacobians[0]) {
-      Eigen::Map<Eigen::Matrix<double, N, N, Eigen::RowMajor>>{jacobians[0]} =
-          Eigen::Matrix<double, N, N>::Identity() * inverse_sigma_;
-    }
-    return true;
-  }
-
- private:
-  Eigen::Matrix<double, N, 1> mean_;
   double inverse_sigma_;
 };
 
