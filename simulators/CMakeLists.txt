@@ -3,5 +3,6 @@ scancell_add_library(NAME simulators INCLUDE_ROOT "${PROJECT_SOURCE_DIR}"
   SOURCES world_clock.cc motion_profile.cc irb4400_kinematics.cc simulated_robot.cc
           abb_link_protocol.cc abb_link_server.cc
           simulated_axis.cc modbus_axis_server.cc
-  DEPENDS geometry
+          scene_shapes.cc stripe_renderer.cc
+  DEPENDS geometry optics
   LIBS Eigen3::Eigen scancell_asio PkgConfig::MODBUS)
