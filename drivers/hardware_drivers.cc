@@ -2,13 +2,17 @@
 
 #include "drivers/abb/abb_robot.h"
 #include "drivers/driver_registry.h"
+#include "drivers/modbus/modbus_axis.h"
 
 namespace scancell::drivers {
 
-// The real drivers. "aravis" (camera) and "modbus" (axes) register here as they land (issue 6).
+// The real drivers. "aravis" (camera) registers here when it lands (issue 6).
 void register_hardware_drivers(DriverRegistry& registry) {
   registry.add_robot_driver("abb", [](const std::string& name, const nlohmann::json& settings) {
     return std::make_unique<abb::AbbRobot>(name, abb::AbbRobotOptions::from_json(settings));
+  });
+  registry.add_axis_driver("modbus", [](const std::string& name, const nlohmann::json& settings) {
+    return std::make_unique<modbus::ModbusAxis>(name, modbus::ModbusAxisOptions::from_json(settings));
   });
 }
 

@@ -1,0 +1,626 @@
+#include "drivers/modbus/modbus_axis.h"
+
+#include <modbus.h>
+
+#include <algorithm>
+#include <cerrno>
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+#include <thread>
+
+#include <nlohmann/json.hpp>
+
+#include "drivers/device_error.h"
+#include "drivers/settings_reader.h"
+
+namespace scancell::drivers::modbus {
+namespace {
+
+using namespace std::chrono_literals;
+
+// The budget of the best-effort quick stop sent when a move fails, and of opening the link at connect.
+constexpr auto kQuickStopBudget = 500ms;
+// Moves and homing end within 1.5× the trapezoid's time plus this (modbus-axis.md).
+constexpr double kMoveDeadlineFactor = 1.5;
+constexpr double kMoveDeadlineSlack_s = 1.0;
+
+const char* exception_name(int code) {
+  switch (code) {
+    case 1: return "illegal function";
+    case 2: return "illegal data address";
+    case 3: return "illegal data value";
+    case 4: return "slave device failure";
+    case 5: return "acknowledge";
+    case 6: return "slave device busy";
+    case 7: return "negative acknowledge";
+    case 8: return "memory parity error";
+    case 10: return "gateway path unavailable";
+    case 11: return "gateway target device failed to respond";
+  }
+  return "unknown exception";
+}
+
+std::string hex(long long value) {
+  char text[32];
+  std::snprintf(text, sizeof text, "0x%04llX", value);
+  return text;
+}
+
+}  // namespace
+
+void ModbusAxisOptions::Check() const {
+  auto require = [](bool condition, const std::string& message) {
+    if (!condition) throw std::invalid_argument(message);
+  };
+  require(transport == "tcp" || transport == "rtu", "'transport' must be \"tcp\" or \"rtu\"");
+  if (transport == "tcp") require(!host.empty(), "'host' is required for transport tcp");
+  if (transport == "rtu") {
+    require(!device.empty(), "'device' is required for transport rtu");
+    require(parity == 'N' || parity == 'E' || parity == 'O', "'parity' must be \"N\", \"E\" or \"O\"");
+    require(data_bits >= 5 && data_bits <= 8, "'data_bits' must be 5..8");
+    require(stop_bits == 1 || stop_bits == 2, "'stop_bits' must be 1 or 2");
+    require(baud > 0, "'baud' must be > 0");
+  }
+  require(pulses_per_revolution > 0, "'pulses_per_revolution' must be > 0");
+  require(std::isfinite(gear_ratio) && gear_ratio > 0.0, "'gear_ratio' must be > 0");
+  require(std::isfinite(lead_mm) && lead_mm > 0.0, "'lead_mm' must be > 0");
+  require(direction == 1 || direction == -1, "'direction' must be +1 or -1");
+  require(tolerance_pulses >= 0, "'tolerance_pulses' must be >= 0");
+  require(start_timeout_ms > 0 && response_timeout_ms > 0 && poll_interval_ms > 0, "timeouts must be > 0");
+  require(retries >= 0 && busy_retries >= 0 && busy_retry_delay_ms >= 0, "retries must be >= 0");
+  require(acceleration_ms_per_1000_rpm > 0 && deceleration_ms_per_1000_rpm > 0, "ramps must be > 0 ms");
+  require(std::isfinite(max_speed) && max_speed > 0.0, "'max_speed' must be > 0");
+  if (min_position && max_position) require(*min_position < *max_position, "'min_position' must be below 'max_position'");
+  profile.Check();
+}
+
+ModbusAxisOptions ModbusAxisOptions::from_json(const nlohmann::json& settings) {
+  ModbusAxisOptions options;
+  SettingsReader reader(settings);
+  reader.text("transport", options.transport);
+  reader.text("host", options.host);
+  reader.port("port", options.port);
+  reader.text("device", options.device);
+  reader.integer("baud", options.baud, 1, 10000000);
+  std::string parity(1, options.parity);
+  reader.text("parity", parity);
+  if (parity.size() != 1) throw std::invalid_argument("'parity' must be \"N\", \"E\" or \"O\"");
+  options.parity = parity[0];
+  reader.integer("data_bits", options.data_bits, 5, 8);
+  reader.integer("stop_bits", options.stop_bits, 1, 2);
+  if (const auto* profile = reader.raw("profile")) {
+    options.profile = profile->is_string() ? builtin_profile(profile->get<std::string>()) : profile_from_json(*profile);
+  }
+  int unit_id = options.profile.unit_id;
+  reader.integer("unit_id", unit_id, 1, 247);
+  options.profile.unit_id = unit_id;
+  std::string kind = options.kind == AxisKind::rotary ? "rotary" : "linear";
+  reader.text("kind", kind);
+  if (kind != "rotary" && kind != "linear") throw std::invalid_argument("'kind' must be \"rotary\" or \"linear\"");
+  options.kind = kind == "rotary" ? AxisKind::rotary : AxisKind::linear;
+  reader.integer("pulses_per_revolution", options.pulses_per_revolution, 1, 100000000);
+  reader.number("gear_ratio", options.gear_ratio, 1e-6, 1e6);
+  reader.number("lead_mm", options.lead_mm, 1e-6, 1e6);
+  reader.integer("direction", options.direction, -1, 1);
+  int zero = static_cast<int>(options.zero_position_pulses);
+  reader.integer("zero_position_pulses", zero, std::numeric_limits<std::int32_t>::min(), std::numeric_limits<std::int32_t>::max());
+  options.zero_position_pulses = zero;
+  reader.integer("tolerance_pulses", options.tolerance_pulses, 0, 1000000);
+  reader.integer("start_timeout_ms", options.start_timeout_ms, 1, 60000);
+  reader.integer("response_timeout_ms", options.response_timeout_ms, 1, 60000);
+  reader.integer("retries", options.retries, 0, 100);
+  reader.integer("busy_retries", options.busy_retries, 0, 100);
+  reader.integer("busy_retry_delay_ms", options.busy_retry_delay_ms, 0, 60000);
+  reader.integer("poll_interval_ms", options.poll_interval_ms, 1, 10000);
+  reader.integer("acceleration_ms_per_1000_rpm", options.acceleration_ms_per_1000_rpm, 1, 65535);
+  reader.integer("deceleration_ms_per_1000_rpm", options.deceleration_ms_per_1000_rpm, 1, 65535);
+  reader.number("max_speed", options.max_speed, 1e-9, 1e9);
+  double limit = 0.0;
+  if (reader.raw("min_position")) {
+    reader.number("min_position", limit, -1e12, 1e12);
+    options.min_position = limit;
+  }
+  if (reader.raw("max_position")) {
+    reader.number("max_position", limit, -1e12, 1e12);
+    options.max_position = limit;
+  }
+  reader.refuse_unknown();
+  options.Check();
+  return options;
+}
+
+ModbusAxis::ModbusAxis(std::string name, ModbusAxisOptions options)
+    : Axis(std::move(name)), options_(std::move(options)) {
+  options_.Check();
+}
+
+ModbusAxis::~ModbusAxis() { disconnect(); }
+
+// --- conversions -----------------------------------------------------------------------------------------
+
+double ModbusAxis::motor_rpm_from_speed(double speed) const {
+  const double motor_rev_per_s =
+      options_.kind == AxisKind::rotary ? speed / 360.0 * options_.gear_ratio : speed / options_.lead_mm;
+  return motor_rev_per_s * 60.0;
+}
+
+std::int64_t ModbusAxis::pulses_from_position(double position) const {
+  const double motor_revolutions =
+      options_.kind == AxisKind::rotary ? position / 360.0 * options_.gear_ratio : position / options_.lead_mm;
+  return options_.zero_position_pulses +
+         options_.direction * std::llround(motor_revolutions * options_.pulses_per_revolution);
+}
+
+double ModbusAxis::position_from_pulses(std::int64_t pulses) const {
+  const double motor_revolutions = static_cast<double>(options_.direction * (pulses - options_.zero_position_pulses)) /
+                                   options_.pulses_per_revolution;
+  return options_.kind == AxisKind::rotary ? motor_revolutions / options_.gear_ratio * 360.0
+                                           : motor_revolutions * options_.lead_mm;
+}
+
+double ModbusAxis::trapezoid_time_s(std::int64_t pulses, double rpm) const {
+  const double distance_rev = std::abs(static_cast<double>(pulses)) / options_.pulses_per_revolution;
+  const double speed_rev_s = rpm / 60.0;
+  // The drive's ramps: the time to change speed by 1000 rpm.
+  const double accel_rev_s2 = (1000.0 / 60.0) / (options_.acceleration_ms_per_1000_rpm / 1000.0);
+  const double decel_rev_s2 = (1000.0 / 60.0) / (options_.deceleration_ms_per_1000_rpm / 1000.0);
+  const double ramp_distance = speed_rev_s * speed_rev_s / 2.0 * (1.0 / accel_rev_s2 + 1.0 / decel_rev_s2);
+  if (distance_rev >= ramp_distance) {
+    return distance_rev / speed_rev_s + speed_rev_s / (2.0 * accel_rev_s2) + speed_rev_s / (2.0 * decel_rev_s2);
+  }
+  // Triangular profile: the top speed is never reached.
+  return std::sqrt(2.0 * distance_rev * (accel_rev_s2 + decel_rev_s2) / (accel_rev_s2 * decel_rev_s2));
+}
+
+// --- the link --------------------------------------------------------------------------------------------
+
+void ModbusAxis::open_link(Deadline deadline) {
+  // Called with link_mutex_ held.
+  close_link();
+  modbus_t* context = options_.transport == "tcp"
+                          ? modbus_new_tcp_pi(options_.host.c_str(), std::to_string(options_.port).c_str())
+                          : modbus_new_rtu(options_.device.c_str(), options_.baud, options_.parity,
+                                           options_.data_bits, options_.stop_bits);
+  if (!context) {
+    throw DeviceError(name(), DeviceErrorKind::link_lost, std::string("cannot create the Modbus context: ") + modbus_strerror(errno));
+  }
+  modbus_set_error_recovery(context, MODBUS_ERROR_RECOVERY_NONE);
+  modbus_set_slave(context, options_.profile.unit_id);
+  // libmodbus' TCP connect waits up to the response timeout: give it what is left of the deadline.
+  const double left_s = std::clamp(seconds_until(deadline), 0.001, 10.0);
+  modbus_set_response_timeout(context, static_cast<std::uint32_t>(left_s),
+                              static_cast<std::uint32_t>((left_s - std::floor(left_s)) * 1e6));
+  if (modbus_connect(context) != 0) {
+    const std::string why = modbus_strerror(errno);
+    modbus_free(context);
+    throw DeviceError(name(), DeviceErrorKind::link_lost,
+                      "cannot open " + (options_.transport == "tcp" ? options_.host + ":" + std::to_string(options_.port) : options_.device) + ": " + why);
+  }
+  context_ = context;
+  link_open_ = true;
+}
+
+void ModbusAxis::close_link() {
+  // Called with link_mutex_ held.
+  if (context_) {
+    modbus_close(context_);
+    modbus_free(context_);
+  }
+  context_ = nullptr;
+  link_open_ = false;
+}
+
+template <typename Call>
+int ModbusAxis::request(const char* what, Deadline deadline, Call&& call) {
+  std::lock_guard lock(link_mutex_);
+  int link_attempts = 0;
+  int busy_attempts = 0;
+  std::string last_failure = "no attempt before the deadline";
+  DeviceErrorKind last_kind = DeviceErrorKind::timeout;
+  for (;;) {
+    if (HostClock::now() >= deadline) {
+      throw DeviceError(name(), last_kind == DeviceErrorKind::link_lost ? last_kind : DeviceErrorKind::timeout,
+                        std::string(what) + ": deadline passed (" + last_failure + ")");
+    }
+    if (!link_open_) {
+      try {
+        open_link(std::min(deadline, deadline_in(std::chrono::milliseconds(options_.response_timeout_ms * 5))));
+      } catch (const DeviceError& error) {
+        last_failure = error.what();
+        last_kind = DeviceErrorKind::link_lost;
+        if (++link_attempts > options_.retries) throw DeviceError(name(), DeviceErrorKind::link_lost, std::string(what) + ": " + last_failure);
+        std::this_thread::sleep_for(std::min<std::chrono::nanoseconds>(std::chrono::milliseconds(options_.response_timeout_ms),
+                                                                       std::max<std::chrono::nanoseconds>(deadline - HostClock::now(), 0ns)));
+        continue;
+      }
+    }
+    const double timeout_s = std::clamp(std::min(options_.response_timeout_ms / 1000.0, seconds_until(deadline)), 0.001, 60.0);
+    modbus_set_response_timeout(context_, static_cast<std::uint32_t>(timeout_s),
+                                static_cast<std::uint32_t>((timeout_s - std::floor(timeout_s)) * 1e6));
+    const int result = call(context_);
+    if (result >= 0) return result;
+    const int error = errno;
+    if (error > MODBUS_ENOBASE && error <= MODBUS_ENOBASE + 11) {
+      const int code = error - MODBUS_ENOBASE;
+      if (code == 6 && busy_attempts++ < options_.busy_retries) {
+        std::this_thread::sleep_for(std::chrono::milliseconds(options_.busy_retry_delay_ms));
+        continue;
+      }
+      throw DeviceError(name(), DeviceErrorKind::refused,
+                        std::string(what) + ": Modbus exception " + hex(code) + " (" + exception_name(code) + ")", code);
+    }
+    last_failure = modbus_strerror(error);
+    if (error == ETIMEDOUT) {
+      last_kind = DeviceErrorKind::timeout;
+      // A late reply must not be taken for the next request's: on TCP a fresh connection cannot carry one
+      // (a flush now would not catch a reply still on its way); on RTU flush what has come.
+      if (options_.transport == "tcp") {
+        close_link();
+      } else {
+        modbus_flush(context_);
+      }
+    } else if (error == EMBBADCRC || error == EMBBADDATA || error == EMBBADSLAVE || error == EMBBADEXC) {
+      last_kind = DeviceErrorKind::protocol;
+      modbus_flush(context_);
+    } else {
+      last_kind = DeviceErrorKind::link_lost;
+      close_link();  // reopened on the next attempt
+    }
+    if (++link_attempts > options_.retries) {
+      throw DeviceError(name(), last_kind, std::string(what) + ": " + last_failure + " (after " +
+                                               std::to_string(options_.retries) + " retries)");
+    }
+  }
+}
+
+std::uint32_t ModbusAxis::read_value(const RegisterField& field, const char* what, Deadline deadline) {
+  std::uint16_t words[2] = {0, 0};
+  // One FC03 for both words of a 32-bit value, so the two halves belong together.
+  request(what, deadline, [&](modbus_t* context) { return modbus_read_registers(context, field.address, field.words, words); });
+  return field.words == 2 ? join_words(words[0], words[1], options_.profile.word_order) : words[0];
+}
+
+void ModbusAxis::write_value(const RegisterField& field, std::int64_t value, const char* what, Deadline deadline) {
+  if (field.words == 1) {
+    if (value < -32768 || value > 0xFFFF) throw DeviceError(name(), DeviceErrorKind::refused, std::string(what) + ": value " + std::to_string(value) + " does not fit 16 bits");
+    const auto word = static_cast<std::uint16_t>(value);
+    request(what, deadline, [&](modbus_t* context) { return modbus_write_register(context, field.address, word); });
+    return;
+  }
+  if (value < std::numeric_limits<std::int32_t>::min() || value > std::numeric_limits<std::uint32_t>::max()) {
+    throw DeviceError(name(), DeviceErrorKind::refused, std::string(what) + ": value " + std::to_string(value) + " does not fit 32 bits");
+  }
+  std::uint16_t words[2];
+  split_words(static_cast<std::uint32_t>(value), options_.profile.word_order, words[0], words[1]);
+  // One FC16 from the first word, never two FC06 for one value (modbus-axis.md).
+  request(what, deadline, [&](modbus_t* context) { return modbus_write_registers(context, field.address, 2, words); });
+}
+
+void ModbusAxis::run_command(const std::vector<RegisterWrite>& writes, const char* what, Deadline deadline) {
+  for (const RegisterWrite& write : writes) write_value(write.field, write.value, what, deadline);
+}
+
+ModbusAxis::DriveState ModbusAxis::read_drive(Deadline deadline) {
+  DriveState drive;
+  drive.status_bits = read_value(options_.profile.status, "read status", deadline);
+  drive.feedback = to_signed(read_value(options_.profile.feedback, "read feedback position", deadline));
+  return drive;
+}
+
+std::string ModbusAxis::alarm_text(int code) const {
+  auto it = options_.profile.alarms.find(code);
+  return it != options_.profile.alarms.end() ? it->second : "alarm " + hex(code) + " (not in the profile)";
+}
+
+void ModbusAxis::throw_alarm(Deadline deadline, const char* during) {
+  int code = 0;
+  if (options_.profile.alarm.present()) {
+    try {
+      code = static_cast<int>(read_value(options_.profile.alarm, "read alarm", std::max(deadline, deadline_in(kQuickStopBudget))));
+    } catch (const DeviceError&) {
+      // Report the alarm without its code rather than not at all.
+    }
+  }
+  const std::string meaning = code ? alarm_text(code) : "alarm (code not readable)";
+  {
+    std::lock_guard lock(state_mutex_);
+    detail_ = "drive alarm " + hex(code) + ": " + meaning;
+  }
+  throw DeviceError(name(), DeviceErrorKind::alarm, std::string(during) + ": drive alarm " + hex(code) + ": " + meaning, code);
+}
+
+void ModbusAxis::try_quick_stop() {
+  try {
+    run_command(options_.profile.quick_stop, "quick stop", deadline_in(kQuickStopBudget));
+  } catch (const std::exception&) {
+    // Best effort: the link may be what failed.
+  }
+}
+
+void ModbusAxis::check_connection_and_config() const {
+  std::lock_guard lock(state_mutex_);
+  if (!connected_) throw DeviceError(name(), DeviceErrorKind::not_connected, "not connected");
+  if (!configuration_error_.empty()) throw DeviceError(name(), DeviceErrorKind::configuration, configuration_error_);
+}
+
+// --- Device ----------------------------------------------------------------------------------------------
+
+void ModbusAxis::connect(Deadline deadline) {
+  {
+    std::lock_guard lock(link_mutex_);
+    open_link(deadline);
+  }
+  std::string mismatch;
+  if (options_.profile.pulses_per_revolution.present()) {
+    const std::uint32_t drive_ppr = read_value(options_.profile.pulses_per_revolution, "read pulses per revolution", deadline);
+    if (drive_ppr != static_cast<std::uint32_t>(options_.pulses_per_revolution)) {
+      mismatch = "the drive has " + std::to_string(drive_ppr) + " pulses per revolution, config says " +
+                 std::to_string(options_.pulses_per_revolution) + ": every move is refused until they agree";
+    }
+  }
+  const DriveState drive = read_drive(deadline);
+  std::lock_guard lock(state_mutex_);
+  connected_ = true;
+  configuration_error_ = mismatch;
+  detail_ = mismatch.empty() ? options_.profile.name + " drive at " + (options_.transport == "tcp" ? options_.host : options_.device) : mismatch;
+  if (bit(drive.status_bits, options_.profile.fault_bit)) detail_ = "drive in alarm at connect";
+}
+
+void ModbusAxis::disconnect() {
+  {
+    std::lock_guard lock(state_mutex_);
+    const bool moving = connected_ && move_ && !move_->finished && move_->triggered_at_all;
+    connected_ = false;
+    if (moving) {
+      // Stop a move nobody will wait for any more (best effort).
+    }
+  }
+  std::lock_guard lock(link_mutex_);
+  close_link();
+}
+
+DeviceState ModbusAxis::state() const {
+  std::lock_guard lock(state_mutex_);
+  if (!connected_) return DeviceState::disconnected;
+  if (!configuration_error_.empty() || detail_.rfind("drive alarm", 0) == 0) return DeviceState::fault;
+  if (move_ && !move_->finished) return DeviceState::busy;
+  return DeviceState::ready;
+}
+
+std::string ModbusAxis::state_detail() const {
+  std::lock_guard lock(state_mutex_);
+  return detail_;
+}
+
+// --- Axis ------------------------------------------------------------------------------------------------
+
+MoveId ModbusAxis::start_move(double position, double speed, Deadline deadline) {
+  check_connection_and_config();
+  const char* unit = options_.kind == AxisKind::rotary ? "°" : " mm";
+  if (!std::isfinite(position)) throw DeviceError(name(), DeviceErrorKind::refused, "target position is not finite");
+  if (!std::isfinite(speed) || speed <= 0.0 || speed > options_.max_speed) {
+    throw DeviceError(name(), DeviceErrorKind::refused, "speed " + std::to_string(speed) + unit + "/s is outside (0, " + std::to_string(options_.max_speed) + "]");
+  }
+  if ((options_.min_position && position < *options_.min_position) || (options_.max_position && position > *options_.max_position)) {
+    throw DeviceError(name(), DeviceErrorKind::refused, "target " + std::to_string(position) + unit + " is outside the configured travel");
+  }
+  {
+    std::lock_guard lock(state_mutex_);
+    if (homing_required_) throw DeviceError(name(), DeviceErrorKind::refused, "the drive lost its home after an alarm: home the axis before moving");
+    if (move_ && !move_->finished) throw DeviceError(name(), DeviceErrorKind::refused, "a move is already running");
+  }
+  const std::int64_t target = pulses_from_position(position);
+  if (target < std::numeric_limits<std::int32_t>::min() || target > std::numeric_limits<std::int32_t>::max()) {
+    throw DeviceError(name(), DeviceErrorKind::refused, "target is beyond the drive's 32-bit position range");
+  }
+  const DriveState drive = read_drive(deadline);
+  if (bit(drive.status_bits, options_.profile.fault_bit)) throw_alarm(deadline, "before the move");
+  const AxisProfile& profile = options_.profile;
+  const double rpm = std::max(motor_rpm_from_speed(speed), 1.0);
+  Move move;
+  move.target_pulses = target;
+  move.start_feedback = drive.feedback;
+  if (std::llabs(drive.feedback - target) > options_.tolerance_pulses) {
+    // Target, velocity and ramps first, then the trigger (modbus-axis.md).
+    if (profile.mode.present()) write_value(profile.mode, profile.mode_absolute, "write PR0 mode", deadline);
+    write_value(profile.target, target, "write target", deadline);
+    const double pulses_per_s = rpm / 60.0 * options_.pulses_per_revolution;
+    write_value(profile.velocity,
+                profile.velocity_unit == VelocityUnit::motor_rpm ? std::llround(rpm) : std::llround(pulses_per_s),
+                "write velocity", deadline);
+    auto ramp = [&](int ms_per_1000_rpm) -> std::int64_t {
+      if (profile.ramp_unit == RampUnit::ms_per_1000_rpm) return ms_per_1000_rpm;
+      return std::llround((1000.0 / 60.0 * options_.pulses_per_revolution) / (ms_per_1000_rpm / 1000.0));
+    };
+    if (profile.acceleration.present()) write_value(profile.acceleration, ramp(options_.acceleration_ms_per_1000_rpm), "write acceleration", deadline);
+    if (profile.deceleration.present()) write_value(profile.deceleration, ramp(options_.deceleration_ms_per_1000_rpm), "write deceleration", deadline);
+    run_command(profile.start_move, "trigger the move", deadline);
+    move.triggered_at_all = true;
+    move.triggered = HostClock::now();
+    const double allowed_s = kMoveDeadlineFactor * trapezoid_time_s(target - drive.feedback, std::round(rpm)) + kMoveDeadlineSlack_s;
+    move.own_deadline = move.triggered + std::chrono::duration_cast<HostClock::duration>(std::chrono::duration<double>(allowed_s));
+  } else {
+    move.finished = true;  // already there: nothing is triggered (modbus-axis.md)
+  }
+  std::lock_guard lock(state_mutex_);
+  move.id = next_move_id_++;
+  move_ = move;
+  return move.id;
+}
+
+AxisMoveResult ModbusAxis::wait_move(MoveId id, Deadline deadline) {
+  Move move;
+  {
+    std::lock_guard lock(state_mutex_);
+    if (!move_ || move_->id != id) throw std::invalid_argument(name() + ": move " + std::to_string(id) + " is not the latest move");
+    move = *move_;
+  }
+  const std::uint64_t stops_before = stop_generation_.load();
+  auto finish = [&](bool reached, std::int64_t feedback) {
+    std::lock_guard lock(state_mutex_);
+    if (move_ && move_->id == id) move_->finished = true;
+    return AxisMoveResult{reached, position_from_pulses(feedback)};
+  };
+  auto fail = [&] {
+    try_quick_stop();
+    std::lock_guard lock(state_mutex_);
+    if (move_ && move_->id == id) move_->finished = true;
+  };
+  if (!move.triggered_at_all) {
+    const DriveState drive = read_drive(deadline);
+    return finish(true, drive.feedback);
+  }
+  const AxisProfile& profile = options_.profile;
+  const auto start_deadline = move.triggered + std::chrono::milliseconds(options_.start_timeout_ms);
+  for (;;) {
+    DriveState drive;
+    try {
+      drive = read_drive(deadline);
+    } catch (const DeviceError&) {
+      fail();
+      throw;
+    }
+    const auto now = HostClock::now();
+    const bool at_target = std::llabs(drive.feedback - move.target_pulses) <= options_.tolerance_pulses;
+    if (bit(drive.status_bits, profile.fault_bit)) {
+      fail();
+      throw_alarm(deadline, "during the move");
+    }
+    if (stop_generation_.load() != stops_before) return finish(false, drive.feedback);
+    // The old "done" is still set right after the trigger: trust it only once the drive has visibly started.
+    if (!move.started && (bit(drive.status_bits, profile.running_bit) ||
+                          std::llabs(drive.feedback - move.start_feedback) > options_.tolerance_pulses)) {
+      move.started = true;
+    }
+    if (move.started && bit(drive.status_bits, profile.done_bit) && !bit(drive.status_bits, profile.running_bit) && at_target) {
+      return finish(true, drive.feedback);
+    }
+    if (!move.started && now >= start_deadline) {
+      if (at_target) return finish(true, drive.feedback);
+      fail();
+      throw DeviceError(name(), DeviceErrorKind::motion_failed,
+                        "drive did not start within " + std::to_string(options_.start_timeout_ms) + " ms of the trigger");
+    }
+    if (now >= move.own_deadline) {
+      fail();
+      throw DeviceError(name(), DeviceErrorKind::motion_failed,
+                        "move not done within its deadline (1.5x the ramp time + 1 s): feedback " + std::to_string(drive.feedback) +
+                            ", target " + std::to_string(move.target_pulses) + " pulses");
+    }
+    if (now >= deadline) {
+      fail();
+      throw DeviceError(name(), DeviceErrorKind::timeout, "move not done by the caller's deadline; the drive was told to stop");
+    }
+    std::this_thread::sleep_for(std::min<HostClock::duration>(std::chrono::milliseconds(options_.poll_interval_ms), deadline - now));
+  }
+}
+
+void ModbusAxis::stop(Deadline deadline) {
+  {
+    std::lock_guard lock(state_mutex_);
+    if (!connected_) throw DeviceError(name(), DeviceErrorKind::not_connected, "not connected");
+  }
+  ++stop_generation_;
+  run_command(options_.profile.quick_stop, "quick stop", deadline);
+}
+
+void ModbusAxis::home(Deadline deadline) {
+  {
+    std::lock_guard lock(state_mutex_);
+    if (!connected_) throw DeviceError(name(), DeviceErrorKind::not_connected, "not connected");
+  }
+  if (options_.profile.home.empty()) throw DeviceError(name(), DeviceErrorKind::refused, "the profile has no homing command");
+  const DriveState before = read_drive(deadline);
+  if (bit(before.status_bits, options_.profile.fault_bit)) throw_alarm(deadline, "before homing");
+  run_command(options_.profile.home, "start homing", deadline);
+  const auto triggered = HostClock::now();
+  bool started = false;
+  for (;;) {
+    DriveState drive;
+    try {
+      drive = read_drive(deadline);
+    } catch (const DeviceError&) {
+      try_quick_stop();
+      throw;
+    }
+    if (bit(drive.status_bits, options_.profile.fault_bit)) {
+      try_quick_stop();
+      throw_alarm(deadline, "during homing");
+    }
+    const bool running = bit(drive.status_bits, options_.profile.running_bit);
+    started = started || running || drive.feedback != before.feedback;
+    const bool settled = (started || HostClock::now() - triggered >= std::chrono::milliseconds(options_.start_timeout_ms)) && !running;
+    if (settled && bit(drive.status_bits, options_.profile.done_bit) &&
+        (options_.profile.homed_bit < 0 || bit(drive.status_bits, options_.profile.homed_bit))) {
+      std::lock_guard lock(state_mutex_);
+      homing_required_ = false;
+      detail_ = "homed";
+      return;
+    }
+    if (HostClock::now() >= deadline) {
+      try_quick_stop();
+      throw DeviceError(name(), DeviceErrorKind::timeout, "homing not finished by the deadline; the drive was told to stop");
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(options_.poll_interval_ms));
+  }
+}
+
+void ModbusAxis::set_zero(Deadline deadline) {
+  check_connection_and_config();
+  if (options_.profile.set_zero.empty()) throw DeviceError(name(), DeviceErrorKind::refused, "the profile has no set-zero command");
+  run_command(options_.profile.set_zero, "set zero", deadline);
+  // Confirm it took: the feedback reads 0 within tolerance.
+  for (;;) {
+    const DriveState drive = read_drive(deadline);
+    if (std::llabs(drive.feedback) <= options_.tolerance_pulses) return;
+    if (HostClock::now() >= deadline) {
+      throw DeviceError(name(), DeviceErrorKind::motion_failed, "set zero sent but the feedback still reads " + std::to_string(drive.feedback));
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(options_.poll_interval_ms));
+  }
+}
+
+void ModbusAxis::clear_alarm(Deadline deadline) {
+  {
+    std::lock_guard lock(state_mutex_);
+    if (!connected_) throw DeviceError(name(), DeviceErrorKind::not_connected, "not connected");
+  }
+  run_command(options_.profile.clear_alarm, "clear alarm", deadline);
+  // Read the status again: an alarm clear may lose the home (modbus-axis.md).
+  const DriveState drive = read_drive(deadline);
+  std::lock_guard lock(state_mutex_);
+  if (bit(drive.status_bits, options_.profile.fault_bit)) {
+    detail_ = "drive alarm still set after clearing";
+    return;
+  }
+  if (options_.profile.homed_bit >= 0 && !bit(drive.status_bits, options_.profile.homed_bit)) {
+    homing_required_ = true;
+    detail_ = "alarm cleared; the drive lost its home: moves are refused until it is homed";
+  } else {
+    detail_ = "alarm cleared";
+  }
+}
+
+AxisStatus ModbusAxis::status(Deadline deadline) {
+  {
+    std::lock_guard lock(state_mutex_);
+    if (!connected_) throw DeviceError(name(), DeviceErrorKind::not_connected, "not connected");
+  }
+  const DriveState drive = read_drive(deadline);
+  const AxisProfile& profile = options_.profile;
+  AxisStatus result;
+  result.fault = bit(drive.status_bits, profile.fault_bit);
+  result.enabled = bit(drive.status_bits, profile.enabled_bit);
+  result.running = bit(drive.status_bits, profile.running_bit);
+  result.done = bit(drive.status_bits, profile.done_bit);
+  result.homed = bit(drive.status_bits, profile.homed_bit);
+  result.position = position_from_pulses(drive.feedback);
+  if (result.fault && profile.alarm.present()) {
+    result.alarm_code = static_cast<int>(read_value(profile.alarm, "read alarm", deadline));
+    result.alarm_text = alarm_text(result.alarm_code);
+  }
+  return result;
+}
+
+}  // namespace scancell::drivers::modbus

@@ -1,0 +1,138 @@
+#pragma once
+// A stepper axis (turntable or calibration stage) behind a Modbus drive, through libmodbus, TCP or RTU
+// (modbus-axis.md). The register map is a profile (axis_profile.h). libmodbus is kept out of this header.
+//
+// Request policy: every request has a response timeout (`response_timeout_ms`, capped by the caller's
+// deadline) and is retried `retries` times after a timeout or a broken link (the link is reopened first);
+// exception 0x06 (busy) is retried `busy_retries` times `busy_retry_delay_ms` apart; any other exception is
+// reported with its code. libmodbus' own error recovery stays off: with MODBUS_ERROR_RECOVERY_LINK it
+// spends twice the response timeout on a timeout and flushes late replies on its own schedule.
+
+#include <atomic>
+#include <cstdint>
+#include <mutex>
+#include <optional>
+#include <string>
+
+#include <nlohmann/json_fwd.hpp>
+
+#include "drivers/axis.h"
+#include "drivers/modbus/axis_profile.h"
+
+struct _modbus;  // libmodbus' modbus_t
+
+namespace scancell::drivers::modbus {
+
+struct ModbusAxisOptions {
+  std::string transport = "tcp";  // "tcp" or "rtu"
+  std::string host;               // tcp: the drive's (or gateway's) address
+  std::uint16_t port = 502;       // tcp
+  std::string device;             // rtu: serial device, e.g. /dev/ttyUSB0
+  int baud = 115200;              // rtu
+  char parity = 'N';              // rtu: 'N', 'E' or 'O'
+  int data_bits = 8;              // rtu
+  int stop_bits = 1;              // rtu
+  AxisProfile profile = leadshine_profile();
+
+  AxisKind kind = AxisKind::rotary;
+  int pulses_per_revolution = 10000;  // motor pulses per motor revolution; checked against the drive
+  double gear_ratio = 1.0;            // rotary: motor revolutions per table revolution
+  double lead_mm = 5.0;               // linear: millimetres per motor revolution
+  int direction = +1;                 // +1: positive pulses are a positive position (CCW seen from above)
+  std::int64_t zero_position_pulses = 0;  // drive position of the axis' zero (the cell calibration's)
+
+  int tolerance_pulses = 2;           // |feedback − target| for "done"
+  int start_timeout_ms = 200;         // a move that shows no start sign within this and is not at target fails
+  int response_timeout_ms = 100;      // per request
+  int retries = 2;                    // after a timeout or a broken link
+  int busy_retries = 3;               // after exception 0x06
+  int busy_retry_delay_ms = 50;
+  int poll_interval_ms = 10;          // status polling while a move runs
+  int acceleration_ms_per_1000_rpm = 200;  // ramps, the drive's unit
+  int deceleration_ms_per_1000_rpm = 200;
+  double max_speed = 90.0;            // the driver's speed limit, °/s or mm/s
+  std::optional<double> min_position; // the driver's travel limits, deg or mm (none: unlimited)
+  std::optional<double> max_position;
+
+  void Check() const;  // throws std::invalid_argument naming the field
+  // The keys of devices.turntable / devices.stage when driver = "modbus" (config/README.md); "profile" is
+  // a built-in name or a profile object; unknown keys are refused.
+  static ModbusAxisOptions from_json(const nlohmann::json& settings);
+};
+
+class ModbusAxis final : public Axis {
+ public:
+  ModbusAxis(std::string name, ModbusAxisOptions options);
+  ~ModbusAxis() override;
+
+  // Opens the link, reads pulses per revolution (compared with config: a mismatch leaves the axis
+  // connected, in fault, refusing every move) and the status.
+  void connect(Deadline deadline) override;
+  void disconnect() override;
+  DeviceState state() const override;
+  std::string state_detail() const override;
+
+  AxisKind kind() const override { return options_.kind; }
+  MoveId start_move(double position, double speed, Deadline deadline) override;
+  AxisMoveResult wait_move(MoveId move, Deadline deadline) override;
+  void stop(Deadline deadline) override;
+  void home(Deadline deadline) override;
+  void set_zero(Deadline deadline) override;
+  void clear_alarm(Deadline deadline) override;
+  AxisStatus status(Deadline deadline) override;
+
+  // Conversions of this axis (public for tests and the daemon's display).
+  std::int64_t pulses_from_position(double position) const;
+  double position_from_pulses(std::int64_t pulses) const;
+  // Motor rpm for an axis speed (°/s or mm/s).
+  double motor_rpm_from_speed(double speed) const;
+  // The time a trapezoidal move over `pulses` takes at `rpm` with the configured ramps, seconds.
+  double trapezoid_time_s(std::int64_t pulses, double rpm) const;
+
+ private:
+  struct Move {
+    MoveId id = 0;
+    std::int64_t target_pulses = 0;
+    std::int64_t start_feedback = 0;
+    HostClock::time_point triggered;
+    HostClock::time_point own_deadline;
+    bool triggered_at_all = false;  // false: already at the target, nothing sent
+    bool started = false;
+    bool finished = false;
+  };
+  struct DriveState {
+    std::uint32_t status_bits = 0;
+    std::int64_t feedback = 0;
+  };
+
+  // Runs one request with the policy above; `call` returns libmodbus' result (-1 on error).
+  template <typename Call>
+  int request(const char* what, Deadline deadline, Call&& call);
+  void open_link(Deadline deadline);
+  void close_link();
+  std::uint32_t read_value(const RegisterField& field, const char* what, Deadline deadline);
+  void write_value(const RegisterField& field, std::int64_t value, const char* what, Deadline deadline);
+  void run_command(const std::vector<RegisterWrite>& writes, const char* what, Deadline deadline);
+  DriveState read_drive(Deadline deadline);
+  bool bit(std::uint32_t bits, int number) const { return number >= 0 && ((bits >> number) & 1u); }
+  [[noreturn]] void throw_alarm(Deadline deadline, const char* during);
+  std::string alarm_text(int code) const;
+  void try_quick_stop();
+  void check_connection_and_config() const;
+
+  ModbusAxisOptions options_;
+  mutable std::mutex link_mutex_;     // the libmodbus context: one request at a time
+  _modbus* context_ = nullptr;
+  bool link_open_ = false;
+
+  mutable std::mutex state_mutex_;
+  bool connected_ = false;
+  std::string configuration_error_;   // pulses per revolution differ from config
+  bool homing_required_ = false;      // set when an alarm clear lost "homed"
+  std::string detail_;
+  std::optional<Move> move_;
+  std::atomic<std::uint64_t> stop_generation_{0};
+  MoveId next_move_id_ = 1;
+};
+
+}  // namespace scancell::drivers::modbus
