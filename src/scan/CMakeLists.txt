@@ -1,1 +1,4 @@
-# src/scan: filled in by its issue (see DESIGN.md §3). Nothing is built here yet.
+scancell_add_library(NAME scan
+  SOURCES scan_planner.cc
+  DEPENDS geometry optics calib
+  LIBS Eigen3::Eigen)
