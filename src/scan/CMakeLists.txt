@@ -1,1 +1,6 @@
-# src/scan: filled in by its issue (see DESIGN.md §3). Nothing is built here yet.
+# src/scan: the chain of DESIGN.md §1 (equation 15) with pose interpolation, reconstruction of recorded
+# profiles, validation (merged sphere, ball bar), point-cloud files.
+scancell_add_library(NAME scan
+  SOURCES cell_chain.cc validation.cc point_cloud_io.cc
+  DEPENDS geometry optics calib
+  LIBS Eigen3::Eigen)

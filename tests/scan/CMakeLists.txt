@@ -1,1 +1,3 @@
-# tests of src/scan: filled below
+scancell_add_test(NAME scan_tests
+  SOURCES cell_chain_test.cc point_cloud_io_test.cc
+  LIBS scancell::scan scancell_test_support)
