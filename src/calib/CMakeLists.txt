@@ -9,5 +9,7 @@ scancell_add_library(NAME calib
     synthetic_sphere_scan.cc
     sphere_pose_planner.cc
     turntable_calibration.cc
+    dataset_json.cc
+    calibration_dataset.cc
   DEPENDS geometry optics
-  LIBS Eigen3::Eigen Ceres::ceres)
+  LIBS Eigen3::Eigen Ceres::ceres nlohmann_json::nlohmann_json)

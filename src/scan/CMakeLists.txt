@@ -1,6 +1,6 @@
 # src/scan: the chain of DESIGN.md §1 (equation 15) with pose interpolation, reconstruction of recorded
 # profiles, validation (merged sphere, ball bar), point-cloud files.
 scancell_add_library(NAME scan
-  SOURCES cell_chain.cc validation.cc point_cloud_io.cc
+  SOURCES cell_chain.cc validation.cc point_cloud_io.cc scan_recording.cc
   DEPENDS geometry optics calib
   LIBS Eigen3::Eigen)

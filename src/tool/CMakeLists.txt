@@ -2,6 +2,7 @@
 # in tool_commands.cc.
 scancell_add_executable(NAME scancell-tool LAYER tool
   SOURCES scancell_tool_main.cc tool_commands.cc tool_arguments.cc
-  DEPENDS geometry
+          calibrate_tcp_command.cc calibrate_turntable_command.cc fit_sphere_command.cc reconstruct_command.cc
+  DEPENDS geometry calib scan
   LIBS nlohmann_json::nlohmann_json)
 install(TARGETS scancell-tool RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

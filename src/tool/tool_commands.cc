@@ -4,9 +4,25 @@ namespace scancell::tool {
 
 // Declared here, defined in the subcommand's own file (e.g. stripe_command.cc).
 // (Issues 3 and 4 add their subcommands to this list.)
+int run_calibrate_tcp(const std::vector<std::string>& arguments);
+int run_calibrate_turntable(const std::vector<std::string>& arguments);
+int run_fit_sphere(const std::vector<std::string>& arguments);
+int run_reconstruct(const std::vector<std::string>& arguments);
 
 const std::vector<Command>& commands() {
-  static const std::vector<Command> table = {};
+  static const std::vector<Command> table = {
+      {"calibrate-tcp", "DATASET.json [--output FILE] [--paper] [--estimate-radius] [--sensor-sigma-mm S] "
+                        "[--robot-sigma-mm S] [--max-condition C]",
+       "flange_from_scanner from sphere profiles (exit 1 when the pose set is refused)", run_calibrate_tcp},
+      {"calibrate-turntable", "DATASET.json [--output FILE] [--method joint|two-circle] [--estimate-angle-offsets] "
+                              "[--angle-offset-sigma-deg S]",
+       "base_from_table from sphere scans at several table angles", run_calibrate_turntable},
+      {"fit-sphere", "CLOUD.(ply|xyz) [--radius-mm R] [--output FILE]", "geometric sphere fit of a point cloud",
+       run_fit_sphere},
+      {"reconstruct", "RECORDING.json --tcp FILE [--turntable FILE] --output CLOUD.(ply|xyz|pcd) [--frame base|table] "
+                      "[--time-offset-s T] [--max-pose-gap-s G]",
+       "recorded scanner-frame profiles + calibration -> cloud (equation 15)", run_reconstruct},
+  };
   return table;
 }
 

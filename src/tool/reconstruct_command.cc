@@ -1,0 +1,40 @@
+// scancell-tool reconstruct: recorded profiles + calibration → cloud (equation 15, docs/calibration-formats.md).
+#include <iostream>
+
+#include "scan/point_cloud_io.h"
+#include "scan/scan_recording.h"
+#include "tool/tool_arguments.h"
+
+namespace scancell::tool {
+
+int run_reconstruct(const std::vector<std::string>& arguments) {
+  const Arguments args(arguments, {"--tcp", "--turntable", "--output", "--frame", "--time-offset-s", "--max-pose-gap-s"});
+  if (args.positional().size() != 1) throw UsageError("expected one recording file");
+  const std::string output = args.required("--output");
+  scan::ReconstructionOptions options;
+  try {
+    options.frame = scan::output_frame_from_string(args.value("--frame").value_or("base"));
+    scan::cloud_format_from_path(output);
+  } catch (const std::invalid_argument& error) {
+    throw UsageError(error.what());
+  }
+  options.max_pose_gap_s = args.number("--max-pose-gap-s", options.max_pose_gap_s);
+  std::vector<std::string> calibration_paths = {args.required("--tcp")};
+  if (args.value("--turntable")) calibration_paths.push_back(*args.value("--turntable"));
+  scan::CellCalibrationFiles calibration = scan::read_cell_calibration(calibration_paths);
+  if (args.value("--time-offset-s")) {
+    calibration.calibration.camera_to_robot_time_offset_s = args.number("--time-offset-s", 0.0);
+  }
+  const scan::ScanRecording recording = scan::read_scan_recording(args.positional()[0]);
+  const scan::ReconstructionReport report = scan::reconstruct_recording(recording, calibration, options);
+  scan::write_point_cloud(output, report.points_mm);
+  std::cerr << "reconstruct: " << report.points_mm.size() << " points from " << report.profiles_used << " profiles in '"
+            << scan::to_string(options.frame) << "'";
+  if (!report.skipped_profiles.empty()) {
+    std::cerr << "; " << report.skipped_profiles.size() << " profiles skipped (no flange pose at their time)";
+  }
+  std::cerr << "\n";
+  return report.profiles_used > 0 ? 0 : 1;
+}
+
+}  // namespace scancell::tool
