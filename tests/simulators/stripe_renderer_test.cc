@@ -7,6 +7,7 @@
 
 #include "optics/laser_plane.h"
 #include "optics/reference_scanner.h"
+#include "testing_scene.h"
 
 namespace scancell::simulators {
 namespace {
@@ -32,23 +33,6 @@ struct Rig {
   optics::DltCameraModel camera;
   optics::LaserPlane plane;
 };
-
-// Per-row centre of gravity of the stripe around each row's maximum (the test's own, simple extractor).
-std::vector<Vector2d> extract_peaks(const std::vector<std::uint8_t>& image, int width, int height) {
-  std::vector<Vector2d> peaks;
-  for (int v = 0; v < height; ++v) {
-    const std::uint8_t* row = image.data() + static_cast<std::size_t>(v) * width;
-    const int best = static_cast<int>(std::max_element(row, row + width) - row);
-    if (row[best] < 40) continue;
-    double sum = 0, weighted = 0;
-    for (int u = std::max(0, best - 8); u <= std::min(width - 1, best + 8); ++u) {
-      sum += row[u];
-      weighted += row[u] * u;
-    }
-    peaks.emplace_back(weighted / sum, v);
-  }
-  return peaks;
-}
 
 TEST(StripeRenderer, SphereStripeTriangulatesOntoTheTrueSphereAtZeroNoise) {
   Rig rig;
@@ -76,7 +60,7 @@ TEST(StripeRenderer, SphereStripeTriangulatesOntoTheTrueSphereAtZeroNoise) {
   const int width = 1280, height = 1024;
   std::vector<std::uint8_t> image(static_cast<std::size_t>(width) * height);
   mutable_renderer.render(scene, FrameExposure{}, ImageView{image.data(), width, height, 0, 0});
-  const auto peaks = extract_peaks(image, width, height);
+  const auto peaks = testing::row_peaks(image, width, height);
   ASSERT_GT(peaks.size(), 300u);
   double worst = 0.0;
   for (const Vector2d& peak : peaks) {
