@@ -10,3 +10,8 @@ scancell_add_test(NAME modbus_axis_tests
   SOURCES modbus_axis_test.cc
   LIBS scancell::drivers scancell_test_support PkgConfig::MODBUS TIMEOUT 60)
 target_link_libraries(modbus_axis_tests PRIVATE util)  # openpty
+
+# Each case enters its own network namespace (root), so the fake cameras do not share port 3956.
+scancell_add_test(NAME aravis_camera_tests
+  SOURCES aravis_camera_test.cc
+  LIBS scancell::drivers scancell_test_support TIMEOUT 60)

@@ -1,0 +1,701 @@
+#include "drivers/aravis/aravis_camera.h"
+
+#include <arv.h>
+#include <time.h>
+
+#include <cmath>
+#include <condition_variable>
+#include <cstring>
+#include <deque>
+#include <mutex>
+#include <thread>
+
+#include "drivers/device_error.h"
+#include "drivers/settings_reader.h"
+
+namespace scancell::drivers::aravis {
+namespace {
+
+using namespace std::chrono_literals;
+
+// A failed open takes 1–2.5 s in Aravis (gige-camera.md): retry at this pace until the deadline.
+constexpr auto kOpenRetryPause = 200ms;
+// Pop timeout of the grab thread: how quickly it notices a stop request.
+constexpr guint64 kPopTimeout_us = 50000;
+// GigE Vision bootstrap register "Control Channel Privilege": read to probe the control channel.
+constexpr guint64 kControlChannelPrivilegeRegister = 0x0A00;
+
+double realtime_to_monotonic_offset_s() {
+  timespec realtime{}, monotonic{};
+  ::clock_gettime(CLOCK_REALTIME, &realtime);
+  ::clock_gettime(CLOCK_MONOTONIC, &monotonic);
+  return (monotonic.tv_sec - realtime.tv_sec) + (monotonic.tv_nsec - realtime.tv_nsec) * 1e-9;
+}
+
+struct ErrorHolder {
+  GError* error = nullptr;
+  ~ErrorHolder() { clear(); }
+  void clear() {
+    if (error) g_error_free(error);
+    error = nullptr;
+  }
+  GError** out() {
+    clear();
+    return &error;
+  }
+  explicit operator bool() const { return error != nullptr; }
+  std::string message() const { return error ? error->message : ""; }
+  // Device errors (timeouts, lost connection) are the link's; the rest (missing feature, bad value) are
+  // the configuration's.
+  DeviceErrorKind kind() const {
+    if (error && error->domain == ARV_DEVICE_ERROR &&
+        (error->code == ARV_DEVICE_ERROR_TIMEOUT || error->code == ARV_DEVICE_ERROR_NOT_CONNECTED ||
+         error->code == ARV_DEVICE_ERROR_TRANSFER_ERROR || error->code == ARV_DEVICE_ERROR_PROTOCOL_ERROR ||
+         error->code == ARV_DEVICE_ERROR_NOT_CONTROLLER)) {
+      return DeviceErrorKind::link_lost;
+    }
+    return DeviceErrorKind::configuration;
+  }
+};
+
+std::optional<PixelFormat> pixel_format_from_arv(ArvPixelFormat format) {
+  if (format == ARV_PIXEL_FORMAT_MONO_8) return PixelFormat::mono8;
+  if (format == ARV_PIXEL_FORMAT_MONO_12) return PixelFormat::mono12;
+  if (format == ARV_PIXEL_FORMAT_MONO_16) return PixelFormat::mono16;
+  return std::nullopt;
+}
+
+OutputSwitch output_from_json(const nlohmann::json& object, const char* key) {
+  if (!object.is_object()) throw std::invalid_argument(std::string("'") + key + "' must be an object");
+  OutputSwitch output;
+  SettingsReader reader(object);
+  reader.text("selector_feature", output.selector_feature);
+  reader.text("selector_value", output.selector_value);
+  reader.text("feature", output.value_feature);
+  if (const auto* on = reader.raw("on")) output.on_value = *on;
+  if (const auto* off = reader.raw("off")) output.off_value = *off;
+  reader.refuse_unknown();
+  if (output.value_feature.empty()) throw std::invalid_argument(std::string("'") + key + ".feature' is required");
+  for (const auto* value : {&output.on_value, &output.off_value}) {
+    if (!value->is_boolean() && !value->is_number_integer() && !value->is_string()) {
+      throw std::invalid_argument(std::string("'") + key + "' on/off must be booleans, integers or strings");
+    }
+  }
+  return output;
+}
+
+CameraSettings settings_from_json(const nlohmann::json& object) {
+  CameraSettings settings;
+  SettingsReader reader(object);
+  reader.integer("width", settings.width, 0, 1 << 16);
+  reader.integer("height", settings.height, 0, 1 << 16);
+  reader.integer("offset_x", settings.offset_x, 0, 1 << 16);
+  reader.integer("offset_y", settings.offset_y, 0, 1 << 16);
+  std::string format = pixel_format_name(settings.pixel_format);
+  reader.text("pixel_format", format);
+  if (format == "Mono8") settings.pixel_format = PixelFormat::mono8;
+  else if (format == "Mono12") settings.pixel_format = PixelFormat::mono12;
+  else if (format == "Mono16") settings.pixel_format = PixelFormat::mono16;
+  else throw std::invalid_argument("'settings.pixel_format' must be Mono8, Mono12 or Mono16");
+  reader.number("exposure_us", settings.exposure_us, 1e-3, 1e8);
+  reader.number("gain", settings.gain, 0.0, 1e6);
+  reader.number("frame_rate_hz", settings.frame_rate_hz, 0.0, 1e6);
+  std::string trigger = settings.trigger_mode == TriggerMode::software ? "software" : "free_run";
+  reader.text("trigger_mode", trigger);
+  if (trigger != "software" && trigger != "free_run") throw std::invalid_argument("'settings.trigger_mode' must be free_run or software");
+  settings.trigger_mode = trigger == "software" ? TriggerMode::software : TriggerMode::free_run;
+  reader.integer("packet_size_bytes", settings.packet_size_bytes, 0, 16384);
+  reader.integer("packet_delay_ticks", settings.packet_delay_ticks, 0, 1 << 30);
+  reader.refuse_unknown();
+  settings.Check();
+  return settings;
+}
+
+}  // namespace
+
+std::uint64_t frames_skipped(std::uint64_t previous, std::uint64_t current) {
+  if (previous > 0xFFFF || current > 0xFFFF) return current > previous ? current - previous - 1 : 0;
+  std::uint64_t step = (current - previous) & 0xFFFF;
+  if (current < previous && step > 1) --step;  // GigE Vision 1.x ids wrap from 65535 to 1, skipping 0
+  return step == 0 ? 0 : step - 1;
+}
+
+void AravisCameraOptions::Check() const {
+  if (camera.empty()) throw std::invalid_argument("'camera' (address or Aravis id) is required");
+  if (buffer_count < 2) throw std::invalid_argument("'buffer_count' must be >= 2");
+  if (queue_frames < 1) throw std::invalid_argument("'queue_frames' must be >= 1");
+  if (socket_buffer_bytes < 0) throw std::invalid_argument("'socket_buffer_bytes' must be >= 0 (0 = auto)");
+  if (frame_timeout_ms < 100) throw std::invalid_argument("'frame_timeout_ms' must be >= 100");
+  if (settings) settings->Check();
+  clock.Check();
+}
+
+AravisCameraOptions AravisCameraOptions::from_json(const nlohmann::json& settings) {
+  AravisCameraOptions options;
+  SettingsReader reader(settings);
+  reader.text("camera", options.camera);
+  reader.integer("buffer_count", options.buffer_count, 2, 1024);
+  reader.integer("queue_frames", options.queue_frames, 1, 1024);
+  reader.integer("socket_buffer_bytes", options.socket_buffer_bytes, 0, 1 << 30);
+  reader.integer("frame_timeout_ms", options.frame_timeout_ms, 100, 600000);
+  std::string mark = "exposure_start";
+  reader.text("timestamp_mark", mark);
+  if (mark != "exposure_start" && mark != "exposure_end") throw std::invalid_argument("'timestamp_mark' must be exposure_start or exposure_end");
+  options.timestamp_mark = mark == "exposure_start" ? TimestampMark::exposure_start : TimestampMark::exposure_end;
+  if (const auto* laser = reader.raw("laser_output")) options.laser = output_from_json(*laser, "laser_output");
+  if (const auto* light = reader.raw("light_output")) options.light = output_from_json(*light, "light_output");
+  if (const auto* initial = reader.raw("settings")) options.settings = settings_from_json(*initial);
+  reader.refuse_unknown();
+  options.Check();
+  return options;
+}
+
+struct AravisCamera::Impl {
+  AravisCamera& owner;
+  AravisCameraOptions options;
+
+  // The camera objects: guarded by control_mutex (one control request at a time from our side).
+  mutable std::mutex control_mutex;
+  ArvCamera* camera = nullptr;
+  gulong control_lost_handler = 0;
+  ArvStream* stream = nullptr;
+  std::thread grabber;
+  std::atomic<bool> grabbing{false};
+
+  // Shared with the grab thread and Aravis' control-lost thread.
+  mutable std::mutex mutex;
+  std::condition_variable changed;
+  bool connected = false;
+  bool lost = false;
+  std::string detail;
+  std::string lost_reason;
+  std::optional<CameraSettings> applied;
+  std::optional<bool> laser_on;
+  std::optional<bool> light_on;
+  std::deque<Frame> queue;
+  CameraStatistics statistics;
+  std::uint64_t frame_index = 0;
+  std::optional<std::uint64_t> last_raw_frame_id;
+  std::uint64_t unwrapped_frame_id = 0;
+  ClockMapper clock;
+  HostClock::time_point last_frame_at;
+
+  Impl(AravisCamera& o, AravisCameraOptions opts) : owner(o), options(std::move(opts)), clock(options.clock) {}
+
+  [[noreturn]] void fail(DeviceErrorKind kind, const std::string& message) const {
+    throw DeviceError(owner.name(), kind, message);
+  }
+  void check(const ErrorHolder& error, const std::string& what) {
+    if (!error) return;
+    if (error.kind() == DeviceErrorKind::link_lost) mark_lost(what + ": " + error.message());
+    fail(error.kind(), what + ": " + error.message());
+  }
+  void require_usable() const {
+    std::lock_guard lock(mutex);
+    if (!connected) fail(DeviceErrorKind::not_connected, "not connected");
+    if (lost) fail(DeviceErrorKind::link_lost, "camera lost (" + lost_reason + "); connect() again");
+  }
+
+  void mark_lost(const std::string& why) {
+    std::lock_guard lock(mutex);
+    if (!lost) {
+      lost = true;
+      lost_reason = why;
+      detail = "lost: " + why;
+    }
+    changed.notify_all();
+  }
+
+  static void on_control_lost(ArvDevice*, gpointer user_data) {
+    // Runs on an Aravis thread, seconds after the camera went away (gige-camera.md pitfall 8).
+    static_cast<Impl*>(user_data)->mark_lost("Aravis reported control lost");
+  }
+
+  void release_camera() {
+    // Called with control_mutex held and the stream stopped.
+    if (!camera) return;
+    ArvDevice* device = arv_camera_get_device(camera);
+    if (control_lost_handler) g_signal_handler_disconnect(device, control_lost_handler);  // before unref
+    control_lost_handler = 0;
+    g_object_unref(camera);
+    camera = nullptr;
+  }
+
+  void stop_grabbing() {
+    // Called with control_mutex held.
+    grabbing = false;
+    if (grabber.joinable()) grabber.join();
+    if (stream) {
+      if (camera) {
+        ErrorHolder ignored;
+        arv_camera_stop_acquisition(camera, ignored.out());  // fails harmlessly when the camera is gone
+      }
+      g_object_unref(stream);
+      stream = nullptr;
+    }
+    std::lock_guard lock(mutex);
+    queue.clear();
+  }
+
+  // --- configuration -------------------------------------------------------------------------------------
+
+  CameraConfigureReport apply(const CameraSettings& wanted) {
+    // Called with control_mutex held.
+    CameraConfigureReport report;
+    ErrorHolder error;
+    CameraSettings& got = report.applied;
+    got = wanted;
+    auto warn_if = [&](bool changed, const std::string& what) {
+      if (changed) report.warnings.push_back(what);
+    };
+    gint sensor_width = 0, sensor_height = 0;
+    arv_camera_get_sensor_size(camera, &sensor_width, &sensor_height, error.out());
+    check(error, "read the sensor size");
+    const int width = wanted.width > 0 ? wanted.width : sensor_width - wanted.offset_x;
+    const int height = wanted.height > 0 ? wanted.height : sensor_height - wanted.offset_y;
+    if (width <= 0 || height <= 0 || wanted.offset_x + width > sensor_width || wanted.offset_y + height > sensor_height) {
+      // Refused before anything is written: some cameras (the fake one) would take it and stream garbage.
+      fail(DeviceErrorKind::refused, "region " + std::to_string(width) + "x" + std::to_string(height) + "+" +
+                                         std::to_string(wanted.offset_x) + "+" + std::to_string(wanted.offset_y) +
+                                         " does not fit the " + std::to_string(sensor_width) + "x" +
+                                         std::to_string(sensor_height) + " sensor");
+    }
+    arv_camera_set_pixel_format_from_string(camera, pixel_format_name(wanted.pixel_format), error.out());
+    check(error, std::string("set PixelFormat ") + pixel_format_name(wanted.pixel_format));
+    const char* format = arv_camera_get_pixel_format_as_string(camera, error.out());
+    check(error, "read PixelFormat");
+    if (!format || std::strcmp(format, pixel_format_name(wanted.pixel_format)) != 0) {
+      fail(DeviceErrorKind::configuration, std::string("PixelFormat reads back as ") + (format ? format : "?"));
+    }
+    arv_camera_set_region(camera, wanted.offset_x, wanted.offset_y, width, height, error.out());
+    check(error, "set the region (OffsetX, OffsetY, Width, Height)");
+    gint x = 0, y = 0, w = 0, h = 0;
+    arv_camera_get_region(camera, &x, &y, &w, &h, error.out());
+    check(error, "read the region");
+    got.offset_x = x;
+    got.offset_y = y;
+    got.width = w;
+    got.height = h;
+    warn_if(x != wanted.offset_x || y != wanted.offset_y || w != width || h != height,
+            "region set to " + std::to_string(w) + "x" + std::to_string(h) + "+" + std::to_string(x) + "+" +
+                std::to_string(y) + " instead of " + std::to_string(width) + "x" + std::to_string(height) + "+" +
+                std::to_string(wanted.offset_x) + "+" + std::to_string(wanted.offset_y));
+    // Aravis falls back to ExposureTimeAbs / GainRaw where the SFNC names are missing (the fake camera).
+    arv_camera_set_exposure_time(camera, wanted.exposure_us, error.out());
+    check(error, "set ExposureTime");
+    got.exposure_us = arv_camera_get_exposure_time(camera, error.out());
+    check(error, "read ExposureTime");
+    warn_if(std::abs(got.exposure_us - wanted.exposure_us) > 1e-3 * wanted.exposure_us + 0.5,
+            "exposure " + std::to_string(got.exposure_us) + " us instead of " + std::to_string(wanted.exposure_us));
+    if (arv_camera_is_gain_available(camera, error.out())) {
+      arv_camera_set_gain(camera, wanted.gain, error.out());
+      check(error, "set Gain");
+      got.gain = arv_camera_get_gain(camera, error.out());
+      check(error, "read Gain");
+      warn_if(std::abs(got.gain - wanted.gain) > 1e-3 * std::max(1.0, wanted.gain), "gain " + std::to_string(got.gain) + " instead of " + std::to_string(wanted.gain));
+    } else {
+      check(error, "look for Gain");
+      warn_if(wanted.gain != 0.0, "the camera has no gain feature: gain left alone");
+      got.gain = 0.0;
+    }
+    if (wanted.frame_rate_hz > 0.0) {
+      if (arv_camera_is_frame_rate_available(camera, error.out())) {
+        arv_camera_set_frame_rate(camera, wanted.frame_rate_hz, error.out());  // sets AcquisitionFrameRateEnable too
+        check(error, "set AcquisitionFrameRate");
+        got.frame_rate_hz = arv_camera_get_frame_rate(camera, error.out());
+        check(error, "read AcquisitionFrameRate");
+        warn_if(std::abs(got.frame_rate_hz - wanted.frame_rate_hz) > 1e-3 * wanted.frame_rate_hz,
+                "frame rate " + std::to_string(got.frame_rate_hz) + " Hz instead of " + std::to_string(wanted.frame_rate_hz));
+      } else {
+        check(error, "look for AcquisitionFrameRate");
+        warn_if(true, "the camera has no frame-rate feature: it runs at its own rate");
+        got.frame_rate_hz = 0.0;
+      }
+    }
+    // After the frame rate: Aravis' set_frame_rate turns the FrameStart trigger off on some cameras.
+    if (wanted.trigger_mode == TriggerMode::software) {
+      arv_camera_set_trigger(camera, "Software", error.out());
+      check(error, "set TriggerMode On / TriggerSource Software");
+    } else {
+      arv_camera_clear_triggers(camera, error.out());
+      check(error, "set TriggerMode Off");
+    }
+    arv_camera_set_acquisition_mode(camera, ARV_ACQUISITION_MODE_CONTINUOUS, error.out());
+    check(error, "set AcquisitionMode Continuous");
+    if (ARV_IS_GV_DEVICE(arv_camera_get_device(camera))) {
+      if (wanted.packet_size_bytes > 0) {
+        arv_camera_gv_set_packet_size(camera, wanted.packet_size_bytes, error.out());
+        check(error, "set GevSCPSPacketSize");
+      }
+      got.packet_size_bytes = static_cast<int>(arv_camera_gv_get_packet_size(camera, error.out()));
+      check(error, "read GevSCPSPacketSize");
+      warn_if(wanted.packet_size_bytes > 0 && got.packet_size_bytes != wanted.packet_size_bytes,
+              "packet size " + std::to_string(got.packet_size_bytes) + " instead of " + std::to_string(wanted.packet_size_bytes));
+      ArvDevice* device = arv_camera_get_device(camera);
+      if (arv_device_get_feature(device, "GevSCPD")) {
+        arv_device_set_integer_feature_value(device, "GevSCPD", wanted.packet_delay_ticks, error.out());
+        check(error, "set GevSCPD");
+        got.packet_delay_ticks = static_cast<int>(arv_device_get_integer_feature_value(device, "GevSCPD", error.out()));
+        check(error, "read GevSCPD");
+        warn_if(got.packet_delay_ticks != wanted.packet_delay_ticks, "packet delay " + std::to_string(got.packet_delay_ticks) + " ticks");
+      } else {
+        warn_if(wanted.packet_delay_ticks != 0, "the camera has no GevSCPD: packet delay left alone");
+        got.packet_delay_ticks = 0;
+      }
+    }
+    return report;
+  }
+
+  void write_output(const OutputSwitch& output, bool on, const char* which) {
+    // Called with control_mutex held.
+    if (!output.configured()) fail(DeviceErrorKind::configuration, std::string("no camera output configured for the ") + which);
+    ArvDevice* device = arv_camera_get_device(camera);
+    ErrorHolder error;
+    if (!output.selector_feature.empty()) {
+      arv_device_set_string_feature_value(device, output.selector_feature.c_str(), output.selector_value.c_str(), error.out());
+      check(error, "set " + output.selector_feature + " = " + output.selector_value);
+    }
+    const nlohmann::json& value = on ? output.on_value : output.off_value;
+    const char* feature = output.value_feature.c_str();
+    bool matches = false;
+    if (value.is_boolean()) {
+      arv_device_set_boolean_feature_value(device, feature, value.get<bool>(), error.out());
+      check(error, std::string("set ") + feature);
+      matches = static_cast<bool>(arv_device_get_boolean_feature_value(device, feature, error.out())) == value.get<bool>();
+    } else if (value.is_number_integer()) {
+      arv_device_set_integer_feature_value(device, feature, value.get<gint64>(), error.out());
+      check(error, std::string("set ") + feature);
+      matches = arv_device_get_integer_feature_value(device, feature, error.out()) == value.get<gint64>();
+    } else {
+      arv_device_set_string_feature_value(device, feature, value.get<std::string>().c_str(), error.out());
+      check(error, std::string("set ") + feature);
+      const char* read = arv_device_get_string_feature_value(device, feature, error.out());
+      matches = read && value.get<std::string>() == read;
+    }
+    check(error, std::string("read ") + feature);
+    if (!matches) fail(DeviceErrorKind::configuration, std::string(feature) + " did not take the " + which + " value " + value.dump());
+  }
+
+  // --- streaming -----------------------------------------------------------------------------------------
+
+  void grab_loop() {
+    while (grabbing) {
+      ArvBuffer* buffer = arv_stream_timeout_pop_buffer(stream, kPopTimeout_us);
+      if (!buffer) {
+        bool probe = false;
+        {
+          std::lock_guard lock(mutex);
+          probe = !lost && applied && applied->trigger_mode == TriggerMode::free_run &&
+                  HostClock::now() - last_frame_at > std::chrono::milliseconds(options.frame_timeout_ms);
+          if (probe) last_frame_at = HostClock::now();  // one probe per timeout
+        }
+        if (probe) probe_control_channel();
+        continue;
+      }
+      handle_buffer(buffer);
+      arv_stream_push_buffer(stream, buffer);
+    }
+  }
+
+  void probe_control_channel() {
+    // No frame for a while: ask the camera directly instead of waiting for Aravis' control-lost.
+    ArvDevice* device = arv_camera_get_device(camera);
+    ErrorHolder error;
+    guint32 value = 0;
+    if (!arv_device_read_register(device, kControlChannelPrivilegeRegister, &value, error.out())) {
+      mark_lost("no frame for " + std::to_string(options.frame_timeout_ms) + " ms and the control channel does not answer (" + error.message() + ")");
+    }
+  }
+
+  void handle_buffer(ArvBuffer* buffer) {
+    const ArvBufferStatus status = arv_buffer_get_status(buffer);
+    const std::uint64_t raw_id = arv_buffer_get_frame_id(buffer);
+    std::lock_guard lock(mutex);
+    last_frame_at = HostClock::now();
+    if (last_raw_frame_id) {
+      const std::uint64_t skipped = frames_skipped(*last_raw_frame_id, raw_id);
+      statistics.frames_lost += skipped;
+      unwrapped_frame_id += skipped + 1;
+    } else {
+      unwrapped_frame_id = raw_id;
+    }
+    last_raw_frame_id = raw_id;
+    if (status != ARV_BUFFER_STATUS_SUCCESS) {
+      ++statistics.frames_incomplete;
+      return;
+    }
+    const auto format = pixel_format_from_arv(arv_buffer_get_image_pixel_format(buffer));
+    if (!format) {
+      ++statistics.frames_incomplete;
+      return;
+    }
+    Frame frame;
+    frame.frame_index = frame_index++;
+    frame.camera_frame_id = unwrapped_frame_id;
+    frame.width = arv_buffer_get_image_width(buffer);
+    frame.height = arv_buffer_get_image_height(buffer);
+    frame.pixel_format = *format;
+    frame.exposure_us = applied ? applied->exposure_us : 0.0;
+    size_t size = 0;
+    const auto* data = static_cast<const std::uint8_t*>(arv_buffer_get_data(buffer, &size));
+    const std::size_t expected = static_cast<std::size_t>(frame.width) * frame.height * bytes_per_pixel(frame.pixel_format);
+    if (!data || size < expected) {
+      ++statistics.frames_incomplete;
+      return;
+    }
+    frame.pixels.assign(data, data + expected);
+    // The camera's stamp against the host time the frame's first packet arrived (Aravis' system time stamp
+    // is wall-clock, taken to the monotonic clock here): the mapper keeps the lower envelope.
+    frame.camera_time_s = arv_buffer_get_timestamp(buffer) * 1e-9;
+    const double receive_s = arv_buffer_get_system_timestamp(buffer) * 1e-9 + realtime_to_monotonic_offset_s();
+    clock.observe(frame.camera_time_s, receive_s);
+    const double half_exposure_s = frame.exposure_us * 0.5e-6;
+    frame.mid_exposure_time_s = clock.host_time_or_throw(frame.camera_time_s) +
+                                (options.timestamp_mark == TimestampMark::exposure_start ? half_exposure_s : -half_exposure_s);
+    if (queue.size() >= static_cast<std::size_t>(options.queue_frames)) {
+      queue.pop_front();
+      ++statistics.frames_dropped;
+    }
+    queue.push_back(std::move(frame));
+    ++statistics.frames_delivered;
+    changed.notify_all();
+  }
+};
+
+AravisCamera::AravisCamera(std::string name, AravisCameraOptions options) : Camera(std::move(name)) {
+  options.Check();
+  impl_ = std::make_unique<Impl>(*this, std::move(options));
+}
+
+AravisCamera::~AravisCamera() { disconnect(); }
+
+void AravisCamera::connect(Deadline deadline) {
+  Impl& d = *impl_;
+  std::lock_guard control(d.control_mutex);
+  d.stop_grabbing();
+  d.release_camera();
+  {
+    std::lock_guard lock(d.mutex);
+    d.connected = false;
+    d.lost = false;
+    d.lost_reason.clear();
+    d.detail = "connecting";
+  }
+  std::string failure;
+  for (;;) {
+    ErrorHolder error;
+    ArvCamera* camera = arv_camera_new(d.options.camera.c_str(), error.out());
+    if (camera) {
+      ArvDevice* device = arv_camera_get_device(camera);
+      // Back inside the heartbeat window the old session may still hold control (gige-camera.md).
+      if (!ARV_IS_GV_DEVICE(device) || arv_gv_device_is_controller(ARV_GV_DEVICE(device))) {
+        d.camera = camera;
+        d.control_lost_handler = g_signal_connect(device, "control-lost", G_CALLBACK(&Impl::on_control_lost), &d);
+        break;
+      }
+      failure = "opened without the control channel (another client, or a stale session)";
+      g_object_unref(camera);
+    } else {
+      failure = error.message();
+    }
+    if (HostClock::now() + kOpenRetryPause >= deadline) {
+      std::lock_guard lock(d.mutex);
+      d.detail = "cannot open " + d.options.camera + ": " + failure;
+      d.fail(DeviceErrorKind::link_lost, "cannot open camera " + d.options.camera + ": " + failure);
+    }
+    std::this_thread::sleep_for(kOpenRetryPause);
+  }
+  {
+    std::lock_guard lock(d.mutex);
+    d.connected = true;
+    ErrorHolder error;
+    const char* vendor = arv_camera_get_vendor_name(d.camera, error.out());
+    const char* model = arv_camera_get_model_name(d.camera, error.out());
+    const char* id = arv_camera_get_device_id(d.camera, error.out());
+    d.detail = std::string(vendor ? vendor : "?") + " " + (model ? model : "?") + " (" + (id ? id : "?") + ")";
+  }
+  // The whole configuration again: the last settings (or the configured ones) and the outputs.
+  std::optional<CameraSettings> settings;
+  std::optional<bool> laser, light;
+  {
+    std::lock_guard lock(d.mutex);
+    settings = d.applied ? d.applied : d.options.settings;
+    laser = d.laser_on;
+    light = d.light_on;
+  }
+  try {
+    if (settings) {
+      const CameraConfigureReport report = d.apply(*settings);
+      std::lock_guard lock(d.mutex);
+      d.applied = report.applied;
+    }
+    if (laser) d.write_output(d.options.laser, *laser, "laser");
+    if (light) d.write_output(d.options.light, *light, "light");
+  } catch (...) {
+    d.release_camera();
+    std::lock_guard lock(d.mutex);
+    d.connected = false;
+    throw;
+  }
+}
+
+void AravisCamera::disconnect() {
+  Impl& d = *impl_;
+  std::lock_guard control(d.control_mutex);
+  d.stop_grabbing();
+  d.release_camera();
+  std::lock_guard lock(d.mutex);
+  d.connected = false;
+  d.changed.notify_all();
+}
+
+DeviceState AravisCamera::state() const {
+  std::lock_guard lock(impl_->mutex);
+  if (!impl_->connected) return DeviceState::disconnected;
+  if (impl_->lost) return DeviceState::fault;
+  return impl_->grabbing ? DeviceState::busy : DeviceState::ready;
+}
+
+std::string AravisCamera::state_detail() const {
+  std::lock_guard lock(impl_->mutex);
+  return impl_->detail;
+}
+
+CameraConfigureReport AravisCamera::configure(const CameraSettings& settings, Deadline /*deadline*/) {
+  // Each GVCP request is bounded by Aravis' own timeout and retries; the deadline is not split further.
+  settings.Check();
+  Impl& d = *impl_;
+  std::lock_guard control(d.control_mutex);
+  d.require_usable();
+  if (d.grabbing) d.fail(DeviceErrorKind::refused, "configure() while streaming: stop the stream first");
+  CameraConfigureReport report = d.apply(settings);
+  std::lock_guard lock(d.mutex);
+  d.applied = report.applied;
+  return report;
+}
+
+CameraSettings AravisCamera::settings() const {
+  std::lock_guard lock(impl_->mutex);
+  return impl_->applied.value_or(CameraSettings{});
+}
+
+void AravisCamera::start_stream(Deadline /*deadline*/) {
+  Impl& d = *impl_;
+  std::lock_guard control(d.control_mutex);
+  d.require_usable();
+  if (d.grabbing) return;
+  ErrorHolder error;
+  const guint payload = arv_camera_get_payload(d.camera, error.out());
+  d.check(error, "read PayloadSize");
+  d.stream = arv_camera_create_stream(d.camera, nullptr, nullptr, error.out());
+  d.check(error, "create the stream");
+  if (!d.stream) d.fail(DeviceErrorKind::link_lost, "Aravis created no stream");
+  if (ARV_IS_GV_STREAM(d.stream)) {
+    // The default receive buffer loses almost every frame off the packet-socket path (gige-camera.md 2).
+    if (d.options.socket_buffer_bytes > 0) {
+      g_object_set(d.stream, "socket-buffer", ARV_GV_STREAM_SOCKET_BUFFER_FIXED, "socket-buffer-size",
+                   d.options.socket_buffer_bytes, nullptr);
+    } else {
+      g_object_set(d.stream, "socket-buffer", ARV_GV_STREAM_SOCKET_BUFFER_AUTO, nullptr);
+    }
+  }
+  for (int i = 0; i < d.options.buffer_count; ++i) arv_stream_push_buffer(d.stream, arv_buffer_new(payload, nullptr));
+  {
+    std::lock_guard lock(d.mutex);
+    d.queue.clear();
+    d.last_raw_frame_id.reset();
+    d.last_frame_at = HostClock::now();
+  }
+  arv_camera_start_acquisition(d.camera, error.out());
+  if (error) {
+    g_object_unref(d.stream);
+    d.stream = nullptr;
+    d.check(error, "AcquisitionStart");
+  }
+  d.grabbing = true;
+  d.grabber = std::thread([&d] { d.grab_loop(); });
+}
+
+void AravisCamera::stop_stream(Deadline /*deadline*/) {
+  std::lock_guard control(impl_->control_mutex);
+  impl_->stop_grabbing();
+}
+
+bool AravisCamera::streaming() const { return impl_->grabbing; }
+
+std::optional<Frame> AravisCamera::wait_frame(Deadline deadline) {
+  Impl& d = *impl_;
+  std::unique_lock lock(d.mutex);
+  if (!d.connected) d.fail(DeviceErrorKind::not_connected, "not connected");
+  d.changed.wait_until(lock, deadline, [&] { return !d.queue.empty() || d.lost || !d.connected; });
+  if (!d.queue.empty()) {
+    Frame frame = std::move(d.queue.front());
+    d.queue.pop_front();
+    return frame;
+  }
+  if (d.lost) d.fail(DeviceErrorKind::link_lost, "camera lost while streaming (" + d.lost_reason + ")");
+  if (!d.connected) d.fail(DeviceErrorKind::not_connected, "disconnected while waiting for a frame");
+  return std::nullopt;
+}
+
+Frame AravisCamera::trigger_frame(Deadline deadline) {
+  Impl& d = *impl_;
+  {
+    std::lock_guard control(d.control_mutex);
+    d.require_usable();
+    {
+      std::lock_guard lock(d.mutex);
+      if (!d.grabbing || !d.applied || d.applied->trigger_mode != TriggerMode::software) {
+        d.fail(DeviceErrorKind::refused, "trigger_frame() needs the stream started in software-trigger mode");
+      }
+      d.queue.clear();
+    }
+    ErrorHolder error;
+    arv_camera_software_trigger(d.camera, error.out());
+    d.check(error, "TriggerSoftware");
+  }
+  std::optional<Frame> frame = wait_frame(deadline);
+  if (!frame) {
+    // No frame: find out whether the camera is still there before calling it a timeout.
+    std::lock_guard control(d.control_mutex);
+    d.probe_control_channel();
+    d.require_usable();
+    d.fail(DeviceErrorKind::timeout, "no frame came for the software trigger before the deadline");
+  }
+  return std::move(*frame);
+}
+
+void AravisCamera::set_output(CameraOutput output, bool on, Deadline /*deadline*/) {
+  Impl& d = *impl_;
+  std::lock_guard control(d.control_mutex);
+  d.require_usable();
+  const bool laser = output == CameraOutput::laser;
+  d.write_output(laser ? d.options.laser : d.options.light, on, laser ? "laser" : "light");
+  std::lock_guard lock(d.mutex);
+  (laser ? d.laser_on : d.light_on) = on;
+}
+
+CameraStatistics AravisCamera::statistics() const {
+  Impl& d = *impl_;
+  std::lock_guard control(d.control_mutex);
+  std::lock_guard lock(d.mutex);
+  CameraStatistics result = d.statistics;
+  if (d.stream) {
+    guint64 completed = 0, failures = 0, underruns = 0;
+    arv_stream_get_statistics(d.stream, &completed, &failures, &underruns);
+    result.buffer_underruns = underruns;
+  }
+  return result;
+}
+
+long long AravisCamera::integer_feature(const std::string& feature) {
+  Impl& d = *impl_;
+  std::lock_guard control(d.control_mutex);
+  d.require_usable();
+  ErrorHolder error;
+  const gint64 value = arv_device_get_integer_feature_value(arv_camera_get_device(d.camera), feature.c_str(), error.out());
+  d.check(error, "read " + feature);
+  return value;
+}
+
+}  // namespace scancell::drivers::aravis
