@@ -1,1 +1,13 @@
-# src/calib: filled in by its issue (see DESIGN.md §3). Nothing is built here yet.
+# src/calib: fits (plane, circle, sphere), scanner, TCP and turntable calibration, pose planning, Ceres cost
+# functions (DESIGN.md §2, §3).
+scancell_add_library(NAME calib
+  SOURCES
+    plane_fit.cc
+    sphere_fit.cc
+    circle_fit.cc
+    tcp_calibration.cc
+    synthetic_sphere_scan.cc
+    sphere_pose_planner.cc
+    turntable_calibration.cc
+  DEPENDS geometry optics
+  LIBS Eigen3::Eigen Ceres::ceres)
