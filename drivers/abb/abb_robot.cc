@@ -17,6 +17,8 @@ namespace {
 constexpr std::chrono::milliseconds kStopOnDisconnectBudget{500};
 // MOTION_DONE frames that came before their move's reply was processed are kept this many at most.
 constexpr std::size_t kUnclaimedMotionDoneLimit = 8;
+// How often the status is read while waiting for the robot to come to rest after a (re)connect.
+constexpr std::chrono::milliseconds kStillPollInterval{20};
 
 double read_controller_time(PayloadReader& reader) {
   const double seconds = reader.u32();
@@ -118,8 +120,22 @@ void AbbRobot::open_links(Deadline deadline) {
   // After every (re)connect: PING first, then the state, before anything may move (abb-link.md).
   require_ok(command_link_.request(MessageType::ping, {}, deadline), "PING (command port)");
   require_ok(stream_link_.request(MessageType::ping, {}, deadline), "PING (stream port)");
-  Reply status_reply = command_link_.request(MessageType::status, {}, deadline);
-  require_ok(status_reply, "STATUS");
+  // The state again; a move the old link left is being stopped by the controller (it decelerates):
+  // wait until the robot is still, so the first move after a reconnect starts from rest.
+  Reply status_reply;
+  for (;;) {
+    status_reply = command_link_.request(MessageType::status, {}, deadline);
+    require_ok(status_reply, "STATUS");
+    if (status_reply.payload.size() != 8) {
+      throw DeviceError(name(), DeviceErrorKind::protocol, "STATUS reply of " + std::to_string(status_reply.payload.size()) + " bytes");
+    }
+    PayloadReader reader(status_reply.payload);
+    if (!RobotFlags::from_bits(reader.u32()).moving) break;
+    if (HostClock::now() + kStillPollInterval >= deadline) {
+      throw DeviceError(name(), DeviceErrorKind::timeout, "the robot is still moving after the reconnect");
+    }
+    std::this_thread::sleep_for(kStillPollInterval);
+  }
   const Reply clock_reply = command_link_.request(MessageType::clock, {}, deadline);
   require_ok(clock_reply, "CLOCK");
   PayloadReader clock_reader(clock_reply.payload);

@@ -330,12 +330,24 @@ void ModbusAxis::throw_alarm(Deadline deadline, const char* during) {
   throw DeviceError(name(), DeviceErrorKind::alarm, std::string(during) + ": drive alarm " + hex(code) + ": " + meaning, code);
 }
 
-void ModbusAxis::try_quick_stop() {
+bool ModbusAxis::try_quick_stop() {
   try {
     run_command(options_.profile.quick_stop, "quick stop", deadline_in(kQuickStopBudget));
+    return true;
   } catch (const std::exception&) {
-    // Best effort: the link may be what failed.
+    // The link may be what failed: stop_abandoned_move() sends it again once the link is back.
+    return false;
   }
+}
+
+void ModbusAxis::stop_abandoned_move(Deadline deadline) {
+  {
+    std::lock_guard lock(state_mutex_);
+    if (!abandoned_move_) return;
+  }
+  run_command(options_.profile.quick_stop, "quick stop of the move abandoned on a lost link", deadline);
+  std::lock_guard lock(state_mutex_);
+  abandoned_move_ = false;
 }
 
 void ModbusAxis::check_connection_and_config() const {
@@ -414,6 +426,7 @@ MoveId ModbusAxis::start_move(double position, double speed, Deadline deadline) 
   if (target < std::numeric_limits<std::int32_t>::min() || target > std::numeric_limits<std::int32_t>::max()) {
     throw DeviceError(name(), DeviceErrorKind::refused, "target is beyond the drive's 32-bit position range");
   }
+  stop_abandoned_move(deadline);
   const DriveState drive = read_drive(deadline);
   if (bit(drive.status_bits, options_.profile.fault_bit)) throw_alarm(deadline, "before the move");
   const AxisProfile& profile = options_.profile;
@@ -463,8 +476,9 @@ AxisMoveResult ModbusAxis::wait_move(MoveId id, Deadline deadline) {
     return AxisMoveResult{reached, position_from_pulses(feedback)};
   };
   auto fail = [&] {
-    try_quick_stop();
+    const bool stopped = try_quick_stop();
     std::lock_guard lock(state_mutex_);
+    if (!stopped) abandoned_move_ = true;
     if (move_ && move_->id == id) move_->finished = true;
   };
   if (!move.triggered_at_all) {
@@ -531,6 +545,7 @@ void ModbusAxis::home(Deadline deadline) {
     if (!connected_) throw DeviceError(name(), DeviceErrorKind::not_connected, "not connected");
   }
   if (options_.profile.home.empty()) throw DeviceError(name(), DeviceErrorKind::refused, "the profile has no homing command");
+  stop_abandoned_move(deadline);
   const DriveState before = read_drive(deadline);
   if (bit(before.status_bits, options_.profile.fault_bit)) throw_alarm(deadline, "before homing");
   run_command(options_.profile.home, "start homing", deadline);
@@ -607,6 +622,7 @@ AxisStatus ModbusAxis::status(Deadline deadline) {
     std::lock_guard lock(state_mutex_);
     if (!connected_) throw DeviceError(name(), DeviceErrorKind::not_connected, "not connected");
   }
+  stop_abandoned_move(deadline);
   const DriveState drive = read_drive(deadline);
   const AxisProfile& profile = options_.profile;
   AxisStatus result;

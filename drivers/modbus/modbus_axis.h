@@ -117,7 +117,10 @@ class ModbusAxis final : public Axis {
   bool bit(std::uint32_t bits, int number) const { return number >= 0 && ((bits >> number) & 1u); }
   [[noreturn]] void throw_alarm(Deadline deadline, const char* during);
   std::string alarm_text(int code) const;
-  void try_quick_stop();
+  // Sends a quick stop; true when the drive took it.
+  bool try_quick_stop();
+  // A move abandoned on a lost link is stopped as soon as the link is back, before anything else.
+  void stop_abandoned_move(Deadline deadline);
   void check_connection_and_config() const;
 
   ModbusAxisOptions options_;
@@ -129,6 +132,7 @@ class ModbusAxis final : public Axis {
   bool connected_ = false;
   std::string configuration_error_;   // pulses per revolution differ from config
   bool homing_required_ = false;      // set when an alarm clear lost "homed"
+  bool abandoned_move_ = false;       // a failed move whose quick stop did not get through
   std::string detail_;
   std::optional<Move> move_;
   std::atomic<std::uint64_t> stop_generation_{0};

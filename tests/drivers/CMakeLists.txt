@@ -15,3 +15,8 @@ target_link_libraries(modbus_axis_tests PRIVATE util)  # openpty
 scancell_add_test(NAME aravis_camera_tests
   SOURCES aravis_camera_test.cc
   LIBS scancell::drivers scancell_test_support TIMEOUT 60)
+
+# Against the simulated cell's device servers (issue 5): tests may link both layers.
+scancell_add_test(NAME drivers_simulator_tests
+  SOURCES abb_robot_simulator_test.cc modbus_axis_simulator_test.cc
+  LIBS scancell::drivers scancell::simulators TIMEOUT 60)

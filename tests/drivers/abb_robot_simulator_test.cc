@@ -1,0 +1,192 @@
+// The scanlink client against the simulated cell's controller (simulators/abb_link_server.h): moves,
+// stop, the pose stream checked against the simulator's ground truth (its controller clock runs 86400 s
+// ahead with 25 ppm drift, and it knows where the flange truly was), and the fault injections.
+#include <thread>
+
+#include <gtest/gtest.h>
+
+#include "drivers/abb/abb_robot.h"
+#include "drivers/abb/scanlink_protocol.h"
+#include "drivers/device_error.h"
+#include "simulators/abb_link_server.h"
+
+namespace scancell::drivers::abb {
+namespace {
+
+using namespace std::chrono_literals;
+
+struct SimulatedController {
+  SimulatedController() : robot(robot_options()), server(robot, clock, server_options()) {}
+  static simulators::RobotOptions robot_options() {
+    simulators::RobotOptions options;
+    options.repeatability_mm = 0.0;  // reported = true pose, so the stream can be checked exactly
+    options.repeatability_deg = 0.0;
+    return options;
+  }
+  static simulators::AbbLinkServerOptions server_options() {
+    simulators::AbbLinkServerOptions options;
+    options.command_port = 0;
+    options.stream_port = 0;
+    return options;
+  }
+  AbbRobotOptions client_options() const {
+    AbbRobotOptions options;
+    options.host = "127.0.0.1";
+    options.command_port = server.command_port();
+    options.stream_port = server.stream_port();
+    options.connect_timeout_ms = 1000;
+    options.reconnect_initial_ms = 20;
+    options.reconnect_max_ms = 200;
+    return options;
+  }
+  // The host's monotonic time (s) at a world time: both clocks are steady_clock.
+  double host_time_of_world(double world_s) const {
+    return std::chrono::duration<double>(clock.wall_at(world_s).time_since_epoch()).count();
+  }
+  double world_time_of_host(double host_s) const {
+    const double now_host = host_monotonic_s();
+    return clock.now_s() - (now_host - host_s);
+  }
+
+  simulators::WorldClock clock;
+  simulators::SimulatedRobot robot;
+  simulators::AbbLinkServer server;
+};
+
+geometry::Isometry3 shifted(geometry::Isometry3 pose, double dx_mm, double dz_mm) {
+  pose.translation().x() += dx_mm;
+  pose.translation().z() += dz_mm;
+  return pose;
+}
+
+TEST(AbbRobotSimulator, LinearMoveWithStreamMatchesGroundTruth) {
+  SimulatedController cell;
+  AbbRobot robot("robot", cell.client_options());
+  robot.connect(deadline_in(2s));
+  EXPECT_NE(robot.info(deadline_in(1s)).find("robot_type=IRB 4400"), std::string::npos);
+  const RobotSample start = robot.get_pose(deadline_in(1s));
+  robot.start_pose_stream(4, deadline_in(1s));
+  const double before_s = host_monotonic_s();
+  const geometry::Isometry3 target = shifted(start.base_from_flange, 0.0, -100.0);
+  const MoveId move = robot.move_linear(target, 200.0, deadline_in(1s));
+  const RobotMoveResult result = robot.wait_move(move, deadline_in(5s));
+  ASSERT_TRUE(result.reached);
+  EXPECT_LT((result.end.base_from_flange.translation() - target.translation()).norm(), 0.01);
+  ASSERT_TRUE(robot.wait_for_sample_after(host_monotonic_s(), deadline_in(1s)));
+  const auto samples = robot.pose_samples(before_s, host_monotonic_s());
+  ASSERT_GT(samples.size(), 100u);  // 0.5 s of motion at 250 Hz
+  // Clock mapping against the truth: controller time c = 86400 + (1 + 25e-6)·world.
+  double worst_clock_error_s = 0.0;
+  double worst_position_error_mm = 0.0;
+  const auto poses = timed_poses(samples);
+  for (const RobotSample& sample : samples) {
+    const simulators::RobotOptions& o = cell.robot.options();
+    const double world_s = (sample.controller_time_s - o.clock_offset_s) / (1.0 + o.clock_drift_ppm * 1e-6);
+    worst_clock_error_s = std::max(worst_clock_error_s, std::abs(sample.time_s - cell.host_time_of_world(world_s)));
+  }
+  // Interpolating the stream at a host time gives where the flange truly was then.
+  for (double t = samples.front().time_s + 0.01; t < samples.back().time_s - 0.01; t += 0.013) {
+    const auto pose = geometry::interpolate_pose_at(poses, t, 0.05);
+    ASSERT_TRUE(pose);
+    const geometry::Isometry3 truth = cell.robot.true_base_from_flange(cell.world_time_of_host(t));
+    worst_position_error_mm = std::max(worst_position_error_mm, (pose->translation() - truth.translation()).norm());
+  }
+  // f32 controller time resolves 1 µs; loopback delay and scheduling add tens to hundreds of µs.
+  EXPECT_LT(worst_clock_error_s, 0.002);
+  // 200 mm/s × 2 ms = 0.4 mm at worst; typically far less.
+  EXPECT_LT(worst_position_error_mm, 0.4);
+  robot.stop_pose_stream(deadline_in(1s));
+}
+
+TEST(AbbRobotSimulator, StopEndsTheMoveStoppedAndTheRobotStill) {
+  SimulatedController cell;
+  AbbRobot robot("robot", cell.client_options());
+  robot.connect(deadline_in(2s));
+  const RobotSample start = robot.get_pose(deadline_in(1s));
+  const MoveId move = robot.move_linear(shifted(start.base_from_flange, 0.0, -300.0), 100.0, deadline_in(1s));
+  std::this_thread::sleep_for(200ms);
+  robot.stop(deadline_in(1s));
+  const RobotMoveResult result = robot.wait_move(move, deadline_in(2s));
+  EXPECT_FALSE(result.reached);
+  const RobotStatus status = robot.status(deadline_in(1s));
+  EXPECT_FALSE(status.flags.moving);
+  EXPECT_EQ(status.last_move_status, status::stopped);
+}
+
+TEST(AbbRobotSimulator, LinkDroppedMidMoveGivesLinkLostAndReconnects) {
+  SimulatedController cell;
+  AbbRobot robot("robot", cell.client_options());
+  robot.connect(deadline_in(2s));
+  const RobotSample start = robot.get_pose(deadline_in(1s));
+  const MoveId move = robot.move_linear(shifted(start.base_from_flange, 0.0, -300.0), 100.0, deadline_in(1s));
+  std::this_thread::sleep_for(150ms);
+  cell.server.drop_links();
+  const auto dropped = HostClock::now();
+  try {
+    robot.wait_move(move, deadline_in(5s));
+    FAIL() << "the move survived a dropped link";
+  } catch (const DeviceError& error) {
+    EXPECT_EQ(error.kind(), DeviceErrorKind::link_lost) << error.what();
+  }
+  EXPECT_LT(HostClock::now() - dropped, 1s);
+  const auto until = HostClock::now() + 3s;
+  while (robot.reconnects() < 1 && HostClock::now() < until) std::this_thread::sleep_for(10ms);
+  ASSERT_EQ(robot.reconnects(), 1);
+  const RobotStatus status = robot.status(deadline_in(1s));
+  EXPECT_FALSE(status.flags.moving);  // the controller stopped the move when the link dropped
+  EXPECT_EQ(status.last_move_status, status::stopped);
+  const RobotSample here = robot.get_pose(deadline_in(1s));
+  const MoveId again = robot.move_linear(shifted(here.base_from_flange, 20.0, 0.0), 200.0, deadline_in(1s));
+  EXPECT_TRUE(robot.wait_move(again, deadline_in(3s)).reached);
+}
+
+TEST(AbbRobotSimulator, ReplyThatNeverComesTimesOutAndTheLinkStaysUsable) {
+  SimulatedController cell;
+  AbbRobot robot("robot", cell.client_options());
+  robot.connect(deadline_in(2s));
+  cell.server.drop_next_replies(1);
+  const auto start = HostClock::now();
+  try {
+    robot.get_pose(deadline_in(300ms));
+    FAIL() << "no timeout";
+  } catch (const DeviceError& error) {
+    EXPECT_EQ(error.kind(), DeviceErrorKind::timeout);
+  }
+  EXPECT_LT(HostClock::now() - start, 600ms);
+  EXPECT_TRUE(robot.status(deadline_in(1s)).flags.motors_on);
+}
+
+TEST(AbbRobotSimulator, ControllerRefusalsAndFailuresCarryTheirStatus) {
+  SimulatedController cell;
+  AbbRobot robot("robot", cell.client_options());
+  robot.connect(deadline_in(2s));
+  const RobotSample start = robot.get_pose(deadline_in(1s));
+  cell.robot.refuse_next_move_unreachable();
+  try {
+    robot.move_linear(shifted(start.base_from_flange, 10.0, 0.0), 100.0, deadline_in(1s));
+    FAIL() << "accepted";
+  } catch (const DeviceError& error) {
+    EXPECT_EQ(error.kind(), DeviceErrorKind::refused);
+    EXPECT_EQ(error.code(), status::unreachable);
+  }
+  cell.robot.fail_next_move(41617);
+  const MoveId move = robot.move_linear(shifted(start.base_from_flange, 10.0, 0.0), 100.0, deadline_in(1s));
+  try {
+    robot.wait_move(move, deadline_in(3s));
+    FAIL() << "the failing move reached";
+  } catch (const DeviceError& error) {
+    EXPECT_EQ(error.kind(), DeviceErrorKind::motion_failed);
+    EXPECT_EQ(error.code(), status::controller_error);
+    EXPECT_NE(std::string(error.what()).find("41617"), std::string::npos) << error.what();
+  }
+  cell.robot.set_motors_on(false);
+  try {
+    robot.move_joints({0, 0, 0, 0, 30, 0}, 10.0, deadline_in(1s));
+    FAIL() << "moved with motors off";
+  } catch (const DeviceError& error) {
+    EXPECT_EQ(error.code(), status::motors_off);
+  }
+}
+
+}  // namespace
+}  // namespace scancell::drivers::abb
