@@ -122,9 +122,12 @@ LoadedConfig parse_daemon_config(const Json& document) {
                                 "\" is not one of trace, debug, info, warn, error, critical, off");
   }
   if (const Json* cell = root.object("cell")) {
-    ObjectReader reader(*cell, "cell", loaded.warnings);
-    reader.string("name", config.cell_name);
-    reader.warn_unknown();
+    if (cell->contains("name")) {
+      if (!(*cell)["name"].is_string()) throw std::invalid_argument("'cell.name' must be a string");
+      config.cell_name = (*cell)["name"].get<std::string>();
+    }
+    // The rest describes the cell for the jobs, which check it (jobs::parse_cell_setup).
+    config.cell = *cell;
   }
   if (const Json* devices = root.object("devices")) {
     ObjectReader reader(*devices, "devices", loaded.warnings);
@@ -172,7 +175,11 @@ nlohmann::json to_json(const DaemonConfig& config) {
                 {"token_file", config.api.token_file}}},
               {"state_directory", config.state_directory},
               {"log_level", config.log_level},
-              {"cell", {{"name", config.cell_name}}},
+              {"cell", [&] {
+                 Json cell = config.cell;
+                 cell["name"] = config.cell_name;
+                 return cell;
+               }()},
               {"safety", config.safety},
               {"devices",
                {{"camera", device(config.camera)},

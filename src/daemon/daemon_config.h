@@ -33,6 +33,8 @@ struct DaemonConfig {
   std::string state_directory = "/var/lib/scancell";
   std::string log_level = "info";
   std::string cell_name = "scancell";
+  // The "cell" object: the cell's setup for the jobs (jobs::CellSetup), checked when the daemon starts.
+  nlohmann::json cell = nlohmann::json::object();
   DeviceConfig camera;
   DeviceConfig robot;
   DeviceConfig turntable;

@@ -1,8 +1,8 @@
 // scancelld: the scanning-cell daemon. Loads its config, serves JSON-RPC over TCP, tells systemd when it
 // is ready and exits cleanly on SIGTERM.
 //
-// Devices come from config through the driver registry and are kept connected by a supervisor thread.
-// The job kinds that drive them are registered as they land (issue 7).
+// Devices come from config through the driver registry and are kept connected by a supervisor thread; the
+// cell's job kinds (calibrations, validation, scans, reprocessing) run on the job runner's threads.
 
 #include <sys/stat.h>
 #include <systemd/sd-daemon.h>
@@ -28,7 +28,10 @@
 #include "api/json_rpc_server.h"
 #include "daemon/daemon_config.h"
 #include "drivers/driver_registry.h"
+#include "jobs/calibration_jobs.h"
 #include "jobs/cell_devices.h"
+#include "jobs/cell_setup.h"
+#include "jobs/scan_jobs.h"
 #include "jobs/device_supervisor.h"
 #include "jobs/job_runner.h"
 #include "jobs/safety_limits.h"
@@ -221,8 +224,12 @@ int main(int argc, char** argv) {
 
   scancell::jobs::CellDevices devices;
   scancell::jobs::SafetyLimits safety;
+  scancell::jobs::CellSetup setup;
   try {
     safety = scancell::jobs::parse_safety_limits(config.safety);
+    Json cell = config.cell;
+    cell.erase("name");
+    setup = scancell::jobs::parse_cell_setup(cell);
     devices = make_devices(config);
   } catch (const std::exception& error) {
     spdlog::critical("config: {}", error.what());
@@ -252,6 +259,14 @@ int main(int argc, char** argv) {
       if (server_for_notifications) server_for_notifications->broadcast(scancell::api::kJobChangedNotification, summary);
     });
   });
+
+  const scancell::jobs::CellContext cell{devices, safety, setup};
+  runner.add_kind(scancell::jobs::make_calibrate_scanner_job(cell, *store));
+  runner.add_kind(scancell::jobs::make_calibrate_tcp_job(cell, *store));
+  runner.add_kind(scancell::jobs::make_calibrate_turntable_job(cell, *store));
+  runner.add_kind(scancell::jobs::make_validate_job(cell, *store));
+  runner.add_kind(scancell::jobs::make_scan_job(cell, *store));
+  runner.add_kind(scancell::jobs::make_reprocess_job(*store, setup));
 
   scancell::api::MethodTable methods;
   methods.set_token(read_or_create_token(config.api.token_file));

@@ -1,0 +1,457 @@
+#include "jobs/calibration_jobs.h"
+
+#include <fstream>
+#include <set>
+
+#include <spdlog/spdlog.h>
+
+#include "calib/calibration_dataset.h"
+#include "calib/dataset_json.h"
+#include "calib/sphere_pose_planner.h"
+#include "calib/tcp_calibration.h"
+#include "calib/turntable_calibration.h"
+#include "drivers/device_error.h"
+#include "scan/scan_planner.h"
+
+namespace scancell::jobs {
+namespace {
+
+using Json = nlohmann::json;
+using namespace std::chrono_literals;
+
+Json vector_json(const Vector3& v) { return Json::array({v.x(), v.y(), v.z()}); }
+
+bool wants_activation(const Json& request) { return request.value("activate", false); }
+
+std::int64_t store_calibration(store::CellStore& store, JobContext& job, const std::string& kind, const Json& data,
+                               const Json& request) {
+  const std::int64_t id = store.add_calibration(kind, data, job.job_id());
+  if (wants_activation(request)) store.activate_calibration(id);
+  return id;
+}
+
+std::string write_recording(store::CellStore& store, JobContext& job, const std::string& name,
+                            const std::string& text) {
+  const std::string relative = "recordings/job-" + std::to_string(job.job_id()) + "-" + name;
+  std::ofstream file(store.state_directory() / relative);
+  file << text;
+  if (!file) throw std::runtime_error("cannot write " + (store.state_directory() / relative).string());
+  return relative;
+}
+
+Json observability_json(const calib::ObservabilityReport& report) {
+  return {{"status", calib::to_string(report.status)},
+          {"message", report.message},
+          {"usable_poses", report.num_usable_observations},
+          {"rotation_spread_deg", report.rotation_spread_deg},
+          {"off_axis_rotation_deg", report.off_axis_rotation_deg},
+          {"condition_number", report.condition_number},
+          {"smallest_singular_value", report.smallest_singular_value}};
+}
+
+// The nominal flange_from_scanner for planning: where the scanner calibration was taken (the taught pose)
+// and the block's installed pose give it, since the calibrated scanner frame is the block frame.
+Isometry3 nominal_flange_from_scanner(const store::CellStore& store, const CalibrationsInUse& in_use,
+                                      const CellSetup& setup) {
+  if (in_use.scanner_id) {
+    const auto record = store.calibration(*in_use.scanner_id);
+    if (record && record->data.contains("taken_at")) {
+      const Json& taken = record->data["taken_at"];
+      const Isometry3 base_from_flange = calib::pose_from_json(taken.at("base_from_flange"), "taken_at.base_from_flange");
+      const Isometry3 base_from_block = calib::pose_from_json(taken.at("base_from_block"), "taken_at.base_from_block");
+      return base_from_flange.inverse() * base_from_block;
+    }
+  }
+  return setup.nominal_flange_from_scanner;
+}
+
+// ---------------------------------------------------------------------------------------------------------
+class CalibrateScannerJob final : public JobKind {
+ public:
+  CalibrateScannerJob(CellContext cell, store::CellStore& store) : cell_(cell), store_(store) {}
+  std::string name() const override { return "calibrate_scanner"; }
+  bool uses_hardware() const override { return true; }
+
+  void validate(const Json& request) const override {
+    check_request_keys(request, {"stage_positions_mm", "camera_model"});
+    const auto positions = stage_positions(request);
+    for (const double position : positions) cell_.safety.check_stage_move(position, cell_.setup.stage_speed_mm_s, "stage");
+    cell_.safety.check_flange_position(cell_.setup.scanner_calibration_base_from_flange.translation(), "taught pose");
+    model(request);
+  }
+
+  Json run(JobContext& job, const Json& request) override {
+    cell_.devices.require_ready({"robot", "camera", "stage"});
+    const auto positions = stage_positions(request);
+    job.report_progress(0.0, "moving to the taught pose over the hole block");
+    const drivers::RobotSample at = move_robot_and_settle(job, cell_, cell_.setup.scanner_calibration_base_from_flange,
+                                                          cell_.setup.travel_speed_mm_s);
+    drivers::Camera& camera = *cell_.devices.camera;
+    drivers::CameraSettings settings = cell_.setup.camera;
+    settings.trigger_mode = drivers::TriggerMode::software;
+    camera.configure(settings, drivers::deadline_in(3s));
+    camera.start_stream(drivers::deadline_in(3s));
+    struct StreamGuard {
+      drivers::Camera& camera;
+      ~StreamGuard() {
+        try {
+          camera.set_output(drivers::CameraOutput::laser, false, drivers::deadline_in(3s));
+          camera.set_output(drivers::CameraOutput::light, false, drivers::deadline_in(3s));
+          camera.stop_stream(drivers::deadline_in(3s));
+        } catch (...) {
+        }
+      }
+    } guard{camera};
+
+    optics::StripeExtractor extractor(cell_.setup.stripe);
+    std::vector<calib::TargetView> targets;
+    std::vector<calib::LaserView> lasers;
+    optics::ImageSize image_size;
+    std::vector<optics::StripePoint> stripe;
+    for (std::size_t i = 0; i < positions.size(); ++i) {
+      const std::string where = "stage " + std::to_string(positions[i]) + " mm";
+      job.report_progress(0.05 + 0.8 * double(i) / positions.size(), where + ": moving");
+      move_stage(job, cell_, positions[i]);
+      camera.set_output(drivers::CameraOutput::laser, false, drivers::deadline_in(3s));
+      camera.set_output(drivers::CameraOutput::light, true, drivers::deadline_in(3s));
+      const drivers::Frame target = camera.trigger_frame(drivers::deadline_in(3s));
+      image_size = {target.width, target.height};
+      const optics::HoleGridDetection holes = optics::detect_hole_grid(image_view(target), cell_.setup.hole_grid);
+      calib::TargetView view;
+      view.stage_position_mm = positions[i];
+      view.source = "job " + std::to_string(job.job_id()) + " frame " + std::to_string(target.frame_index);
+      for (const auto& hole : holes.holes) view.holes.push_back({hole.column, hole.row, hole.centroid_px});
+      if (view.holes.size() < 6) {
+        throw std::runtime_error(where + ": only " + std::to_string(view.holes.size()) +
+                                 " holes found on the block (is the light on and the block in view?)");
+      }
+      targets.push_back(std::move(view));
+      camera.set_output(drivers::CameraOutput::light, false, drivers::deadline_in(3s));
+      camera.set_output(drivers::CameraOutput::laser, true, drivers::deadline_in(3s));
+      const drivers::Frame laser = camera.trigger_frame(drivers::deadline_in(3s));
+      extractor.extract(image_view(laser), stripe);
+      calib::LaserView laser_view;
+      laser_view.stage_position_mm = positions[i];
+      laser_view.source = "job " + std::to_string(job.job_id()) + " frame " + std::to_string(laser.frame_index);
+      for (const auto& point : stripe) {
+        if (point.valid) laser_view.stripe_pixels.emplace_back(point.u_px, point.v_px);
+      }
+      lasers.push_back(std::move(laser_view));
+    }
+    job.report_progress(0.9, "solving (DLT, then the Ceres refinement)");
+    calib::ScannerCalibrationOptions options;
+    options.model = model(request);
+    options.hole_pitch_mm = cell_.setup.hole_pitch_mm;
+    const calib::ScannerCalibrationReport report = calib::calibrate_scanner(targets, lasers, image_size, options);
+    Json data = Json::parse(calib::scanner_calibration_to_json(report, targets, lasers, options));
+    data["taken_at"] = {{"base_from_flange", calib::pose_to_json(at.base_from_flange)},
+                        {"base_from_block", calib::pose_to_json(cell_.setup.base_from_block)}};
+    const std::int64_t id = store_calibration(store_, job, "scanner", data, request);
+    return {{"calibration_id", id},
+            {"reprojection_rms_px", report.reprojection.rms_px},
+            {"dlt_only_reprojection_rms_px", report.dlt_reprojection.rms_px},
+            {"d_n_mm", report.laser.d_n_mm},
+            {"d_z_mm", report.laser.d_z_mm},
+            {"fx_px", report.camera->intrinsics().fx_px},
+            {"fy_px", report.camera->intrinsics().fy_px},
+            {"activated", wants_activation(request)}};
+  }
+
+  void stop_now() override { cell_.devices.stop_motion(); }
+
+ private:
+  std::vector<double> stage_positions(const Json& request) const {
+    if (!request.contains("stage_positions_mm")) return cell_.setup.stage_positions_mm;
+    const Json& value = request["stage_positions_mm"];
+    if (!value.is_array() || value.size() < 2) throw InvalidJob("'stage_positions_mm' must list at least 2 positions");
+    std::vector<double> positions;
+    for (const Json& item : value) {
+      if (!item.is_number()) throw InvalidJob("'stage_positions_mm' must hold numbers (mm)");
+      positions.push_back(item.get<double>());
+    }
+    return positions;
+  }
+  calib::CameraModelKind model(const Json& request) const {
+    const std::string name = request.value("camera_model", cell_.setup.camera_model);
+    try {
+      return calib::camera_model_kind_from_string(name);
+    } catch (const std::exception&) {
+      throw InvalidJob("'camera_model' must be \"dlt\" or \"opencv\"");
+    }
+  }
+
+  CellContext cell_;
+  store::CellStore& store_;
+};
+
+// ---------------------------------------------------------------------------------------------------------
+class CalibrateTcpJob final : public JobKind {
+ public:
+  CalibrateTcpJob(CellContext cell, store::CellStore& store) : cell_(cell), store_(store) {}
+  std::string name() const override { return "calibrate_tcp"; }
+  bool uses_hardware() const override { return true; }
+
+  void validate(const Json& request) const override {
+    check_request_keys(request, {"poses", "profiles_per_pose", "speed_mm_s"});
+    const calib::TcpPosePlan plan = make_plan(request, load_calibrations(store_, request, kNeedScanner));
+    const double speed = request.value("speed_mm_s", cell_.setup.travel_speed_mm_s);
+    for (std::size_t i = 0; i < plan.base_from_flange.size(); ++i) {
+      const Vector3& p = plan.base_from_flange[i].translation();
+      cell_.safety.check_linear_move(p, p, speed, "pose " + std::to_string(i + 1));
+    }
+  }
+
+  Json calibrations_used(const Json& request) const override {
+    return load_calibrations(store_, request, kNeedScanner).ids();
+  }
+
+  Json run(JobContext& job, const Json& request) override {
+    const CalibrationsInUse in_use = load_calibrations(store_, request, kNeedScanner);
+    const calib::TcpPosePlan plan = make_plan(request, in_use);
+    cell_.devices.require_ready({"robot", "camera"});
+    const double speed = request.value("speed_mm_s", cell_.setup.travel_speed_mm_s);
+    const int profiles_per_pose = request.value("profiles_per_pose", cell_.setup.tcp_profiles_per_pose);
+    ProfileCamera camera(*cell_.devices.camera, *in_use.scanner, cell_.setup.stripe);
+    camera.start(cell_.setup.camera);
+    calib::TcpDataset dataset;
+    dataset.sphere_radius_mm = cell_.setup.sphere_radius_mm;
+    const std::size_t poses = plan.base_from_flange.size();
+    for (std::size_t i = 0; i < poses; ++i) {
+      job.report_progress(0.9 * double(i) / poses, "pose " + std::to_string(i + 1) + " of " + std::to_string(poses));
+      const drivers::RobotSample sample = move_robot_and_settle(job, cell_, plan.base_from_flange[i], speed);
+      calib::TcpObservation observation;
+      observation.base_from_flange = sample.base_from_flange;
+      for (int k = 0; k < profiles_per_pose; ++k) {
+        const auto profile = camera.take();
+        observation.points_scanner_mm.insert(observation.points_scanner_mm.end(), profile.points_scanner_mm.begin(),
+                                             profile.points_scanner_mm.end());
+      }
+      dataset.observations.push_back(std::move(observation));
+    }
+    camera.stop();
+    const std::string dataset_path = write_recording(store_, job, "tcp-dataset.json", calib::tcp_dataset_to_json(dataset));
+    job.report_progress(0.92, "solving");
+    calib::TcpCalibrationOptions options;
+    options.sphere_radius_mm = cell_.setup.sphere_radius_mm;
+    const calib::TcpCalibrationReport report = calib::calibrate_tcp(dataset.observations, options);
+    if (report.status != calib::TcpStatus::kOk || !report.flange_from_scanner) {
+      throw std::runtime_error(std::string("TCP calibration refused (") + calib::to_string(report.status) +
+                               "): " + report.message + "; the data is in " + dataset_path);
+    }
+    Json report_json = {{"rms_residual_mm", report.rms_residual_mm},
+                        {"points", report.num_points},
+                        {"poses", report.num_observations},
+                        {"translation_sigma_mm", report.translation_sigma_mm},
+                        {"rotation_sigma_deg", report.rotation_sigma_deg},
+                        {"sphere_center_base_mm", vector_json(report.sphere_center_base_mm)},
+                        {"sphere_radius_mm", report.sphere_radius_mm},
+                        {"observability", observability_json(report.observability)},
+                        {"dataset", dataset_path},
+                        {"scanner_calibration_id", *in_use.scanner_id}};
+    const std::int64_t id =
+        store_calibration(store_, job, "tcp", tcp_calibration_data(*report.flange_from_scanner, report_json), request);
+    Json result = report_json;
+    result["calibration_id"] = id;
+    result["flange_from_scanner"] = calib::pose_to_json(*report.flange_from_scanner);
+    result["activated"] = wants_activation(request);
+    return result;
+  }
+
+  void stop_now() override { cell_.devices.stop_motion(); }
+
+ private:
+  calib::TcpPosePlan make_plan(const Json& request, const CalibrationsInUse& in_use) const {
+    calib::TcpPosePlanOptions options;
+    options.num_poses = static_cast<std::size_t>(request.value("poses", cell_.setup.tcp_poses));
+    if (options.num_poses < 30) throw InvalidJob("'poses' must be at least 30 (DESIGN.md §2.3)");
+    const calib::SyntheticScannerModel scanner = planning_scanner_model(*in_use.scanner, cell_.setup.depth_of_field_mm);
+    calib::TcpPosePlan plan = calib::plan_tcp_poses(cell_.setup.tcp_sphere_center_base_mm, cell_.setup.sphere_radius_mm,
+                                                    nominal_flange_from_scanner(store_, in_use, cell_.setup), scanner,
+                                                    options);
+    if (!plan.ok) throw InvalidJob("the TCP pose plan is refused before any move: " + plan.message);
+    return plan;
+  }
+
+  CellContext cell_;
+  store::CellStore& store_;
+};
+
+// ---------------------------------------------------------------------------------------------------------
+class CalibrateTurntableJob final : public JobKind {
+ public:
+  CalibrateTurntableJob(CellContext cell, store::CellStore& store) : cell_(cell), store_(store) {}
+  std::string name() const override { return "calibrate_turntable"; }
+  bool uses_hardware() const override { return true; }
+
+  void validate(const Json& request) const override {
+    check_request_keys(request, {"angles_deg", "estimate_angle_offsets", "speed_mm_s"});
+    const CalibrationsInUse in_use = load_calibrations(store_, request, kNeedScanner | kNeedTcp);
+    const auto angles = angles_deg(request);
+    for (const double angle : angles) cell_.safety.check_table_move(angle, cell_.setup.table_speed_deg_s, "table");
+    for (const auto& pose : all_poses(in_use, angles)) {
+      cell_.safety.check_flange_position(pose.translation(), "sweep pose");
+    }
+  }
+
+  Json calibrations_used(const Json& request) const override {
+    return load_calibrations(store_, request, kNeedScanner | kNeedTcp).ids();
+  }
+
+  Json run(JobContext& job, const Json& request) override {
+    const CalibrationsInUse in_use = load_calibrations(store_, request, kNeedScanner | kNeedTcp);
+    cell_.devices.require_ready({"robot", "camera", "turntable"});
+    const auto angles = angles_deg(request);
+    const double speed = request.value("speed_mm_s", cell_.setup.travel_speed_mm_s);
+    const calib::SyntheticScannerModel scanner = planning_scanner_model(*in_use.scanner, cell_.setup.depth_of_field_mm);
+    calib::TurntableDataset dataset;
+    dataset.sphere_radius_mm = cell_.setup.sphere_radius_mm;
+    dataset.flange_from_scanner = *in_use.flange_from_scanner;
+    const std::size_t spheres = cell_.setup.table_spheres_table_mm.size();
+    const std::size_t steps = spheres * angles.size();
+    std::size_t step = 0;
+    for (std::size_t sphere = 0; sphere < spheres; ++sphere) {
+      if (cell_.setup.operator_moves_table_sphere && sphere > 0) {
+        move_table(job, cell_, angles.front());
+        const Vector3& p = cell_.setup.table_spheres_table_mm[sphere];
+        job.wait_for_operator("move the sphere to position " + std::to_string(sphere + 1) + " (table frame " +
+                              std::to_string(p.x()) + ", " + std::to_string(p.y()) + ", " + std::to_string(p.z()) +
+                              " mm), then resume the job");
+      }
+      ProfileCamera camera(*cell_.devices.camera, *in_use.scanner, cell_.setup.stripe);
+      camera.start(cell_.setup.camera);
+      for (const double angle : angles) {
+        job.report_progress(0.9 * double(step++) / steps, "sphere " + std::to_string(sphere + 1) + " of " +
+                                                               std::to_string(spheres) + ", table " +
+                                                               std::to_string(static_cast<int>(angle)) + "°");
+        move_table(job, cell_, angle);
+        for (const Isometry3& pose : sweep(in_use, scanner, sphere, angle)) {
+          const drivers::RobotSample sample = move_robot_and_settle(job, cell_, pose, speed);
+          calib::TurntableObservation observation;
+          observation.base_from_flange = sample.base_from_flange;
+          observation.points_scanner_mm = camera.take().points_scanner_mm;
+          observation.table_angle_rad = geometry::radians_from_degrees(angle);
+          observation.sphere = static_cast<int>(sphere);
+          if (!observation.points_scanner_mm.empty()) dataset.observations.push_back(std::move(observation));
+        }
+      }
+    }
+    move_table(job, cell_, 0.0);
+    const std::string dataset_path =
+        write_recording(store_, job, "turntable-dataset.json", calib::turntable_dataset_to_json(dataset));
+    job.report_progress(0.93, "solving");
+    calib::TurntableCalibrationOptions options;
+    options.sphere_radius_mm = cell_.setup.sphere_radius_mm;
+    options.flange_from_scanner = *in_use.flange_from_scanner;
+    options.estimate_angle_offsets = request.value("estimate_angle_offsets", false);
+    const calib::TurntableCalibrationReport two_circles = calib::calibrate_turntable_two_circles(dataset.observations, options);
+    const calib::TurntableCalibrationReport joint = calib::calibrate_turntable_joint(dataset.observations, options);
+    Json centers = Json::array();
+    for (const auto& c : joint.sphere_centers_at_zero_base_mm) centers.push_back(vector_json(c));
+    Json report_json = {{"method", "joint"},
+                        {"axis_direction_base", vector_json(joint.axis_direction_base)},
+                        {"axis_point_base_mm", vector_json(joint.axis_point_base_mm)},
+                        {"rms_residual_mm", joint.rms_residual_mm},
+                        {"points", joint.num_points},
+                        {"sphere_centers_at_zero_base_mm", centers},
+                        {"angle_offsets_deg", joint.angle_offsets_deg},
+                        {"two_circle_axis_direction_base", vector_json(two_circles.axis_direction_base)},
+                        {"two_circle_rms_residual_mm", two_circles.rms_residual_mm},
+                        {"dataset", dataset_path},
+                        {"tcp_calibration_id", *in_use.tcp_id}};
+    const std::int64_t id =
+        store_calibration(store_, job, "turntable", turntable_calibration_data(joint.base_from_table, report_json), request);
+    Json result = report_json;
+    result["calibration_id"] = id;
+    result["base_from_table"] = calib::pose_to_json(joint.base_from_table);
+    result["activated"] = wants_activation(request);
+    return result;
+  }
+
+  void stop_now() override { cell_.devices.stop_motion(); }
+
+ private:
+  std::vector<double> angles_deg(const Json& request) const {
+    if (!request.contains("angles_deg")) return cell_.setup.turntable_angles_deg;
+    const Json& value = request["angles_deg"];
+    if (!value.is_array() || value.size() < 3) throw InvalidJob("'angles_deg' must list at least 3 table angles");
+    std::vector<double> angles;
+    for (const Json& item : value) {
+      if (!item.is_number()) throw InvalidJob("'angles_deg' must hold numbers");
+      angles.push_back(item.get<double>());
+    }
+    return angles;
+  }
+  std::vector<Isometry3> sweep(const CalibrationsInUse& in_use, const calib::SyntheticScannerModel& scanner,
+                               std::size_t sphere, double angle_deg) const {
+    const Vector3 center = cell_.setup.nominal_base_from_table *
+                           (geometry::rotation_about_z(geometry::radians_from_degrees(angle_deg)) *
+                            cell_.setup.table_spheres_table_mm[sphere]);
+    return calib::plan_sphere_sweep(center, cell_.setup.sphere_radius_mm, *in_use.flange_from_scanner, scanner,
+                                    static_cast<std::size_t>(cell_.setup.sweep_profiles));
+  }
+  std::vector<Isometry3> all_poses(const CalibrationsInUse& in_use, const std::vector<double>& angles) const {
+    const calib::SyntheticScannerModel scanner = planning_scanner_model(*in_use.scanner, cell_.setup.depth_of_field_mm);
+    std::vector<Isometry3> poses;
+    for (std::size_t sphere = 0; sphere < cell_.setup.table_spheres_table_mm.size(); ++sphere) {
+      for (const double angle : angles) {
+        for (const auto& pose : sweep(in_use, scanner, sphere, angle)) poses.push_back(pose);
+      }
+    }
+    return poses;
+  }
+
+  CellContext cell_;
+  store::CellStore& store_;
+};
+
+}  // namespace
+
+void check_request_keys(const Json& request, std::initializer_list<const char*> allowed) {
+  if (!request.is_object()) throw InvalidJob("a job must be a JSON object");
+  std::set<std::string> known(allowed.begin(), allowed.end());
+  known.insert("calibrations");
+  known.insert("activate");
+  for (const auto& [key, value] : request.items()) {
+    if (!known.count(key)) {
+      std::string list;
+      for (const auto& name : known) list += (list.empty() ? "" : ", ") + name;
+      throw InvalidJob("unknown field '" + key + "' (this job takes: " + list + ")");
+    }
+  }
+  if (request.contains("activate") && !request["activate"].is_boolean()) throw InvalidJob("'activate' must be true or false");
+  for (const char* key : {"poses", "profiles_per_pose", "speed_mm_s"}) {
+    if (request.contains(key) && (!request[key].is_number() || request[key].get<double>() <= 0)) {
+      throw InvalidJob(std::string("'") + key + "' must be a positive number");
+    }
+  }
+}
+
+calib::SyntheticScannerModel planning_scanner_model(const calib::ScannerCalibration& scanner, double depth_of_field_mm) {
+  const scan::MeasuringField field = scan::measuring_field(*scanner.camera, scanner.laser_plane, depth_of_field_mm);
+  calib::SyntheticScannerModel model;
+  model.laser_plane_point_mm = field.center_mm;
+  model.laser_plane_normal = scanner.laser_plane.normal;
+  model.camera_center_mm = scanner.camera->camera_centre_scanner_mm();
+  // The laser's source is not calibrated; for planning, which side of a sphere is lit matters only
+  // roughly: take the camera centre's foot on the plane (the laser sits beside the camera).
+  model.laser_source_mm = model.camera_center_mm - scanner.laser_plane.signed_distance_mm(model.camera_center_mm) *
+                                                       scanner.laser_plane.normal;
+  model.field_center_mm = field.center_mm;
+  model.width_direction = field.width_direction;
+  model.half_width_mm = field.width_mm / 2.0;
+  model.half_depth_mm = depth_of_field_mm / 2.0;
+  model.Check();
+  return model;
+}
+
+std::unique_ptr<JobKind> make_calibrate_scanner_job(CellContext cell, store::CellStore& store) {
+  return std::make_unique<CalibrateScannerJob>(cell, store);
+}
+std::unique_ptr<JobKind> make_calibrate_tcp_job(CellContext cell, store::CellStore& store) {
+  return std::make_unique<CalibrateTcpJob>(cell, store);
+}
+std::unique_ptr<JobKind> make_calibrate_turntable_job(CellContext cell, store::CellStore& store) {
+  return std::make_unique<CalibrateTurntableJob>(cell, store);
+}
+
+}  // namespace scancell::jobs

@@ -1,0 +1,213 @@
+#include "jobs/cell_operations.h"
+
+#include <cmath>
+#include <thread>
+
+#include "calib/dataset_json.h"
+#include "drivers/device_error.h"
+#include "optics/laser_plane.h"
+
+namespace scancell::jobs {
+namespace {
+
+using Json = nlohmann::json;
+using namespace std::chrono_literals;
+
+// Device deadlines: a request answers within this, a move within its own time plus this margin.
+constexpr auto kRequestBudget = 3s;
+constexpr double kMoveMarginS = 10.0;
+
+std::optional<std::int64_t> requested_id(const Json& request, const char* kind) {
+  if (!request.contains("calibrations")) return std::nullopt;
+  const Json& ids = request["calibrations"];
+  if (!ids.contains(kind)) return std::nullopt;
+  return ids[kind].get<std::int64_t>();
+}
+
+std::optional<store::CalibrationRecord> find(const store::CellStore& store, const Json& request, const char* kind) {
+  if (const auto id = requested_id(request, kind)) {
+    auto record = store.calibration(*id);
+    if (!record || record->kind != kind) {
+      throw InvalidJob(std::string("calibrations.") + kind + " = " + std::to_string(*id) + " is not a " + kind +
+                       " calibration");
+    }
+    return record;
+  }
+  return store.active_calibration(kind);
+}
+
+std::chrono::milliseconds seconds_to_ms(double seconds) {
+  return std::chrono::milliseconds(static_cast<std::int64_t>(std::ceil(seconds * 1000.0)));
+}
+
+}  // namespace
+
+Json CalibrationsInUse::ids() const {
+  Json out = Json::object();
+  if (scanner_id) out["scanner"] = *scanner_id;
+  if (tcp_id) out["tcp"] = *tcp_id;
+  if (turntable_id) out["turntable"] = *turntable_id;
+  if (time_offset_id) out["time_offset"] = *time_offset_id;
+  return out;
+}
+
+CalibrationsInUse load_calibrations(const store::CellStore& store, const Json& request, unsigned needs) {
+  if (request.contains("calibrations")) {
+    const Json& ids = request["calibrations"];
+    if (!ids.is_object()) throw InvalidJob("'calibrations' must be an object {kind: id}");
+    for (const auto& [kind, id] : ids.items()) {
+      if (kind != "scanner" && kind != "tcp" && kind != "turntable" && kind != "time_offset") {
+        throw InvalidJob("calibrations." + kind + ": not a calibration kind");
+      }
+      if (!id.is_number_integer()) throw InvalidJob("calibrations." + kind + " must be a calibration id");
+    }
+  }
+  CalibrationsInUse in_use;
+  auto missing = [](const char* kind, const char* job) {
+    return InvalidJob(std::string("no active ") + kind + " calibration: run " + job + " and activate its result");
+  };
+  if (const auto record = find(store, request, "scanner")) {
+    in_use.scanner_id = record->id;
+    try {
+      in_use.scanner = std::make_shared<calib::ScannerCalibration>(calib::scanner_calibration_from_json(record->data.dump()));
+    } catch (const std::exception& error) {
+      throw InvalidJob("scanner calibration " + std::to_string(record->id) + " is unreadable: " + error.what());
+    }
+  } else if (needs & kNeedScanner) {
+    throw missing("scanner", "calibrate_scanner");
+  }
+  if (const auto record = find(store, request, "tcp")) {
+    in_use.tcp_id = record->id;
+    in_use.flange_from_scanner = calib::pose_from_json(record->data.at("flange_from_scanner"), "flange_from_scanner");
+  } else if (needs & kNeedTcp) {
+    throw missing("tcp", "calibrate_tcp");
+  }
+  if (const auto record = find(store, request, "turntable")) {
+    in_use.turntable_id = record->id;
+    in_use.base_from_table = calib::pose_from_json(record->data.at("base_from_table"), "base_from_table");
+  } else if (needs & kNeedTurntable) {
+    throw missing("turntable", "calibrate_turntable");
+  }
+  if (const auto record = find(store, request, "time_offset")) {
+    in_use.time_offset_id = record->id;
+    in_use.camera_to_robot_time_offset_s = record->data.at("camera_to_robot_time_offset_s").get<double>();
+  }
+  return in_use;
+}
+
+Json tcp_calibration_data(const Isometry3& flange_from_scanner, const Json& report) {
+  return {{"flange_from_scanner", calib::pose_to_json(flange_from_scanner)}, {"report", report}};
+}
+
+Json turntable_calibration_data(const Isometry3& base_from_table, const Json& report) {
+  return {{"base_from_table", calib::pose_to_json(base_from_table)}, {"report", report}};
+}
+
+drivers::RobotSample move_robot_and_settle(JobContext& job, const CellContext& cell, const Isometry3& base_from_flange,
+                                           double speed_mm_s) {
+  job.check_cancelled();
+  drivers::Robot& robot = *cell.devices.robot;
+  const drivers::RobotSample here = robot.get_pose(drivers::deadline_in(kRequestBudget));
+  cell.safety.check_linear_move(here.base_from_flange.translation(), base_from_flange.translation(), speed_mm_s,
+                                "robot move");
+  const double distance_mm = (base_from_flange.translation() - here.base_from_flange.translation()).norm();
+  const drivers::MoveId move = robot.move_linear(base_from_flange, speed_mm_s, drivers::deadline_in(kRequestBudget));
+  const auto result =
+      robot.wait_move(move, drivers::deadline_in(seconds_to_ms(2.0 * distance_mm / speed_mm_s + kMoveMarginS)));
+  if (!result.reached) {
+    job.check_cancelled();
+    throw drivers::DeviceError("robot", drivers::DeviceErrorKind::motion_failed, "the move was stopped");
+  }
+  if (cell.setup.settle_s > 0) std::this_thread::sleep_for(seconds_to_ms(cell.setup.settle_s));
+  return robot.get_pose(drivers::deadline_in(kRequestBudget));
+}
+
+void move_table(JobContext& job, const CellContext& cell, double angle_deg) {
+  job.check_cancelled();
+  cell.safety.check_table_move(angle_deg, cell.setup.table_speed_deg_s, "table move");
+  drivers::Axis& table = *cell.devices.turntable;
+  const double from_deg = table.status(drivers::deadline_in(kRequestBudget)).position;
+  const double time_s = std::abs(angle_deg - from_deg) / cell.setup.table_speed_deg_s;
+  const auto result = table.move_to(angle_deg, cell.setup.table_speed_deg_s,
+                                    drivers::deadline_in(seconds_to_ms(2.0 * time_s + kMoveMarginS)));
+  if (!result.reached) {
+    job.check_cancelled();
+    throw drivers::DeviceError("turntable", drivers::DeviceErrorKind::motion_failed, "the move was stopped");
+  }
+}
+
+void move_stage(JobContext& job, const CellContext& cell, double position_mm) {
+  job.check_cancelled();
+  cell.safety.check_stage_move(position_mm, cell.setup.stage_speed_mm_s, "stage move");
+  drivers::Axis& stage = *cell.devices.stage;
+  const double from_mm = stage.status(drivers::deadline_in(kRequestBudget)).position;
+  const double time_s = std::abs(position_mm - from_mm) / cell.setup.stage_speed_mm_s;
+  const auto result = stage.move_to(position_mm, cell.setup.stage_speed_mm_s,
+                                    drivers::deadline_in(seconds_to_ms(2.0 * time_s + kMoveMarginS)));
+  if (!result.reached) {
+    job.check_cancelled();
+    throw drivers::DeviceError("stage", drivers::DeviceErrorKind::motion_failed, "the move was stopped");
+  }
+}
+
+optics::ImageView image_view(const drivers::Frame& frame) {
+  optics::ImageView view;
+  view.data = frame.pixels.data();
+  view.width_px = frame.width;
+  view.height_px = frame.height;
+  view.format = frame.pixel_format == drivers::PixelFormat::mono8 ? optics::PixelFormat::kMono8
+                                                                   : optics::PixelFormat::kMono16;
+  view.stride_bytes = static_cast<std::ptrdiff_t>(frame.width) * view.bytes_per_pixel();
+  return view;
+}
+
+ProfileCamera::ProfileCamera(drivers::Camera& camera, const calib::ScannerCalibration& scanner,
+                             const optics::StripeExtractorOptions& stripe)
+    : camera_(camera), scanner_(scanner), extractor_(stripe) {}
+
+void ProfileCamera::start(const drivers::CameraSettings& settings) {
+  drivers::CameraSettings triggered = settings;
+  triggered.trigger_mode = drivers::TriggerMode::software;
+  camera_.configure(triggered, drivers::deadline_in(kRequestBudget));
+  camera_.set_output(drivers::CameraOutput::light, false, drivers::deadline_in(kRequestBudget));
+  camera_.set_output(drivers::CameraOutput::laser, true, drivers::deadline_in(kRequestBudget));
+  camera_.start_stream(drivers::deadline_in(kRequestBudget));
+  started_ = true;
+}
+
+ProfileCamera::Profile ProfileCamera::take() {
+  const drivers::Frame frame = camera_.trigger_frame(drivers::deadline_in(kRequestBudget));
+  Profile profile;
+  profile.mid_exposure_time_s = frame.mid_exposure_time_s;
+  extractor_.extract(image_view(frame), profile.stripe);
+  profile.points_scanner_mm = triangulate_stripe(scanner_, profile.stripe);
+  return profile;
+}
+
+void ProfileCamera::stop() noexcept {
+  if (!started_) return;
+  started_ = false;
+  try {
+    camera_.set_output(drivers::CameraOutput::laser, false, drivers::deadline_in(kRequestBudget));
+  } catch (...) {
+  }
+  try {
+    camera_.stop_stream(drivers::deadline_in(kRequestBudget));
+  } catch (...) {
+  }
+}
+
+std::vector<Vector3> ProfileCamera::triangulate_stripe(const calib::ScannerCalibration& scanner,
+                                                       const std::vector<optics::StripePoint>& stripe) {
+  std::vector<Vector3> points;
+  points.reserve(stripe.size());
+  for (const auto& point : stripe) {
+    if (!point.valid) continue;
+    if (const auto p = optics::triangulate(*scanner.camera, scanner.laser_plane, {point.u_px, point.v_px})) {
+      points.push_back(*p);
+    }
+  }
+  return points;
+}
+
+}  // namespace scancell::jobs

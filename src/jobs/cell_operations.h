@@ -1,0 +1,92 @@
+#pragma once
+// The building blocks the cell's jobs share: the calibrations a job uses (active ones, or ids the request
+// names), stop-and-go moves that check the safety limits first, and laser profiles taken with the camera,
+// extracted and triangulated through the scanner calibration.
+
+#include <cstdint>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "calib/scanner_calibration_file.h"
+#include "calib/synthetic_sphere_scan.h"
+#include "jobs/cell_devices.h"
+#include "jobs/cell_setup.h"
+#include "jobs/job_runner.h"
+#include "jobs/safety_limits.h"
+#include "optics/stripe_extractor.h"
+#include "store/cell_store.h"
+
+namespace scancell::jobs {
+
+// Everything a job of the cell needs, owned by the daemon.
+struct CellContext {
+  CellDevices& devices;
+  const SafetyLimits& safety;
+  const CellSetup& setup;
+};
+
+// The calibrations a job runs with. Each is the active one of its kind unless request["calibrations"]
+// names an id; what a job needs and does not find is an InvalidJob ("no active tcp calibration: run
+// calibrate_tcp and activate it").
+struct CalibrationsInUse {
+  std::optional<std::int64_t> scanner_id, tcp_id, turntable_id, time_offset_id;
+  std::shared_ptr<const calib::ScannerCalibration> scanner;
+  std::optional<Isometry3> flange_from_scanner;
+  std::optional<Isometry3> base_from_table;
+  double camera_to_robot_time_offset_s = 0.0;
+  nlohmann::json ids() const;  // {"scanner": 3, "tcp": 5, …}
+};
+
+enum CalibrationNeed : unsigned { kNeedScanner = 1, kNeedTcp = 2, kNeedTurntable = 4 };
+CalibrationsInUse load_calibrations(const store::CellStore& store, const nlohmann::json& request, unsigned needs);
+
+// The JSON stored for a tcp / turntable / time_offset calibration and read back by load_calibrations.
+nlohmann::json tcp_calibration_data(const Isometry3& flange_from_scanner, const nlohmann::json& report);
+nlohmann::json turntable_calibration_data(const Isometry3& base_from_table, const nlohmann::json& report);
+
+// A stop-and-go robot move: checks the target (and the straight path from where the robot is) against the
+// safety limits, moves, waits with a deadline derived from the distance, settles, and reads the pose.
+// Throws UnsafeMotion before moving, JobCancelled when stopped on request, DeviceError on a device fault.
+drivers::RobotSample move_robot_and_settle(JobContext& job, const CellContext& cell, const Isometry3& base_from_flange,
+                                           double speed_mm_s);
+// Turns the table (deadline from the angle and speed); throws UnsafeMotion outside the table's range.
+void move_table(JobContext& job, const CellContext& cell, double angle_deg);
+void move_stage(JobContext& job, const CellContext& cell, double position_mm);
+
+// Software-triggered frames with the laser on, and their stripes triangulated into scanner-frame points.
+class ProfileCamera {
+ public:
+  ProfileCamera(drivers::Camera& camera, const calib::ScannerCalibration& scanner,
+                const optics::StripeExtractorOptions& stripe);
+  // Configures software trigger, switches the laser on (light off) and starts the stream.
+  void start(const drivers::CameraSettings& settings);
+  // One frame, its stripe and its points (scanner frame).
+  struct Profile {
+    double mid_exposure_time_s = 0.0;
+    std::vector<optics::StripePoint> stripe;   // every line, valid or not
+    std::vector<Vector3> points_scanner_mm;    // the valid ones, triangulated
+  };
+  Profile take();
+  // Laser off, stream stopped (best effort, never throws).
+  void stop() noexcept;
+  ~ProfileCamera() { stop(); }
+
+  // The stripe points of a frame triangulated (no camera needed): for the pipeline and reprocessing.
+  static std::vector<Vector3> triangulate_stripe(const calib::ScannerCalibration& scanner,
+                                                 const std::vector<optics::StripePoint>& stripe);
+
+ private:
+  drivers::Camera& camera_;
+  const calib::ScannerCalibration& scanner_;
+  optics::StripeExtractor extractor_;
+  bool started_ = false;
+};
+
+// An image view of a camera frame.
+optics::ImageView image_view(const drivers::Frame& frame);
+
+}  // namespace scancell::jobs

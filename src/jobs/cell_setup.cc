@@ -1,0 +1,219 @@
+#include "jobs/cell_setup.h"
+
+#include <cmath>
+#include <set>
+#include <stdexcept>
+
+#include "calib/dataset_json.h"
+
+namespace scancell::jobs {
+namespace {
+
+using Json = nlohmann::json;
+
+// The paper's flange_from_scanner (section 4.2) orthonormalised: the reference cell's nominal TCP.
+Isometry3 reference_flange_from_scanner() {
+  geometry::Matrix3 rotation;
+  rotation << -0.0070, -0.9998, 0.0030, 0.1476, -0.0040, -0.9890, 0.9890, -0.0064, 0.1477;
+  return geometry::make_isometry(geometry::nearest_rotation(rotation), Vector3(527.215, 11.762, 420.643));
+}
+
+class Reader {
+ public:
+  explicit Reader(const Json& object) : object_(object) {}
+  const Json* find(const char* key) {
+    known_.insert(key);
+    const auto it = object_.find(key);
+    return it == object_.end() ? nullptr : &*it;
+  }
+  void number(const char* key, double& out) {
+    if (const Json* value = find(key)) {
+      if (!value->is_number() || !std::isfinite(value->get<double>())) fail(key, "must be a number");
+      out = value->get<double>();
+    }
+  }
+  void integer(const char* key, int& out) {
+    if (const Json* value = find(key)) {
+      if (!value->is_number_integer()) fail(key, "must be an integer");
+      out = value->get<int>();
+    }
+  }
+  void boolean(const char* key, bool& out) {
+    if (const Json* value = find(key)) {
+      if (!value->is_boolean()) fail(key, "must be true or false");
+      out = value->get<bool>();
+    }
+  }
+  void text(const char* key, std::string& out) {
+    if (const Json* value = find(key)) {
+      if (!value->is_string()) fail(key, "must be a string");
+      out = value->get<std::string>();
+    }
+  }
+  void vector3(const char* key, Vector3& out) {
+    if (const Json* value = find(key)) out = parse_vector(*value, key);
+  }
+  void vectors(const char* key, std::vector<Vector3>& out) {
+    if (const Json* value = find(key)) {
+      if (!value->is_array() || value->empty()) fail(key, "must be a non-empty array of [x, y, z]");
+      out.clear();
+      for (const Json& item : *value) out.push_back(parse_vector(item, key));
+    }
+  }
+  void numbers(const char* key, std::vector<double>& out) {
+    if (const Json* value = find(key)) {
+      if (!value->is_array() || value->empty()) fail(key, "must be a non-empty array of numbers");
+      out.clear();
+      for (const Json& item : *value) {
+        if (!item.is_number()) fail(key, "must be a non-empty array of numbers");
+        out.push_back(item.get<double>());
+      }
+    }
+  }
+  void pose(const char* key, Isometry3& out) {
+    if (const Json* value = find(key)) {
+      try {
+        out = calib::pose_from_json(*value, std::string("cell.") + key);
+      } catch (const std::runtime_error& error) {
+        throw std::invalid_argument(error.what());
+      }
+    }
+  }
+  void check_unknown() const {
+    for (const auto& [key, value] : object_.items()) {
+      if (!known_.count(key)) throw std::invalid_argument("unknown key 'cell." + key + "'");
+    }
+  }
+  [[noreturn]] static void fail(const std::string& key, const std::string& what) {
+    throw std::invalid_argument("'cell." + key + "' " + what);
+  }
+
+ private:
+  static Vector3 parse_vector(const Json& value, const std::string& key) {
+    if (!value.is_array() || value.size() != 3 || !value[0].is_number() || !value[1].is_number() ||
+        !value[2].is_number()) {
+      fail(key, "must be [x, y, z] in mm");
+    }
+    return {value[0].get<double>(), value[1].get<double>(), value[2].get<double>()};
+  }
+  const Json& object_;
+  std::set<std::string> known_;
+};
+
+}  // namespace
+
+void CellSetup::Check() const {
+  stripe.Check();
+  hole_grid.Check();
+  camera.Check();
+  if (!(depth_of_field_mm > 0)) throw std::invalid_argument("'cell.depth_of_field_mm' must be positive");
+  if (stage_positions_mm.size() < 2) throw std::invalid_argument("'cell.stage_positions_mm' needs at least 2 positions");
+  if (!(hole_pitch_mm > 0)) throw std::invalid_argument("'cell.hole_pitch_mm' must be positive");
+  if (camera_model != "dlt" && camera_model != "opencv") {
+    throw std::invalid_argument("'cell.camera_model' must be \"dlt\" or \"opencv\"");
+  }
+  if (!(sphere_radius_mm > 0)) throw std::invalid_argument("'cell.sphere_radius_mm' must be positive");
+  if (tcp_poses < 30) throw std::invalid_argument("'cell.tcp_poses' must be at least 30 (DESIGN.md §2.3)");
+  if (tcp_profiles_per_pose < 1) throw std::invalid_argument("'cell.tcp_profiles_per_pose' must be at least 1");
+  if (table_spheres_table_mm.empty()) throw std::invalid_argument("'cell.table_spheres_table_mm' is empty");
+  if (turntable_angles_deg.size() < 3) throw std::invalid_argument("'cell.turntable_angles_deg' needs 3 angles");
+  if (sweep_profiles < 5) throw std::invalid_argument("'cell.sweep_profiles' must be at least 5");
+  if (!(ball_radius_mm > 0 && ball_bar_length_mm > 0)) throw std::invalid_argument("'cell.ball_*' must be positive");
+  if (!(travel_speed_mm_s > 0 && table_speed_deg_s > 0 && stage_speed_mm_s > 0)) {
+    throw std::invalid_argument("'cell.*_speed_*' must be positive");
+  }
+  if (!(settle_s >= 0 && settle_s < 10)) throw std::invalid_argument("'cell.settle_s' must be in [0, 10)");
+  if (!(reach_mm > 0)) throw std::invalid_argument("'cell.reach_mm' must be positive");
+}
+
+CellSetup parse_cell_setup(const Json& cell) {
+  if (!cell.is_object()) throw std::invalid_argument("'cell' must be a JSON object");
+  CellSetup setup;
+  setup.nominal_flange_from_scanner = reference_flange_from_scanner();
+  // The reference cell's table axis (simulated-scene.json: tilted 0.3° about (1, 1, 0)); nominal = untilted.
+  setup.nominal_base_from_table = geometry::make_isometry(geometry::Matrix3::Identity(), Vector3(1400.0, 800.0, 400.0));
+  // Over the reference cell's hole block (stage at (1100, −700, 300)): the camera straight down, the block
+  // at the far end of the depth of field at stage position 0.
+  setup.scanner_calibration_base_from_flange = geometry::make_isometry(
+      geometry::Matrix3::Identity(), Vector3(1100.0, -700.0, 900.0));
+  setup.camera.exposure_us = 2000.0;
+  setup.base_from_block = geometry::make_isometry(geometry::Matrix3::Identity(), Vector3(1100.0, -700.0, 300.0));
+  setup.hole_grid.anchor_column = 4;  // the 9 × 9 block's centre hole is nearest the image centre
+  setup.hole_grid.anchor_row = 4;
+  Reader reader(cell);
+  reader.find("name");  // the daemon's
+  reader.number("depth_of_field_mm", setup.depth_of_field_mm);
+  if (const Json* stripe = reader.find("stripe")) {
+    if (!stripe->is_object()) Reader::fail("stripe", "must be an object");
+    Reader stripe_reader(*stripe);
+    std::string scan = setup.stripe.scan == optics::StripeScan::kPerRow ? "row" : "column";
+    stripe_reader.text("scan", scan);
+    if (scan != "row" && scan != "column") Reader::fail("stripe.scan", "must be \"row\" or \"column\"");
+    setup.stripe.scan = scan == "row" ? optics::StripeScan::kPerRow : optics::StripeScan::kPerColumn;
+    stripe_reader.integer("window_half_width_px", setup.stripe.window_half_width_px);
+    stripe_reader.number("min_peak_height", setup.stripe.min_peak_height);
+    stripe_reader.number("double_peak_ratio", setup.stripe.double_peak_ratio);
+    stripe_reader.number("min_width_px", setup.stripe.min_width_px);
+    stripe_reader.number("max_width_px", setup.stripe.max_width_px);
+    stripe_reader.check_unknown();
+  }
+  if (const Json* camera = reader.find("camera")) {
+    if (!camera->is_object()) Reader::fail("camera", "must be an object");
+    Reader camera_reader(*camera);
+    camera_reader.number("exposure_us", setup.camera.exposure_us);
+    camera_reader.number("gain", setup.camera.gain);
+    camera_reader.number("frame_rate_hz", setup.camera.frame_rate_hz);
+    camera_reader.integer("packet_size_bytes", setup.camera.packet_size_bytes);
+    camera_reader.check_unknown();
+  }
+  reader.pose("scanner_calibration_flange_pose", setup.scanner_calibration_base_from_flange);
+  reader.numbers("stage_positions_mm", setup.stage_positions_mm);
+  reader.pose("base_from_block", setup.base_from_block);
+  if (const Json* grid = reader.find("hole_grid")) {
+    if (!grid->is_object()) Reader::fail("hole_grid", "must be an object");
+    Reader grid_reader(*grid);
+    grid_reader.boolean("dark_holes", setup.hole_grid.dark_holes);
+    grid_reader.integer("threshold", setup.hole_grid.threshold);
+    grid_reader.integer("anchor_column", setup.hole_grid.anchor_column);
+    grid_reader.integer("anchor_row", setup.hole_grid.anchor_row);
+    auto image_direction = [&](const char* key, Eigen::Vector2d& out) {
+      if (const Json* value = grid_reader.find(key)) {
+        if (!value->is_array() || value->size() != 2 || !(*value)[0].is_number() || !(*value)[1].is_number()) {
+          Reader::fail(std::string("hole_grid.") + key, "must be [u, v]");
+        }
+        out = Eigen::Vector2d((*value)[0].get<double>(), (*value)[1].get<double>());
+      }
+    };
+    image_direction("x_axis_in_image", setup.hole_grid.x_axis_in_image);
+    image_direction("y_axis_in_image", setup.hole_grid.y_axis_in_image);
+    grid_reader.check_unknown();
+  }
+  reader.number("hole_pitch_mm", setup.hole_pitch_mm);
+  reader.text("camera_model", setup.camera_model);
+  reader.vector3("tcp_sphere_center_base_mm", setup.tcp_sphere_center_base_mm);
+  reader.number("sphere_radius_mm", setup.sphere_radius_mm);
+  reader.pose("nominal_flange_from_scanner", setup.nominal_flange_from_scanner);
+  reader.integer("tcp_poses", setup.tcp_poses);
+  reader.integer("tcp_profiles_per_pose", setup.tcp_profiles_per_pose);
+  reader.pose("nominal_base_from_table", setup.nominal_base_from_table);
+  reader.vectors("table_spheres_table_mm", setup.table_spheres_table_mm);
+  reader.boolean("operator_moves_table_sphere", setup.operator_moves_table_sphere);
+  reader.numbers("turntable_angles_deg", setup.turntable_angles_deg);
+  reader.integer("sweep_profiles", setup.sweep_profiles);
+  reader.vector3("validation_sphere_table_mm", setup.validation_sphere_table_mm);
+  reader.numbers("validation_angles_deg", setup.validation_angles_deg);
+  reader.vector3("ball_bar_a_base_mm", setup.ball_bar_a_base_mm);
+  reader.vector3("ball_bar_b_base_mm", setup.ball_bar_b_base_mm);
+  reader.number("ball_radius_mm", setup.ball_radius_mm);
+  reader.number("ball_bar_length_mm", setup.ball_bar_length_mm);
+  reader.number("travel_speed_mm_s", setup.travel_speed_mm_s);
+  reader.number("settle_s", setup.settle_s);
+  reader.number("table_speed_deg_s", setup.table_speed_deg_s);
+  reader.number("stage_speed_mm_s", setup.stage_speed_mm_s);
+  reader.number("reach_mm", setup.reach_mm);
+  reader.check_unknown();
+  setup.Check();
+  return setup;
+}
+
+}  // namespace scancell::jobs

@@ -1,0 +1,74 @@
+#pragma once
+// What the jobs know of the cell besides its calibrations: where the calibration artefacts are (nominally,
+// as an installer knows them to a few millimetres), the poses taught for the scanner calibration, the
+// scanner's depth of field and acquisition settings, and motion speeds. The config's "cell" object
+// (config/README.md); every key has a default, the reference cell of config/simulated-scene.json.
+
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "drivers/camera.h"
+#include "geometry/rigid_transform.h"
+#include "optics/hole_grid_detector.h"
+#include "optics/stripe_extractor.h"
+
+namespace scancell::jobs {
+
+using geometry::Isometry3;
+using geometry::Vector3;
+
+struct CellSetup {
+  // Scanner.
+  double depth_of_field_mm = 24.0;
+  optics::StripeExtractorOptions stripe;
+  drivers::CameraSettings camera;  // exposure, gain, frame rate for continuous scans
+  // Scanner calibration: the flange pose taught over the hole block (camera looking at the block), the
+  // stage positions (spanning the depth of field: a short span ruins the focal length), the block's pitch.
+  Isometry3 scanner_calibration_base_from_flange = Isometry3::Identity();
+  std::vector<double> stage_positions_mm = {0, 4, 8, 12, 16, 20};
+  double hole_pitch_mm = 4.0;
+  std::string camera_model = "dlt";  // dlt or opencv
+  optics::HoleGridDetectorOptions hole_grid;  // image directions of the block's axes, the anchor hole
+  // The block frame at stage position 0 (origin at hole (0, 0), X along columns, Y along rows) in base, as
+  // installed (nominal). With the taught pose it gives the nominal flange_from_scanner for planning the TCP
+  // poses, since the calibrated scanner frame is this block frame.
+  Isometry3 base_from_block = Isometry3::Identity();
+  // TCP calibration: the fixed sphere (nominal centre in base) and a rough flange_from_scanner (CAD or a
+  // tape measure: it only places the planned poses; the calibration does not start from it).
+  Vector3 tcp_sphere_center_base_mm = Vector3(1300.0, -300.0, 700.0);
+  double sphere_radius_mm = 15.38;
+  // Used only when the scanner calibration did not record where it was taken.
+  Isometry3 nominal_flange_from_scanner = Isometry3::Identity();
+  int tcp_poses = 40;
+  int tcp_profiles_per_pose = 1;
+  // Turntable calibration: the spheres on the table (nominal, table frame at θ = 0; index = height order),
+  // either a fixture holding them all or one sphere the operator moves between them.
+  Isometry3 nominal_base_from_table = Isometry3::Identity();
+  std::vector<Vector3> table_spheres_table_mm = {Vector3(250.0, 0.0, 80.0), Vector3(250.0, 0.0, 180.0)};
+  bool operator_moves_table_sphere = false;
+  std::vector<double> turntable_angles_deg = {0, 45, 90, 135, 180, 225, 270, 315};
+  int sweep_profiles = 25;
+  // Validation: a sphere on the table scanned at 0/120/240° (paper 4.3) and a ball bar fixed in the cell.
+  Vector3 validation_sphere_table_mm = Vector3(-200.0, 200.0, 60.0);
+  std::vector<double> validation_angles_deg = {0.0, 120.0, 240.0};
+  Vector3 ball_bar_a_base_mm = Vector3(1150.0, 250.0, 600.0);
+  Vector3 ball_bar_b_base_mm = Vector3(1390.0, 250.0, 780.0);
+  double ball_radius_mm = 12.7;
+  double ball_bar_length_mm = 300.0;
+  // Motion.
+  double travel_speed_mm_s = 150.0;  // between measuring poses
+  double settle_s = 0.1;             // after a move, before the pose is read and the frame taken
+  double table_speed_deg_s = 20.0;
+  double stage_speed_mm_s = 5.0;
+  // Scans: the robot's reach (a sphere about the base origin) for planning.
+  double reach_mm = 1900.0;
+
+  void Check() const;  // throws std::invalid_argument
+};
+
+// From the config's "cell" object (its "name" is the daemon's). Throws std::invalid_argument naming the key.
+CellSetup parse_cell_setup(const nlohmann::json& cell);
+
+}  // namespace scancell::jobs

@@ -1,0 +1,79 @@
+#include "scan/streaming_ply_writer.h"
+
+#include <cstring>
+#include <stdexcept>
+
+namespace scancell::scan {
+namespace {
+
+constexpr int kCountDigits = 12;  // up to 10^12 points
+
+}  // namespace
+
+StreamingPlyWriter::StreamingPlyWriter(const std::string& path, std::size_t flush_every_points)
+    : path_(path), flush_every_points_(flush_every_points ? flush_every_points : 1) {
+  file_ = std::fopen(path.c_str(), "wb");
+  if (!file_) throw std::runtime_error("cannot create " + path + ": " + std::strerror(errno));
+  const std::string before = "ply\nformat binary_little_endian 1.0\ncomment scancell point cloud, millimetres\n"
+                             "element vertex ";
+  std::fputs(before.c_str(), file_);
+  count_offset_ = static_cast<long>(before.size());
+  std::fprintf(file_, "%0*d\nproperty float x\nproperty float y\nproperty float z\nend_header\n", kCountDigits, 0);
+  buffer_.reserve(flush_every_points_ * 3);
+}
+
+StreamingPlyWriter::~StreamingPlyWriter() {
+  if (!file_) return;
+  try {
+    finish();
+  } catch (...) {
+    // A destructor must not throw; what was flushed stays valid.
+  }
+}
+
+void StreamingPlyWriter::add(const geometry::Vector3& point_mm) {
+  buffer_.push_back(static_cast<float>(point_mm.x()));
+  buffer_.push_back(static_cast<float>(point_mm.y()));
+  buffer_.push_back(static_cast<float>(point_mm.z()));
+  if (buffer_.size() >= flush_every_points_ * 3) flush();
+}
+
+void StreamingPlyWriter::add(const std::vector<geometry::Vector3>& points_mm) {
+  for (const auto& point : points_mm) add(point);
+}
+
+void StreamingPlyWriter::flush() {
+  if (!file_) throw std::runtime_error(path_ + " is already finished");
+  if (!buffer_.empty()) {
+    static_assert(sizeof(float) == 4, "PLY float is 4 bytes");
+    // x86 and ARM Linux are little-endian, as the header says.
+    if (std::fwrite(buffer_.data(), sizeof(float), buffer_.size(), file_) != buffer_.size()) {
+      throw std::runtime_error("cannot write " + path_ + ": " + std::strerror(errno));
+    }
+    written_ += static_cast<std::int64_t>(buffer_.size() / 3);
+    buffer_.clear();
+  }
+  write_count();
+}
+
+void StreamingPlyWriter::write_count() {
+  std::fflush(file_);
+  const long end = std::ftell(file_);
+  std::fseek(file_, count_offset_, SEEK_SET);
+  std::fprintf(file_, "%0*lld", kCountDigits, static_cast<long long>(written_));
+  std::fflush(file_);
+  std::fseek(file_, end, SEEK_SET);
+}
+
+std::int64_t StreamingPlyWriter::finish() {
+  flush();
+  const long size = std::ftell(file_);
+  if (std::fclose(file_) != 0) {
+    file_ = nullptr;
+    throw std::runtime_error("cannot close " + path_ + ": " + std::strerror(errno));
+  }
+  file_ = nullptr;
+  return size;
+}
+
+}  // namespace scancell::scan
