@@ -221,7 +221,8 @@ SceneConfig::SceneConfig() {
 
   // Objects: a fixed sphere; a ball bar; on the table the table top, a two-sphere fixture, one more sphere
   // and the large mould; on the stage the hole block.
-  objects.push_back(sphere("fixed_sphere", ObjectFrame::kBase, Vector3(1300.0, -300.0, 700.0), 15.38));
+  // The fixed sphere (TCP calibration) on a pedestal where the scanner reaches it over a wide range of yaws.
+  objects.push_back(sphere("fixed_sphere", ObjectFrame::kBase, Vector3(1100.0, -300.0, 1300.0), 15.38));
   objects.push_back(sphere("ball_bar_a", ObjectFrame::kBase, Vector3(1150.0, 250.0, 600.0), 12.7, "ball_bar"));
   objects.push_back(sphere("ball_bar_b", ObjectFrame::kBase, Vector3(1390.0, 250.0, 780.0), 12.7, "ball_bar"));
   ObjectConfig table_top;

@@ -65,6 +65,32 @@ Isometry3 nominal_flange_from_scanner(const store::CellStore& store, const Calib
   return setup.nominal_flange_from_scanner;
 }
 
+// The poses in an order where each move turns the scanner little (greedy nearest neighbour, one degree
+// counting as much as ten millimetres): a linear move between two far-apart orientations can cross a
+// configuration the arm cannot take, and the controller ends it unreached (abb-link.md −4). The order of the
+// observations does not matter to the calibration.
+std::vector<Isometry3> order_for_small_moves(std::vector<Isometry3> poses) {
+  std::vector<Isometry3> ordered;
+  if (poses.empty()) return ordered;
+  ordered.push_back(poses.front());
+  poses.erase(poses.begin());
+  while (!poses.empty()) {
+    std::size_t best = 0;
+    double best_cost = 1e300;
+    for (std::size_t i = 0; i < poses.size(); ++i) {
+      const auto d = geometry::difference(ordered.back(), poses[i]);
+      const double cost = geometry::degrees_from_radians(d.rotation_rad) + d.translation_mm / 10.0;
+      if (cost < best_cost) {
+        best_cost = cost;
+        best = i;
+      }
+    }
+    ordered.push_back(poses[best]);
+    poses.erase(poses.begin() + static_cast<std::ptrdiff_t>(best));
+  }
+  return ordered;
+}
+
 // ---------------------------------------------------------------------------------------------------------
 class CalibrateScannerJob final : public JobKind {
  public:
@@ -216,9 +242,15 @@ class CalibrateTcpJob final : public JobKind {
     calib::TcpDataset dataset;
     dataset.sphere_radius_mm = cell_.setup.sphere_radius_mm;
     const std::size_t poses = plan.base_from_flange.size();
+    std::vector<std::size_t> skipped;
     for (std::size_t i = 0; i < poses; ++i) {
       job.report_progress(0.9 * double(i) / poses, "pose " + std::to_string(i + 1) + " of " + std::to_string(poses));
-      const drivers::RobotSample sample = move_robot_and_settle(job, cell_, plan.base_from_flange[i], speed);
+      const auto reached = move_robot_or_skip(job, cell_, plan.base_from_flange[i], speed);
+      if (!reached) {
+        skipped.push_back(i);
+        continue;
+      }
+      const drivers::RobotSample& sample = *reached;
       calib::TcpObservation observation;
       observation.base_from_flange = sample.base_from_flange;
       for (int k = 0; k < profiles_per_pose; ++k) {
@@ -247,6 +279,8 @@ class CalibrateTcpJob final : public JobKind {
                         {"sphere_radius_mm", report.sphere_radius_mm},
                         {"observability", observability_json(report.observability)},
                         {"dataset", dataset_path},
+                        {"planned_poses", poses},
+                        {"skipped_poses", skipped},
                         {"scanner_calibration_id", *in_use.scanner_id}};
     const std::int64_t id =
         store_calibration(store_, job, "tcp", tcp_calibration_data(*report.flange_from_scanner, report_json), request);
@@ -264,11 +298,13 @@ class CalibrateTcpJob final : public JobKind {
     calib::TcpPosePlanOptions options;
     options.num_poses = static_cast<std::size_t>(request.value("poses", cell_.setup.tcp_poses));
     if (options.num_poses < 30) throw InvalidJob("'poses' must be at least 30 (DESIGN.md §2.3)");
+    options.base_from_scanner_nominal_rotation = scanner_rotation_for_yaw(cell_.setup.tcp_scanner_yaw_deg);
     const calib::SyntheticScannerModel scanner = planning_scanner_model(*in_use.scanner, cell_.setup.depth_of_field_mm);
     calib::TcpPosePlan plan = calib::plan_tcp_poses(cell_.setup.tcp_sphere_center_base_mm, cell_.setup.sphere_radius_mm,
                                                     nominal_flange_from_scanner(store_, in_use, cell_.setup), scanner,
                                                     options);
     if (!plan.ok) throw InvalidJob("the TCP pose plan is refused before any move: " + plan.message);
+    plan.base_from_flange = order_for_small_moves(plan.base_from_flange);
     return plan;
   }
 
@@ -325,7 +361,9 @@ class CalibrateTurntableJob final : public JobKind {
                                                                std::to_string(static_cast<int>(angle)) + "°");
         move_table(job, cell_, angle);
         for (const Isometry3& pose : sweep(in_use, scanner, sphere, angle)) {
-          const drivers::RobotSample sample = move_robot_and_settle(job, cell_, pose, speed);
+          const auto reached = move_robot_or_skip(job, cell_, pose, speed);
+          if (!reached) continue;
+          const drivers::RobotSample& sample = *reached;
           calib::TurntableObservation observation;
           observation.base_from_flange = sample.base_from_flange;
           observation.points_scanner_mm = camera.take().points_scanner_mm;
@@ -381,13 +419,23 @@ class CalibrateTurntableJob final : public JobKind {
     }
     return angles;
   }
+  // The scanner's yaw at a table angle: the configured one for that angle, else the nearest configured.
+  double yaw_for(double angle_deg) const {
+    const auto& angles = cell_.setup.turntable_angles_deg;
+    std::size_t best = 0;
+    for (std::size_t i = 1; i < angles.size(); ++i) {
+      if (std::abs(angles[i] - angle_deg) < std::abs(angles[best] - angle_deg)) best = i;
+    }
+    return cell_.setup.turntable_scanner_yaws_deg[best];
+  }
   std::vector<Isometry3> sweep(const CalibrationsInUse& in_use, const calib::SyntheticScannerModel& scanner,
                                std::size_t sphere, double angle_deg) const {
     const Vector3 center = cell_.setup.nominal_base_from_table *
                            (geometry::rotation_about_z(geometry::radians_from_degrees(angle_deg)) *
                             cell_.setup.table_spheres_table_mm[sphere]);
     return calib::plan_sphere_sweep(center, cell_.setup.sphere_radius_mm, *in_use.flange_from_scanner, scanner,
-                                    static_cast<std::size_t>(cell_.setup.sweep_profiles));
+                                    static_cast<std::size_t>(cell_.setup.sweep_profiles),
+                                    scanner_rotation_for_yaw(yaw_for(angle_deg)));
   }
   std::vector<Isometry3> all_poses(const CalibrationsInUse& in_use, const std::vector<double>& angles) const {
     const calib::SyntheticScannerModel scanner = planning_scanner_model(*in_use.scanner, cell_.setup.depth_of_field_mm);
@@ -437,7 +485,9 @@ calib::SyntheticScannerModel planning_scanner_model(const calib::ScannerCalibrat
   model.laser_source_mm = model.camera_center_mm - scanner.laser_plane.signed_distance_mm(model.camera_center_mm) *
                                                        scanner.laser_plane.normal;
   model.field_center_mm = field.center_mm;
-  model.width_direction = field.width_direction;
+  // SyntheticScannerModel's depth direction is normal × width, towards the camera: the measuring field's
+  // width runs the other way round (width = normal × depth).
+  model.width_direction = -field.width_direction;
   model.half_width_mm = field.width_mm / 2.0;
   model.half_depth_mm = depth_of_field_mm / 2.0;
   model.Check();

@@ -3,6 +3,8 @@
 #include <cmath>
 #include <thread>
 
+#include <spdlog/spdlog.h>
+
 #include "calib/dataset_json.h"
 #include "drivers/device_error.h"
 #include "optics/laser_plane.h"
@@ -122,6 +124,27 @@ drivers::RobotSample move_robot_and_settle(JobContext& job, const CellContext& c
   return robot.get_pose(drivers::deadline_in(kRequestBudget));
 }
 
+std::optional<drivers::RobotSample> move_robot_or_skip(JobContext& job, const CellContext& cell,
+                                                       const Isometry3& base_from_flange, double speed_mm_s) {
+  // Where the robot stood before: the way back there is the way it came, so it can always be driven.
+  const Isometry3 before = cell.devices.robot->get_pose(drivers::deadline_in(kRequestBudget)).base_from_flange;
+  try {
+    return move_robot_and_settle(job, cell, base_from_flange, speed_mm_s);
+  } catch (const drivers::DeviceError& error) {
+    // −4: unreachable (no solution, or not on a straight path); −5: outside joint limits.
+    const bool unreachable = error.code() == -4 || error.code() == -5;
+    if (!unreachable || (error.kind() != drivers::DeviceErrorKind::motion_failed &&
+                         error.kind() != drivers::DeviceErrorKind::refused)) {
+      throw;
+    }
+    spdlog::warn("pose skipped: {}", error.what());
+    // The arm stopped where the path broke off, often next to a singularity: back to where it stood, so
+    // the next pose starts from a configuration it can leave.
+    move_robot_and_settle(job, cell, before, speed_mm_s);
+    return std::nullopt;
+  }
+}
+
 void move_table(JobContext& job, const CellContext& cell, double angle_deg) {
   job.check_cancelled();
   cell.safety.check_table_move(angle_deg, cell.setup.table_speed_deg_s, "table move");
@@ -148,6 +171,10 @@ void move_stage(JobContext& job, const CellContext& cell, double position_mm) {
     job.check_cancelled();
     throw drivers::DeviceError("stage", drivers::DeviceErrorKind::motion_failed, "the move was stopped");
   }
+}
+
+geometry::Matrix3 scanner_rotation_for_yaw(double yaw_deg) {
+  return geometry::Matrix3(Eigen::AngleAxisd(geometry::radians_from_degrees(yaw_deg), Vector3::UnitZ()));
 }
 
 optics::ImageView image_view(const drivers::Frame& frame) {

@@ -53,6 +53,11 @@ nlohmann::json turntable_calibration_data(const Isometry3& base_from_table, cons
 // Throws UnsafeMotion before moving, JobCancelled when stopped on request, DeviceError on a device fault.
 drivers::RobotSample move_robot_and_settle(JobContext& job, const CellContext& cell, const Isometry3& base_from_flange,
                                            double speed_mm_s);
+// The same for a measuring pose that may be left out (calibration poses, sphere sweeps): a move the
+// controller ends unreached because its straight path crosses a configuration the arm cannot drive
+// (abb-link.md −4) returns nothing, and the robot stays where it stopped. Other faults throw as above.
+std::optional<drivers::RobotSample> move_robot_or_skip(JobContext& job, const CellContext& cell,
+                                                       const Isometry3& base_from_flange, double speed_mm_s);
 // Turns the table (deadline from the angle and speed); throws UnsafeMotion outside the table's range.
 void move_table(JobContext& job, const CellContext& cell, double angle_deg);
 void move_stage(JobContext& job, const CellContext& cell, double position_mm);
@@ -85,6 +90,9 @@ class ProfileCamera {
   optics::StripeExtractor extractor_;
   bool started_ = false;
 };
+
+// The scanner looking down, turned by yaw_deg about base +z (what the planners take as its orientation).
+geometry::Matrix3 scanner_rotation_for_yaw(double yaw_deg);
 
 // An image view of a camera frame.
 optics::ImageView image_view(const drivers::Frame& frame);

@@ -117,6 +117,12 @@ void CellSetup::Check() const {
   if (tcp_profiles_per_pose < 1) throw std::invalid_argument("'cell.tcp_profiles_per_pose' must be at least 1");
   if (table_spheres_table_mm.empty()) throw std::invalid_argument("'cell.table_spheres_table_mm' is empty");
   if (turntable_angles_deg.size() < 3) throw std::invalid_argument("'cell.turntable_angles_deg' needs 3 angles");
+  if (turntable_scanner_yaws_deg.size() != turntable_angles_deg.size()) {
+    throw std::invalid_argument("'cell.turntable_scanner_yaws_deg' needs one yaw per turntable angle");
+  }
+  if (validation_scanner_yaws_deg.size() != validation_angles_deg.size()) {
+    throw std::invalid_argument("'cell.validation_scanner_yaws_deg' needs one yaw per validation angle");
+  }
   if (sweep_profiles < 5) throw std::invalid_argument("'cell.sweep_profiles' must be at least 5");
   if (!(ball_radius_mm > 0 && ball_bar_length_mm > 0)) throw std::invalid_argument("'cell.ball_*' must be positive");
   if (!(travel_speed_mm_s > 0 && table_speed_deg_s > 0 && stage_speed_mm_s > 0)) {
@@ -193,15 +199,20 @@ CellSetup parse_cell_setup(const Json& cell) {
   reader.vector3("tcp_sphere_center_base_mm", setup.tcp_sphere_center_base_mm);
   reader.number("sphere_radius_mm", setup.sphere_radius_mm);
   reader.pose("nominal_flange_from_scanner", setup.nominal_flange_from_scanner);
+  reader.number("tcp_scanner_yaw_deg", setup.tcp_scanner_yaw_deg);
   reader.integer("tcp_poses", setup.tcp_poses);
   reader.integer("tcp_profiles_per_pose", setup.tcp_profiles_per_pose);
   reader.pose("nominal_base_from_table", setup.nominal_base_from_table);
   reader.vectors("table_spheres_table_mm", setup.table_spheres_table_mm);
   reader.boolean("operator_moves_table_sphere", setup.operator_moves_table_sphere);
   reader.numbers("turntable_angles_deg", setup.turntable_angles_deg);
+  reader.numbers("turntable_scanner_yaws_deg", setup.turntable_scanner_yaws_deg);
   reader.integer("sweep_profiles", setup.sweep_profiles);
   reader.vector3("validation_sphere_table_mm", setup.validation_sphere_table_mm);
   reader.numbers("validation_angles_deg", setup.validation_angles_deg);
+  reader.numbers("validation_scanner_yaws_deg", setup.validation_scanner_yaws_deg);
+  reader.number("ball_bar_scanner_yaw_deg", setup.ball_bar_scanner_yaw_deg);
+  reader.number("scan_scanner_yaw_deg", setup.scan_scanner_yaw_deg);
   reader.vector3("ball_bar_a_base_mm", setup.ball_bar_a_base_mm);
   reader.vector3("ball_bar_b_base_mm", setup.ball_bar_b_base_mm);
   reader.number("ball_radius_mm", setup.ball_radius_mm);

@@ -37,10 +37,15 @@ struct CellSetup {
   Isometry3 base_from_block = Isometry3::Identity();
   // TCP calibration: the fixed sphere (nominal centre in base) and a rough flange_from_scanner (CAD or a
   // tape measure: it only places the planned poses; the calibration does not start from it).
-  Vector3 tcp_sphere_center_base_mm = Vector3(1300.0, -300.0, 700.0);
+  Vector3 tcp_sphere_center_base_mm = Vector3(1100.0, -300.0, 1300.0);
   double sphere_radius_mm = 15.38;
   // Used only when the scanner calibration did not record where it was taken.
   Isometry3 nominal_flange_from_scanner = Isometry3::Identity();
+  // The scanner's yaw about base +z for each kind of work (the camera looking down): where the robot can
+  // reach an artefact depends on it, since the scanner sits ~0.7 m from the flange. The TCP poses spread
+  // ±90° about tcp_scanner_yaw_deg; the lists run parallel to their angle lists. The yaw is that of the
+  // calibrated scanner frame (the hole block's frame, see base_from_block): 0 = its X along base x.
+  double tcp_scanner_yaw_deg = 60.0;
   int tcp_poses = 40;
   int tcp_profiles_per_pose = 1;
   // Turntable calibration: the spheres on the table (nominal, table frame at θ = 0; index = height order),
@@ -48,11 +53,16 @@ struct CellSetup {
   Isometry3 nominal_base_from_table = Isometry3::Identity();
   std::vector<Vector3> table_spheres_table_mm = {Vector3(250.0, 0.0, 80.0), Vector3(250.0, 0.0, 180.0)};
   bool operator_moves_table_sphere = false;
-  std::vector<double> turntable_angles_deg = {0, 45, 90, 135, 180, 225, 270, 315};
+  std::vector<double> turntable_angles_deg = {0, 45, 90, 135, 180, 315};
+  std::vector<double> turntable_scanner_yaws_deg = {90, 90, 90, 90, 90, 90};
   int sweep_profiles = 25;
   // Validation: a sphere on the table scanned at 0/120/240° (paper 4.3) and a ball bar fixed in the cell.
   Vector3 validation_sphere_table_mm = Vector3(-200.0, 200.0, 60.0);
   std::vector<double> validation_angles_deg = {0.0, 120.0, 240.0};
+  std::vector<double> validation_scanner_yaws_deg = {90.0, 60.0, 90.0};
+  double ball_bar_scanner_yaw_deg = 30.0;
+  // Default scanner yaw of scan passes at each table angle (a scan request may give its own).
+  double scan_scanner_yaw_deg = 0.0;
   Vector3 ball_bar_a_base_mm = Vector3(1150.0, 250.0, 600.0);
   Vector3 ball_bar_b_base_mm = Vector3(1390.0, 250.0, 780.0);
   double ball_radius_mm = 12.7;

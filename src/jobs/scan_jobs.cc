@@ -386,14 +386,18 @@ class ValidateJob final : public JobKind {
     std::size_t step = 0;
     // The merged sphere: each view through equation (15) to base at θ = 0.
     std::vector<Vector3> merged;
-    for (const double angle : table_angles) {
+    for (std::size_t a = 0; a < table_angles.size(); ++a) {
+      const double angle = table_angles[a];
+      const double yaw = a < cell_.setup.validation_scanner_yaws_deg.size() ? cell_.setup.validation_scanner_yaws_deg[a]
+                                                                            : cell_.setup.validation_scanner_yaws_deg.back();
       job.report_progress(0.9 * double(step++) / steps, "sphere at table " + std::to_string(static_cast<int>(angle)) + "°");
       move_table(job, cell_, angle);
       const double angle_rad = geometry::radians_from_degrees(angle);
       const Vector3 center = *in_use.base_from_table *
                              (geometry::rotation_about_z(angle_rad) * cell_.setup.validation_sphere_table_mm);
       for (const auto& pose : calib::plan_sphere_sweep(center, cell_.setup.sphere_radius_mm, calibration.flange_from_scanner,
-                                                       scanner, static_cast<std::size_t>(cell_.setup.sweep_profiles))) {
+                                                       scanner, static_cast<std::size_t>(cell_.setup.sweep_profiles),
+                                                       scanner_rotation_for_yaw(yaw))) {
         const drivers::RobotSample sample = move_robot_and_settle(job, cell_, pose, speed);
         const Isometry3 out = scan::output_from_scanner(calibration, sample.base_from_flange, angle_rad,
                                                         scan::OutputFrame::kBaseAtZero);
@@ -413,7 +417,8 @@ class ValidateJob final : public JobKind {
       for (const Vector3& ball : {cell_.setup.ball_bar_a_base_mm, cell_.setup.ball_bar_b_base_mm}) {
         job.report_progress(0.9 * double(step++) / steps, "ball bar");
         for (const auto& pose : calib::plan_sphere_sweep(ball, cell_.setup.ball_radius_mm, calibration.flange_from_scanner,
-                                                         scanner, static_cast<std::size_t>(cell_.setup.sweep_profiles))) {
+                                                         scanner, static_cast<std::size_t>(cell_.setup.sweep_profiles),
+                                                         scanner_rotation_for_yaw(cell_.setup.ball_bar_scanner_yaw_deg))) {
           const drivers::RobotSample sample = move_robot_and_settle(job, cell_, pose, speed);
           const Isometry3 base_from_scanner = sample.base_from_flange * calibration.flange_from_scanner;
           for (const auto& p : camera.take().points_scanner_mm) bar_points.push_back(base_from_scanner * p);
