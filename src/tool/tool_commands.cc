@@ -8,6 +8,9 @@ int run_calibrate_tcp(const std::vector<std::string>& arguments);
 int run_calibrate_turntable(const std::vector<std::string>& arguments);
 int run_fit_sphere(const std::vector<std::string>& arguments);
 int run_reconstruct(const std::vector<std::string>& arguments);
+int run_stripe(const std::vector<std::string>& arguments);
+int run_calibrate_scanner(const std::vector<std::string>& arguments);
+int run_triangulate(const std::vector<std::string>& arguments);
 
 const std::vector<Command>& commands() {
   static const std::vector<Command> table = {
@@ -22,6 +25,13 @@ const std::vector<Command>& commands() {
       {"reconstruct", "RECORDING.json --tcp FILE [--turntable FILE] --output CLOUD.(ply|xyz|pcd) [--frame base|table] "
                       "[--time-offset-s T] [--max-pose-gap-s G]",
        "recorded scanner-frame profiles + calibration -> cloud (equation 15)", run_reconstruct},
+      {"stripe", "IMAGE [--output FILE] [--format csv|json] [--per-column] [--roi x,y,w,h] [--window PX] "
+                 "[--min-height DN] [--mono16-scale S] [--all]",
+       "an image -> its sub-pixel laser stripe points", run_stripe},
+      {"calibrate-scanner", "DATASET.json [--output FILE] [--model dlt|opencv]",
+       "target and laser images at stage positions -> scanner-calibration file", run_calibrate_scanner},
+      {"triangulate", "STRIPE_POINTS.(csv|json) --calibration FILE [--output FILE] [--format csv|json]",
+       "stripe points + scanner calibration -> scanner-frame points (mm)", run_triangulate},
   };
   return table;
 }
