@@ -73,7 +73,7 @@ double number(const json& object, const char* key) {
 
 std::string scanner_calibration_to_json(const ScannerCalibrationReport& report, const std::vector<TargetView>& targets,
                                         const std::vector<LaserView>& lasers, const ScannerCalibrationOptions& options) {
-  if (!report.camera || !report.dlt_camera) throw std::invalid_argument("scanner calibration report has no camera");
+  if (!report.camera) throw std::invalid_argument("scanner calibration report has no camera");
   json per_view = json::array();
   for (size_t i = 0; i < report.reprojection_per_view.size() && i < targets.size(); ++i) {
     json view = statistics_json(report.reprojection_per_view[i]);
@@ -94,7 +94,7 @@ std::string scanner_calibration_to_json(const ScannerCalibrationReport& report, 
     for (const auto& pixel : view.stripe_pixels) points.push_back({pixel.x(), pixel.y()});
     laser_data.push_back({{"source", view.source}, {"stage_position_mm", view.stage_position_mm}, {"stripe_u_v", points}});
   }
-  const json out = {
+  json out = {
       {"format", "scancell.scanner_calibration"},
       {"version", 1},
       {"camera", camera_json(*report.camera)},
@@ -103,10 +103,6 @@ std::string scanner_calibration_to_json(const ScannerCalibrationReport& report, 
       {"target_flipped", report.target_flipped},
       {"residuals",
        {{"reprojection", statistics_json(report.reprojection)}, {"per_view", per_view}, {"laser", laser_json(report.laser)}}},
-      {"dlt_only",
-       {{"camera", camera_json(*report.dlt_camera)},
-        {"reprojection", statistics_json(report.dlt_reprojection)},
-        {"laser", laser_json(report.dlt_laser)}}},
       {"solver",
        {{"iterations", report.iterations},
         {"converged", report.converged},
@@ -123,6 +119,11 @@ std::string scanner_calibration_to_json(const ScannerCalibrationReport& report, 
         {"huber_px", options.huber_px},
         {"flip_left_handed_target", options.flip_left_handed_target}}},
       {"data", {{"targets", target_data}, {"lasers", laser_data}}}};
+  if (report.dlt_camera) {  // absent for the chessboard path (left out rather than null)
+    out["dlt_only"] = {{"camera", camera_json(*report.dlt_camera)},
+                       {"reprojection", statistics_json(report.dlt_reprojection)},
+                       {"laser", laser_json(report.dlt_laser)}};
+  }
   return out.dump(2);
 }
 

@@ -1,10 +1,10 @@
 # src/optics: camera models, laser plane, triangulation, stripe extraction, target detection (DESIGN.md
 # §2.1–2.2). Public headers are Eigen-only; OpenCV stays inside the .cc files.
 scancell_add_library(NAME optics
-  SOURCES camera_model.cc opencv_camera_model.cc dlt_camera_model.cc laser_plane.cc reference_scanner.cc image_view.cc stripe_extractor.cc hole_grid_detector.cc
+  SOURCES camera_model.cc opencv_camera_model.cc dlt_camera_model.cc laser_plane.cc reference_scanner.cc image_view.cc stripe_extractor.cc hole_grid_detector.cc chessboard_detector.cc
   DEPENDS geometry
   LIBS Eigen3::Eigen
-  PRIVATE_LIBS opencv_core opencv_imgproc)
+  PRIVATE_LIBS opencv_core opencv_imgproc opencv_calib3d)
 # The stripe extractor's per-pixel loops are explicit SIMD loops (#pragma omp simd): -fopenmp-simd enables
 # the pragma only, without the OpenMP runtime; -fno-trapping-math lets GCC if-convert the float selects
 # in them (we never rely on floating-point traps), without which they stay scalar.
