@@ -9,13 +9,18 @@
 //    "target": {"dark_holes": true, "x_axis_in_image": [1, 0], "y_axis_in_image": [0, 1],
 //               "anchor_pixel": [u, v], "anchor_column": 0, "anchor_row": 0, "threshold": 0},
 //    "stripe": {"scan": "row", "roi": [x, y, w, h], "min_peak_height": 16, ...}}
+// The chessboard path instead: "target_kind": "chessboard", "chessboard": {"inner_columns": 9,
+// "inner_rows": 6, "square_mm": 4}, and images {"file": "b1.png", "kind": "chessboard", "laser_file":
+// "b1_laser.png"} (freehand board poses with different tilts; the laser image at the same pose, optional).
 #include <filesystem>
 #include <iostream>
 #include <nlohmann/json.hpp>
 
+#include "calib/chessboard_scanner_calibration.h"
 #include "calib/dataset_json.h"
 #include "calib/scanner_calibration.h"
 #include "calib/scanner_calibration_file.h"
+#include "optics/chessboard_detector.h"
 #include "optics/hole_grid_detector.h"
 #include "optics/stripe_extractor.h"
 #include "tool/image_file.h"
@@ -48,6 +53,80 @@ optics::HoleGridDetectorOptions target_options_from_json(const nlohmann::json& j
   return options;
 }
 
+std::vector<Eigen::Vector2d> valid_stripe_pixels(optics::StripeExtractor& extractor, const optics::ImageView& image) {
+  std::vector<optics::StripePoint> points;
+  extractor.extract(image, points);
+  std::vector<Eigen::Vector2d> pixels;
+  for (const auto& point : points) {
+    if (point.valid) pixels.emplace_back(point.u_px, point.v_px);
+  }
+  return pixels;
+}
+
+void write_report(const calib::ScannerCalibrationReport& report, const std::vector<calib::TargetView>& targets,
+                  const std::vector<calib::LaserView>& lasers, const calib::ScannerCalibrationOptions& options,
+                  const std::string& output) {
+  const auto& k = report.camera->intrinsics();
+  std::cerr << "calibrate-scanner: fx " << k.fx_px << " fy " << k.fy_px << " x0 " << k.cx_px << " y0 " << k.cy_px
+            << " px, reprojection RMS " << report.reprojection.rms_px << " px";
+  if (report.dlt_camera) std::cerr << " (DLT only " << report.dlt_reprojection.rms_px << ")";
+  std::cerr << ", d_n " << report.laser.d_n_mm << " mm, d_z " << report.laser.d_z_mm << " mm\n";
+  if (output == "-") {
+    std::cout << calib::scanner_calibration_to_json(report, targets, lasers, options) << "\n";
+  } else {
+    calib::write_scanner_calibration(output, report, targets, lasers, options);
+  }
+}
+
+// The chessboard path (calib/chessboard_scanner_calibration.h).
+int calibrate_with_chessboard(const nlohmann::json& dataset, const std::filesystem::path& base,
+                              optics::StripeExtractor& extractor, const std::string& output) {
+  const nlohmann::json board = dataset.value("chessboard", nlohmann::json::object());
+  calib::ChessboardCalibrationOptions options;
+  options.inner_columns = board.value("inner_columns", options.inner_columns);
+  options.inner_rows = board.value("inner_rows", options.inner_rows);
+  options.square_mm = board.value("square_mm", options.square_mm);
+  options.Check();
+  optics::ChessboardOptions detector;
+  detector.inner_columns = options.inner_columns;
+  detector.inner_rows = options.inner_rows;
+  std::vector<calib::ChessboardView> views;
+  optics::ImageSize image_size;
+  for (const auto& entry : dataset.at("images")) {
+    const std::string file = entry.at("file").get<std::string>();
+    if (entry.value("kind", "chessboard") != "chessboard") {
+      throw std::runtime_error("image " + file + ": the chessboard path takes kind \"chessboard\" only");
+    }
+    const ImageFile image = read_image_file((base / file).string());
+    image_size = {image.view.width_px, image.view.height_px};
+    const auto corners = optics::detect_chessboard(image.view, detector);
+    if (!corners) {
+      std::cerr << "calibrate-scanner: " << file << ": no whole chessboard found, skipped\n";
+      continue;
+    }
+    calib::ChessboardView view;
+    view.corners = *corners;
+    view.source = file;
+    if (entry.contains("laser_file")) {
+      const std::string laser_file = entry.at("laser_file").get<std::string>();
+      view.stripe_pixels = valid_stripe_pixels(extractor, read_image_file((base / laser_file).string()).view);
+    }
+    std::cerr << "calibrate-scanner: " << file << ": board found, " << view.stripe_pixels.size() << " stripe points\n";
+    views.push_back(view);
+  }
+  calib::ScannerCalibrationReport report;
+  try {
+    report = calib::calibrate_scanner_chessboard(views, image_size, options);
+  } catch (const std::invalid_argument& error) {
+    throw std::runtime_error(error.what());
+  }
+  calib::ScannerCalibrationOptions file_options;
+  file_options.model = calib::CameraModelKind::kOpenCv;
+  file_options.hole_pitch_mm = options.square_mm;
+  write_report(report, {}, {}, file_options, output);
+  return 0;
+}
+
 }  // namespace
 
 int run_calibrate_scanner(const std::vector<std::string>& arguments) {
@@ -76,11 +155,14 @@ int run_calibrate_scanner(const std::vector<std::string>& arguments) {
     throw std::runtime_error("dataset: \"images\" must be a non-empty list");
   }
 
+  optics::StripeExtractor extractor(stripe_options);
+  const std::string output = args.value("--output").value_or("-");
+  const std::string target_kind = dataset.value("target_kind", "hole_grid");
+  if (target_kind == "chessboard") return calibrate_with_chessboard(dataset, base, extractor, output);
+  if (target_kind != "hole_grid") throw std::runtime_error("dataset: target_kind is \"hole_grid\" or \"chessboard\"");
   std::vector<calib::TargetView> targets;
   std::vector<calib::LaserView> lasers;
   optics::ImageSize image_size;
-  optics::StripeExtractor extractor(stripe_options);
-  std::vector<optics::StripePoint> points;
   for (const auto& entry : dataset.at("images")) {
     const std::string file = entry.at("file").get<std::string>();
     const std::string kind = entry.at("kind").get<std::string>();
@@ -101,13 +183,10 @@ int run_calibrate_scanner(const std::vector<std::string>& arguments) {
                 << " cut by the border, " << detection.unassigned << " without an id)\n";
       targets.push_back(view);
     } else if (kind == "laser") {
-      extractor.extract(image.view, points);
       calib::LaserView view;
       view.stage_position_mm = stage_mm;
       view.source = file;
-      for (const auto& point : points) {
-        if (point.valid) view.stripe_pixels.emplace_back(point.u_px, point.v_px);
-      }
+      view.stripe_pixels = valid_stripe_pixels(extractor, image.view);
       std::cerr << "calibrate-scanner: " << file << ": " << view.stripe_pixels.size() << " stripe points\n";
       lasers.push_back(view);
     } else {
@@ -121,17 +200,7 @@ int run_calibrate_scanner(const std::vector<std::string>& arguments) {
   } catch (const std::invalid_argument& error) {
     throw std::runtime_error(error.what());
   }
-  const auto& k = report.camera->intrinsics();
-  std::cerr << "calibrate-scanner: fx " << k.fx_px << " fy " << k.fy_px << " x0 " << k.cx_px << " y0 " << k.cy_px
-            << " px, reprojection RMS " << report.reprojection.rms_px << " px (DLT only " << report.dlt_reprojection.rms_px
-            << "), d_n " << report.laser.d_n_mm << " mm, d_z " << report.laser.d_z_mm << " mm\n";
-  const std::string output = args.value("--output").value_or("-");
-  const std::string text = calib::scanner_calibration_to_json(report, targets, lasers, options);
-  if (output == "-") {
-    std::cout << text << "\n";
-  } else {
-    calib::write_scanner_calibration(output, report, targets, lasers, options);
-  }
+  write_report(report, targets, lasers, options, output);
   return 0;
 }
 

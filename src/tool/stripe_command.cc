@@ -8,6 +8,7 @@
 #include "calib/dataset_json.h"
 #include "optics/stripe_extractor.h"
 #include "tool/image_file.h"
+#include "tool/output_file.h"
 #include "tool/tool_arguments.h"
 
 namespace scancell::tool {
@@ -97,13 +98,7 @@ int run_stripe(const std::vector<std::string>& arguments) {
     csv << point.u_px << "," << point.v_px << "," << point.peak_height << "," << point.width_px << ","
         << (point.valid ? 1 : 0) << "," << (point.saturated ? 1 : 0) << "," << optics::to_string(point.rejection) << "\n";
   }
-  if (output == "-") {
-    std::cout << csv.str();
-  } else {
-    std::ofstream out(output);
-    out << csv.str();
-    if (!out.flush()) throw std::runtime_error("cannot write " + output);
-  }
+  write_text_output(output, csv.str());
   return 0;
 }
 

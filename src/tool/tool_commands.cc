@@ -29,7 +29,8 @@ const std::vector<Command>& commands() {
                  "[--min-height DN] [--mono16-scale S] [--all]",
        "an image -> its sub-pixel laser stripe points", run_stripe},
       {"calibrate-scanner", "DATASET.json [--output FILE] [--model dlt|opencv]",
-       "target and laser images at stage positions -> scanner-calibration file", run_calibrate_scanner},
+       "hole-block and laser images at stage positions (or chessboard poses) -> scanner-calibration file",
+       run_calibrate_scanner},
       {"triangulate", "STRIPE_POINTS.(csv|json) --calibration FILE [--output FILE] [--format csv|json]",
        "stripe points + scanner calibration -> scanner-frame points (mm)", run_triangulate},
   };

@@ -8,6 +8,7 @@
 #include "calib/dataset_json.h"
 #include "calib/scanner_calibration_file.h"
 #include "optics/laser_plane.h"
+#include "tool/output_file.h"
 #include "tool/tool_arguments.h"
 
 namespace scancell::tool {
@@ -86,13 +87,7 @@ int run_triangulate(const std::vector<std::string>& arguments) {
   csv.precision(10);
   csv << "x_mm,y_mm,z_mm\n";
   for (const auto& point : points) csv << point.x() << "," << point.y() << "," << point.z() << "\n";
-  if (output == "-") {
-    std::cout << csv.str();
-  } else {
-    std::ofstream out(output);
-    out << csv.str();
-    if (!out.flush()) throw std::runtime_error("cannot write " + output);
-  }
+  write_text_output(output, csv.str());
   return 0;
 }
 
