@@ -46,7 +46,7 @@ struct CellSetup {
   // ±90° about tcp_scanner_yaw_deg; the lists run parallel to their angle lists. The yaw is that of the
   // calibrated scanner frame (the hole block's frame, see base_from_block): 0 = its X along base x.
   double tcp_scanner_yaw_deg = 60.0;
-  int tcp_poses = 40;
+  int tcp_poses = 56;  // some are left out where the arm cannot drive a straight path to them
   int tcp_profiles_per_pose = 1;
   // Turntable calibration: the spheres on the table (nominal, table frame at θ = 0; index = height order),
   // either a fixture holding them all or one sphere the operator moves between them.
