@@ -8,3 +8,4 @@ function(scancell_add_benchmark)
 endfunction()
 
 scancell_add_benchmark(NAME geometry_bench SOURCES geometry_bench.cc LIBS scancell::geometry)
+scancell_add_benchmark(NAME simulators_bench SOURCES simulators_bench.cc LIBS scancell::simulators)

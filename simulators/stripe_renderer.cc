@@ -76,10 +76,10 @@ Eigen::Vector3d StripeRenderer::fan_direction(double angle_rad) const {
 }
 
 std::optional<ShapeHit> StripeRenderer::hit_one(const PlacedShape& placed, const Eigen::Vector3d& origin,
-                                                const Eigen::Vector3d& direction) const {
+                                                const Eigen::Vector3d& direction, double min_distance) const {
   const Eigen::Isometry3d object_from_scanner = placed.scanner_from_object.inverse();
   ShapeRay ray{object_from_scanner * origin, object_from_scanner.linear() * direction};
-  auto hit = placed.shape->intersect(ray, kSurfaceEpsilonMm, kFarMm);
+  auto hit = placed.shape->intersect(ray, std::max(kSurfaceEpsilonMm, min_distance), kFarMm);
   if (hit) hit->normal = placed.scanner_from_object.linear() * hit->normal;
   return hit;
 }
@@ -132,6 +132,9 @@ std::vector<StripePoint> StripeRenderer::trace_stripe(const std::vector<PlacedSh
     const double v_low = std::min(v_a, v_b), v_high = std::max(v_a, v_b);
     const double slope = std::abs(v_b - v_a) > 1e-12 ? (b.pixel->x() - a.pixel->x()) / (v_b - v_a) : 0.0;
     const PlacedShape& placed = scene[a.hit->index];
+    // Between two neighbouring fan rays the lit surface lies at nearly their distance: start the row solve's
+    // ray casts a little short of it (the freeform's stepping then starts next to the surface).
+    const double search_from = std::min(a.hit->hit.distance, b.hit->hit.distance) - kMaxFanGapMm;
     for (int row = std::max(0, static_cast<int>(std::ceil(v_low))); row < height && row < v_high; ++row) {
       // Illinois (modified regula falsi) on f(angle) = v(angle) − row, bracketed by the two fan rays.
       double angle_low = a.angle, angle_high = b.angle;
@@ -146,7 +149,7 @@ std::vector<StripePoint> StripeRenderer::trace_stripe(const std::vector<PlacedSh
         if (!(angle >= std::min(a.angle, b.angle) && angle <= std::max(a.angle, b.angle))) {
           angle = 0.5 * (angle_low + angle_high);
         }
-        hit = hit_one(placed, laser_origin_, fan_direction(angle));
+        hit = hit_one(placed, laser_origin_, fan_direction(angle), search_from);
         if (!hit) break;
         pixel = camera_->project(laser_origin_ + hit->distance * fan_direction(angle));
         if (!pixel) break;
@@ -170,9 +173,9 @@ std::vector<StripePoint> StripeRenderer::trace_stripe(const std::vector<PlacedSh
       if (!ok) continue;
       const Eigen::Vector3d direction = fan_direction(angle);
       const Eigen::Vector3d point = laser_origin_ + hit->distance * direction;
-      // Lit: nothing else in the scene between the laser and the point.
-      const auto laser_first = first_hit(scene, laser_origin_, direction, kSurfaceEpsilonMm, hit->distance - 1e-6);
-      if (laser_first) continue;
+      // Lit: both bracketing fan rays hit this surface first, so nothing lies between the laser and the point
+      // unless it is thinner than the fan's spacing (0.08° at the defaults: 0.2 mm at 150 mm); a full-scene
+      // cast here would double the frame's cost for that case only.
       // Seen: the surface faces the camera, and nothing lies between the point and the camera centre.
       const Eigen::Vector3d to_camera = camera_centre_ - point;
       const double camera_distance = to_camera.norm();

@@ -107,7 +107,7 @@ class StripeRenderer {
   std::optional<SceneHit> first_hit(const std::vector<PlacedShape>& scene, const Eigen::Vector3d& origin,
                                     const Eigen::Vector3d& direction, double min_distance, double max_distance) const;
   std::optional<ShapeHit> hit_one(const PlacedShape& placed, const Eigen::Vector3d& origin,
-                                  const Eigen::Vector3d& direction) const;
+                                  const Eigen::Vector3d& direction, double min_distance) const;
   Eigen::Vector3d fan_direction(double angle_rad) const;
   void fill_background(ImageView image);
   void render_illuminated(const std::vector<PlacedShape>& scene, double scale, ImageView image);

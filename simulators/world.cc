@@ -69,6 +69,23 @@ Isometry3 World::base_from_object(std::size_t object_index, double world_s) {
   }
 }
 
+std::optional<JointsDeg> World::joints_to_look_at(const Eigen::Vector3d& point_base_mm, double offset_mm,
+                                                  double depth_mm, double world_s) {
+  const optics::CameraModel& camera = *camera_model_;
+  const Vector3 axis = camera.camera_from_scanner().linear().transpose() * Vector3::UnitZ();
+  const auto field = optics::intersect(optics::Ray3{camera.camera_centre_scanner_mm(), axis}, scene_.laser_plane);
+  if (!field) return std::nullopt;
+  const Vector3 in_scanner = *field + offset_mm * scene_.laser_plane.normal + Vector3(0, 0, depth_mm);
+  const JointsDeg near = robot_.sample(world_s).joints_deg;
+  for (int yaw_deg = 0; yaw_deg < 360; yaw_deg += 15) {
+    Isometry3 base_from_scanner = geometry::rotation_about_z(geometry::radians_from_degrees(yaw_deg));
+    base_from_scanner.translation() = point_base_mm - base_from_scanner.linear() * in_scanner;
+    const auto ik = robot_.nominal_model().inverse_nearest(base_from_scanner * scene_.flange_from_scanner.inverse(), near);
+    if (ik.status == Irb4400Model::IkStatus::kOk) return ik.joints_deg;
+  }
+  return std::nullopt;
+}
+
 std::vector<PlacedShape> World::scene_in_scanner(double world_s) {
   const Isometry3 scanner_from_base = base_from_scanner(world_s).inverse();
   const Isometry3 base_from_table_now = base_from_table(world_s);

@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <vector>
 
 #include "simulators/scene_config.h"
@@ -41,6 +42,14 @@ class World {
   geometry::Isometry3 base_from_object(std::size_t object_index, double world_s);
   std::size_t object_count() const { return shapes_.size(); }
   const Shape& shape(std::size_t object_index) const { return *shapes_[object_index]; }
+
+  // Controller joints that show `point_base_mm` to the scanner: the middle of the measuring field (where the
+  // optical axis meets the laser plane) moved `offset_mm` along the plane's normal and `depth_mm` along the
+  // scanner's z, put on the point, the scanner looking straight down and turned about the vertical in 15°
+  // steps until the nominal inverse kinematics find a solution within limits near the current joints.
+  // Nothing when no turn is reachable. For tests, demos and benchmarks (the daemon plans its own poses).
+  std::optional<JointsDeg> joints_to_look_at(const Eigen::Vector3d& point_base_mm, double offset_mm, double depth_mm,
+                                             double world_s);
 
   // The scene in the scanner frame at world time t.
   std::vector<PlacedShape> scene_in_scanner(double world_s);

@@ -3,7 +3,6 @@
 #include <algorithm>
 #include <stdexcept>
 
-#include "optics/laser_plane.h"
 
 namespace scancell::simulators::testing {
 
@@ -24,25 +23,11 @@ std::size_t object_index(const SceneConfig& scene, const std::string& name) {
 }
 
 bool move_scanner_to_look_at(World& world, WorldClock& clock, const Eigen::Vector3d& point, double offset_mm) {
-  const optics::CameraModel& camera = world.camera_model();
-  const optics::LaserPlane& plane = world.scene().laser_plane;
-  const Eigen::Vector3d axis = camera.camera_from_scanner().linear().transpose() * Eigen::Vector3d::UnitZ();
-  const auto field = optics::intersect(optics::Ray3{camera.camera_centre_scanner_mm(), axis}, plane);
-  if (!field) return false;
-  // Scanner z up (the camera looks down), turned about the vertical until the robot can reach it; the field
-  // centre, pushed off the plane by offset, on the point, and a little deeper so the lit part of a ball
-  // lies in the middle of the depth of field.
+  // A little deeper than the field's middle, so the lit part of a ball lies in the depth of field.
+  const auto joints = world.joints_to_look_at(point, offset_mm, -8.0, clock.now_s());
+  if (!joints) return false;
   SimulatedRobot& robot = world.robot();
-  const Eigen::Vector3d in_scanner = *field + offset_mm * plane.normal + Eigen::Vector3d(0, 0, -8.0);
-  Irb4400Model::IkResult ik;
-  for (int yaw_deg = 0; yaw_deg < 360 && ik.status != Irb4400Model::IkStatus::kOk; yaw_deg += 15) {
-    geometry::Isometry3 base_from_scanner = geometry::rotation_about_z(geometry::radians_from_degrees(yaw_deg));
-    base_from_scanner.translation() = point - base_from_scanner.linear() * in_scanner;
-    const geometry::Isometry3 base_from_flange = base_from_scanner * world.scene().flange_from_scanner.inverse();
-    ik = robot.nominal_model().inverse_nearest(base_from_flange, robot.sample(clock.now_s()).joints_deg);
-  }
-  if (ik.status != Irb4400Model::IkStatus::kOk) return false;
-  if (robot.start_joint(ik.joints_deg, 100.0, 1, clock.now_s()) != kAbbOk) return false;
+  if (robot.start_joint(*joints, 100.0, 1, clock.now_s()) != kAbbOk) return false;
   clock.advance(*robot.motion_end_s(clock.now_s()) - clock.now_s() + 0.01);
   return robot.take_motion_done(clock.now_s()).has_value();
 }
