@@ -1,5 +1,17 @@
-# src/calib: fits (plane, circle, sphere), scanner, TCP and turntable calibration (DESIGN.md §2, §3).
+# src/calib: fits (plane, circle, sphere), scanner, TCP and turntable calibration, pose planning, Ceres cost
+# functions (DESIGN.md §2, §3).
 scancell_add_library(NAME calib
-  SOURCES plane_fit.cc
+  SOURCES
+    plane_fit.cc
+    sphere_fit.cc
+    circle_fit.cc
+    tcp_calibration.cc
+    synthetic_sphere_scan.cc
+    sphere_pose_planner.cc
+    turntable_calibration.cc
+    dataset_json.cc
+    calibration_dataset.cc
+    scanner_calibration.cc
+    scanner_calibration_file.cc
   DEPENDS geometry optics
-  LIBS Eigen3::Eigen Ceres::ceres)
+  LIBS Eigen3::Eigen Ceres::ceres nlohmann_json::nlohmann_json)
