@@ -8,7 +8,7 @@ scancell_add_library(NAME simulators INCLUDE_ROOT "${PROJECT_SOURCE_DIR}"
   SOURCES world_clock.cc motion_profile.cc irb4400_kinematics.cc simulated_robot.cc
           abb_link_protocol.cc abb_link_server.cc
           simulated_axis.cc modbus_axis_server.cc
-          scene_shapes.cc stripe_renderer.cc scene_config.cc world.cc
+          scene_shapes.cc triangle_mesh.cc stripe_renderer.cc scene_config.cc world.cc
           gige_camera.cc "${CMAKE_CURRENT_BINARY_DIR}/camera_genicam_xml.cc" simulated_cell.cc
   DEPENDS geometry optics
   LIBS Eigen3::Eigen scancell_asio nlohmann_json::nlohmann_json PkgConfig::MODBUS PkgConfig::ARAVIS)

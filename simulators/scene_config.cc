@@ -148,8 +148,11 @@ ObjectConfig parse_object(const Json& json, const std::string& key) {
     } catch (const std::invalid_argument& error) {
       fail(key, error.what());
     }
+  } else if (object.kind == "mesh") {
+    object.mesh_file = text(json, "file", key, "");
+    if (object.mesh_file.empty()) fail(key + ".file", "is required for a mesh (an .stl or .ply file)");
   } else {
-    fail(key + ".kind", "must be sphere, plane, hole_block or freeform (got '" + object.kind + "')");
+    fail(key + ".kind", "must be sphere, plane, hole_block, freeform or mesh (got '" + object.kind + "')");
   }
   return object;
 }
@@ -421,7 +424,13 @@ SceneConfig SceneConfig::load(const std::filesystem::path& path) {
   } catch (const Json::parse_error& error) {
     throw std::invalid_argument("scene: " + path.string() + " is not JSON: " + error.what());
   }
-  return from_json(json);
+  SceneConfig scene = from_json(json);
+  for (ObjectConfig& object : scene.objects) {
+    if (object.kind == "mesh" && std::filesystem::path(object.mesh_file).is_relative()) {
+      object.mesh_file = (path.parent_path() / object.mesh_file).string();
+    }
+  }
+  return scene;
 }
 
 }  // namespace scancell::simulators

@@ -72,7 +72,7 @@ enum class ObjectFrame { kBase, kTable, kStage };
 
 struct ObjectConfig {
   std::string name;
-  std::string kind;  // sphere, plane, hole_block, freeform
+  std::string kind;  // sphere, plane, hole_block, freeform, mesh
   ObjectFrame frame = ObjectFrame::kBase;
   geometry::Isometry3 parent_from_object = geometry::Isometry3::Identity();
   double reflectance = 1.0;
@@ -81,6 +81,7 @@ struct ObjectConfig {
   double half_y_mm = 0.0;
   HoleGrid grid;           // hole_block
   FreeformSurface surface; // freeform
+  std::string mesh_file;   // mesh: an STL or PLY file (relative paths are relative to the scene file)
   std::string group;       // e.g. "ball_bar", "two_sphere_fixture"
 };
 

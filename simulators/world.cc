@@ -4,6 +4,8 @@
 #include <fstream>
 #include <stdexcept>
 
+#include "simulators/triangle_mesh.h"
+
 namespace scancell::simulators {
 
 using geometry::Isometry3;
@@ -21,6 +23,8 @@ World::World(const SceneConfig& scene, const WorldClock& clock)
       shapes_.push_back(std::make_unique<HoleBlockShape>(object.grid));
     } else if (object.kind == "freeform") {
       shapes_.push_back(std::make_unique<FreeformShape>(object.surface));
+    } else if (object.kind == "mesh") {
+      shapes_.push_back(std::make_unique<TriangleMeshShape>(TriangleMesh::load(object.mesh_file)));
     } else {
       throw std::invalid_argument("world: unknown object kind '" + object.kind + "'");
     }
@@ -249,6 +253,8 @@ Json World::ground_truth(double world_s) {
                           {"wave_amplitude_mm", surface.wave_amplitude_mm}, {"wave_length_mm", surface.wave_length_mm},
                           {"wave_phase_rad", surface.wave_phase_rad}};
       entry["ply"] = object.name + ".ply";
+    } else if (object.kind == "mesh") {
+      entry["file"] = object.mesh_file;  // the mesh is its own truth
     }
     objects.push_back(entry);
   }
