@@ -30,6 +30,8 @@ namespace {
 constexpr std::chrono::milliseconds kMotionPollPeriod(1);
 // A stream client that does not read: samples are skipped (not queued) past this many waiting bytes.
 constexpr std::size_t kMaxQueuedBytes = 256 * 1024;
+// A stream more than this far behind its schedule (world seconds) restarts the schedule instead of catching up.
+constexpr double kMaxStreamLagS = 0.1;
 
 enum class Port { kCommand, kStream };
 
@@ -265,8 +267,10 @@ class Connection : public std::enable_shared_from_this<Connection> {
     const std::uint64_t generation = stream_generation_;
     stream_timer_.async_wait([this, self, generation](const boost::system::error_code& error) {
       if (error || closed_ || !streaming_ || generation != stream_generation_) return;
-      // `time` is when the pose was read (abb-link.md), not the nominal tick.
-      const double now = server_.clock.now_s();
+      // `time` is when the pose was read (abb-link.md), not the nominal tick; strictly increasing at the
+      // wire's microsecond resolution even when a late timer makes two reads close.
+      const double now = std::max(server_.clock.now_s(), last_sample_world_s_ + 1e-6);
+      last_sample_world_s_ = now;
       const RobotSample sample = server_.robot.sample(now);
       if (queued_bytes_ < kMaxQueuedBytes) {
         link::PayloadWriter payload;
@@ -277,8 +281,10 @@ class Connection : public std::enable_shared_from_this<Connection> {
         enqueue(link::encode_frame(link::kPoseSample, sample_count_, kAbbOk, payload.data()));
       }
       ++sample_count_;
+      // Keep the nominal schedule so the rate holds on a loaded machine (late ticks catch up); only after a
+      // long stall (the process was stopped) does the schedule restart instead of bursting.
       next_sample_world_s_ += stream_period_s_;
-      if (next_sample_world_s_ < now) next_sample_world_s_ = now + stream_period_s_;  // fell behind: skip
+      if (next_sample_world_s_ < now - kMaxStreamLagS) next_sample_world_s_ = now + stream_period_s_;
       schedule_sample();
     });
   }
@@ -342,6 +348,7 @@ class Connection : public std::enable_shared_from_this<Connection> {
   double stream_period_s_ = 0.004;
   double next_sample_world_s_ = 0.0;
   std::uint32_t sample_count_ = 0;
+  double last_sample_world_s_ = -1.0;
   std::uint64_t stream_generation_ = 0;
 };
 

@@ -40,6 +40,16 @@ std::string text(const Json& object, const std::string& name, const std::string&
   return object.at(name).get<std::string>();
 }
 
+// Runs an options struct's Check() and reports its complaint under the scene key.
+template <typename Checkable>
+void check_under(const std::string& key, const Checkable& checkable) {
+  try {
+    checkable.Check();
+  } catch (const std::invalid_argument& error) {
+    fail(key, error.what());
+  }
+}
+
 std::uint16_t port(const Json& object, const std::string& name, const std::string& key, std::uint16_t fallback) {
   const double value = number(object, name, key, fallback);
   if (value < 0 || value > 65535 || value != std::floor(value)) fail(key + "." + name, "must be a port 0..65535");
@@ -72,11 +82,7 @@ void parse_axis(const Json& json, const std::string& key, AxisOptions& axis) {
   axis.quick_stop_ms_per_1000rpm = number(json, "quick_stop_ms_per_1000rpm", key, axis.quick_stop_ms_per_1000rpm);
   axis.homed_at_power_on = boolean(json, "homed_at_power_on", key, axis.homed_at_power_on);
   axis.alarm_clears_homed = boolean(json, "alarm_clears_homed", key, axis.alarm_clears_homed);
-  try {
-    axis.Check();
-  } catch (const std::invalid_argument& error) {
-    fail(key, error.what());
-  }
+  check_under(key, axis);
 }
 
 ObjectConfig sphere(const std::string& name, ObjectFrame frame, const Vector3& centre, double radius,
@@ -123,11 +129,7 @@ ObjectConfig parse_object(const Json& json, const std::string& key) {
     object.grid.pitch_mm = number(json, "pitch_mm", key, object.grid.pitch_mm);
     object.grid.hole_radius_mm = number(json, "hole_radius_mm", key, object.grid.hole_radius_mm);
     object.grid.margin_mm = number(json, "margin_mm", key, object.grid.margin_mm);
-    try {
-      object.grid.Check();
-    } catch (const std::invalid_argument& error) {
-      fail(key, error.what());
-    }
+    check_under(key, object.grid);
   } else if (object.kind == "freeform") {
     object.surface.half_x_mm = number(json, "half_x_mm", key, object.surface.half_x_mm);
     object.surface.half_y_mm = number(json, "half_y_mm", key, object.surface.half_y_mm);
@@ -143,11 +145,7 @@ ObjectConfig parse_object(const Json& json, const std::string& key) {
                                         number(bump, "y_mm", bump_key, 0.0), number(bump, "sigma_mm", bump_key, 1.0)});
       }
     }
-    try {
-      object.surface.Check();
-    } catch (const std::invalid_argument& error) {
-      fail(key, error.what());
-    }
+    check_under(key, object.surface);
   } else if (object.kind == "mesh") {
     object.mesh_file = text(json, "file", key, "");
     if (object.mesh_file.empty()) fail(key + ".file", "is required for a mesh (an .stl or .ply file)");
@@ -297,11 +295,7 @@ SceneConfig SceneConfig::from_json(const Json& json) {
     if (!joints.is_array() || joints.size() != 6) fail("robot.home_joints_deg", "must be 6 numbers");
     for (int i = 0; i < 6; ++i) r.home_joints_deg[i] = joints[i].get<double>();
   }
-  try {
-    r.Check();
-  } catch (const std::invalid_argument& error) {
-    fail("robot", error.what());
-  }
+  check_under("robot", r);
   scene.abb_command_port = port(robot, "command_port", "robot", scene.abb_command_port);
   scene.abb_stream_port = port(robot, "stream_port", "robot", scene.abb_stream_port);
 
@@ -350,7 +344,7 @@ SceneConfig SceneConfig::from_json(const Json& json) {
     c.camera_from_scanner = pose_from_json(camera.at("camera_from_scanner"), "scanner.camera.camera_from_scanner");
   }
   try {
-    (void)c.make_model();
+    (void)c.make_model();  // the camera model checks intrinsics and camera_from_scanner
   } catch (const std::invalid_argument& error) {
     fail("scanner.camera", error.what());
   }
@@ -364,11 +358,7 @@ SceneConfig SceneConfig::from_json(const Json& json) {
   s.read_noise_dn = number(stripe, "read_noise_dn", "scanner.stripe", s.read_noise_dn);
   s.dark_level_dn = number(stripe, "dark_level_dn", "scanner.stripe", s.dark_level_dn);
   s.fan_half_angle_deg = number(stripe, "fan_half_angle_deg", "scanner.stripe", s.fan_half_angle_deg);
-  try {
-    s.Check();
-  } catch (const std::invalid_argument& error) {
-    fail("scanner.stripe", error.what());
-  }
+  check_under("scanner.stripe", s);
 
   const Json& table = section(json, "turntable", "");
   parse_axis(table, "turntable", scene.turntable.axis);

@@ -193,6 +193,24 @@ std::uint32_t SimulatedRobot::flags_locked(double world_s) {
   return flags;
 }
 
+std::int32_t SimulatedRobot::accept_locked(Motion motion) {
+  // An injected controller error stops the move halfway (unless it fails earlier on its own).
+  if (fail_next_rapid_error_ != 0 && motion.fail_fraction > 0.5) {
+    motion.fail_fraction = 0.5;
+    motion.fail_status = kAbbControllerError;
+    motion.fail_rapid_error = fail_next_rapid_error_;
+    fail_next_rapid_error_ = 0;
+  }
+  motion.error_from = rest_error_;
+  motion.error_to = draw_error_locked();
+  // An accepted move resets the last move status and the error flag (abb-link.md).
+  last_move_status_ = kAbbOk;
+  error_flag_ = false;
+  in_position_ = false;
+  history_.push_back(std::move(motion));
+  return kAbbOk;
+}
+
 std::int32_t SimulatedRobot::start_linear(const Isometry3& target, double speed_mm_s, std::uint32_t sequence,
                                           double world_s) {
   std::lock_guard lock(mutex_);
@@ -252,19 +270,7 @@ std::int32_t SimulatedRobot::start_linear(const Isometry3& target, double speed_
   // Pad an interrupted plan so the lookup by fraction stays in range (the move ends before it matters).
   while (static_cast<int>(motion.path_joints.size()) < count) motion.path_joints.push_back(motion.path_joints.back());
   motion.to_joints = motion.path_joints.back();
-  if (fail_next_rapid_error_ != 0 && motion.fail_fraction > 0.5) {
-    motion.fail_fraction = 0.5;
-    motion.fail_status = kAbbControllerError;
-    motion.fail_rapid_error = fail_next_rapid_error_;
-    fail_next_rapid_error_ = 0;
-  }
-  motion.error_from = rest_error_;
-  motion.error_to = draw_error_locked();
-  last_move_status_ = kAbbOk;
-  error_flag_ = false;
-  in_position_ = false;
-  history_.push_back(std::move(motion));
-  return kAbbOk;
+  return accept_locked(std::move(motion));
 }
 
 std::int32_t SimulatedRobot::start_joint(const JointsDeg& target_deg, double speed_percent, std::uint32_t sequence,
@@ -300,19 +306,7 @@ std::int32_t SimulatedRobot::start_joint(const JointsDeg& target_deg, double spe
   motion.total = std::abs(target_deg[lead] - rest_joints_[lead]);
   motion.profile = TrapezoidProfile(motion.total, options_.max_joint_speed_deg_s[lead] * fraction_of_max,
                                     options_.joint_acceleration_deg_s2, options_.joint_acceleration_deg_s2);
-  if (fail_next_rapid_error_ != 0) {
-    motion.fail_fraction = 0.5;
-    motion.fail_status = kAbbControllerError;
-    motion.fail_rapid_error = fail_next_rapid_error_;
-    fail_next_rapid_error_ = 0;
-  }
-  motion.error_from = rest_error_;
-  motion.error_to = draw_error_locked();
-  last_move_status_ = kAbbOk;
-  error_flag_ = false;
-  in_position_ = false;
-  history_.push_back(std::move(motion));
-  return kAbbOk;
+  return accept_locked(std::move(motion));
 }
 
 bool SimulatedRobot::stop(double world_s) {

@@ -166,6 +166,7 @@ class SimulatedRobot {
   };
 
   void advance_locked(double world_s);
+  std::int32_t accept_locked(Motion motion);
   double fraction_at_locked(const Motion& motion, double world_s) const;
   double end_fraction_locked(const Motion& motion) const;
   double end_time_locked(const Motion& motion) const;
