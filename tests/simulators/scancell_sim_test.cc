@@ -12,6 +12,7 @@
 #include <cstdio>
 #include <fstream>
 #include <memory>
+#include <thread>
 
 #include <nlohmann/json.hpp>
 
@@ -135,17 +136,26 @@ TEST(ScancellSim, FaultsThroughTheControlEndpointAreSeenByClients) {
 }
 
 TEST(ScancellSim, ScheduledFaultFromTheCommandLine) {
-  Simulator simulator({"--fault", "0.3:robot:link_down:duration_s=0.5"});
+  // Down from world time 1.5 s for 1 s (generous, so a loaded machine's slow start-up still sees it whole).
+  Simulator simulator({"--fault", "1.5:robot:link_down:duration_s=1.0"});
   ASSERT_TRUE(simulator.ports.is_object());
   const auto port = simulator.ports["abb_command"].get<std::uint16_t>();
+  const auto control_port = simulator.ports["control"].get<std::uint16_t>();
   {
     testing::AbbLinkTestClient before(port);
     EXPECT_TRUE(before.request(link::kPing, 1).has_value());
-    EXPECT_TRUE(before.closed_by_peer(std::chrono::seconds(3))) << "the link goes down at 0.3 s";
+    EXPECT_LT(control(control_port, {{"command", "time"}}).value("world_time_s", 99.0), 1.5) << "connected in time";
+    EXPECT_TRUE(before.closed_by_peer(std::chrono::seconds(5))) << "the link goes down at 1.5 s";
   }
-  std::this_thread::sleep_for(std::chrono::milliseconds(700));
-  testing::AbbLinkTestClient after(port);
-  EXPECT_TRUE(after.request(link::kPing, 2).has_value()) << "and comes back 0.5 s later";
+  // It comes back after 1 s: a reconnecting client gets through within a few seconds.
+  bool back = false;
+  for (int attempt = 0; attempt < 50 && !back; ++attempt) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    testing::AbbLinkTestClient after(port);
+    back = after.request(link::kPing, 2, {}, std::chrono::milliseconds(300)).has_value();
+  }
+  EXPECT_TRUE(back);
+  EXPECT_GE(control(control_port, {{"command", "time"}}).value("world_time_s", 0.0), 2.5);
 }
 
 TEST(ScancellSim, RefusesABadSceneWithAClearMessage) {
