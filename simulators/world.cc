@@ -4,6 +4,8 @@
 #include <fstream>
 #include <stdexcept>
 
+#include "simulators/triangle_mesh.h"
+
 namespace scancell::simulators {
 
 using geometry::Isometry3;
@@ -21,6 +23,8 @@ World::World(const SceneConfig& scene, const WorldClock& clock)
       shapes_.push_back(std::make_unique<HoleBlockShape>(object.grid));
     } else if (object.kind == "freeform") {
       shapes_.push_back(std::make_unique<FreeformShape>(object.surface));
+    } else if (object.kind == "mesh") {
+      shapes_.push_back(std::make_unique<TriangleMeshShape>(TriangleMesh::load(object.mesh_file)));
     } else {
       throw std::invalid_argument("world: unknown object kind '" + object.kind + "'");
     }
@@ -67,6 +71,23 @@ Isometry3 World::base_from_object(std::size_t object_index, double world_s) {
     default:
       return object.parent_from_object;
   }
+}
+
+std::optional<JointsDeg> World::joints_to_look_at(const Eigen::Vector3d& point_base_mm, double offset_mm,
+                                                  double depth_mm, double world_s) {
+  const optics::CameraModel& camera = *camera_model_;
+  const Vector3 axis = camera.camera_from_scanner().linear().transpose() * Vector3::UnitZ();
+  const auto field = optics::intersect(optics::Ray3{camera.camera_centre_scanner_mm(), axis}, scene_.laser_plane);
+  if (!field) return std::nullopt;
+  const Vector3 in_scanner = *field + offset_mm * scene_.laser_plane.normal + Vector3(0, 0, depth_mm);
+  const JointsDeg near = robot_.sample(world_s).joints_deg;
+  for (int yaw_deg = 0; yaw_deg < 360; yaw_deg += 15) {
+    Isometry3 base_from_scanner = geometry::rotation_about_z(geometry::radians_from_degrees(yaw_deg));
+    base_from_scanner.translation() = point_base_mm - base_from_scanner.linear() * in_scanner;
+    const auto ik = robot_.nominal_model().inverse_nearest(base_from_scanner * scene_.flange_from_scanner.inverse(), near);
+    if (ik.status == Irb4400Model::IkStatus::kOk) return ik.joints_deg;
+  }
+  return std::nullopt;
 }
 
 std::vector<PlacedShape> World::scene_in_scanner(double world_s) {
@@ -232,6 +253,8 @@ Json World::ground_truth(double world_s) {
                           {"wave_amplitude_mm", surface.wave_amplitude_mm}, {"wave_length_mm", surface.wave_length_mm},
                           {"wave_phase_rad", surface.wave_phase_rad}};
       entry["ply"] = object.name + ".ply";
+    } else if (object.kind == "mesh") {
+      entry["file"] = object.mesh_file;  // the mesh is its own truth
     }
     objects.push_back(entry);
   }
