@@ -193,8 +193,7 @@ void AbbRobot::disconnect() {
   bool moving = false;
   {
     std::lock_guard lock(mutex_);
-    wanted_connected_ = false;
-    moving = move_ && !move_->ended && !move_->link_lost;
+    moving = wanted_connected_ && move_ && !move_->ended && !move_->link_lost;
   }
   if (moving) {
     try {
@@ -202,6 +201,10 @@ void AbbRobot::disconnect() {
     } catch (const DeviceError&) {
       // Closing the link makes the controller stop the move anyway (abb-link.md).
     }
+  }
+  {
+    std::lock_guard lock(mutex_);
+    wanted_connected_ = false;  // from here on the reconnect thread leaves the links alone
   }
   std::lock_guard connect_lock(connect_mutex_);
   command_link_.close();

@@ -380,14 +380,14 @@ void ModbusAxis::connect(Deadline deadline) {
 }
 
 void ModbusAxis::disconnect() {
+  bool moving = false;
   {
     std::lock_guard lock(state_mutex_);
-    const bool moving = connected_ && move_ && !move_->finished && move_->triggered_at_all;
+    moving = connected_ && move_ && !move_->finished && move_->triggered_at_all;
     connected_ = false;
-    if (moving) {
-      // Stop a move nobody will wait for any more (best effort).
-    }
   }
+  // A move nobody will wait for any more is stopped (best effort, bounded by kQuickStopBudget).
+  if (moving) try_quick_stop();
   std::lock_guard lock(link_mutex_);
   close_link();
 }

@@ -201,6 +201,18 @@ TEST(AbbRobot, PoseStreamSamplesAreMappedToTheHostClock) {
   EXPECT_EQ(timed_poses(samples).size(), samples.size());
 }
 
+TEST(AbbRobot, DisconnectStopsARunningMove) {
+  ScriptedAbbController controller;
+  controller.move_duration_ms = 5000;
+  AbbRobot robot("robot", options_for(controller));
+  robot.connect(deadline_in(2s));
+  robot.move_joints({0, 10, 0, 0, 30, 0}, 20.0, deadline_in(1s));
+  robot.disconnect();
+  EXPECT_EQ(robot.state(), DeviceState::disconnected);
+  // The driver sent a STOP before closing (closing alone would also stop the move, abb-link.md).
+  EXPECT_EQ(controller.stops_received(), 1);
+}
+
 TEST(AbbRobotOptions, FromJsonChecksKeys) {
   EXPECT_THROW(AbbRobotOptions::from_json(nlohmann::json({{"command_port", 5000}})), std::invalid_argument);  // no host
   EXPECT_THROW(AbbRobotOptions::from_json(nlohmann::json({{"host", "10.0.0.5"}, {"hots", 1}})), std::invalid_argument);

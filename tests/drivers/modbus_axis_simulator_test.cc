@@ -115,6 +115,18 @@ TEST(ModbusAxisSimulator, LinkDownMidMoveFailsBoundedThenStopsTheDriveWhenBack) 
   EXPECT_TRUE(table.move_to(36.0, 180.0, deadline_in(10s)).reached);
 }
 
+TEST(ModbusAxisSimulator, DisconnectStopsARunningMove) {
+  SimulatedDrive drive;
+  ModbusAxis table("turntable", drive.client_options());
+  table.connect(deadline_in(2s));
+  table.start_move(720.0, 90.0, deadline_in(1s));
+  std::this_thread::sleep_for(200ms);
+  ASSERT_TRUE(drive.axis.running(drive.clock.now_s()));
+  table.disconnect();
+  std::this_thread::sleep_for(200ms);  // the quick-stop ramp
+  EXPECT_FALSE(drive.axis.running(drive.clock.now_s()));
+}
+
 TEST(ModbusAxisSimulator, AlarmStopsTheMoveWithItsMeaning) {
   SimulatedDrive drive;
   ModbusAxis table("turntable", drive.client_options());

@@ -205,6 +205,7 @@ void ScriptedAbbController::handle(int fd, bool command, std::uint16_t type, std
       return;
     }
     case MessageType::stop:
+      ++stops_;
       send(fd, type, sequence, 0, {});
       finish_move(status::stopped);
       ++move_generation_;

@@ -32,6 +32,8 @@ class ScriptedAbbController {
   void drop_links();
 
   int accepted_connections() const { return accepted_.load(); }
+  // STOP requests received on either port.
+  int stops_received() const { return stops_.load(); }
   // Message types received on the command port, in order (since the last clear).
   std::vector<std::uint16_t> command_types();
   void clear_command_types();
@@ -51,6 +53,7 @@ class ScriptedAbbController {
   std::atomic<bool> running_{true};
   std::atomic<bool> offline_{false};
   std::atomic<int> accepted_{0};
+  std::atomic<int> stops_{0};
 
   std::mutex mutex_;
   std::condition_variable changed_;
