@@ -325,6 +325,7 @@ void ModbusAxis::throw_alarm(Deadline deadline, const char* during) {
   const std::string meaning = code ? alarm_text(code) : "alarm (code not readable)";
   {
     std::lock_guard lock(state_mutex_);
+    alarm_active_ = true;
     detail_ = "drive alarm " + hex(code) + ": " + meaning;
   }
   throw DeviceError(name(), DeviceErrorKind::alarm, std::string(during) + ": drive alarm " + hex(code) + ": " + meaning, code);
@@ -376,7 +377,8 @@ void ModbusAxis::connect(Deadline deadline) {
   connected_ = true;
   configuration_error_ = mismatch;
   detail_ = mismatch.empty() ? options_.profile.name + " drive at " + (options_.transport == "tcp" ? options_.host : options_.device) : mismatch;
-  if (bit(drive.status_bits, options_.profile.fault_bit)) detail_ = "drive in alarm at connect";
+  alarm_active_ = bit(drive.status_bits, options_.profile.fault_bit);
+  if (alarm_active_) detail_ = "drive in alarm at connect";
 }
 
 void ModbusAxis::disconnect() {
@@ -395,7 +397,7 @@ void ModbusAxis::disconnect() {
 DeviceState ModbusAxis::state() const {
   std::lock_guard lock(state_mutex_);
   if (!connected_) return DeviceState::disconnected;
-  if (!configuration_error_.empty() || detail_.rfind("drive alarm", 0) == 0) return DeviceState::fault;
+  if (!configuration_error_.empty() || alarm_active_) return DeviceState::fault;
   if (move_ && !move_->finished) return DeviceState::busy;
   return DeviceState::ready;
 }
@@ -605,7 +607,8 @@ void ModbusAxis::clear_alarm(Deadline deadline) {
   // Read the status again: an alarm clear may lose the home (modbus-axis.md).
   const DriveState drive = read_drive(deadline);
   std::lock_guard lock(state_mutex_);
-  if (bit(drive.status_bits, options_.profile.fault_bit)) {
+  alarm_active_ = bit(drive.status_bits, options_.profile.fault_bit);
+  if (alarm_active_) {
     detail_ = "drive alarm still set after clearing";
     return;
   }

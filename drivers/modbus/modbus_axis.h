@@ -133,6 +133,7 @@ class ModbusAxis final : public Axis {
   std::string configuration_error_;   // pulses per revolution differ from config
   bool homing_required_ = false;      // set when an alarm clear lost "homed"
   bool abandoned_move_ = false;       // a failed move whose quick stop did not get through
+  bool alarm_active_ = false;         // the drive was last seen in alarm
   std::string detail_;
   std::optional<Move> move_;
   std::atomic<std::uint64_t> stop_generation_{0};

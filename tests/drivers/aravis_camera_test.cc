@@ -31,10 +31,13 @@ class FakeCameraTest : public ::testing::Test {
     ASSERT_EQ(std::system("ip link set lo up"), 0);
     start_fake_camera();
   }
-  void start_fake_camera() {
-    fake_ = std::make_unique<ChildProcess>(
-        std::vector<std::string>{"/usr/bin/arv-fake-gv-camera-0.8", "-i", "127.0.0.1", "-s", "TEST01"},
-        (directory_ / "fake-camera.log").string());
+  void start_fake_camera(int lost_packets_per_thousand = 0) {
+    std::vector<std::string> argv{"/usr/bin/arv-fake-gv-camera-0.8", "-i", "127.0.0.1", "-s", "TEST01"};
+    if (lost_packets_per_thousand > 0) {
+      argv.push_back("-r");
+      argv.push_back(std::to_string(lost_packets_per_thousand));
+    }
+    fake_ = std::make_unique<ChildProcess>(argv, (directory_ / "fake-camera.log").string());
   }
   void kill_fake_camera() { fake_->signal_and_wait(SIGKILL, 2s); }
 
@@ -149,6 +152,28 @@ TEST_F(FakeCameraTest, SoftwareTriggerGivesOneFramePerTrigger) {
     previous = frame.frame_index;
   }
   EXPECT_FALSE(camera.wait_frame(deadline_in(100ms)));
+}
+
+TEST_F(FakeCameraTest, LostPacketsGiveCountedIncompleteFramesNeverBrokenOnes) {
+  kill_fake_camera();
+  start_fake_camera(20);  // 2 % of the GVSP packets dropped by the fake, which never resends
+  AravisCamera camera("camera", options());
+  camera.connect(deadline_in(5s));
+  camera.configure(vga(), deadline_in(5s));
+  camera.start_stream(deadline_in(2s));
+  int delivered = 0;
+  const auto until = HostClock::now() + 1500ms;
+  while (HostClock::now() < until) {
+    if (auto frame = camera.wait_frame(deadline_in(500ms))) {
+      EXPECT_EQ(frame->pixels.size(), 640u * 480u);
+      ++delivered;
+    }
+  }
+  camera.stop_stream(deadline_in(2s));
+  const CameraStatistics statistics = camera.statistics();
+  // 640×480 Mono8 in ~1400-byte packets is ~220 packets a frame: at 2 % nearly every frame misses one.
+  EXPECT_GT(statistics.frames_incomplete, 0u);
+  EXPECT_EQ(statistics.frames_delivered, static_cast<std::uint64_t>(delivered));
 }
 
 TEST_F(FakeCameraTest, LaserSwitchesThroughTheConfiguredFeature) {

@@ -159,10 +159,12 @@ TEST(ModbusAxisPymodbusTcp, AlarmDuringMoveStopsWithItsMeaningAndNeedsHomingAfte
   EXPECT_TRUE(status.fault);
   EXPECT_FALSE(status.running);
   EXPECT_EQ(status.alarm_text, "over-current");
+  EXPECT_EQ(axis.state(), DeviceState::fault);
   EXPECT_EQ(device_error_of([&] { axis.start_move(0.0, 90.0, deadline_in(1s)); }).kind(), DeviceErrorKind::alarm);
   // Clearing loses the home on this drive: moves are refused until homed again.
   axis.clear_alarm(deadline_in(1s));
   EXPECT_EQ(device_error_of([&] { axis.start_move(0.0, 90.0, deadline_in(1s)); }).kind(), DeviceErrorKind::refused);
+  EXPECT_EQ(axis.state(), DeviceState::ready);
   axis.home(deadline_in(10s));
   EXPECT_TRUE(axis.move_to(30.0, 180.0, deadline_in(5s)).reached);
 }
