@@ -9,5 +9,9 @@ scancell_add_library(NAME calib
     synthetic_sphere_scan.cc
     sphere_pose_planner.cc
     turntable_calibration.cc
+    dataset_json.cc
+    calibration_dataset.cc
+    scanner_calibration.cc
+    scanner_calibration_file.cc
   DEPENDS geometry optics
-  LIBS Eigen3::Eigen Ceres::ceres)
+  LIBS Eigen3::Eigen Ceres::ceres nlohmann_json::nlohmann_json)
