@@ -448,7 +448,13 @@ struct AravisCamera::Impl {
     // is wall-clock, taken to the monotonic clock here): the mapper keeps the lower envelope.
     frame.camera_time_s = arv_buffer_get_timestamp(buffer) * 1e-9;
     const double receive_s = arv_buffer_get_system_timestamp(buffer) * 1e-9 + realtime_to_monotonic_offset_s();
-    clock.observe(frame.camera_time_s, receive_s);
+    // No packet can leave before the exposure has ended: observe the end of the exposure, or the minimum of
+    // (receive − stamp) would fold the exposure time into the offset and every stamp would come out one
+    // exposure late. The readout and the first packet's transfer remain in the offset: a fixed latency the
+    // cell's camera-to-robot time offset calibrates (DESIGN.md §2.6).
+    const double exposure_s = frame.exposure_us * 1e-6;
+    const bool stamped_at_start = options.timestamp_mark == TimestampMark::exposure_start;
+    clock.observe(frame.camera_time_s + (stamped_at_start ? exposure_s : 0.0), receive_s);
     const double half_exposure_s = frame.exposure_us * 0.5e-6;
     frame.mid_exposure_time_s = clock.host_time_or_throw(frame.camera_time_s) +
                                 (options.timestamp_mark == TimestampMark::exposure_start ? half_exposure_s : -half_exposure_s);

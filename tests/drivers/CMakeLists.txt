@@ -18,5 +18,5 @@ scancell_add_test(NAME aravis_camera_tests
 
 # Against the simulated cell's device servers (issue 5): tests may link both layers.
 scancell_add_test(NAME drivers_simulator_tests
-  SOURCES abb_robot_simulator_test.cc modbus_axis_simulator_test.cc
+  SOURCES abb_robot_simulator_test.cc modbus_axis_simulator_test.cc aravis_camera_simulator_test.cc
   LIBS scancell::drivers scancell::simulators TIMEOUT 60)

@@ -1,0 +1,124 @@
+// The Aravis camera driver against the simulated cell's camera (simulators/gige_camera.h): a GigE Vision
+// device with our GenICam description (SFNC ExposureTime/Gain, UserOutputSelector/UserOutputValue for the
+// laser and the light) whose frames are stamped with its own tick clock (1000 s ahead, −40 ppm) at the
+// start of the exposure. The truth of every stamp is known, so the mid-exposure host times are checked
+// against it. Each case runs in a network namespace of its own (port 3956 is one per address).
+#include <sched.h>
+
+#include <cstdlib>
+#include <vector>
+
+#include <gtest/gtest.h>
+
+#include "drivers/aravis/aravis_camera.h"
+#include "drivers/device_error.h"
+#include "simulators/gige_camera.h"
+#include "simulators/world.h"
+
+namespace scancell::drivers::aravis {
+namespace {
+
+using namespace std::chrono_literals;
+
+TEST(AravisCameraSimulator, StreamsWithMidExposureTimesTrueToTheWorldAndSwitchesOutputs) {
+  if (::unshare(CLONE_NEWNET) != 0) GTEST_SKIP() << "needs root for its own network namespace";
+  ASSERT_EQ(std::system("ip link set lo up"), 0);
+  simulators::SceneConfig scene;
+  simulators::WorldClock clock(1.0);
+  simulators::World world(scene, clock);
+  simulators::SimulatedGigeCamera simulated(world, simulators::GigeCameraOptions{});
+
+  AravisCameraOptions options;
+  options.camera = "127.0.0.1";
+  options.laser = {"UserOutputSelector", "UserOutput0", "UserOutputValue", true, false};
+  options.light = {"UserOutputSelector", "UserOutput1", "UserOutputValue", true, false};
+  options.timestamp_mark = TimestampMark::exposure_start;
+  AravisCamera camera("camera", options);
+  camera.connect(deadline_in(5s));
+  CameraSettings settings;
+  settings.width = 320;
+  settings.height = 256;
+  settings.offset_x = 480;
+  settings.offset_y = 384;
+  settings.exposure_us = 3000.0;
+  settings.gain = 2.0;
+  settings.frame_rate_hz = 25.0;
+  const CameraConfigureReport report = camera.configure(settings, deadline_in(5s));
+  for (const auto& warning : report.warnings) ADD_FAILURE() << "unexpected warning: " << warning;
+  EXPECT_NEAR(report.applied.gain, 2.0, 0.01);
+  camera.set_output(CameraOutput::laser, false, deadline_in(1s));
+  camera.set_output(CameraOutput::light, true, deadline_in(1s));
+  camera.set_output(CameraOutput::laser, true, deadline_in(1s));
+
+  camera.start_stream(deadline_in(2s));
+  const simulators::CameraConfig& truth = world.scene().camera;
+  std::vector<double> errors_s;
+  while (errors_s.size() < 20) {
+    auto frame = camera.wait_frame(deadline_in(2s));
+    ASSERT_TRUE(frame) << "no frame within 2 s";
+    EXPECT_EQ(frame->pixels.size(), 320u * 256u);
+    // The simulator's stamp is its tick clock at the exposure's start: invert it to world time.
+    const double start_world_s = (frame->camera_time_s - truth.clock_offset_s) / (1.0 + truth.clock_drift_ppm * 1e-6);
+    const double mid_world_s = start_world_s + 0.5 * frame->exposure_us * 1e-6;
+    const double true_host_s = std::chrono::duration<double>(clock.wall_at(mid_world_s).time_since_epoch()).count();
+    errors_s.push_back(frame->mid_exposure_time_s - true_host_s);
+  }
+  camera.stop_stream(deadline_in(2s));
+  // The mapping is the lower envelope of (arrival − end of exposure): it can only err late, by the latency
+  // from the end of the exposure to the first packet. In this simulator that latency is the rendering of
+  // the frame (done in the fill callback after the stamp is taken, tens of ms); on a real camera it is the
+  // readout. On a real camera it is a constant the cell's camera-to-robot time offset calibrates (DESIGN.md
+  // §2.6); in the simulator it varies with the machine's load (40–60 ms seen on 2 busy cores), so only
+  // "never early" is asserted here and the latency is printed. ClockMapper's own tests check the mapping's
+  // accuracy against a clock with known offset, drift and delays.
+  double settled_min_s = 1e9, settled_max_s = -1e9;
+  for (std::size_t i = 0; i < errors_s.size(); ++i) {
+    EXPECT_GT(errors_s[i], -0.0005) << "frame " << i << " stamped before its exposure";
+    if (i >= 5) {
+      settled_min_s = std::min(settled_min_s, errors_s[i]);
+      settled_max_s = std::max(settled_max_s, errors_s[i]);
+    }
+  }
+  std::printf("mid-exposure time minus truth after 5 frames: %.1f .. %.1f ms (the simulator's render latency)\n",
+              settled_min_s * 1e3, settled_max_s * 1e3);
+}
+
+TEST(AravisCameraSimulator, VanishedCameraIsReportedAndReconfiguredWhenBack) {
+  if (::unshare(CLONE_NEWNET) != 0) GTEST_SKIP() << "needs root for its own network namespace";
+  ASSERT_EQ(std::system("ip link set lo up"), 0);
+  simulators::SceneConfig scene;
+  simulators::WorldClock clock(1.0);
+  simulators::World world(scene, clock);
+  simulators::SimulatedGigeCamera simulated(world, simulators::GigeCameraOptions{});
+  AravisCameraOptions options;
+  options.camera = "127.0.0.1";
+  options.frame_timeout_ms = 300;
+  AravisCamera camera("camera", options);
+  camera.connect(deadline_in(5s));
+  CameraSettings settings;
+  settings.width = 320;
+  settings.height = 256;
+  settings.exposure_us = 1000.0;
+  settings.frame_rate_hz = 25.0;
+  camera.configure(settings, deadline_in(5s));
+  camera.start_stream(deadline_in(2s));
+  ASSERT_TRUE(camera.wait_frame(deadline_in(2s)));
+  simulated.disappear();
+  const auto start = HostClock::now();
+  DeviceErrorKind kind = DeviceErrorKind::timeout;
+  try {
+    while (HostClock::now() - start < 10s) camera.wait_frame(deadline_in(500ms));
+  } catch (const DeviceError& error) {
+    kind = error.kind();
+  }
+  EXPECT_EQ(kind, DeviceErrorKind::link_lost);
+  EXPECT_LT(HostClock::now() - start, 5s);
+  simulated.reappear();
+  camera.connect(deadline_in(10s));
+  EXPECT_EQ(camera.integer_feature("Width"), 320);
+  camera.start_stream(deadline_in(2s));
+  EXPECT_TRUE(camera.wait_frame(deadline_in(3s)));
+}
+
+}  // namespace
+}  // namespace scancell::drivers::aravis
