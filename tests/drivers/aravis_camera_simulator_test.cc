@@ -6,6 +6,7 @@
 #include <sched.h>
 
 #include <cstdlib>
+#include <memory>
 #include <vector>
 
 #include <gtest/gtest.h>
@@ -20,13 +21,21 @@ namespace {
 
 using namespace std::chrono_literals;
 
-TEST(AravisCameraSimulator, StreamsWithMidExposureTimesTrueToTheWorldAndSwitchesOutputs) {
-  if (::unshare(CLONE_NEWNET) != 0) GTEST_SKIP() << "needs root for its own network namespace";
-  ASSERT_EQ(std::system("ip link set lo up"), 0);
-  simulators::SceneConfig scene;
-  simulators::WorldClock clock(1.0);
-  simulators::World world(scene, clock);
-  simulators::SimulatedGigeCamera simulated(world, simulators::GigeCameraOptions{});
+// A simulated cell with its camera, in a network namespace of this test's own.
+class AravisCameraSimulator : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    if (::unshare(CLONE_NEWNET) != 0) GTEST_SKIP() << "needs root for its own network namespace";
+    ASSERT_EQ(std::system("ip link set lo up"), 0);
+    world = std::make_unique<simulators::World>(simulators::SceneConfig{}, clock);
+    simulated = std::make_unique<simulators::SimulatedGigeCamera>(*world, simulators::GigeCameraOptions{});
+  }
+  simulators::WorldClock clock{1.0};
+  std::unique_ptr<simulators::World> world;
+  std::unique_ptr<simulators::SimulatedGigeCamera> simulated;
+};
+
+TEST_F(AravisCameraSimulator, StreamsWithMidExposureTimesTrueToTheWorldAndSwitchesOutputs) {
 
   AravisCameraOptions options;
   options.camera = "127.0.0.1";
@@ -35,14 +44,8 @@ TEST(AravisCameraSimulator, StreamsWithMidExposureTimesTrueToTheWorldAndSwitches
   options.timestamp_mark = TimestampMark::exposure_start;
   AravisCamera camera("camera", options);
   camera.connect(deadline_in(5s));
-  CameraSettings settings;
-  settings.width = 320;
-  settings.height = 256;
-  settings.offset_x = 480;
-  settings.offset_y = 384;
-  settings.exposure_us = 3000.0;
-  settings.gain = 2.0;
-  settings.frame_rate_hz = 25.0;
+  const CameraSettings settings{.width = 320, .height = 256, .offset_x = 480, .offset_y = 384,
+                                .exposure_us = 3000.0, .gain = 2.0, .frame_rate_hz = 25.0};
   const CameraConfigureReport report = camera.configure(settings, deadline_in(5s));
   for (const auto& warning : report.warnings) ADD_FAILURE() << "unexpected warning: " << warning;
   EXPECT_NEAR(report.applied.gain, 2.0, 0.01);
@@ -51,7 +54,7 @@ TEST(AravisCameraSimulator, StreamsWithMidExposureTimesTrueToTheWorldAndSwitches
   camera.set_output(CameraOutput::laser, true, deadline_in(1s));
 
   camera.start_stream(deadline_in(2s));
-  const simulators::CameraConfig& truth = world.scene().camera;
+  const simulators::CameraConfig& truth = world->scene().camera;
   std::vector<double> errors_s;
   while (errors_s.size() < 20) {
     auto frame = camera.wait_frame(deadline_in(2s));
@@ -83,27 +86,17 @@ TEST(AravisCameraSimulator, StreamsWithMidExposureTimesTrueToTheWorldAndSwitches
               settled_min_s * 1e3, settled_max_s * 1e3);
 }
 
-TEST(AravisCameraSimulator, VanishedCameraIsReportedAndReconfiguredWhenBack) {
-  if (::unshare(CLONE_NEWNET) != 0) GTEST_SKIP() << "needs root for its own network namespace";
-  ASSERT_EQ(std::system("ip link set lo up"), 0);
-  simulators::SceneConfig scene;
-  simulators::WorldClock clock(1.0);
-  simulators::World world(scene, clock);
-  simulators::SimulatedGigeCamera simulated(world, simulators::GigeCameraOptions{});
+TEST_F(AravisCameraSimulator, VanishedCameraIsReportedAndReconfiguredWhenBack) {
   AravisCameraOptions options;
   options.camera = "127.0.0.1";
   options.frame_timeout_ms = 300;
   AravisCamera camera("camera", options);
   camera.connect(deadline_in(5s));
-  CameraSettings settings;
-  settings.width = 320;
-  settings.height = 256;
-  settings.exposure_us = 1000.0;
-  settings.frame_rate_hz = 25.0;
-  camera.configure(settings, deadline_in(5s));
+  camera.configure(CameraSettings{.width = 320, .height = 256, .exposure_us = 1000.0, .frame_rate_hz = 25.0},
+                   deadline_in(5s));
   camera.start_stream(deadline_in(2s));
   ASSERT_TRUE(camera.wait_frame(deadline_in(2s)));
-  simulated.disappear();
+  simulated->disappear();
   const auto start = HostClock::now();
   DeviceErrorKind kind = DeviceErrorKind::timeout;
   try {
@@ -113,7 +106,7 @@ TEST(AravisCameraSimulator, VanishedCameraIsReportedAndReconfiguredWhenBack) {
   }
   EXPECT_EQ(kind, DeviceErrorKind::link_lost);
   EXPECT_LT(HostClock::now() - start, 5s);
-  simulated.reappear();
+  simulated->reappear();
   camera.connect(deadline_in(10s));
   EXPECT_EQ(camera.integer_feature("Width"), 320);
   camera.start_stream(deadline_in(2s));
