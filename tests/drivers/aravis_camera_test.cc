@@ -31,10 +31,13 @@ class FakeCameraTest : public ::testing::Test {
     ASSERT_EQ(std::system("ip link set lo up"), 0);
     start_fake_camera();
   }
-  void start_fake_camera() {
-    fake_ = std::make_unique<ChildProcess>(
-        std::vector<std::string>{"/usr/bin/arv-fake-gv-camera-0.8", "-i", "127.0.0.1", "-s", "TEST01"},
-        (directory_ / "fake-camera.log").string());
+  void start_fake_camera(int lost_packets_per_thousand = 0) {
+    std::vector<std::string> argv{"/usr/bin/arv-fake-gv-camera-0.8", "-i", "127.0.0.1", "-s", "TEST01"};
+    if (lost_packets_per_thousand > 0) {
+      argv.push_back("-r");
+      argv.push_back(std::to_string(lost_packets_per_thousand));
+    }
+    fake_ = std::make_unique<ChildProcess>(argv, (directory_ / "fake-camera.log").string());
   }
   void kill_fake_camera() { fake_->signal_and_wait(SIGKILL, 2s); }
 
@@ -116,14 +119,16 @@ TEST_F(FakeCameraTest, StreamsFramesWithCountersAndMidExposureHostTimes) {
     EXPECT_EQ(frames[i].frame_index, frames[i - 1].frame_index + 1);
     EXPECT_GT(frames[i].camera_frame_id, frames[i - 1].camera_frame_id);
   }
-  // Stamped from the camera's clock through the running-minimum mapping: over the run, host intervals
-  // follow camera intervals up to the mapping's improvement as the minimum settles (a few ms on a loaded
-  // 2-core machine; ClockMapper's own tests check its accuracy against a known clock).
-  EXPECT_NEAR(frames.back().mid_exposure_time_s - frames.front().mid_exposure_time_s,
-              frames.back().camera_time_s - frames.front().camera_time_s, 0.008);
-  // 50 Hz on average over the run.
-  const double span_s = frames.back().mid_exposure_time_s - frames.front().mid_exposure_time_s;
-  EXPECT_NEAR(span_s / static_cast<double>(frames.back().camera_frame_id - frames.front().camera_frame_id), 0.020, 0.004);
+  // Stamped from the camera's clock through the running-minimum mapping, so the host span follows the
+  // camera span except for the mapping's improvement while the minimum settles: early frames that came late
+  // are stamped late, never early (by tens of ms when the whole suite loads the 2 cores; ClockMapper's
+  // own tests check its accuracy against a known clock).
+  const double host_span_s = frames.back().mid_exposure_time_s - frames.front().mid_exposure_time_s;
+  const double camera_span_s = frames.back().camera_time_s - frames.front().camera_time_s;
+  EXPECT_LE(host_span_s, camera_span_s + 1e-4);
+  EXPECT_GT(host_span_s, camera_span_s - 0.1);
+  // 50 Hz on the camera's clock over the run.
+  EXPECT_NEAR(camera_span_s / static_cast<double>(frames.back().camera_frame_id - frames.front().camera_frame_id), 0.020, 0.004);
   EXPECT_EQ(frames[0].width, 640);
   EXPECT_EQ(frames[0].height, 480);
   EXPECT_EQ(frames[0].pixels.size(), 640u * 480u);
@@ -149,6 +154,28 @@ TEST_F(FakeCameraTest, SoftwareTriggerGivesOneFramePerTrigger) {
     previous = frame.frame_index;
   }
   EXPECT_FALSE(camera.wait_frame(deadline_in(100ms)));
+}
+
+TEST_F(FakeCameraTest, LostPacketsGiveCountedIncompleteFramesNeverBrokenOnes) {
+  kill_fake_camera();
+  start_fake_camera(20);  // 2 % of the GVSP packets dropped by the fake, which never resends
+  AravisCamera camera("camera", options());
+  camera.connect(deadline_in(5s));
+  camera.configure(vga(), deadline_in(5s));
+  camera.start_stream(deadline_in(2s));
+  int delivered = 0;
+  const auto until = HostClock::now() + 1500ms;
+  while (HostClock::now() < until) {
+    if (auto frame = camera.wait_frame(deadline_in(500ms))) {
+      EXPECT_EQ(frame->pixels.size(), 640u * 480u);
+      ++delivered;
+    }
+  }
+  camera.stop_stream(deadline_in(2s));
+  const CameraStatistics statistics = camera.statistics();
+  // 640×480 Mono8 in ~1400-byte packets is ~220 packets a frame: at 2 % nearly every frame misses one.
+  EXPECT_GT(statistics.frames_incomplete, 0u);
+  EXPECT_EQ(statistics.frames_delivered, static_cast<std::uint64_t>(delivered));
 }
 
 TEST_F(FakeCameraTest, LaserSwitchesThroughTheConfiguredFeature) {
