@@ -8,3 +8,4 @@ function(scancell_add_benchmark)
 endfunction()
 
 scancell_add_benchmark(NAME geometry_bench SOURCES geometry_bench.cc LIBS scancell::geometry)
+scancell_add_benchmark(NAME tcp_calibration_bench SOURCES tcp_calibration_bench.cc LIBS scancell::calib)

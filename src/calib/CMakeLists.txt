@@ -6,6 +6,7 @@ scancell_add_library(NAME calib
     sphere_fit.cc
     circle_fit.cc
     tcp_calibration.cc
+    tcp_point_solver.cc
     synthetic_sphere_scan.cc
     sphere_pose_planner.cc
     turntable_calibration.cc

@@ -13,6 +13,7 @@
 #include "calib/circle_fit.h"
 #include "calib/prior_cost.h"
 #include "calib/sphere_fit.h"
+#include "calib/tcp_point_solver.h"
 #include "geometry/abb_pose.h"
 
 namespace scancell::calib {
@@ -23,69 +24,6 @@ using geometry::Matrix3;
 using geometry::Quaternion;
 using Matrix6 = Eigen::Matrix<double, 6, 6>;
 using Vector6 = Eigen::Matrix<double, 6, 1>;
-
-Matrix3 skew(const Vector3& v) {
-  Matrix3 m;
-  m << 0.0, -v.z(), v.y(), v.z(), 0.0, -v.x(), -v.y(), v.x(), 0.0;
-  return m;
-}
-
-// The improved method's point residual, (|R_i·(R(q)·p + t) + t_i + τ_i − c| − r) / σ_sensor, with analytic
-// derivatives: it runs on every point of every profile (the benchmark's 600 000), where autodiff's jets would
-// dominate the solve. Parameters: q (Eigen x,y,z,w order, on EigenQuaternionManifold), t, c, τ_i, r.
-class TcpSphereDistanceCost final : public ceres::SizedCostFunction<1, 4, 3, 3, 3, 1> {
- public:
-  TcpSphereDistanceCost(const Isometry3& base_from_flange, const Vector3& point_scanner_mm, double inverse_sigma)
-      : flange_rotation_(base_from_flange.linear()),
-        flange_translation_(base_from_flange.translation()),
-        point_(point_scanner_mm),
-        inverse_sigma_(inverse_sigma) {}
-
-  static ceres::CostFunction* Create(const Isometry3& base_from_flange, const Vector3& point_scanner_mm,
-                                     double sensor_sigma_mm) {
-    return new TcpSphereDistanceCost(base_from_flange, point_scanner_mm, 1.0 / sensor_sigma_mm);
-  }
-
-  bool Evaluate(double const* const* parameters, double* residuals, double** jacobians) const override {
-    const Eigen::Map<const Vector3> v(parameters[0]);
-    const double w = parameters[0][3];
-    const Eigen::Map<const Vector3> t(parameters[1]);
-    const Eigen::Map<const Vector3> c(parameters[2]);
-    const Eigen::Map<const Vector3> tau(parameters[3]);
-    const double radius = parameters[4][0];
-    // R(q)·p for a unit quaternion, written so its derivative is simple: p + 2w(v×p) + 2v×(v×p).
-    const Vector3 v_cross_p = v.cross(point_);
-    const Vector3 rotated = point_ + 2.0 * w * v_cross_p + 2.0 * v.cross(v_cross_p);
-    const Vector3 d = flange_rotation_ * (rotated + t) + flange_translation_ + tau - c;
-    const double distance = std::max(d.norm(), 1e-12);
-    residuals[0] = (distance - radius) * inverse_sigma_;
-    if (!jacobians) return true;
-    const Vector3 u = d / distance * inverse_sigma_;           // d r / d(base point)
-    const Eigen::RowVector3d u_flange = (flange_rotation_.transpose() * u).transpose();
-    if (jacobians[0]) {
-      Matrix3 d_rotated_dv = -2.0 * w * skew(point_) +
-                             2.0 * (v.dot(point_) * Matrix3::Identity() + v * point_.transpose() -
-                                    2.0 * point_ * v.transpose());
-      const Eigen::RowVector3d dv = u_flange * d_rotated_dv;
-      const double dw = u_flange.dot(2.0 * v_cross_p);
-      jacobians[0][0] = dv(0);
-      jacobians[0][1] = dv(1);
-      jacobians[0][2] = dv(2);
-      jacobians[0][3] = dw;
-    }
-    if (jacobians[1]) Eigen::Map<Eigen::RowVector3d>{jacobians[1]} = u_flange;
-    if (jacobians[2]) Eigen::Map<Eigen::RowVector3d>{jacobians[2]} = -u.transpose();
-    if (jacobians[3]) Eigen::Map<Eigen::RowVector3d>{jacobians[3]} = u.transpose();
-    if (jacobians[4]) jacobians[4][0] = -inverse_sigma_;
-    return true;
-  }
-
- private:
-  Matrix3 flange_rotation_;
-  Vector3 flange_translation_;
-  Vector3 point_;
-  double inverse_sigma_;
-};
 
 // The paper's eq. (14) residual, |M·X·p − c|² − r², with X's rotation in ABB Euler ZYX angles.
 struct PaperAlgebraicSphereCost {
@@ -282,7 +220,10 @@ ObservabilityReport assess_pose_rotations(const std::vector<TcpObservation>& obs
                                           const ObservabilityOptions& options) {
   options.Check();
   ObservabilityReport report;
-  const auto usable = usable_observations(observations, options);
+  std::vector<const TcpObservation*> usable;  // pointers: the point lists can hold a million points
+  for (const auto& observation : observations) {
+    if (observation.points_scanner_mm.size() >= options.min_points_per_observation) usable.push_back(&observation);
+  }
   report.num_usable_observations = usable.size();
   if (usable.size() < options.min_observations) {
     report.status = TcpStatus::kTooFewObservations;
@@ -293,10 +234,10 @@ ObservabilityReport assess_pose_rotations(const std::vector<TcpObservation>& obs
   }
   // Rotation vectors of every pose relative to the first, in the base frame: for rotation about one axis
   // only they are all parallel to it.
-  const Matrix3 first = usable.front().base_from_flange.linear();
+  const Matrix3 first = usable.front()->base_from_flange.linear();
   Eigen::MatrixXd vectors(usable.size(), 3);
   for (std::size_t i = 0; i < usable.size(); ++i) {
-    const Eigen::AngleAxisd relative(Matrix3(usable[i].base_from_flange.linear() * first.transpose()));
+    const Eigen::AngleAxisd relative(Matrix3(usable[i]->base_from_flange.linear() * first.transpose()));
     vectors.row(static_cast<Eigen::Index>(i)) = (relative.angle() * relative.axis()).transpose();
     report.rotation_spread_deg = std::max(report.rotation_spread_deg, geometry::degrees_from_radians(relative.angle()));
   }
@@ -465,9 +406,9 @@ std::optional<TcpInitialValue> find_initial_flange_from_scanner(const std::vecto
 namespace {
 
 // Fills the report's covariances: the pose-clustered sandwich H⁻¹·(Σ_i g_i g_iᵀ)·H⁻¹ with one cluster per pose
-// (the per-pose corrections τ_i profiled out of H by their Schur complement), and the naive σ̂²·(JᵀJ)⁻¹.
-void compute_covariances(const std::vector<TcpObservation>& observations, const Isometry3& flange_from_scanner,
-                         const Vector3& centre, double radius, const std::vector<Vector3>& corrections,
+// (the per-pose corrections τ_i profiled out of H by their Schur complement; at the optimum the profiled score
+// of a pose is its Aᵢᵀr), and the naive σ̂²·(JᵀJ)⁻¹ of a fit that treats every point as independent.
+void compute_covariances(const std::vector<TcpObservation>& observations, const TcpPointState& state,
                          const TcpCalibrationOptions& options, TcpCalibrationReport* report) {
   const int n = options.estimate_radius ? 10 : 9;
   Eigen::MatrixXd profiled = Eigen::MatrixXd::Zero(n, n);
@@ -475,43 +416,24 @@ void compute_covariances(const std::vector<TcpObservation>& observations, const 
   Eigen::MatrixXd meat = Eigen::MatrixXd::Zero(n, n);
   double sum_squares = 0.0;
   std::size_t num_points = 0;
-  const double inverse_sigma = 1.0 / options.sensor_sigma_mm;
+  const double tau_information = 1.0 / (options.robot_translation_sigma_mm * options.robot_translation_sigma_mm);
   for (std::size_t i = 0; i < observations.size(); ++i) {
-    const auto& observation = observations[i];
-    const Matrix3& flange_rotation = observation.base_from_flange.linear();
-    Eigen::MatrixXd a_t_a = Eigen::MatrixXd::Zero(n, n);
-    Eigen::MatrixXd a_t_b = Eigen::MatrixXd::Zero(n, 3);
-    Matrix3 b_t_b = Matrix3::Zero();
-    Eigen::VectorXd score = Eigen::VectorXd::Zero(n);
-    for (const auto& p : observation.points_scanner_mm) {
-      const Vector3 rotated = flange_from_scanner.linear() * p;
-      const Vector3 d = observation.base_from_flange * (flange_from_scanner * p) + corrections[i] - centre;
-      const double distance = d.norm();
-      const Vector3 u = d / distance * inverse_sigma;
-      const Vector3 u_flange = flange_rotation.transpose() * u;
-      Eigen::VectorXd row(n);
-      row.head<9>() << rotated.cross(u_flange), u_flange, -u;
-      if (n == 10) row(9) = -inverse_sigma;
-      const double residual = (distance - radius) * inverse_sigma;
-      a_t_a += row * row.transpose();
-      a_t_b += row * u.transpose();
-      b_t_b += u * u.transpose();
-      score += row * residual;
-      // The naive covariance's residual leaves the per-pose correction out, as a per-point fit would.
-      const double plain_residual =
-          ((observation.base_from_flange * (flange_from_scanner * p) - centre).norm() - radius) * inverse_sigma;
-      sum_squares += plain_residual * plain_residual;
-      ++num_points;
-    }
+    const PoseNormalEquations with = pose_normal_equations(observations[i], state, state.corrections_mm[i],
+                                                           options.sensor_sigma_mm, 0.0);
+    const Eigen::MatrixXd a_t_a = with.a_t_a.topLeftCorner(n, n);
+    const Eigen::MatrixXd a_t_b = with.a_t_b.topRows(n);
     plain += a_t_a;
     if (options.model_pose_error) {
-      const Matrix3 tau_information =
-          b_t_b + Matrix3::Identity() / (options.robot_translation_sigma_mm * options.robot_translation_sigma_mm);
-      profiled += a_t_a - a_t_b * tau_information.inverse() * a_t_b.transpose();
+      profiled += a_t_a - a_t_b * (with.b_t_b + tau_information * Matrix3::Identity()).inverse() * a_t_b.transpose();
     } else {
       profiled += a_t_a;
     }
+    const Eigen::VectorXd score = with.a_t_r.head(n);
     meat += score * score.transpose();
+    // The naive covariance's residual leaves the per-pose correction out, as a per-point fit would.
+    sum_squares += 2.0 * pose_normal_equations(observations[i], state, Vector3::Zero(), options.sensor_sigma_mm, 0.0)
+                             .half_squared_norm;
+    num_points += observations[i].points_scanner_mm.size();
   }
   const double clusters = static_cast<double>(observations.size());
   // The usual small-sample factor of cluster-robust covariances, G/(G − 1). (G/(G − p) overstated the
@@ -607,86 +529,51 @@ TcpCalibrationReport calibrate_tcp(const std::vector<TcpObservation>& observatio
   TcpInitialValue initial;
   if (!prepare(observations, options, &usable, &initial, &report)) return report;
 
-  const Quaternion initial_rotation(initial.flange_from_scanner.linear());
-  double q[4] = {initial_rotation.x(), initial_rotation.y(), initial_rotation.z(), initial_rotation.w()};
-  Eigen::Vector3d t = initial.flange_from_scanner.translation();
-  Eigen::Vector3d c = initial.sphere_center_base_mm;
-  double radius = options.sphere_radius_mm;
-  std::vector<Vector3> corrections(usable.size(), Vector3::Zero());
+  TcpPointProblem problem;
+  problem.observations = &usable;
+  problem.sensor_sigma_mm = options.sensor_sigma_mm;
+  problem.robot_translation_sigma_mm = options.robot_translation_sigma_mm;
+  problem.model_pose_error = options.model_pose_error;
+  problem.estimate_radius = options.estimate_radius;
+  problem.radius_prior_mean_mm = options.sphere_radius_mm;
+  problem.radius_prior_sigma_mm = options.radius_prior_sigma_mm;
+  problem.translation_prior_mean_mm = initial.flange_from_scanner.translation();
+  problem.translation_prior_sigma_mm = options.weak_translation_prior_sigma_mm;
+  problem.max_iterations = options.max_iterations;
+  TcpPointState state;
+  state.rotation = Quaternion(initial.flange_from_scanner.linear());
+  state.translation_mm = initial.flange_from_scanner.translation();
+  state.center_mm = initial.sphere_center_base_mm;
+  state.radius_mm = options.sphere_radius_mm;
+  state.corrections_mm.assign(usable.size(), Vector3::Zero());
+  const auto solve = options.use_ceres_point_solver ? solve_tcp_points_ceres : solve_tcp_points_schur_lm;
 
-  // Three stages: (1) per-point plain least squares from the initial value; (2) with the per-pose
-  // corrections (errors in variables), still plain; (3) the same with a Huber loss at ~3σ of stage 2's
-  // residuals. Huber only after a plain fit: a robust loss from a far start stalls (and Cauchy diverges).
-  auto solve_stage = [&](bool with_corrections, double huber_threshold) {
-    ceres::Problem::Options problem_options;
-    problem_options.cost_function_ownership = ceres::TAKE_OWNERSHIP;
-    ceres::Problem problem(problem_options);
-    auto* ordering = new ceres::ParameterBlockOrdering;
-    for (std::size_t i = 0; i < usable.size(); ++i) {
-      for (const auto& p : usable[i].points_scanner_mm) {
-        problem.AddResidualBlock(TcpSphereDistanceCost::Create(usable[i].base_from_flange, p, options.sensor_sigma_mm),
-                                 huber_threshold > 0.0 ? new ceres::HuberLoss(huber_threshold) : nullptr, q, t.data(),
-                                 c.data(), corrections[i].data(), &radius);
-      }
-      if (with_corrections) {
-        problem.AddResidualBlock(GaussianPriorCost<3>::Create(Vector3::Zero(), options.robot_translation_sigma_mm),
-                                 nullptr, corrections[i].data());
-        ordering->AddElementToGroup(corrections[i].data(), 0);
-      } else {
-        problem.SetParameterBlockConstant(corrections[i].data());
-      }
-    }
-    problem.AddResidualBlock(
-        GaussianPriorCost<3>::Create(initial.flange_from_scanner.translation(), options.weak_translation_prior_sigma_mm),
-        nullptr, t.data());
-    if (options.estimate_radius) {
-      problem.AddResidualBlock(
-          GaussianPriorCost<1>::Create(Eigen::Matrix<double, 1, 1>(options.sphere_radius_mm), options.radius_prior_sigma_mm),
-          nullptr, &radius);
-    } else {
-      problem.SetParameterBlockConstant(&radius);
-    }
-    problem.SetManifold(q, new ceres::EigenQuaternionManifold());
-    ceres::Solver::Options solver_options = solver_options_for(options.max_iterations, with_corrections);
-    if (with_corrections) {
-      for (double* block : {q, t.data(), c.data(), &radius}) ordering->AddElementToGroup(block, 1);
-      solver_options.linear_solver_ordering.reset(ordering);
-    } else {
-      delete ordering;
-      solver_options.linear_solver_type = ceres::DENSE_NORMAL_CHOLESKY;
-    }
-    ceres::Solver::Summary summary;
-    ceres::Solve(solver_options, &problem, &summary);
-    return summary.IsSolutionUsable();
-  };
-  auto normalised_residuals = [&] {
-    std::vector<double> residuals;
-    const Isometry3 x = geometry::make_isometry(Quaternion(q[3], q[0], q[1], q[2]), t);
-    for (std::size_t i = 0; i < usable.size(); ++i) {
-      for (const auto& p : usable[i].points_scanner_mm) {
-        residuals.push_back(((usable[i].base_from_flange * (x * p) + corrections[i] - c).norm() - radius) /
-                            options.sensor_sigma_mm);
-      }
-    }
-    return residuals;
-  };
-
-  bool usable_solution = solve_stage(false, 0.0);
-  if (usable_solution && options.model_pose_error) usable_solution = solve_stage(true, 0.0);
+  // Plain least squares from the initial value, then a Huber loss at ~3 robust sigmas of its residuals.
+  // Huber only after a plain fit: a robust loss from a far start stalls (and Cauchy diverges).
+  bool usable_solution = solve(problem, &state);
   if (usable_solution && options.huber_threshold_sigmas > 0.0) {
-    const double sigma = robust_sigma(normalised_residuals());
-    if (sigma > 0.0) usable_solution = solve_stage(options.model_pose_error, options.huber_threshold_sigmas * sigma);
+    std::vector<double> residuals;
+    const Isometry3 x = geometry::make_isometry(state.rotation, state.translation_mm);
+    for (std::size_t i = 0; i < usable.size(); ++i) {
+      for (const auto& p : usable[i].points_scanner_mm) {
+        residuals.push_back(((usable[i].base_from_flange * (x * p) + state.corrections_mm[i] - state.center_mm).norm() -
+                             state.radius_mm) / options.sensor_sigma_mm);
+      }
+    }
+    const double sigma = robust_sigma(residuals);
+    if (sigma > 0.0) {
+      problem.huber_threshold = options.huber_threshold_sigmas * sigma;
+      usable_solution = solve(problem, &state);
+    }
   }
   if (!usable_solution) {
     report.status = TcpStatus::kSolverFailed;
     report.message = "the solver did not reach a usable solution";
     return report;
   }
-  const Isometry3 flange_from_scanner = geometry::make_isometry(Quaternion(q[3], q[0], q[1], q[2]), t);
-  finish(usable, flange_from_scanner, c, radius, options, &report);
-  if (report.flange_from_scanner && options.compute_covariance) {
-    compute_covariances(usable, flange_from_scanner, c, radius, corrections, options, &report);
-  }
+  const Isometry3 flange_from_scanner = geometry::make_isometry(state.rotation, state.translation_mm);
+  finish(usable, flange_from_scanner, state.center_mm, state.radius_mm, options, &report);
+  if (report.flange_from_scanner && options.compute_covariance) compute_covariances(usable, state, options, &report);
   return report;
 }
 

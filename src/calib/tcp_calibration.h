@@ -103,6 +103,9 @@ struct TcpCalibrationOptions {
   // see, so the solver cannot run away; far weaker than what a good pose set determines.
   double weak_translation_prior_sigma_mm = 1000.0;
   int max_iterations = 100;
+  // Solve the point-level problem with Ceres (DENSE_SCHUR) instead of the hand-written Schur LM
+  // (tcp_point_solver.h): the same problem and optimum, ~4× slower on large data; kept as the reference.
+  bool use_ceres_point_solver = false;
   // Compute the pose-clustered covariance (and the naive per-point one).
   bool compute_covariance = true;
   ObservabilityOptions observability;

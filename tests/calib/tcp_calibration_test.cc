@@ -233,3 +233,30 @@ TEST(TcpCalibration, InitialValueNeedsNoGuess) {
 
 }  // namespace
 }  // namespace scancell::calib
+
+namespace scancell::calib {
+namespace {
+
+TEST(TcpCalibration, HandWrittenSolverMatchesCeres) {
+  // The Schur LM of tcp_point_solver.h and the same problem in Ceres reach the same optimum.
+  std::mt19937_64 rng(18);
+  SphereScanNoise noise{0.01, 0.02, 0.0};
+  const auto observations = simulate(planned_poses(), noise, rng, 2);
+  for (bool estimate_radius : {false, true}) {
+    auto options = default_options();
+    options.estimate_radius = estimate_radius;
+    const auto hand_written = calibrate_tcp(observations, options);
+    options.use_ceres_point_solver = true;
+    const auto ceres = calibrate_tcp(observations, options);
+    ASSERT_EQ(hand_written.status, TcpStatus::kOk);
+    ASSERT_EQ(ceres.status, TcpStatus::kOk);
+    const auto gap = geometry::difference(*hand_written.flange_from_scanner, *ceres.flange_from_scanner);
+    EXPECT_LT(gap.translation_mm, 1e-6);
+    EXPECT_LT(gap.rotation_rad, 1e-8);
+    EXPECT_LT((hand_written.sphere_center_base_mm - ceres.sphere_center_base_mm).norm(), 1e-6);
+    EXPECT_NEAR(hand_written.sphere_radius_mm, ceres.sphere_radius_mm, 1e-7);
+  }
+}
+
+}  // namespace
+}  // namespace scancell::calib

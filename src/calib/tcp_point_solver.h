@@ -1,0 +1,64 @@
+#pragma once
+// The improved TCP solver's point-level least squares (internal to tcp_calibration.cc and its tests):
+// residuals (|R_i·(R·p + t) + t_i + τ_i − c| − r)/σ_sensor for every point, a prior τ_i/σ_robot per pose,
+// optional radius and weak translation priors, plain or with a per-point Huber loss.
+//
+// Two solvers of the same problem:
+//  - solve_tcp_points_schur_lm: Levenberg–Marquardt written here, accumulating the normal equations point by
+//    point in one pass with each pose's τ_i eliminated by its 3×3 Schur complement, the rotation updated with
+//    ceres::EigenQuaternionManifold::Plus. Hand-written because Ceres stores the full Jacobian (600 000 × 14
+//    for the benchmark's data), zeroes it every iteration and preprocesses ~0.4 s per solve: this runs the
+//    benchmark ~4× faster (bench/RESULTS.md).
+//  - solve_tcp_points_ceres: the same problem in Ceres (one residual block per pose, DENSE_SCHUR), kept as the
+//    reference the tests compare the hand-written solver with.
+
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "calib/tcp_calibration.h"
+#include "geometry/rigid_transform.h"
+
+namespace scancell::calib {
+
+struct TcpPointProblem {
+  const std::vector<TcpObservation>* observations = nullptr;
+  double sensor_sigma_mm = 0.01;
+  double robot_translation_sigma_mm = 0.02;
+  bool model_pose_error = true;          // τ_i free with its prior; else held at zero
+  bool estimate_radius = false;
+  double radius_prior_mean_mm = 0.0;
+  double radius_prior_sigma_mm = 0.05;
+  Vector3 translation_prior_mean_mm = Vector3::Zero();
+  double translation_prior_sigma_mm = 1000.0;
+  // Huber threshold on the normalised residual (units of σ_sensor); 0: plain least squares.
+  double huber_threshold = 0.0;
+  int max_iterations = 100;
+};
+
+struct TcpPointState {
+  geometry::Quaternion rotation = geometry::Quaternion::Identity();  // flange_from_scanner's rotation
+  Vector3 translation_mm = Vector3::Zero();                          // flange_from_scanner's translation
+  Vector3 center_mm = Vector3::Zero();                               // sphere centre in base
+  double radius_mm = 0.0;
+  std::vector<Vector3> corrections_mm;  // τ_i, one per observation
+};
+
+// Both return false when no usable solution was reached; the state is updated in place.
+bool solve_tcp_points_schur_lm(const TcpPointProblem& problem, TcpPointState* state);
+bool solve_tcp_points_ceres(const TcpPointProblem& problem, TcpPointState* state);
+
+// One pose's block of the normal equations in the tangent coordinates [δ rotation (left perturbation, flange
+// frame), δt, δc, δr] (A, 10 columns) and τ_i (B, 3 columns), from the point residuals only (no priors).
+struct PoseNormalEquations {
+  Eigen::Matrix<double, 10, 10> a_t_a = Eigen::Matrix<double, 10, 10>::Zero();
+  Eigen::Matrix<double, 10, 3> a_t_b = Eigen::Matrix<double, 10, 3>::Zero();
+  Eigen::Matrix3d b_t_b = Eigen::Matrix3d::Zero();
+  Eigen::Matrix<double, 10, 1> a_t_r = Eigen::Matrix<double, 10, 1>::Zero();
+  Eigen::Vector3d b_t_r = Eigen::Vector3d::Zero();
+  double half_squared_norm = 0.0;  // ½ Σ r̃²
+};
+PoseNormalEquations pose_normal_equations(const TcpObservation& observation, const TcpPointState& state,
+                                          const Vector3& correction, double sensor_sigma_mm, double huber_threshold);
+
+}  // namespace scancell::calib
