@@ -194,4 +194,10 @@ Circle3d fit_circle_3d(const std::vector<Vector3>& points_mm, const CircleFitOpt
   return circle;
 }
 
+std::array<Vector3, 2> sphere_centers_from_profile_circle(const Circle3d& circle, double sphere_radius_mm) {
+  const double half_height =
+      std::sqrt(std::max(0.0, sphere_radius_mm * sphere_radius_mm - circle.radius_mm * circle.radius_mm));
+  return {circle.center_mm + half_height * circle.normal, circle.center_mm - half_height * circle.normal};
+}
+
 }  // namespace scancell::calib

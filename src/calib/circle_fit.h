@@ -3,6 +3,7 @@
 // refinement of centre, normal and radius). A 3D circle is what one laser profile of a sphere is (the TCP
 // calibration's initial value, DESIGN.md §2.3) and what the sphere centres trace on a turntable (paper 2.3).
 
+#include <array>
 #include <vector>
 
 #include <Eigen/Core>
@@ -45,5 +46,9 @@ struct Circle3d {
 // Geometric 3D circle fit: residuals (n·(p − c), ρ − r) per point, ρ the in-plane distance to the centre.
 // At least 3 points that are not collinear; throws std::invalid_argument otherwise.
 Circle3d fit_circle_3d(const std::vector<Vector3>& points_mm, const CircleFitOptions& options = {});
+
+// The sphere centres one profile circle allows: centre ± √(r² − ρ²)·normal. A single profile cannot tell
+// which side of the laser plane the centre lies on (the TCP calibration resolves it across poses).
+std::array<Vector3, 2> sphere_centers_from_profile_circle(const Circle3d& circle, double sphere_radius_mm);
 
 }  // namespace scancell::calib

@@ -314,8 +314,9 @@ std::optional<TcpInitialValue> find_initial_flange_from_scanner(const std::vecto
     try {
       const Circle3d circle = fit_circle_3d(subset, circle_options);
       if (!(circle.radius_mm > 0.0) || circle.radius_mm > 1.5 * radius) continue;
+      const auto candidates = sphere_centers_from_profile_circle(circle, radius);
       ProfileCircle profile{observation.base_from_flange, circle.center_mm, circle.normal,
-                            std::sqrt(std::max(0.0, radius * radius - circle.radius_mm * circle.radius_mm))};
+                            (candidates[0] - circle.center_mm).norm()};
       circles.push_back(profile);
     } catch (const std::invalid_argument&) {
       continue;  // a collinear or tiny profile gives no circle; the pose still counts in the final solve

@@ -1,3 +1,3 @@
 scancell_add_test(NAME calib_tests
-  SOURCES plane_fit_test.cc tcp_calibration_test.cc turntable_calibration_test.cc calibration_dataset_test.cc
+  SOURCES plane_fit_test.cc tcp_calibration_test.cc turntable_calibration_test.cc calibration_dataset_test.cc fit_test.cc sphere_pose_planner_test.cc
   LIBS scancell::calib)
