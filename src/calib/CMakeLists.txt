@@ -12,5 +12,7 @@ scancell_add_library(NAME calib
     turntable_calibration.cc
     dataset_json.cc
     calibration_dataset.cc
+    scanner_calibration.cc
+    scanner_calibration_file.cc
   DEPENDS geometry optics
   LIBS Eigen3::Eigen Ceres::ceres nlohmann_json::nlohmann_json)

@@ -1,8 +1,8 @@
 // scancelld: the scanning-cell daemon. Loads its config, serves JSON-RPC over TCP, tells systemd when it
 // is ready and exits cleanly on SIGTERM.
 //
-// The device drivers are wired in with issue 7: until then cell.status reports each configured device as
-// "not_connected", which is the truth, and no job kind that needs hardware is registered.
+// Devices come from config through the driver registry and are kept connected by a supervisor thread; the
+// cell's job kinds (calibrations, validation, scans, reprocessing) run on the job runner's threads.
 
 #include <sys/stat.h>
 #include <systemd/sd-daemon.h>
@@ -27,7 +27,14 @@
 #include "api/json_rpc.h"
 #include "api/json_rpc_server.h"
 #include "daemon/daemon_config.h"
+#include "drivers/driver_registry.h"
+#include "jobs/calibration_jobs.h"
+#include "jobs/cell_devices.h"
+#include "jobs/cell_setup.h"
+#include "jobs/scan_jobs.h"
+#include "jobs/device_supervisor.h"
 #include "jobs/job_runner.h"
+#include "jobs/safety_limits.h"
 #include "store/cell_store.h"
 
 namespace {
@@ -146,8 +153,38 @@ std::string read_or_create_token(const std::string& path) {
   return token;
 }
 
-Json device_status(const scancell::daemon::DeviceConfig& device) {
-  return Json{{"driver", device.driver}, {"state", "not_connected"}};
+Json device_json(const scancell::daemon::DeviceConfig& device) {
+  Json out = device.settings;
+  out["driver"] = device.driver;
+  return out;
+}
+
+// Creates the configured devices (none is touched yet: connecting is the supervisor's). Throws
+// std::invalid_argument naming the device and the bad setting.
+scancell::jobs::CellDevices make_devices(const scancell::daemon::DaemonConfig& config) {
+  scancell::drivers::DriverRegistry registry;
+  scancell::drivers::register_hardware_drivers(registry);
+  scancell::jobs::CellDevices devices;
+  auto wrap = [](const char* name, auto&& make) {
+    try {
+      return make();
+    } catch (const std::exception& error) {
+      throw std::invalid_argument(std::string("devices.") + name + ": " + error.what());
+    }
+  };
+  if (config.camera.driver != "none") {
+    devices.camera = wrap("camera", [&] { return registry.make_camera("camera", device_json(config.camera)); });
+  }
+  if (config.robot.driver != "none") {
+    devices.robot = wrap("robot", [&] { return registry.make_robot("robot", device_json(config.robot)); });
+  }
+  if (config.turntable.driver != "none") {
+    devices.turntable = wrap("turntable", [&] { return registry.make_axis("turntable", device_json(config.turntable)); });
+  }
+  if (config.stage.driver != "none") {
+    devices.stage = wrap("stage", [&] { return registry.make_axis("stage", device_json(config.stage)); });
+  }
+  return devices;
 }
 
 }  // namespace
@@ -185,6 +222,20 @@ int main(int argc, char** argv) {
   spdlog::set_level(spdlog::level::from_str(config.log_level));
   for (const auto& warning : loaded.warnings) spdlog::warn("{}", warning);
 
+  scancell::jobs::CellDevices devices;
+  scancell::jobs::SafetyLimits safety;
+  scancell::jobs::CellSetup setup;
+  try {
+    safety = scancell::jobs::parse_safety_limits(config.safety);
+    Json cell = config.cell;
+    cell.erase("name");
+    setup = scancell::jobs::parse_cell_setup(cell);
+    devices = make_devices(config);
+  } catch (const std::exception& error) {
+    spdlog::critical("config: {}", error.what());
+    return 1;
+  }
+
   boost::asio::io_context io;
   const auto started = std::chrono::steady_clock::now();
 
@@ -209,17 +260,27 @@ int main(int argc, char** argv) {
     });
   });
 
+  const scancell::jobs::CellContext cell{devices, safety, setup};
+  runner.add_kind(scancell::jobs::make_calibrate_scanner_job(cell, *store));
+  runner.add_kind(scancell::jobs::make_calibrate_tcp_job(cell, *store));
+  runner.add_kind(scancell::jobs::make_calibrate_turntable_job(cell, *store));
+  runner.add_kind(scancell::jobs::make_validate_job(cell, *store));
+  runner.add_kind(scancell::jobs::make_scan_job(cell, *store));
+  runner.add_kind(scancell::jobs::make_reprocess_job(*store, setup));
+
   scancell::api::MethodTable methods;
   methods.set_token(read_or_create_token(config.api.token_file));
   scancell::api::CellInfo info;
   info.cell_name = config.cell_name;
   info.version = kVersion;
   info.uptime_s = [started] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count(); };
-  info.device_status = [&config] {
-    return Json{{"camera", device_status(config.camera)},
-                {"robot", device_status(config.robot)},
-                {"turntable", device_status(config.turntable)},
-                {"stage", device_status(config.stage)}};
+  info.device_status = [&devices, &config] {
+    Json status = devices.status();
+    status["camera"]["driver"] = config.camera.driver;
+    status["robot"]["driver"] = config.robot.driver;
+    status["turntable"]["driver"] = config.turntable.driver;
+    status["stage"]["driver"] = config.stage.driver;
+    return status;
   };
   scancell::api::register_cell_methods(methods, runner, *store, info);
 
@@ -239,7 +300,17 @@ int main(int argc, char** argv) {
     return 1;
   }
   server_for_notifications = &*server;
+  scancell::jobs::DeviceSupervisor supervisor(
+      devices, [&runner] { return !runner.running_hardware_job().has_value(); },
+      [&io, &server_for_notifications](const std::string& device, const Json& status) {
+        Json params = status;
+        params["device"] = device;
+        boost::asio::post(io, [&server_for_notifications, params = std::move(params)] {
+          if (server_for_notifications) server_for_notifications->broadcast("device.state", params);
+        });
+      });
   runner.start();
+  supervisor.start();
   const std::string listening = "listening on " + config.api.host + ":" + std::to_string(server->port());
   spdlog::info("scancelld {} {}", kVersion, listening);
   if (command_line->port_file) {
@@ -285,6 +356,14 @@ int main(int argc, char** argv) {
   sd_notifyf(0, "READY=1\nSTATUS=%s", listening.c_str());
   io.run();
   runner.stop();
+  supervisor.stop();
+  if (const std::string problems = devices.stop_motion(); !problems.empty()) {
+    spdlog::warn("at shutdown, could not stop: {}", problems);
+  }
+  for (scancell::drivers::Device* device : std::initializer_list<scancell::drivers::Device*>{
+           devices.camera.get(), devices.robot.get(), devices.turntable.get(), devices.stage.get()}) {
+    if (device) device->disconnect();
+  }
   server.reset();
   spdlog::info("scancelld stopped");
   return 0;
