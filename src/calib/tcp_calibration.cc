@@ -11,7 +11,6 @@
 #include <stdexcept>
 
 #include "calib/circle_fit.h"
-#include "calib/prior_cost.h"
 #include "calib/sphere_fit.h"
 #include "calib/tcp_point_solver.h"
 #include "geometry/abb_pose.h"
@@ -93,10 +92,10 @@ struct SphereCentreConsistencyCost {
   Vector3 centre_;
 };
 
-ceres::Solver::Options solver_options_for(int max_iterations, bool schur) {
+ceres::Solver::Options solver_options_for(int max_iterations) {
   ceres::Solver::Options options;
   options.max_num_iterations = max_iterations;
-  options.linear_solver_type = schur ? ceres::DENSE_SCHUR : ceres::DENSE_QR;
+  options.linear_solver_type = ceres::DENSE_QR;
   options.num_threads = 1;
   options.logging_type = ceres::SILENT;
   options.function_tolerance = 1e-12;
@@ -392,7 +391,7 @@ std::optional<TcpInitialValue> find_initial_flange_from_scanner(const std::vecto
     }
     problem.SetManifold(q, new ceres::EigenQuaternionManifold());
     ceres::Solver::Summary summary;
-    ceres::Solve(solver_options_for(50, false), &problem, &summary);
+    ceres::Solve(solver_options_for(50), &problem, &summary);
     if (!summary.IsSolutionUsable() || summary.final_cost >= result_cost) continue;
     result_cost = summary.final_cost;
     TcpInitialValue value;
@@ -596,7 +595,7 @@ TcpCalibrationReport calibrate_tcp_paper(const std::vector<TcpObservation>& obse
           t.data(), c.data());
     }
   }
-  ceres::Solver::Options solver_options = solver_options_for(options.max_iterations, false);
+  ceres::Solver::Options solver_options = solver_options_for(options.max_iterations);
   solver_options.linear_solver_type = ceres::DENSE_NORMAL_CHOLESKY;
   ceres::Solver::Summary summary;
   ceres::Solve(solver_options, &problem, &summary);

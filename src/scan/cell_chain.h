@@ -44,6 +44,9 @@ struct RecordedProfile {
   double table_angle_rad = 0.0;
   std::optional<Isometry3> base_from_flange;
   std::vector<Vector3> points_scanner_mm;
+  // A profile recorded as sub-pixel stripe points (distorted, as measured) instead: triangulated into
+  // points_scanner_mm through the scanner calibration (scan_recording.h) before the chain.
+  std::vector<Eigen::Vector2d> stripe_pixels;
 };
 
 struct ReconstructionOptions {

@@ -1,13 +1,77 @@
 #include "scan/scan_recording.h"
 
 #include <algorithm>
+#include <fstream>
 #include <stdexcept>
 
 #include "calib/dataset_json.h"
+#include "optics/laser_plane.h"
 
 namespace scancell::scan {
 
 namespace {
+
+RecordedProfile profile_from(const nlohmann::json& profile, const std::string& where) {
+  if (!profile.is_object()) throw std::runtime_error(where + ": expected an object");
+  RecordedProfile parsed;
+  parsed.mid_exposure_time_s = calib::number_from_json(profile, "time_s", where);
+  parsed.table_angle_rad = profile.contains("table_angle_deg")
+                               ? geometry::radians_from_degrees(calib::number_from_json(profile, "table_angle_deg", where))
+                               : 0.0;
+  // "flange_pose" in the tool's format, "base_from_flange" in the daemon's.
+  for (const char* key : {"flange_pose", "base_from_flange"}) {
+    if (profile.contains(key)) parsed.base_from_flange = calib::pose_from_json(profile.at(key), where + "." + key);
+  }
+  if (profile.contains("points")) {
+    parsed.points_scanner_mm = calib::points_from_json(profile.at("points"), where + ".points");
+  } else if (profile.contains("stripe")) {
+    const auto& stripe = profile.at("stripe");
+    if (!stripe.is_array()) throw std::runtime_error(where + ".stripe: expected an array of [u, v]");
+    for (std::size_t k = 0; k < stripe.size(); ++k) {
+      const auto& uv = stripe[k];
+      if (!uv.is_array() || uv.size() != 2 || !uv[0].is_number() || !uv[1].is_number()) {
+        throw std::runtime_error(where + ".stripe[" + std::to_string(k) + "]: expected [u, v]");
+      }
+      parsed.stripe_pixels.emplace_back(uv[0].get<double>(), uv[1].get<double>());
+    }
+  } else {
+    throw std::runtime_error(where + ": needs 'points' (scanner frame) or 'stripe' (pixels)");
+  }
+  return parsed;
+}
+
+// The daemon's JSON-lines recording: a header, then one {"profile": …} or {"pose": …} per line.
+ScanRecording recording_from_lines(std::istream& in, const std::string& path) {
+  ScanRecording recording;
+  std::string line;
+  std::size_t number = 0;
+  while (std::getline(in, line)) {
+    ++number;
+    if (line.find_first_not_of(" \t\r") == std::string::npos) continue;
+    const std::string where = path + ":" + std::to_string(number);
+    nlohmann::json value;
+    try {
+      value = nlohmann::json::parse(line);
+    } catch (const nlohmann::json::parse_error& error) {
+      throw std::runtime_error(where + ": not valid JSON (" + error.what() + ")");
+    }
+    if (value.contains("profile")) {
+      recording.profiles.push_back(profile_from(value.at("profile"), where + ": profile"));
+    } else if (value.contains("pose")) {
+      recording.pose_stream.push_back({calib::number_from_json(value.at("pose"), "time_s", where + ": pose"),
+                                       calib::pose_from_json(value.at("pose"), where + ": pose")});
+    }
+  }
+  // The daemon writes each pass's pose samples after its profiles: sort, and refuse repeated times.
+  std::sort(recording.pose_stream.begin(), recording.pose_stream.end(),
+            [](const auto& a, const auto& b) { return a.time_s < b.time_s; });
+  for (std::size_t i = 1; i < recording.pose_stream.size(); ++i) {
+    if (!(recording.pose_stream[i].time_s > recording.pose_stream[i - 1].time_s)) {
+      throw std::runtime_error(path + ": two pose samples at the same time");
+    }
+  }
+  return recording;
+}
 
 ScanRecording recording_from(const nlohmann::json& root) {
   if (!root.is_object() || !root.contains("profiles") || !root.at("profiles").is_array()) {
@@ -19,22 +83,7 @@ ScanRecording recording_from(const nlohmann::json& root) {
     const std::string where = "profiles[" + std::to_string(i) + "]";
     const auto& profile = profiles[i];
     if (!profile.is_object()) throw std::runtime_error(where + ": expected an object");
-    if (profile.contains("image_points") && !profile.contains("points")) {
-      throw std::runtime_error(where + ": image points need the scanner calibration's triangulation, which "
-                                       "reconstruct cannot read from a file yet; record scanner-frame 'points'");
-    }
-    RecordedProfile parsed;
-    parsed.mid_exposure_time_s = calib::number_from_json(profile, "time_s", where);
-    parsed.table_angle_rad =
-        profile.contains("table_angle_deg")
-            ? geometry::radians_from_degrees(calib::number_from_json(profile, "table_angle_deg", where))
-            : 0.0;
-    if (profile.contains("flange_pose")) {
-      parsed.base_from_flange = calib::pose_from_json(profile.at("flange_pose"), where + ".flange_pose");
-    }
-    if (!profile.contains("points")) throw std::runtime_error(where + ": missing 'points'");
-    parsed.points_scanner_mm = calib::points_from_json(profile.at("points"), where + ".points");
-    recording.profiles.push_back(std::move(parsed));
+    recording.profiles.push_back(profile_from(profile, where));
   }
   if (root.contains("pose_stream")) {
     const auto& stream = root.at("pose_stream");
@@ -61,15 +110,56 @@ ScanRecording parse_scan_recording(const std::string& json_text) {
   }
 }
 
-ScanRecording read_scan_recording(const std::string& path) { return recording_from(calib::read_json_file(path)); }
+ScanRecording read_scan_recording(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw std::runtime_error("cannot open " + path);
+  std::string first_line;
+  std::getline(in, first_line);
+  // One JSON object per line (the daemon's recording) or one JSON document.
+  bool lines = false;
+  try {
+    const auto first = nlohmann::json::parse(first_line);
+    lines = first.is_object() && (first.contains("format") || first.contains("profile") || first.contains("pose"));
+  } catch (const nlohmann::json::parse_error&) {
+    lines = false;
+  }
+  in.clear();
+  in.seekg(0);
+  if (lines) return recording_from_lines(in, path);
+  return recording_from(calib::read_json_file(path));
+}
+
+bool recording_needs_triangulation(const ScanRecording& recording) {
+  return std::any_of(recording.profiles.begin(), recording.profiles.end(),
+                     [](const RecordedProfile& profile) { return !profile.stripe_pixels.empty(); });
+}
+
+std::size_t triangulate_recording(const calib::ScannerCalibration& scanner, ScanRecording* recording) {
+  std::size_t dropped = 0;
+  for (auto& profile : recording->profiles) {
+    for (const auto& pixel : profile.stripe_pixels) {
+      if (const auto point = optics::triangulate(*scanner.camera, scanner.laser_plane, pixel)) {
+        profile.points_scanner_mm.push_back(*point);
+      } else {
+        ++dropped;
+      }
+    }
+  }
+  return dropped;
+}
 
 std::string scan_recording_to_json(const ScanRecording& recording) {
   nlohmann::json root;
   root["profiles"] = nlohmann::json::array();
   for (const auto& profile : recording.profiles) {
     nlohmann::json entry = {{"time_s", profile.mid_exposure_time_s},
-                            {"table_angle_deg", geometry::degrees_from_radians(profile.table_angle_rad)},
-                            {"points", calib::points_to_json(profile.points_scanner_mm)}};
+                            {"table_angle_deg", geometry::degrees_from_radians(profile.table_angle_rad)}};
+    if (!profile.stripe_pixels.empty() && profile.points_scanner_mm.empty()) {
+      entry["stripe"] = nlohmann::json::array();
+      for (const auto& uv : profile.stripe_pixels) entry["stripe"].push_back({uv.x(), uv.y()});
+    } else {
+      entry["points"] = calib::points_to_json(profile.points_scanner_mm);
+    }
     if (profile.base_from_flange) entry["flange_pose"] = calib::pose_to_json(*profile.base_from_flange);
     root["profiles"].push_back(std::move(entry));
   }

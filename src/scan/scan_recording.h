@@ -1,16 +1,19 @@
 #pragma once
 // Recorded scans on file and the cell calibration files, for `scancell-tool reconstruct` (formats in
-// docs/calibration-formats.md).
-//  - A recording: {profiles: [{time_s, table_angle_deg, flange_pose?, points: [[x,y,z], …]}],
-//    pose_stream?: [{time_s, x, y, z, qw, qx, qy, qz}]}. The points are in the scanner frame: profiles of
-//    sub-pixel image points would need the scanner calibration's triangulation (src/optics), which has no file
-//    format yet; such a profile ("image_points") is refused with that reason.
-//  - Calibration files: JSON objects holding any of flange_from_scanner, base_from_table (poses) and
-//    camera_to_robot_time_offset_s; calibrate-tcp and calibrate-turntable write them.
+// docs/calibration-formats.md). Two recording formats are read:
+//  - JSON: {profiles: [{time_s, table_angle_deg, flange_pose?, points: [[x,y,z], …] | stripe: [[u,v], …]}],
+//    pose_stream?: [{time_s, x, y, z, qw, qx, qy, qz}]};
+//  - the daemon's JSON-lines recording (src/jobs): a header line, then {"profile": {time_s, table_angle_deg,
+//    stripe, base_from_flange?}} and {"pose": {time_s, x, …}} lines.
+// Profiles of sub-pixel stripe points are triangulated through a scanner calibration (calib's
+// scanner-calibration file, optics::triangulate) into scanner-frame points.
+// Calibration files: JSON objects holding any of flange_from_scanner, base_from_table (poses) and
+// camera_to_robot_time_offset_s; calibrate-tcp and calibrate-turntable write them.
 
 #include <string>
 #include <vector>
 
+#include "calib/scanner_calibration_file.h"
 #include "scan/cell_chain.h"
 
 namespace scancell::scan {
@@ -20,10 +23,16 @@ struct ScanRecording {
   std::vector<geometry::TimedPose> pose_stream;  // sorted by time
 };
 
-// Throws std::runtime_error naming the bad element.
+// Throws std::runtime_error naming the bad element. read_scan_recording reads either format.
 ScanRecording parse_scan_recording(const std::string& json_text);
 ScanRecording read_scan_recording(const std::string& path);
 std::string scan_recording_to_json(const ScanRecording& recording);
+
+// True when some profile holds stripe pixels (it needs triangulate_recording).
+bool recording_needs_triangulation(const ScanRecording& recording);
+// Triangulates every profile's stripe pixels into points_scanner_mm (pixels whose ray misses the laser plane
+// are dropped); returns how many were dropped.
+std::size_t triangulate_recording(const calib::ScannerCalibration& scanner, ScanRecording* recording);
 
 // Reads the calibration files in order (a later file's keys override an earlier one's). Needs
 // flange_from_scanner from one of them; base_from_table defaults to identity, which is refused later when a

@@ -8,7 +8,7 @@
 namespace scancell::tool {
 
 int run_reconstruct(const std::vector<std::string>& arguments) {
-  const Arguments args(arguments, {"--tcp", "--turntable", "--output", "--frame", "--time-offset-s", "--max-pose-gap-s"});
+  const Arguments args(arguments, {"--tcp", "--turntable", "--scanner", "--output", "--frame", "--time-offset-s", "--max-pose-gap-s"});
   if (args.positional().size() != 1) throw UsageError("expected one recording file");
   const std::string output = args.required("--output");
   scan::ReconstructionOptions options;
@@ -25,7 +25,15 @@ int run_reconstruct(const std::vector<std::string>& arguments) {
   if (args.value("--time-offset-s")) {
     calibration.calibration.camera_to_robot_time_offset_s = args.number("--time-offset-s", 0.0);
   }
-  const scan::ScanRecording recording = scan::read_scan_recording(args.positional()[0]);
+  scan::ScanRecording recording = scan::read_scan_recording(args.positional()[0]);
+  if (scan::recording_needs_triangulation(recording)) {
+    if (!args.value("--scanner")) {
+      throw std::runtime_error("the recording holds stripe pixels: give the scanner calibration with --scanner FILE");
+    }
+    const calib::ScannerCalibration scanner = calib::read_scanner_calibration(*args.value("--scanner"));
+    const std::size_t missed = scan::triangulate_recording(scanner, &recording);
+    if (missed) std::cerr << "reconstruct: " << missed << " stripe pixels miss the laser plane, dropped\n";
+  }
   const scan::ReconstructionReport report = scan::reconstruct_recording(recording, calibration, options);
   scan::write_point_cloud(output, report.points_mm);
   std::cerr << "reconstruct: " << report.points_mm.size() << " points from " << report.profiles_used << " profiles in '"

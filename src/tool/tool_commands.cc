@@ -19,9 +19,10 @@ const std::vector<Command>& commands() {
        "base_from_table from sphere scans at several table angles", run_calibrate_turntable},
       {"fit-sphere", "CLOUD.(ply|xyz) [--radius-mm R] [--output FILE]", "geometric sphere fit of a point cloud",
        run_fit_sphere},
-      {"reconstruct", "RECORDING.json --tcp FILE [--turntable FILE] --output CLOUD.(ply|xyz|pcd) [--frame base|table] "
+      {"reconstruct", "RECORDING.(json|jsonl) --tcp FILE [--turntable FILE] [--scanner FILE] --output CLOUD.(ply|xyz|pcd) "
+                      "[--frame base|table] "
                       "[--time-offset-s T] [--max-pose-gap-s G]",
-       "recorded scanner-frame profiles + calibration -> cloud (equation 15)", run_reconstruct},
+       "recorded profiles (scanner-frame points, or stripe pixels with --scanner) + calibration -> cloud (eq. 15)", run_reconstruct},
   };
   return table;
 }

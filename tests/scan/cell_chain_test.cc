@@ -47,7 +47,7 @@ CellCalibration calibrated_cell(std::mt19937_64& rng) {
 std::vector<RecordedProfile> stop_and_go_profiles(const std::vector<calib::TurntableObservation>& observations) {
   std::vector<RecordedProfile> profiles;
   for (const auto& observation : observations) {
-    profiles.push_back({0.0, observation.table_angle_rad, observation.base_from_flange, observation.points_scanner_mm});
+    profiles.push_back({0.0, observation.table_angle_rad, observation.base_from_flange, observation.points_scanner_mm, {}});
   }
   return profiles;
 }
@@ -166,7 +166,7 @@ TEST(CellChain, ContinuousPassNeedsTheTimeOffset) {
     const Vector3 centre_scanner = (*actual * flange_from_scanner).inverse() * sphere_center;
     auto points = calib::sphere_profile(scanner, centre_scanner, kRadiusMm);
     calib::add_sensor_noise(scanner, 0.01, &points, rng);
-    if (!points.empty()) profiles.push_back({camera_time, 0.0, std::nullopt, points});
+    if (!points.empty()) profiles.push_back({camera_time, 0.0, std::nullopt, points, {}});
   }
   ASSERT_GT(profiles.size(), 40u);
   CellCalibration calibration;
@@ -186,8 +186,8 @@ TEST(CellChain, ContinuousPassNeedsTheTimeOffset) {
 
 TEST(CellChain, ProfilesWithoutAPoseAreSkippedAndBadInputRejected) {
   std::vector<geometry::TimedPose> stream = {{0.0, Isometry3::Identity()}, {1.0, Isometry3::Identity()}};
-  std::vector<RecordedProfile> profiles = {{0.5, 0.0, std::nullopt, {Vector3(1, 2, 3)}},
-                                           {2.0, 0.0, std::nullopt, {Vector3(1, 2, 3)}}};
+  std::vector<RecordedProfile> profiles = {{0.5, 0.0, std::nullopt, {Vector3(1, 2, 3)}, {}},
+                                           {2.0, 0.0, std::nullopt, {Vector3(1, 2, 3)}, {}}};
   ReconstructionOptions options;
   options.max_pose_gap_s = 2.0;
   const auto report = reconstruct(profiles, stream, CellCalibration{}, options);

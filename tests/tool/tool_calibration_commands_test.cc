@@ -83,7 +83,7 @@ TEST(ToolCalibrationCommands, TcpTurntableReconstructAndFitSphere) {
   object.sphere_centers_table_mm = {Vector3(30.0, -40.0, 45.0)};
   scan::ScanRecording recording;
   for (const auto& observation : calib::simulate_turntable_scan(scanner, truth, object, 11, noise, rng)) {
-    recording.profiles.push_back({0.0, observation.table_angle_rad, observation.base_from_flange, observation.points_scanner_mm});
+    recording.profiles.push_back({0.0, observation.table_angle_rad, observation.base_from_flange, observation.points_scanner_mm, {}});
   }
   write_text(directory / "recording.json", scan::scan_recording_to_json(recording));
   ASSERT_EQ(run_tool({"reconstruct", (directory / "recording.json").string(), "--tcp", (directory / "tcp.json").string(),
