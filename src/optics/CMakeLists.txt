@@ -5,7 +5,6 @@ scancell_add_library(NAME optics
   DEPENDS geometry
   LIBS Eigen3::Eigen
   PRIVATE_LIBS opencv_core opencv_imgproc opencv_calib3d)
-# The stripe extractor's per-pixel loops are explicit SIMD loops (#pragma omp simd): -fopenmp-simd enables
-# the pragma only, without the OpenMP runtime; -fno-trapping-math lets GCC if-convert the float selects
-# in them (we never rely on floating-point traps), without which they stay scalar.
-set_source_files_properties(stripe_extractor.cc PROPERTIES COMPILE_OPTIONS "-fopenmp-simd;-fno-trapping-math")
+# The stripe extractor's per-pixel loops use GCC vector types; -fno-trapping-math lets GCC if-convert the
+# remaining scalar float selects (we never rely on floating-point traps).
+set_source_files_properties(stripe_extractor.cc PROPERTIES COMPILE_OPTIONS "-fno-trapping-math")

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstring>
 #include <stdexcept>
+#include <type_traits>
 
 namespace scancell::optics {
 namespace {
@@ -37,7 +38,7 @@ bool side_mean(const Pixel* line, int n, int first, int last, float& mean, float
 // [centre - window, centre + window] on each side, joined by a line (one side alone where the other is
 // cut off by the line's end). Returns the background as offset + slope * (x - centre).
 template <typename Pixel>
-void local_background(const Pixel* line, int n, int centre, const LineParameters& p, float& offset, float& slope) {
+[[gnu::always_inline]] inline void local_background(const Pixel* line, int n, int centre, const LineParameters& p, float& offset, float& slope) {
   float left = 0, left_x = 0, right = 0, right_x = 0;
   const bool has_left = side_mean(line, n, centre - p.window - p.background_samples, centre - p.window - 1, left, left_x);
   const bool has_right = side_mean(line, n, centre + p.window + 1, centre + p.window + p.background_samples, right, right_x);
@@ -54,60 +55,145 @@ void local_background(const Pixel* line, int n, int centre, const LineParameters
   }
 }
 
-// Line maxima by chunks of kChunk pixels: one pass over the line (a fixed-length max reduction per chunk,
-// which the compiler turns into vector max instructions), after which the line's maximum, its position
-// and the strongest competitor outside any window come from the few chunk maxima and at most three
-// partial chunks. A plain scalar search for the maximum's position cost half the time per line.
+// Line maxima by chunks of kChunk pixels: one pass over the line keeping, per chunk, the lane-wise maximum
+// of its 16-byte vectors (GCC vector extensions, so it is portable and needs no -march: SSE2 pmaxub on
+// x86-64), without reducing each chunk to a scalar. The line's maximum, its position and the strongest
+// competitor outside any window then come from these few chunk vectors plus at most two partial chunks,
+// read again from L1 (the previous version reduced every chunk to an int; a plain scalar search for the
+// maximum's position cost half the time per line).
 constexpr int kChunk = 64;
 
 template <typename Pixel>
-void chunk_maxima(const Pixel* line, int n, int* maxima) {
+struct LineVectors {
+  typedef Pixel Vector __attribute__((vector_size(16)));
+  typedef std::uint64_t Words __attribute__((vector_size(16)));
+  typedef std::make_signed_t<Pixel> LaneIndex;
+  typedef LaneIndex Lanes __attribute__((vector_size(16)));
+  static constexpr int kLanes = 16 / static_cast<int>(sizeof(Pixel));
+  static constexpr int kPerChunk = kChunk / kLanes;
+
+  static Vector load(const Pixel* pixels) {
+    Vector v;
+    std::memcpy(&v, pixels, sizeof v);  // unaligned load
+    return v;
+  }
+  // Chunk vectors live in a byte buffer (memcpy in and out: no alignment or aliasing assumptions).
+  static Vector chunk(const std::uint8_t* chunks, int c) {
+    Vector v;
+    std::memcpy(&v, chunks + c * sizeof(Vector), sizeof v);
+    return v;
+  }
+  static void store_chunk(std::uint8_t* chunks, int c, Vector v) { std::memcpy(chunks + c * sizeof(Vector), &v, sizeof v); }
+  static Vector splat(Pixel value) { return Vector{} + value; }
+  static Vector max(Vector a, Vector b) { return a > b ? a : b; }
+  static int reduce(Vector v) {
+    Pixel best = 0;
+    for (int i = 0; i < kLanes; ++i) best = std::max(best, static_cast<Pixel>(v[i]));
+    return best;
+  }
+  static bool any(Vector mask) {
+    const Words words = reinterpret_cast<Words>(mask);
+    return (words[0] | words[1]) != 0;
+  }
+  // `v` with its lanes [first, end) zeroed (clipped to the vector).
+  static Vector outside(Vector v, int first, int end) {
+    Lanes index{};
+    for (int i = 0; i < kLanes; ++i) index[i] = static_cast<LaneIndex>(i);
+    const auto lo = static_cast<LaneIndex>(std::clamp(first, 0, kLanes));
+    const auto hi = static_cast<LaneIndex>(std::clamp(end, 0, kLanes));
+    return v & ~reinterpret_cast<Vector>((index >= lo) & (index < hi));
+  }
+  // Whether some lane of `v` is >= value.
+  static bool reaches(Vector v, int value) {
+    return any(reinterpret_cast<Vector>(max(v, splat(static_cast<Pixel>(value))) == v));
+  }
+  // Lane-wise maximum of line[first, last) by whole vectors, the remainder (< kLanes pixels) into `tail`.
+  static Vector partial(const Pixel* line, int first, int last, int& tail) {
+    Vector best{};
+    int i = first;
+    for (; i + kLanes <= last; i += kLanes) best = max(best, load(line + i));
+    for (; i < last; ++i) tail = std::max(tail, static_cast<int>(line[i]));
+    return best;
+  }
+};
+
+// Fills `chunks` (one 16-byte vector per whole chunk; the line's end past the last whole chunk goes into
+// one more entry) and returns the line's maximum.
+template <typename Pixel>
+int chunk_maxima(const Pixel* line, int n, std::uint8_t* chunks) {
+  using V = LineVectors<Pixel>;
   const int full = n / kChunk;
+  typename V::Vector line_max{};
   for (int c = 0; c < full; ++c) {
     const Pixel* chunk = line + c * kChunk;
-    Pixel best = 0;
-    for (int k = 0; k < kChunk; ++k) best = std::max(best, chunk[k]);
-    maxima[c] = best;
+    typename V::Vector best = V::load(chunk);
+    for (int k = 1; k < V::kPerChunk; ++k) best = V::max(best, V::load(chunk + k * V::kLanes));
+    V::store_chunk(chunks, c, best);
+    line_max = V::max(line_max, best);
   }
   if (full * kChunk < n) {
-    Pixel best = 0;
-    for (int i = full * kChunk; i < n; ++i) best = std::max(best, line[i]);
-    maxima[full] = best;
+    int tail = 0;
+    const typename V::Vector rest = V::partial(line, full * kChunk, n, tail);
+    const typename V::Vector last = V::max(rest, V::splat(static_cast<Pixel>(tail)));
+    V::store_chunk(chunks, full, last);
+    line_max = V::max(line_max, last);
   }
+  return V::reduce(line_max);
 }
 
 template <typename Pixel>
-int max_value(const Pixel* line, int first, int last) {
-  Pixel best = 0;
-  for (int i = first; i < last; ++i) best = std::max(best, line[i]);
-  return best;
-}
-template <typename Pixel>
 int find_value(const Pixel* line, int first, int last, int value) {
-  for (int i = first; i < last; ++i) {
+  using V = LineVectors<Pixel>;
+  int i = first;
+  for (; i + V::kLanes <= last; i += V::kLanes) {
+    // Whole vectors first: one compare per 16 bytes, then the lanes of the one that holds the value.
+    const typename V::Vector hit = reinterpret_cast<typename V::Vector>(V::load(line + i) == V::splat(static_cast<Pixel>(value)));
+    if (V::any(hit)) break;
+  }
+  for (; i < last; ++i) {
     if (line[i] == value) return i;
   }
   return -1;
 }
 
-// Maximum of line[first, last) from the chunk maxima plus the partial chunks at both ends.
+// Maximum of the line outside [zone_first, zone_end): the chunks clear of the zone from their vectors, the
+// (at most few) whole chunks it overlaps by masked vectors, a partial last chunk it overlaps pixel by pixel.
 template <typename Pixel>
-int range_max(const Pixel* line, const int* maxima, int first, int last) {
-  if (last <= first) return 0;
-  const int first_full = (first + kChunk - 1) / kChunk, end_full = last / kChunk;
-  if (first_full >= end_full) return max_value(line, first, last);
-  int best = std::max(max_value(line, first, first_full * kChunk), max_value(line, end_full * kChunk, last));
-  for (int c = first_full; c < end_full; ++c) best = std::max(best, maxima[c]);
-  return best;
+int max_outside(const Pixel* line, int n, const std::uint8_t* chunks, int zone_first, int zone_end) {
+  using V = LineVectors<Pixel>;
+  const int full = n / kChunk;
+  typename V::Vector best{};
+  for (int c = 0; c < full; ++c) {
+    const int begin = c * kChunk;
+    if (begin + kChunk <= zone_first || begin >= zone_end) {
+      best = V::max(best, V::chunk(chunks, c));
+      continue;
+    }
+    for (int k = 0; k < V::kPerChunk; ++k) {
+      const int base = begin + k * V::kLanes;
+      best = V::max(best, V::outside(V::load(line + base), zone_first - base, zone_end - base));
+    }
+  }
+  int tail = 0;
+  if (full * kChunk < n) {
+    if (n <= zone_first || full * kChunk >= zone_end) {
+      best = V::max(best, V::chunk(chunks, full));
+    } else {
+      for (int i = full * kChunk; i < n; ++i) {
+        if (i < zone_first || i >= zone_end) tail = std::max(tail, static_cast<int>(line[i]));
+      }
+    }
+  }
+  return std::max(V::reduce(best), tail);
 }
 
-// First position of `value` in line[first, last), searching only chunks whose maximum reaches it.
+// First position of `value` in line[first, last), searching only chunks that reach it.
 template <typename Pixel>
-int find_in_chunks(const Pixel* line, const int* maxima, int first, int last, int value) {
+int find_in_chunks(const Pixel* line, const std::uint8_t* chunks, int first, int last, int value) {
   for (int i = first; i < last;) {
     const int c = i / kChunk;
     const int chunk_end = std::min(last, (c + 1) * kChunk);
-    if (maxima[c] >= value) {
+    if (LineVectors<Pixel>::reaches(LineVectors<Pixel>::chunk(chunks, c), value)) {
       const int found = find_value(line, i, chunk_end, value);
       if (found >= 0) return found;
     }
@@ -116,107 +202,117 @@ int find_in_chunks(const Pixel* line, const int* maxima, int first, int last, in
   return -1;
 }
 
-// Natural log for v >= 1, branch-free so the fit loop vectorises: v = m 2^e with m in [√½, √2), and
-// ln m = 2 atanh(t), t = (m − 1)/(m + 1), |t| <= 0.172, by its series to t⁹ (error < 4e-8, far below the
-// ~1e-2 noise of ln I). glibc's logf is exact but a call per pixel, which does not vectorise.
-inline float fast_log(float v) {
-  std::uint32_t bits;
-  std::memcpy(&bits, &v, sizeof bits);
-  // Shift the exponent so that the mantissa lands in [√½, √2): add the bits of (√2 − 1)·2^23 first.
-  const std::uint32_t shifted = bits + 0x3504F3u - 0x3F800000u;  // 0x3504F3 = (√2 − 1) · 2^23
-  const int exponent = static_cast<int>(shifted) >> 23;
-  const std::uint32_t mantissa_bits = (shifted & 0x7FFFFFu) + 0x3F800000u - 0x3504F3u;
-  float m;
-  std::memcpy(&m, &mantissa_bits, sizeof m);
-  const float t = (m - 1.0f) / (m + 1.0f), t2 = t * t;
-  const float series = 2.0f * t * (1.0f + t2 * (1.0f / 3 + t2 * (1.0f / 5 + t2 * (1.0f / 7 + t2 * (1.0f / 9)))));
-  return static_cast<float>(exponent) * 0.69314718f + series;
+// Nearest integer (half up), inline: std::lround is a libm call, 4 % of the time per frame.
+inline int round_to_int(double x) {
+  const double shifted = x + 0.5;
+  const int truncated = static_cast<int>(shifted);
+  return shifted < truncated ? truncated - 1 : truncated;
 }
 
-// Weighted least-squares parabola through ln(I − background) over [centre − window, centre + window],
-// weights ((I − background)/height)², saturated and sub-floor pixels left out (weight 0). The window is
-// processed branch-free in float (the compiler vectorises it); the 3x3 solve is in double. On success
-// sets the sub-pixel position, the amplitude and the Gaussian σ.
-template <typename Pixel>
-bool gaussian_fit(const Pixel* line, int n, int centre, float bg_offset, float bg_slope, float floor_value,
-                  float height, const LineParameters& p, double& position, double& amplitude, double& sigma) {
-  float s0 = 0, s1 = 0, s2 = 0, s3 = 0, s4 = 0, t0 = 0, t1 = 0, t2 = 0;
-  int used = 0;
-  const int first = std::max(0, centre - p.window), last = std::min(n - 1, centre + p.window);
-  const float inverse_height = 1.0f / height;
-  const float saturation = static_cast<float>(p.saturation_level);
-  // Two simple loops the compiler vectorises: an element-wise map into small arrays (weights and logs,
-  // lanes outside the window or the usable range get weight 0), then the reductions. The common window
-  // (2 W + 1 <= 16, not at the line's end) runs as a fixed 16-lane loop, without a scalar epilogue.
-  constexpr int kLanes = 16;
-  alignas(64) float weight[kLanes], log_value[kLanes], lane_x[kLanes];
-  auto map_lane = [&](int k, float raw, bool inside) {
-    const float x = static_cast<float>(first + k - centre);
-    const float value = raw - (bg_offset + bg_slope * x);
-    const bool use = inside & (value >= floor_value) & (raw < saturation);
-    const float relative = value * inverse_height;
-    weight[k] = use ? relative * relative : 0.0f;
-    log_value[k] = fast_log(std::max(value, 1.0f));
-    lane_x[k] = x;
-  };
-  const int count = last - first + 1;
-  if (count <= kLanes && first + kLanes <= n) {
-    const Pixel* window = line + first;
-#pragma omp simd
-    for (int k = 0; k < kLanes; ++k) map_lane(k, static_cast<float>(window[k]), k < count);
-  } else {
-    // Near the line's end or a wide window: the same, lane by lane, in blocks of kLanes.
-    for (int block = 0; block < count; block += kLanes) {
-      for (int k = 0; k < kLanes; ++k) {
-        const int i = block + k;
-        map_lane(k, i < count ? static_cast<float>(line[first + i]) : 0.0f, i < count);
-        lane_x[k] += static_cast<float>(block);
-        if (i >= count) weight[k] = 0.0f;
-      }
-      if (block + kLanes < count) {
-#pragma omp simd reduction(+ : s0, s1, s2, s3, s4, t0, t1, t2, used)
-        for (int k = 0; k < kLanes; ++k) {
-          const float w = weight[k], x = lane_x[k], l = log_value[k], x2 = x * x;
-          s0 += w; s1 += w * x; s2 += w * x2; s3 += w * x2 * x; s4 += w * x2 * x2;
-          t0 += w * l; t1 += w * l * x; t2 += w * l * x2;
-          used += w > 0.0f ? 1 : 0;
-        }
-      }
-    }
-  }
-#pragma omp simd reduction(+ : s0, s1, s2, s3, s4, t0, t1, t2, used)
-  for (int k = 0; k < kLanes; ++k) {
-    const float w = weight[k], x = lane_x[k], l = log_value[k], x2 = x * x;
-    s0 += w;
-    s1 += w * x;
-    s2 += w * x2;
-    s3 += w * x2 * x;
-    s4 += w * x2 * x2;
-    t0 += w * l;
-    t1 += w * l * x;
-    t2 += w * l * x2;
-    used += w > 0.0f ? 1 : 0;
-  }
-  if (used < 3) return false;
+// The weighted log-parabola ln I ≈ a + b x + c x² from its normal equations (the moments of the fit
+// window); the Gaussian's centre is at −b / 2c, σ² = −1 / 2c.
+inline bool solve_log_parabola(float s0, float s1, float s2, float s3, float s4, float t0, float t1, float t2,
+                               int centre, const LineParameters& p, double& position, double& amplitude,
+                               double& sigma) {
   // Solve [s0 s1 s2; s1 s2 s3; s2 s3 s4] [a b c]ᵀ = [t0 t1 t2]ᵀ by Cramer's rule (3x3, symmetric).
   const double m00 = double(s2) * s4 - double(s3) * s3, m01 = double(s1) * s4 - double(s2) * s3,
                m02 = double(s1) * s3 - double(s2) * s2;
   const double determinant = s0 * m00 - s1 * m01 + s2 * m02;
   if (!(std::abs(determinant) > 1e-9 * double(s0) * s0 * s0)) return false;
-  const double a = (t0 * m00 - s1 * (double(t1) * s4 - double(s3) * t2) + s2 * (double(t1) * s3 - double(s2) * t2)) / determinant;
-  const double b = (s0 * (double(t1) * s4 - double(s3) * t2) - t0 * m01 + s2 * (double(s1) * t2 - double(t1) * s2)) / determinant;
-  const double c = (s0 * (double(s2) * t2 - double(s3) * t1) - s1 * (double(s1) * t2 - double(s2) * t1) + t0 * m02) / determinant;
+  const double inverse_determinant = 1.0 / determinant;
+  const double a = (t0 * m00 - s1 * (double(t1) * s4 - double(s3) * t2) + s2 * (double(t1) * s3 - double(s2) * t2)) * inverse_determinant;
+  const double b = (s0 * (double(t1) * s4 - double(s3) * t2) - t0 * m01 + s2 * (double(s1) * t2 - double(t1) * s2)) * inverse_determinant;
+  const double c = (s0 * (double(s2) * t2 - double(s3) * t1) - s1 * (double(s1) * t2 - double(s2) * t1) + t0 * m02) * inverse_determinant;
   if (!(c < 0.0)) return false;
-  const double offset = -b / (2.0 * c);
+  const double inverse_2c = 0.5 / c;
+  const double offset = -b * inverse_2c;
   if (!(std::abs(offset) <= 0.5 * p.window)) return false;
   position = centre + offset;
-  sigma = std::sqrt(-1.0 / (2.0 * c));
-  amplitude = std::exp(a - b * b / (4.0 * c));
+  sigma = std::sqrt(-inverse_2c);
+  // The amplitude is reported, not used for the position: float exp is plenty.
+  amplitude = std::exp(static_cast<float>(a + b * offset * 0.5));
   return true;
 }
 
+// Four float lanes (GCC vector extensions: SSE on x86-64, NEON on ARM, no -march needed). The centre of
+// gravity and the fit are written with them explicitly: in the auto-vectorised form of the same loops the
+// profile still showed scalar fast_log code on the hot path, and the window work was then over half the
+// time per frame.
+typedef float Float4 __attribute__((vector_size(16)));
+typedef std::int32_t Int4 __attribute__((vector_size(16)));
+
+// fast_log on four lanes, the same bit manipulation and series.
+inline Float4 fast_log(Float4 v) {
+  const Int4 shifted = reinterpret_cast<Int4>(v) + (0x3504F3 - 0x3F800000);
+  const Int4 exponent = shifted >> 23;
+  const Int4 mantissa_bits = (shifted & 0x7FFFFF) + (0x3F800000 - 0x3504F3);
+  const Float4 m = reinterpret_cast<Float4>(mantissa_bits);
+  const Float4 t = (m - 1.0f) / (m + 1.0f), t2 = t * t;
+  const Float4 series = 2.0f * t * (1.0f + t2 * (1.0f / 3 + t2 * (1.0f / 5 + t2 * (1.0f / 7 + t2 * (1.0f / 9)))));
+  return __builtin_convertvector(exponent, Float4) * 0.69314718f + series;
+}
+
+// line[begin, begin + 4) as floats, lanes from `remaining` on (the window's end) or past the line's end 0.
 template <typename Pixel>
-void extract_line(const Pixel* line, int n, const LineParameters& p, int* maxima, StripePoint& point,
+inline Float4 window_block(const Pixel* line, int begin, int remaining, int n) {
+  typedef Pixel Pixel4 __attribute__((vector_size(4 * sizeof(Pixel))));
+  if (begin + 4 <= n) {
+    Pixel4 pixels;
+    std::memcpy(&pixels, line + begin, sizeof pixels);
+    const Int4 lane_index = {0, 1, 2, 3};
+    const Float4 raw = __builtin_convertvector(pixels, Float4);
+    return reinterpret_cast<Float4>(reinterpret_cast<Int4>(raw) & (lane_index < remaining));
+  }
+  Float4 raw{};
+  for (int k = 0; k < std::min(remaining, n - begin); ++k) raw[k] = static_cast<float>(line[begin + k]);
+  return raw;
+}
+
+inline float lane_sum(Float4 v) { return (v[0] + v[1]) + (v[2] + v[3]); }
+
+// Weighted least-squares parabola through ln(I − background) over [centre − window, centre + window],
+// weights ((I − background)/height)², saturated and sub-floor pixels left out (weight 0). The window is
+// processed branch-free, four lanes at a time; the 3x3 solve is in double. On success sets the sub-pixel
+// position, the amplitude and the Gaussian σ.
+template <typename Pixel>
+bool gaussian_fit(const Pixel* line, int n, int centre, float bg_offset, float bg_slope, float floor_value,
+                  float height, const LineParameters& p, double& position, double& amplitude, double& sigma) {
+  const int first = std::max(0, centre - p.window), last = std::min(n - 1, centre + p.window);
+  const int count = last - first + 1;
+  const int blocks = (count + 3) / 4;
+  const float inverse_height = 1.0f / height;
+  const float saturation = static_cast<float>(p.saturation_level);
+  const Float4 lane_offset = {0.0f, 1.0f, 2.0f, 3.0f};
+  const Int4 lane_index = {0, 1, 2, 3};
+  Float4 s0{}, s1{}, s2{}, s3{}, s4{}, t0{}, t1{}, t2{};
+  Int4 used{};
+  for (int b = 0; b < blocks; ++b) {
+    const int i = 4 * b;  // index in the window
+    const Float4 raw = window_block(line, first + i, count - i, n);
+    const Float4 x = lane_offset + static_cast<float>(first + i - centre);
+    const Float4 value = raw - (bg_offset + bg_slope * x);
+    const Int4 use = (lane_index + i < count) & (value >= floor_value) & (raw < saturation);
+    const Float4 relative = value * inverse_height;
+    const Float4 w = reinterpret_cast<Float4>(reinterpret_cast<Int4>(relative * relative) & use);
+    const Float4 l = fast_log(value > 1.0f ? value : Float4{} + 1.0f);
+    const Float4 x2 = x * x, wl = w * l;
+    s0 += w;
+    s1 += w * x;
+    s2 += w * x2;
+    s3 += w * x2 * x;
+    s4 += w * x2 * x2;
+    t0 += wl;
+    t1 += wl * x;
+    t2 += wl * x2;
+    used -= use;  // lanes in use are -1
+  }
+  if (used[0] + used[1] + used[2] + used[3] < 3) return false;
+  return solve_log_parabola(lane_sum(s0), lane_sum(s1), lane_sum(s2), lane_sum(s3), lane_sum(s4), lane_sum(t0),
+                            lane_sum(t1), lane_sum(t2), centre, p, position, amplitude, sigma);
+}
+
+template <typename Pixel>
+void extract_line(const Pixel* line, int n, const LineParameters& p, std::uint8_t* maxima, StripePoint& point,
                   float& position_out) {
   point.valid = false;
   point.saturated = false;
@@ -225,9 +321,7 @@ void extract_line(const Pixel* line, int n, const LineParameters& p, int* maxima
   point.background = 0.0f;
   position_out = 0.0f;
 
-  chunk_maxima(line, n, maxima);
-  const int chunks = (n + kChunk - 1) / kChunk;
-  const int peak_value = *std::max_element(maxima, maxima + chunks);
+  const int peak_value = chunk_maxima(line, n, maxima);
   int peak = find_in_chunks(line, maxima, 0, n, peak_value);
   if (peak_value >= p.saturation_level) {
     // A clipped top: the plateau's middle is the starting point.
@@ -248,12 +342,10 @@ void extract_line(const Pixel* line, int n, const LineParameters& p, int* maxima
   // The strongest competitor outside the stripe's own window and background samples.
   const int exclusion = p.window + p.background_samples;
   const int left_end = std::max(0, peak - exclusion), right_begin = std::min(n, peak + exclusion + 1);
-  const int left_value = range_max(line, maxima, 0, left_end);
-  const int right_value = range_max(line, maxima, right_begin, n);
-  const int second_value = std::max(left_value, right_value);
+  const int second_value = max_outside(line, n, maxima, left_end, right_begin);
   if (static_cast<float>(second_value) - bg_offset >= std::max(p.min_peak_height, p.double_peak_ratio * height)) {
-    const int second = left_value >= right_value ? find_in_chunks(line, maxima, 0, left_end, left_value)
-                                                 : find_in_chunks(line, maxima, right_begin, n, right_value);
+    int second = find_in_chunks(line, maxima, 0, left_end, second_value);
+    if (second < 0) second = find_in_chunks(line, maxima, right_begin, n, second_value);
     float second_offset = 0.0f, second_slope = 0.0f;
     local_background(line, n, second, p, second_offset, second_slope);
     const float second_height = static_cast<float>(second_value) - second_offset;
@@ -265,13 +357,21 @@ void extract_line(const Pixel* line, int n, const LineParameters& p, int* maxima
 
   // Centre of gravity over the window, background removed.
   float weight_sum = 0.0f, moment = 0.0f;
-  const int cog_first = std::max(0, peak - p.window), cog_last = std::min(n - 1, peak + p.window);
-#pragma omp simd reduction(+ : weight_sum, moment)
-  for (int i = cog_first; i <= cog_last; ++i) {
-    const float x = static_cast<float>(i - peak);
-    const float value = std::max(0.0f, static_cast<float>(line[i]) - (bg_offset + bg_slope * x));
-    weight_sum += value;
-    moment += value * x;
+  {
+    const int first = std::max(0, peak - p.window), last = std::min(n - 1, peak + p.window);
+    const int count = last - first + 1;
+    const Float4 lane_offset = {0.0f, 1.0f, 2.0f, 3.0f};
+    Float4 weights{}, moments{};
+    for (int i = 0; i < count; i += 4) {
+      const Float4 raw = window_block(line, first + i, count - i, n);
+      const Float4 x = lane_offset + static_cast<float>(first + i - peak);
+      const Float4 value = raw - (bg_offset + bg_slope * x);
+      const Float4 positive = reinterpret_cast<Float4>(reinterpret_cast<Int4>(value) & (value > 0.0f));
+      weights += positive;
+      moments += positive * x;
+    }
+    weight_sum = lane_sum(weights);
+    moment = lane_sum(moments);
   }
   const double centre_of_gravity = peak + (weight_sum > 0.0f ? moment / weight_sum : 0.0f);
 
@@ -279,14 +379,14 @@ void extract_line(const Pixel* line, int n, const LineParameters& p, int* maxima
   // (a window that is symmetric about the peak removes the truncation bias).
   const float floor_value = std::max(1.0f, p.fit_floor_fraction * height);
   double position = centre_of_gravity, amplitude = 0.0, sigma = 0.0;
-  int centre = static_cast<int>(std::lround(centre_of_gravity));
+  int centre = round_to_int(centre_of_gravity);
   for (int pass = 0; pass < 2; ++pass) {
     const float centre_bg = bg_offset + bg_slope * static_cast<float>(centre - peak);
     if (!gaussian_fit(line, n, centre, centre_bg, bg_slope, floor_value, height, p, position, amplitude, sigma)) {
       point.rejection = StripeRejection::kFitFailed;
       return;
     }
-    const int next = static_cast<int>(std::lround(position));
+    const int next = round_to_int(position);
     if (next == centre) break;
     centre = next;
   }
@@ -305,8 +405,8 @@ void extract_line(const Pixel* line, int n, const LineParameters& p, int* maxima
 template <typename Pixel>
 void extract_lines(const std::uint8_t* origin, std::ptrdiff_t stride_bytes, int lines, int length,
                    int first_line, int first_position, bool per_row, const LineParameters& p,
-                   std::vector<int>& maxima, std::vector<StripePoint>& points) {
-  maxima.resize(static_cast<size_t>(length / kChunk + 1));
+                   std::vector<std::uint8_t>& maxima, std::vector<StripePoint>& points) {
+  maxima.resize(static_cast<size_t>(length / kChunk + 1) * 16);
   for (int l = 0; l < lines; ++l) {
     const Pixel* line = reinterpret_cast<const Pixel*>(origin + l * stride_bytes);
     StripePoint& point = points[static_cast<size_t>(l)];

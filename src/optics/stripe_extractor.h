@@ -92,7 +92,7 @@ class StripeExtractor {
 
  private:
   StripeExtractorOptions options_;
-  std::vector<int> chunk_maxima_;         // per-line scratch, reused
+  std::vector<std::uint8_t> chunk_maxima_;  // per-line scratch: one 16-byte vector per 64-pixel chunk, reused
   std::vector<std::uint8_t> transposed_;  // per-column scan: the ROI transposed, reused across frames
 };
 

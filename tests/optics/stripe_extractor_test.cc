@@ -155,6 +155,54 @@ TEST(StripeExtractor, DoublePeakRowsAreRejected) {
   }
 }
 
+// The competitor search works on 64-pixel chunks, masking the stripe's own zone (window and background
+// samples, ±11 px here) inside the chunks it overlaps and treating a line's last partial chunk apart.
+// A reflection in each of these places must still reject the row; 8 and 16 bit.
+TEST(StripeExtractor, DoublePeakIsFoundInEveryChunkPosition) {
+  struct Case {
+    int width_px;
+    double stripe_px, reflection_px;
+  };
+  const Case cases[] = {
+      {512, 150.0, 170.0},  // same chunk (128–191) as the stripe, just outside its zone
+      {512, 170.0, 150.0},  // same, on the left
+      {300, 100.0, 290.0},  // reflection in the partial last chunk (256–299)
+      {300, 280.0, 262.0},  // stripe and reflection both in the partial last chunk
+      {300, 262.0, 285.0},
+  };
+  for (const Case& c : cases) {
+    for (const double scale : {1.0, 256.0}) {
+      std::mt19937 random(35);
+      StripeSpec stripe;
+      stripe.width_px = c.width_px;
+      stripe.height_px = 16;
+      stripe.centre_px = c.stripe_px;
+      stripe.scale = scale;
+      StripeSpec reflection = stripe;
+      reflection.centre_px = c.reflection_px;
+      reflection.peak = 150.0;
+      reflection.noise_sigma = 0.0;
+      std::vector<StripePoint> points;
+      StripeExtractor extractor({});
+      if (scale == 1.0) {
+        auto image = render_stripe<std::uint8_t>(stripe, random);
+        const auto second = render_stripe<std::uint8_t>(reflection, random);
+        for (size_t i = 0; i < image.size(); ++i) image[i] = static_cast<std::uint8_t>(std::min(255, image[i] + second[i]));
+        extractor.extract(view_of(image, stripe), points);
+      } else {
+        auto image = render_stripe<std::uint16_t>(stripe, random);
+        const auto second = render_stripe<std::uint16_t>(reflection, random);
+        for (size_t i = 0; i < image.size(); ++i) image[i] = static_cast<std::uint16_t>(std::min(65535, image[i] + second[i]));
+        extractor.extract(view_of(image, stripe), points);
+      }
+      for (const auto& point : points) {
+        EXPECT_EQ(point.rejection, StripeRejection::kDoublePeak)
+            << "stripe " << c.stripe_px << ", reflection " << c.reflection_px << ", width " << c.width_px << ", scale " << scale;
+      }
+    }
+  }
+}
+
 TEST(StripeExtractor, ClippedStripeIsLocatedFromItsFlanks) {
   std::mt19937 random(35);
   StripeSpec spec;
