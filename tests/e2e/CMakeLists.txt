@@ -1,0 +1,6 @@
+# scancell-sim + scancelld + the Python client, in a network namespace of its own (unshare -n: the test
+# runs as root in CI; elsewhere it is skipped by ctest's exit code 77).
+add_test(NAME e2e.daemon_calibrates_simulated_cell
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/run_in_own_network_namespace.sh /usr/bin/python3
+                 ${CMAKE_CURRENT_SOURCE_DIR}/test_daemon_calibrates_simulated_cell.py ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR})
+set_tests_properties(e2e.daemon_calibrates_simulated_cell PROPERTIES TIMEOUT 900 SKIP_RETURN_CODE 77)
