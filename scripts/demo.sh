@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
-# The demo: installs what is missing, builds, starts scancelld on the simulated-cell config and prints
-# its cell.status. (Calibrating and scanning the simulated cell join this as issues 5–7 land.)
+# The demo: installs what is missing, builds, starts the simulated cell (scancell-sim on its default
+# loopback ports) and scancelld with its real drivers on config/simulated-cell.json, prints the cell's
+# status, then calibrates the scanner and the TCP from scratch through the API.
+# Not yet in the demo (issue 7, unfinished): turntable calibration, validation and the mould scan.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh
@@ -8,18 +10,41 @@ scripts/build.sh
 work=$(mktemp -d -t scancell-demo-XXXXXX)
 cleanup() {
   [ -n "${daemon_pid:-}" ] && kill "$daemon_pid" 2>/dev/null && wait "$daemon_pid" 2>/dev/null
+  [ -n "${sim_pid:-}" ] && kill "$sim_pid" 2>/dev/null && wait "$sim_pid" 2>/dev/null
+  echo "demo: logs and state were in $work (removed)"
   rm -rf "$work"
 }
 trap cleanup EXIT
-build/src/daemon/scancelld --config config/simulated-cell.json --state-dir "$work/state" \
+wait_for() { for _ in $(seq 200); do [ -s "$1" ] && return 0; sleep 0.1; done; return 1; }
+
+build/simulators/scancell-sim --time-scale 4 --ports-file "$work/sim-ports.json" >"$work/sim.log" 2>&1 &
+sim_pid=$!
+if ! wait_for "$work/sim-ports.json"; then
+  echo "demo: scancell-sim did not start (are its ports 5000, 5001, 1502-1504, 3956 free?):" >&2
+  cat "$work/sim.log" >&2
+  exit 1
+fi
+echo "scancell-sim: $(cat "$work/sim-ports.json")"
+# The shipped config, with the API token kept in the demo's folder.
+/usr/bin/python3 -c 'import json, sys; c = json.load(open(sys.argv[1])); c["api"]["token_file"] = sys.argv[2]; json.dump(c, open(sys.argv[3], "w"))' \
+  config/simulated-cell.json "$work/token" "$work/scancelld.json"
+build/src/daemon/scancelld --config "$work/scancelld.json" --state-dir "$work/state" \
   --port-file "$work/port" 2>"$work/scancelld.log" &
 daemon_pid=$!
-for _ in $(seq 100); do [ -s "$work/port" ] && break; sleep 0.1; done
-if [ ! -s "$work/port" ]; then
+if ! wait_for "$work/port"; then
   echo "demo: scancelld did not start:" >&2
   cat "$work/scancelld.log" >&2
   exit 1
 fi
 port=$(cat "$work/port")
 echo "scancelld is listening on 127.0.0.1:$port"
-/usr/bin/python3 api/scancell_client.py --port "$port" status
+client=(/usr/bin/python3 api/scancell_client.py --port "$port")
+sleep 2  # the supervisor connects the devices
+"${client[@]}" status
+token_file="$work/token"
+for job in config/examples/calibrate_scanner.json config/examples/calibrate_tcp.json; do
+  echo "== $job"
+  "${client[@]}" --token-file "$token_file" submit "$job" --watch --wait-timeout 900
+  "${client[@]}" --token-file "$token_file" jobs --limit 1
+done
+"${client[@]}" calibrations
