@@ -145,32 +145,30 @@ std::optional<drivers::RobotSample> move_robot_or_skip(JobContext& job, const Ce
   }
 }
 
-void move_table(JobContext& job, const CellContext& cell, double angle_deg) {
+namespace {
+
+// One absolute axis move (table in degrees, stage in mm) with a deadline from the distance and speed.
+void move_axis(JobContext& job, drivers::Axis& axis, const char* name, double target, double speed) {
   job.check_cancelled();
-  cell.safety.check_table_move(angle_deg, cell.setup.table_speed_deg_s, "table move");
-  drivers::Axis& table = *cell.devices.turntable;
-  const double from_deg = table.status(drivers::deadline_in(kRequestBudget)).position;
-  const double time_s = std::abs(angle_deg - from_deg) / cell.setup.table_speed_deg_s;
-  const auto result = table.move_to(angle_deg, cell.setup.table_speed_deg_s,
-                                    drivers::deadline_in(seconds_to_ms(2.0 * time_s + kMoveMarginS)));
+  const double from = axis.status(drivers::deadline_in(kRequestBudget)).position;
+  const double time_s = std::abs(target - from) / speed;
+  const auto result = axis.move_to(target, speed, drivers::deadline_in(seconds_to_ms(2.0 * time_s + kMoveMarginS)));
   if (!result.reached) {
     job.check_cancelled();
-    throw drivers::DeviceError("turntable", drivers::DeviceErrorKind::motion_failed, "the move was stopped");
+    throw drivers::DeviceError(name, drivers::DeviceErrorKind::motion_failed, "the move was stopped");
   }
 }
 
+}  // namespace
+
+void move_table(JobContext& job, const CellContext& cell, double angle_deg) {
+  cell.safety.check_table_move(angle_deg, cell.setup.table_speed_deg_s, "table move");
+  move_axis(job, *cell.devices.turntable, "turntable", angle_deg, cell.setup.table_speed_deg_s);
+}
+
 void move_stage(JobContext& job, const CellContext& cell, double position_mm) {
-  job.check_cancelled();
   cell.safety.check_stage_move(position_mm, cell.setup.stage_speed_mm_s, "stage move");
-  drivers::Axis& stage = *cell.devices.stage;
-  const double from_mm = stage.status(drivers::deadline_in(kRequestBudget)).position;
-  const double time_s = std::abs(position_mm - from_mm) / cell.setup.stage_speed_mm_s;
-  const auto result = stage.move_to(position_mm, cell.setup.stage_speed_mm_s,
-                                    drivers::deadline_in(seconds_to_ms(2.0 * time_s + kMoveMarginS)));
-  if (!result.reached) {
-    job.check_cancelled();
-    throw drivers::DeviceError("stage", drivers::DeviceErrorKind::motion_failed, "the move was stopped");
-  }
+  move_axis(job, *cell.devices.stage, "stage", position_mm, cell.setup.stage_speed_mm_s);
 }
 
 geometry::Matrix3 scanner_rotation_for_yaw(double yaw_deg) {
