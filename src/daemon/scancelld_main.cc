@@ -266,7 +266,7 @@ int main(int argc, char** argv) {
   runner.add_kind(scancell::jobs::make_calibrate_turntable_job(cell, *store));
   runner.add_kind(scancell::jobs::make_validate_job(cell, *store));
   runner.add_kind(scancell::jobs::make_scan_job(cell, *store));
-  runner.add_kind(scancell::jobs::make_reprocess_job(*store, setup));
+  runner.add_kind(scancell::jobs::make_reprocess_job(*store));
 
   scancell::api::MethodTable methods;
   methods.set_token(read_or_create_token(config.api.token_file));

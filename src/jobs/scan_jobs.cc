@@ -469,7 +469,7 @@ class ValidateJob final : public JobKind {
 // ---------------------------------------------------------------------------------------------------------
 class ReprocessJob final : public JobKind {
  public:
-  ReprocessJob(store::CellStore& store, const CellSetup& setup) : store_(store), setup_(setup) {}
+  explicit ReprocessJob(store::CellStore& store) : store_(store) {}
   std::string name() const override { return "reprocess"; }
   bool uses_hardware() const override { return false; }
 
@@ -558,7 +558,6 @@ class ReprocessJob final : public JobKind {
     Json result = output.finish();
     result["source_job_id"] = source;
     result["profiles_without_pose"] = skipped;
-    (void)setup_;
     return result;
   }
 
@@ -567,7 +566,6 @@ class ReprocessJob final : public JobKind {
     return store_.state_directory() / "recordings" / ("job-" + std::to_string(job_id) + "-profiles.jsonl");
   }
   store::CellStore& store_;
-  const CellSetup& setup_;
 };
 
 }  // namespace
@@ -578,8 +576,8 @@ std::unique_ptr<JobKind> make_scan_job(CellContext cell, store::CellStore& store
 std::unique_ptr<JobKind> make_validate_job(CellContext cell, store::CellStore& store) {
   return std::make_unique<ValidateJob>(cell, store);
 }
-std::unique_ptr<JobKind> make_reprocess_job(store::CellStore& store, const CellSetup& setup) {
-  return std::make_unique<ReprocessJob>(store, setup);
+std::unique_ptr<JobKind> make_reprocess_job(store::CellStore& store) {
+  return std::make_unique<ReprocessJob>(store);
 }
 
 }  // namespace scancell::jobs

@@ -15,7 +15,7 @@ namespace scancell::jobs {
 
 std::unique_ptr<JobKind> make_scan_job(CellContext cell, store::CellStore& store);
 std::unique_ptr<JobKind> make_validate_job(CellContext cell, store::CellStore& store);
-std::unique_ptr<JobKind> make_reprocess_job(store::CellStore& store, const CellSetup& setup);
+std::unique_ptr<JobKind> make_reprocess_job(store::CellStore& store);
 
 // The recording of a scan: JSON lines, a header then one object per profile and per pose-stream sample.
 inline constexpr const char* kRecordingFormat = "scancell.scan_recording";
