@@ -5,7 +5,7 @@ set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS scancell-sim-came
 configure_file(camera_genicam_xml.cc.in "${CMAKE_CURRENT_BINARY_DIR}/camera_genicam_xml.cc" @ONLY)
 
 scancell_add_library(NAME simulators INCLUDE_ROOT "${PROJECT_SOURCE_DIR}"
-  SOURCES world_clock.cc motion_profile.cc irb4400_kinematics.cc simulated_robot.cc
+  SOURCES world_clock.cc motion_profile.cc simulated_robot.cc
           abb_link_protocol.cc abb_link_server.cc
           simulated_axis.cc modbus_axis_server.cc
           scene_shapes.cc triangle_mesh.cc stripe_renderer.cc scene_config.cc world.cc

@@ -40,12 +40,12 @@ void RobotOptions::Check() const {
           "clock_offset_s must be in [0, 4e9) (u32 seconds)");
   require(std::abs(clock_drift_ppm) < 1000, "clock_drift_ppm must be within ±1000");
   require(path_check_step_mm > 0, "path_check_step_mm must be > 0");
-  const std::string limits = Irb4400Model::nominal().check_limits(home_joints_deg);
+  const std::string limits = geometry::Irb4400Model::nominal().check_limits(home_joints_deg);
   require(limits.empty(), "home_joints_deg: " + limits);
 }
 
 SimulatedRobot::SimulatedRobot(const RobotOptions& options)
-    : options_(options), nominal_(Irb4400Model::nominal()), true_(nominal_), random_(options.seed) {
+    : options_(options), nominal_(geometry::Irb4400Model::nominal()), true_(nominal_), random_(options.seed) {
   options_.Check();
   if (options_.kinematic_error) {
     for (int i = 0; i < 6; ++i) {
@@ -117,7 +117,7 @@ JointsDeg SimulatedRobot::joints_at_locked(const Motion& motion, double fraction
   const std::size_t nearest = std::min(count - 1, static_cast<std::size_t>(std::lround(position)));
   const Isometry3 pose = geometry::interpolate_pose(motion.from_pose, motion.to_pose, fraction);
   const auto ik = nominal_.inverse_nearest(pose, motion.path_joints[nearest]);
-  return ik.status == Irb4400Model::IkStatus::kOk ? ik.joints_deg : motion.path_joints[nearest];
+  return ik.status == geometry::Irb4400Model::IkStatus::kOk ? ik.joints_deg : motion.path_joints[nearest];
 }
 
 std::int32_t SimulatedRobot::end_status_locked(const Motion& motion) const {
@@ -223,8 +223,8 @@ std::int32_t SimulatedRobot::start_linear(const Isometry3& target, double speed_
     return kAbbUnreachable;
   }
   const auto target_ik = nominal_.inverse_nearest(target, rest_joints_);
-  if (target_ik.status == Irb4400Model::IkStatus::kUnreachable) return kAbbUnreachable;
-  if (target_ik.status == Irb4400Model::IkStatus::kOutsideLimits) return kAbbOutsideLimits;
+  if (target_ik.status == geometry::Irb4400Model::IkStatus::kUnreachable) return kAbbUnreachable;
+  if (target_ik.status == geometry::Irb4400Model::IkStatus::kOutsideLimits) return kAbbOutsideLimits;
 
   Motion motion;
   motion.linear = true;
@@ -248,24 +248,16 @@ std::int32_t SimulatedRobot::start_linear(const Isometry3& target, double speed_
     motion.total = angle_deg;
   }
   // Plan the joints along the straight path, as the controller does before it moves.
-  const double equivalent_mm = std::max(length_mm, angle_rad * kRotationLengthMm);
-  const int count = std::clamp(static_cast<int>(std::ceil(equivalent_mm / options_.path_check_step_mm)) + 1, 2, 20000);
-  motion.path_joints.reserve(count);
-  motion.path_joints.push_back(rest_joints_);
-  for (int i = 1; i < count; ++i) {
-    const double fraction = static_cast<double>(i) / (count - 1);
-    const auto ik = nominal_.inverse_nearest(geometry::interpolate_pose(motion.from_pose, target, fraction),
-                                             motion.path_joints.back());
-    bool continuous = ik.status == Irb4400Model::IkStatus::kOk;
-    for (int j = 0; continuous && j < 6; ++j) {
-      continuous = std::abs(ik.joints_deg[j] - motion.path_joints.back()[j]) <= kMaxJointStepDeg;
-    }
-    if (!continuous) {
-      motion.fail_fraction = static_cast<double>(i - 1) / (count - 1);
-      motion.fail_status = kAbbUnreachable;
-      break;
-    }
-    motion.path_joints.push_back(ik.joints_deg);
+  geometry::LinearPathOptions path_options;
+  path_options.step_mm = options_.path_check_step_mm;
+  path_options.max_joint_step_deg = kMaxJointStepDeg;
+  path_options.rotation_length_mm = kRotationLengthMm;
+  geometry::LinearPathPlan plan = geometry::plan_linear_path(nominal_, rest_joints_, target, path_options);
+  const int count = plan.point_count;
+  motion.path_joints = std::move(plan.path_joints_deg);
+  if (!plan.feasible) {
+    motion.fail_fraction = plan.feasible_fraction;
+    motion.fail_status = kAbbUnreachable;
   }
   // Pad an interrupted plan so the lookup by fraction stays in range (the move ends before it matters).
   while (static_cast<int>(motion.path_joints.size()) < count) motion.path_joints.push_back(motion.path_joints.back());

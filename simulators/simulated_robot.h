@@ -16,10 +16,12 @@
 
 #include "geometry/abb_pose.h"
 #include "geometry/rigid_transform.h"
-#include "simulators/irb4400_kinematics.h"
+#include "geometry/irb4400_kinematics.h"
 #include "simulators/motion_profile.h"
 
 namespace scancell::simulators {
+
+using geometry::JointsDeg;
 
 // abb-link.md status codes.
 enum AbbStatus : std::int32_t {
@@ -102,8 +104,8 @@ class SimulatedRobot {
   explicit SimulatedRobot(const RobotOptions& options);
 
   const RobotOptions& options() const { return options_; }
-  const Irb4400Model& nominal_model() const { return nominal_; }
-  const Irb4400Model& true_model() const { return true_; }
+  const geometry::Irb4400Model& nominal_model() const { return nominal_; }
+  const geometry::Irb4400Model& true_model() const { return true_; }
 
   // The controller's clock at world time t.
   double controller_time_s(double world_s) const;
@@ -178,8 +180,8 @@ class SimulatedRobot {
   std::uint32_t flags_locked(double world_s);
 
   RobotOptions options_;
-  Irb4400Model nominal_;
-  Irb4400Model true_;
+  geometry::Irb4400Model nominal_;
+  geometry::Irb4400Model true_;
   std::mutex mutex_;
   std::mt19937_64 random_;
   JointsDeg rest_joints_{};

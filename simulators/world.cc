@@ -85,7 +85,7 @@ std::optional<JointsDeg> World::joints_to_look_at(const Eigen::Vector3d& point_b
     Isometry3 base_from_scanner = geometry::rotation_about_z(geometry::radians_from_degrees(yaw_deg));
     base_from_scanner.translation() = point_base_mm - base_from_scanner.linear() * in_scanner;
     const auto ik = robot_.nominal_model().inverse_nearest(base_from_scanner * scene_.flange_from_scanner.inverse(), near);
-    if (ik.status == Irb4400Model::IkStatus::kOk) return ik.joints_deg;
+    if (ik.status == geometry::Irb4400Model::IkStatus::kOk) return ik.joints_deg;
   }
   return std::nullopt;
 }

@@ -1,25 +1,21 @@
-#include "simulators/irb4400_kinematics.h"
+#include "geometry/irb4400_kinematics.h"
 
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <limits>
 
-namespace scancell::simulators {
+#include "geometry/pose_interpolation.h"
 
-using geometry::degrees_from_radians;
-using geometry::Isometry3;
-using geometry::kPi;
-using geometry::Matrix3;
-using geometry::radians_from_degrees;
-using geometry::Vector3;
+namespace scancell::geometry {
+
 
 Irb4400Model Irb4400Model::nominal() {
   const double deg = kPi / 180.0;
   Irb4400Model model;
-  model.links = {geometry::DhLink{680, 200, -90 * deg, 0}, geometry::DhLink{0, 890, 0, -90 * deg},
-                 geometry::DhLink{0, 150, -90 * deg, 0},   geometry::DhLink{880, 0, 90 * deg, 0},
-                 geometry::DhLink{0, 0, -90 * deg, 0},     geometry::DhLink{140, 0, 0, 180 * deg}};
+  model.links = {DhLink{680, 200, -90 * deg, 0}, DhLink{0, 890, 0, -90 * deg},
+                 DhLink{0, 150, -90 * deg, 0},   DhLink{880, 0, 90 * deg, 0},
+                 DhLink{0, 0, -90 * deg, 0},     DhLink{140, 0, 0, 180 * deg}};
   model.limits = {JointLimit{-165, 165}, JointLimit{-70, 96},   JointLimit{-60, 65},
                   JointLimit{-200, 200}, JointLimit{-120, 120}, JointLimit{-400, 400}};
   return model;
@@ -47,7 +43,7 @@ double wrap_pi(double angle_rad) { return std::remainder(angle_rad, 2.0 * kPi); 
 
 Isometry3 Irb4400Model::forward(const JointsDeg& joints_deg) const {
   const auto serial = serial_from_controller(joints_deg);
-  return geometry::forward_kinematics(links, serial);
+  return forward_kinematics(links, serial);
 }
 
 std::string Irb4400Model::check_limits(const JointsDeg& joints_deg) const {
@@ -93,9 +89,9 @@ std::vector<JointsDeg> Irb4400Model::inverse_all(const Isometry3& base_from_flan
       const double theta2 = theta2_link - links[1].theta_offset_rad;
       // Wrist: base_from_3 from the first three joints, then R_3_6 = Rz(θ4)·Ry(−θ5)·Rz(θ6 + 180°), since
       // Rx(90°)·Rz(θ5)·Rx(−90°) is a rotation by θ5 about −y.
-      const std::array<geometry::DhLink, 3> arm{links[0], links[1], links[2]};
+      const std::array<DhLink, 3> arm{links[0], links[1], links[2]};
       const std::array<double, 3> arm_joints{theta1, theta2, theta3};
-      const Matrix3 r36 = geometry::forward_kinematics(arm, arm_joints).linear().transpose() * rotation;
+      const Matrix3 r36 = forward_kinematics(arm, arm_joints).linear().transpose() * rotation;
       const double sin_b = std::hypot(r36(0, 2), r36(1, 2));
       for (int wrist_flip = 0; wrist_flip < 2; ++wrist_flip) {
         double a, b, c;
@@ -154,4 +150,49 @@ Irb4400Model::IkResult Irb4400Model::inverse_nearest(const Isometry3& base_from_
   return result;
 }
 
-}  // namespace scancell::simulators
+LinearPathPlan plan_linear_path(const Irb4400Model& model, const JointsDeg& from_joints_deg,
+                                const Isometry3& to_base_from_flange, const LinearPathOptions& options) {
+  const Isometry3 from_pose = model.forward(from_joints_deg);
+  const double length_mm = (to_base_from_flange.translation() - from_pose.translation()).norm();
+  const double angle_rad = Eigen::AngleAxisd(from_pose.linear().transpose() * to_base_from_flange.linear()).angle();
+  const double equivalent_mm = std::max(length_mm, angle_rad * options.rotation_length_mm);
+  const int count =
+      std::clamp(static_cast<int>(std::ceil(equivalent_mm / options.step_mm)) + 1, 2, std::max(2, options.max_points));
+  LinearPathPlan plan;
+  plan.point_count = count;
+  plan.path_joints_deg.reserve(count);
+  plan.path_joints_deg.push_back(from_joints_deg);
+  for (int i = 1; i < count; ++i) {
+    const double fraction = static_cast<double>(i) / (count - 1);
+    const JointsDeg& last = plan.path_joints_deg.back();
+    const auto ik = model.inverse_nearest(interpolate_pose(from_pose, to_base_from_flange, fraction), last);
+    std::string failure;
+    if (ik.status == Irb4400Model::IkStatus::kUnreachable) {
+      failure = "out of reach";
+    } else if (ik.status == Irb4400Model::IkStatus::kOutsideLimits) {
+      failure = "outside the joint limits";
+    } else {
+      for (int j = 0; j < 6 && failure.empty(); ++j) {
+        if (std::abs(ik.joints_deg[j] - last[j]) > options.max_joint_step_deg) {
+          char text[96];
+          std::snprintf(text, sizeof text, "J%d jumps %.1f° (singularity or configuration change)", j + 1,
+                        ik.joints_deg[j] - last[j]);
+          failure = text;
+        }
+      }
+    }
+    if (!failure.empty()) {
+      plan.feasible_fraction = static_cast<double>(i - 1) / (count - 1);
+      char where[48];
+      std::snprintf(where, sizeof where, " at %.0f %% of the path", 100.0 * fraction);
+      plan.failure = failure + where;
+      return plan;
+    }
+    plan.path_joints_deg.push_back(ik.joints_deg);
+  }
+  plan.feasible = true;
+  plan.feasible_fraction = 1.0;
+  return plan;
+}
+
+}  // namespace scancell::geometry
