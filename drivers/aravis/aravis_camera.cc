@@ -120,6 +120,14 @@ std::uint64_t frames_skipped(std::uint64_t previous, std::uint64_t current) {
   return step == 0 ? 0 : step - 1;
 }
 
+// Whether `current` comes before `previous` (out of order, or a repeat), not after a wrap: within half the
+// id range behind it.
+bool is_late_frame(std::uint64_t previous, std::uint64_t current) {
+  if (previous > 0xFFFF || current > 0xFFFF) return current <= previous;
+  const std::uint64_t behind = (previous - current) & 0xFFFF;
+  return behind < 0x8000;
+}
+
 void AravisCameraOptions::Check() const {
   if (camera.empty()) throw std::invalid_argument("'camera' (address or Aravis id) is required");
   if (buffer_count < 2) throw std::invalid_argument("'buffer_count' must be >= 2");
@@ -412,14 +420,25 @@ struct AravisCamera::Impl {
     const std::uint64_t raw_id = arv_buffer_get_frame_id(buffer);
     std::lock_guard lock(mutex);
     last_frame_at = HostClock::now();
-    if (last_raw_frame_id) {
+    if (raw_id == 0 && status != ARV_BUFFER_STATUS_SUCCESS) {
+      // A frame whose leader never came carries no id (0 is not a GigE Vision block id): it counts as
+      // incomplete, and the ids around it say nothing of it.
+      ++statistics.frames_incomplete;
+      return;
+    }
+    if (last_raw_frame_id && is_late_frame(*last_raw_frame_id, raw_id)) {
+      // A frame completed after a later one (Aravis finishes an incomplete frame at its timeout): it was
+      // counted as skipped when the later one came, so it is not lost; it is still delivered.
+      if (raw_id != *last_raw_frame_id && statistics.frames_lost > 0) --statistics.frames_lost;
+    } else if (last_raw_frame_id) {
       const std::uint64_t skipped = frames_skipped(*last_raw_frame_id, raw_id);
       statistics.frames_lost += skipped;
       unwrapped_frame_id += skipped + 1;
+      last_raw_frame_id = raw_id;
     } else {
       unwrapped_frame_id = raw_id;
+      last_raw_frame_id = raw_id;
     }
-    last_raw_frame_id = raw_id;
     if (status != ARV_BUFFER_STATUS_SUCCESS) {
       ++statistics.frames_incomplete;
       return;

@@ -88,5 +88,8 @@ class AravisCamera final : public Camera {
 // Frame-id bookkeeping: GVSP block ids are 16 bit (and skip 0 on wrap in GigE Vision 1.x). Returns the
 // number of ids skipped between `previous` and `current` (0 for consecutive ones).
 std::uint64_t frames_skipped(std::uint64_t previous, std::uint64_t current);
+// Whether frame id `current` comes before (or repeats) `previous` rather than after it: a frame completed
+// out of order, which frames_skipped would otherwise count as nearly a whole wrap of ids lost.
+bool is_late_frame(std::uint64_t previous, std::uint64_t current);
 
 }  // namespace scancell::drivers::aravis

@@ -158,6 +158,22 @@ Isometry3 base_from_table_from_axis(const Vector3& point_mm, const Vector3& axis
   return geometry::make_isometry(rotation, point_mm);
 }
 
+Isometry3 align_table_frame_to_nominal(const Isometry3& base_from_table, const Isometry3& nominal_base_from_table) {
+  const Vector3 z = base_from_table.linear().col(2).normalized();
+  const Vector3 axis_point = base_from_table.translation();
+  const Vector3 nominal_origin = nominal_base_from_table.translation();
+  const Vector3 origin = axis_point + (nominal_origin - axis_point).dot(z) * z;
+  const Vector3 nominal_x = nominal_base_from_table.linear().col(0);
+  Vector3 x = nominal_x - nominal_x.dot(z) * z;
+  if (!(x.norm() > 1e-6)) throw std::invalid_argument("turntable frame: the nominal table x axis lies along the axis");
+  x.normalize();
+  geometry::Matrix3 rotation;
+  rotation.col(0) = x;
+  rotation.col(1) = z.cross(x);
+  rotation.col(2) = z;
+  return geometry::make_isometry(rotation, origin);
+}
+
 Isometry3 base_from_table_from_circle_centres(const Vector3& first_center_mm, const Vector3& second_center_mm,
                                               const std::optional<Vector3>& sense_hint) {
   Vector3 axis = second_center_mm - first_center_mm;

@@ -70,6 +70,13 @@ Isometry3 base_from_table_from_circle_centres(const Vector3& first_center_mm, co
 // A table frame with origin `point` and z along `axis` (x as above).
 Isometry3 base_from_table_from_axis(const Vector3& point_mm, const Vector3& axis);
 
+// The calibrated axis in the frame an installer knows (the nominal table frame, e.g. origin at the centre
+// of the table top): z along the calibrated axis, origin the axis point nearest the nominal origin, x the
+// nominal x projected onto the plane normal to the axis. Equation (15) does not change (Rz(−θ) commutes
+// with a shift along and a turn about the axis), but table-frame positions in the configuration (spheres,
+// scan boxes) keep their meaning. Throws std::invalid_argument when the nominal x is along the axis.
+Isometry3 align_table_frame_to_nominal(const Isometry3& base_from_table, const Isometry3& nominal_base_from_table);
+
 // The two-circle method. Needs >= 3 distinct angles per sphere; with two or more sphere indices the axis
 // runs from circle 0's centre to circle 1's (then oriented by the sense of rotation); with one sphere it is
 // circle 0's normal. Throws std::invalid_argument for unusable data.

@@ -46,6 +46,13 @@ Isometry3 Irb4400Model::forward(const JointsDeg& joints_deg) const {
   return forward_kinematics(links, serial);
 }
 
+bool Irb4400Model::within_limits(const JointsDeg& joints_deg) const {
+  for (int i = 0; i < 6; ++i) {
+    if (!(joints_deg[i] >= limits[i].min_deg && joints_deg[i] <= limits[i].max_deg)) return false;
+  }
+  return true;
+}
+
 std::string Irb4400Model::check_limits(const JointsDeg& joints_deg) const {
   for (int i = 0; i < 6; ++i) {
     if (!(joints_deg[i] >= limits[i].min_deg && joints_deg[i] <= limits[i].max_deg)) {
@@ -136,7 +143,7 @@ Irb4400Model::IkResult Irb4400Model::inverse_nearest(const Isometry3& base_from_
         JointsDeg candidate = solution;
         candidate[3] += 360.0 * turn4;
         candidate[5] += 360.0 * turn6;
-        if (!check_limits(candidate).empty()) continue;
+        if (!within_limits(candidate)) continue;
         double distance = 0.0;
         for (int i = 0; i < 6; ++i) distance += (candidate[i] - near_deg[i]) * (candidate[i] - near_deg[i]);
         if (distance < best_distance) {

@@ -39,6 +39,7 @@ struct Irb4400Model {
 
   // Why the joints break a limit ("J3 70.0° outside -60…65°"), or empty when they are within limits.
   std::string check_limits(const JointsDeg& joints_deg) const;
+  bool within_limits(const JointsDeg& joints_deg) const;  // the same test without the message (fast)
 
   // Every inverse-kinematics solution for the flange pose, ignoring limits, with J4 and J6 taken in
   // (−180°, 180°]. Empty when the wrist centre is out of reach. Only valid for the nominal geometry (a

@@ -1,5 +1,7 @@
 #include "jobs/calibration_jobs.h"
 
+#include <algorithm>
+
 #include <fstream>
 #include <set>
 
@@ -168,6 +170,10 @@ class CalibrateScannerJob final : public JobKind {
     calib::ScannerCalibrationOptions options;
     options.model = model(request);
     options.hole_pitch_mm = cell_.setup.hole_pitch_mm;
+    // A stage mounted square to the block (the paper's set-up) fixes the frame; estimating its tilt leaves
+    // the tilt and the principal point confounded (calib/scanner_calibration.h), and the calibrated frame
+    // is then sheared by the tilt, which the TCP can only partly absorb.
+    options.refine_stage_direction = cell_.setup.stage_direction == "estimate";
     const calib::ScannerCalibrationReport report = calib::calibrate_scanner(targets, lasers, image_size, options);
     Json data = Json::parse(calib::scanner_calibration_to_json(report, targets, lasers, options));
     data["taken_at"] = {{"base_from_flange", calib::pose_to_json(at.base_from_flange)},
@@ -360,13 +366,16 @@ class CalibrateTurntableJob final : public JobKind {
                                                                std::to_string(spheres) + ", table " +
                                                                std::to_string(static_cast<int>(angle)) + "°");
         move_table(job, cell_, angle);
+        const Vector3 expected_center = expected_center_base(sphere, angle);
         for (const Isometry3& pose : sweep(in_use, scanner, sphere, angle)) {
           const auto reached = move_robot_or_skip(job, cell_, pose, speed);
           if (!reached) continue;
           const drivers::RobotSample& sample = *reached;
           calib::TurntableObservation observation;
           observation.base_from_flange = sample.base_from_flange;
-          observation.points_scanner_mm = camera.take().points_scanner_mm;
+          observation.points_scanner_mm =
+              points_near(camera.take().points_scanner_mm, sample.base_from_flange * *in_use.flange_from_scanner,
+                          expected_center, cell_.setup.sphere_radius_mm + cell_.setup.sphere_search_margin_mm);
           observation.table_angle_rad = geometry::radians_from_degrees(angle);
           observation.sphere = static_cast<int>(sphere);
           if (!observation.points_scanner_mm.empty()) dataset.observations.push_back(std::move(observation));
@@ -385,9 +394,13 @@ class CalibrateTurntableJob final : public JobKind {
     const calib::TurntableCalibrationReport joint = calib::calibrate_turntable_joint(dataset.observations, options);
     Json centers = Json::array();
     for (const auto& c : joint.sphere_centers_at_zero_base_mm) centers.push_back(vector_json(c));
+    // The fit puts the origin at sphere 0's circle centre; the cell's table-frame positions (spheres, scan
+    // boxes) are in the installer's frame, so the calibrated frame keeps its origin and x.
+    const Isometry3 base_from_table =
+        calib::align_table_frame_to_nominal(joint.base_from_table, cell_.setup.nominal_base_from_table);
     Json report_json = {{"method", "joint"},
                         {"axis_direction_base", vector_json(joint.axis_direction_base)},
-                        {"axis_point_base_mm", vector_json(joint.axis_point_base_mm)},
+                        {"axis_point_base_mm", vector_json(base_from_table.translation())},
                         {"rms_residual_mm", joint.rms_residual_mm},
                         {"points", joint.num_points},
                         {"sphere_centers_at_zero_base_mm", centers},
@@ -397,10 +410,10 @@ class CalibrateTurntableJob final : public JobKind {
                         {"dataset", dataset_path},
                         {"tcp_calibration_id", *in_use.tcp_id}};
     const std::int64_t id =
-        store_calibration(store_, job, "turntable", turntable_calibration_data(joint.base_from_table, report_json), request);
+        store_calibration(store_, job, "turntable", turntable_calibration_data(base_from_table, report_json), request);
     Json result = report_json;
     result["calibration_id"] = id;
-    result["base_from_table"] = calib::pose_to_json(joint.base_from_table);
+    result["base_from_table"] = calib::pose_to_json(base_from_table);
     result["activated"] = wants_activation(request);
     return result;
   }
@@ -428,11 +441,14 @@ class CalibrateTurntableJob final : public JobKind {
     }
     return cell_.setup.turntable_scanner_yaws_deg[best];
   }
+  // Where a table sphere is expected at a table angle (the nominal table pose).
+  Vector3 expected_center_base(std::size_t sphere, double angle_deg) const {
+    return cell_.setup.nominal_base_from_table * (geometry::rotation_about_z(geometry::radians_from_degrees(angle_deg)) *
+                                                  cell_.setup.table_spheres_table_mm[sphere]);
+  }
   std::vector<Isometry3> sweep(const CalibrationsInUse& in_use, const calib::SyntheticScannerModel& scanner,
                                std::size_t sphere, double angle_deg) const {
-    const Vector3 center = cell_.setup.nominal_base_from_table *
-                           (geometry::rotation_about_z(geometry::radians_from_degrees(angle_deg)) *
-                            cell_.setup.table_spheres_table_mm[sphere]);
+    const Vector3 center = expected_center_base(sphere, angle_deg);
     return calib::plan_sphere_sweep(center, cell_.setup.sphere_radius_mm, *in_use.flange_from_scanner, scanner,
                                     static_cast<std::size_t>(cell_.setup.sweep_profiles),
                                     scanner_rotation_for_yaw(yaw_for(angle_deg)));
@@ -470,6 +486,26 @@ void check_request_keys(const Json& request, std::initializer_list<const char*> 
   for (const char* key : {"poses", "profiles_per_pose", "speed_mm_s"}) {
     if (request.contains(key) && (!request[key].is_number() || request[key].get<double>() <= 0)) {
       throw InvalidJob(std::string("'") + key + "' must be a positive number");
+    }
+  }
+  // The types of the other common fields, so that a wrong one is named rather than met deep in a job.
+  for (const char* key : {"overlap", "run_in_mm"}) {
+    if (request.contains(key) && !request[key].is_number()) throw InvalidJob(std::string("'") + key + "' must be a number");
+  }
+  for (const char* key : {"mode", "frame", "camera_model", "label"}) {
+    if (request.contains(key) && !request[key].is_string()) throw InvalidJob(std::string("'") + key + "' must be a string");
+  }
+  for (const char* key : {"ball_bar", "estimate_angle_offsets"}) {
+    if (request.contains(key) && !request[key].is_boolean()) {
+      throw InvalidJob(std::string("'") + key + "' must be true or false");
+    }
+  }
+  for (const char* key : {"table_angles_deg", "angles_deg"}) {
+    if (!request.contains(key)) continue;
+    const Json& value = request[key];
+    if (!value.is_array() || value.empty() ||
+        !std::all_of(value.begin(), value.end(), [](const Json& item) { return item.is_number(); })) {
+      throw InvalidJob(std::string("'") + key + "' must be a non-empty list of angles in degrees");
     }
   }
 }

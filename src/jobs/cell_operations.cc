@@ -7,6 +7,7 @@
 
 #include "calib/dataset_json.h"
 #include "drivers/device_error.h"
+#include "geometry/irb4400_kinematics.h"
 #include "optics/laser_plane.h"
 
 namespace scancell::jobs {
@@ -105,6 +106,49 @@ Json turntable_calibration_data(const Isometry3& base_from_table, const Json& re
   return {{"base_from_table", calib::pose_to_json(base_from_table)}, {"report", report}};
 }
 
+namespace {
+
+// A lower bound of the IRB 4400's joint speeds at 100 % (its slowest axes turn ≥ 150°/s; taken low so that
+// a move's deadline is never too short).
+constexpr double kSlowestJointSpeedDegS = 60.0;
+// Spacing of the checked flange positions along a joint move (the swept path is curved, the box convex
+// only along straight lines).
+constexpr double kJointPathCheckDeg = 0.5;
+
+const geometry::Irb4400Model& irb4400() {
+  static const geometry::Irb4400Model model = geometry::Irb4400Model::nominal();
+  return model;
+}
+
+void wait_for_move(JobContext& job, drivers::Robot& robot, drivers::MoveId move, double expected_s) {
+  const auto result = robot.wait_move(move, drivers::deadline_in(seconds_to_ms(2.0 * expected_s + kMoveMarginS)));
+  if (!result.reached) {
+    job.check_cancelled();
+    throw drivers::DeviceError("robot", drivers::DeviceErrorKind::motion_failed, "the move was stopped");
+  }
+}
+
+// A joint move from `from` to `to`: every flange position it sweeps (nominal kinematics) checked against
+// the workspace box, then moved and waited for.
+void move_joints_checked(JobContext& job, const CellContext& cell, const drivers::JointsDeg& from,
+                         const drivers::JointsDeg& to) {
+  const double speed_percent = cell.setup.transit_joint_speed_percent;
+  cell.safety.check_joint_speed(speed_percent, "robot joint move");
+  double largest_deg = 0.0;
+  for (int i = 0; i < 6; ++i) largest_deg = std::max(largest_deg, std::abs(to[i] - from[i]));
+  const int steps = std::max(1, static_cast<int>(std::ceil(largest_deg / kJointPathCheckDeg)));
+  for (int step = 0; step <= steps; ++step) {
+    drivers::JointsDeg joints{};
+    for (int i = 0; i < 6; ++i) joints[i] = from[i] + (to[i] - from[i]) * step / steps;
+    cell.safety.check_flange_position(irb4400().forward(joints).translation(), "robot joint move (swept path)");
+  }
+  drivers::Robot& robot = *cell.devices.robot;
+  const drivers::MoveId move = robot.move_joints(to, speed_percent, drivers::deadline_in(kRequestBudget));
+  wait_for_move(job, robot, move, largest_deg / (kSlowestJointSpeedDegS * speed_percent / 100.0));
+}
+
+}  // namespace
+
 drivers::RobotSample move_robot_and_settle(JobContext& job, const CellContext& cell, const Isometry3& base_from_flange,
                                            double speed_mm_s) {
   job.check_cancelled();
@@ -112,16 +156,47 @@ drivers::RobotSample move_robot_and_settle(JobContext& job, const CellContext& c
   const drivers::RobotSample here = robot.get_pose(drivers::deadline_in(kRequestBudget));
   cell.safety.check_linear_move(here.base_from_flange.translation(), base_from_flange.translation(), speed_mm_s,
                                 "robot move");
-  const double distance_mm = (base_from_flange.translation() - here.base_from_flange.translation()).norm();
-  const drivers::MoveId move = robot.move_linear(base_from_flange, speed_mm_s, drivers::deadline_in(kRequestBudget));
-  const auto result =
-      robot.wait_move(move, drivers::deadline_in(seconds_to_ms(2.0 * distance_mm / speed_mm_s + kMoveMarginS)));
-  if (!result.reached) {
-    job.check_cancelled();
-    throw drivers::DeviceError("robot", drivers::DeviceErrorKind::motion_failed, "the move was stopped");
+  bool straight = true;
+  if (cell.setup.robot_kinematics == "irb4400") {
+    // The controller's own rule (geometry::plan_linear_path): if it would stop part way, go by joints.
+    const auto plan = geometry::plan_linear_path(irb4400(), here.joints_deg, base_from_flange);
+    if (!plan.feasible) {
+      const auto solution = irb4400().inverse_nearest(base_from_flange, here.joints_deg);
+      if (solution.status != geometry::Irb4400Model::IkStatus::kOk) {
+        throw UnreachableTarget(std::string("robot move: the target is ") +
+                                (solution.status == geometry::Irb4400Model::IkStatus::kUnreachable
+                                     ? "out of the arm's reach"
+                                     : "outside the joint limits in every configuration"));
+      }
+      spdlog::debug("robot move by joints: a straight path fails ({})", plan.failure);
+      move_joints_checked(job, cell, here.joints_deg, solution.joints_deg);
+      straight = false;
+    }
+  }
+  if (straight) {
+    const double distance_mm = (base_from_flange.translation() - here.base_from_flange.translation()).norm();
+    const drivers::MoveId move = robot.move_linear(base_from_flange, speed_mm_s, drivers::deadline_in(kRequestBudget));
+    wait_for_move(job, robot, move, distance_mm / speed_mm_s);
   }
   if (cell.setup.settle_s > 0) std::this_thread::sleep_for(seconds_to_ms(cell.setup.settle_s));
   return robot.get_pose(drivers::deadline_in(kRequestBudget));
+}
+
+drivers::RobotSample move_robot_to_joints_and_settle(JobContext& job, const CellContext& cell,
+                                                     const drivers::JointsDeg& joints_deg) {
+  job.check_cancelled();
+  drivers::Robot& robot = *cell.devices.robot;
+  const drivers::RobotSample here = robot.get_pose(drivers::deadline_in(kRequestBudget));
+  double largest_deg = 0.0;
+  for (int i = 0; i < 6; ++i) largest_deg = std::max(largest_deg, std::abs(joints_deg[i] - here.joints_deg[i]));
+  if (largest_deg < 1e-3) return here;
+  move_joints_checked(job, cell, here.joints_deg, joints_deg);
+  if (cell.setup.settle_s > 0) std::this_thread::sleep_for(seconds_to_ms(cell.setup.settle_s));
+  return robot.get_pose(drivers::deadline_in(kRequestBudget));
+}
+
+const geometry::Irb4400Model* robot_kinematics(const CellSetup& setup) {
+  return setup.robot_kinematics == "irb4400" ? &irb4400() : nullptr;
 }
 
 std::optional<drivers::RobotSample> move_robot_or_skip(JobContext& job, const CellContext& cell,
@@ -130,6 +205,9 @@ std::optional<drivers::RobotSample> move_robot_or_skip(JobContext& job, const Ce
   const Isometry3 before = cell.devices.robot->get_pose(drivers::deadline_in(kRequestBudget)).base_from_flange;
   try {
     return move_robot_and_settle(job, cell, base_from_flange, speed_mm_s);
+  } catch (const UnreachableTarget& error) {
+    spdlog::warn("pose skipped: {}", error.what());
+    return std::nullopt;
   } catch (const drivers::DeviceError& error) {
     // −4: unreachable (no solution, or not on a straight path); −5: outside joint limits.
     const bool unreachable = error.code() == -4 || error.code() == -5;
@@ -143,6 +221,16 @@ std::optional<drivers::RobotSample> move_robot_or_skip(JobContext& job, const Ce
     move_robot_and_settle(job, cell, before, speed_mm_s);
     return std::nullopt;
   }
+}
+
+std::vector<Vector3> points_near(const std::vector<Vector3>& points_scanner_mm, const Isometry3& base_from_scanner,
+                                 const Vector3& center_base_mm, double radius_mm) {
+  const Vector3 center_scanner_mm = base_from_scanner.inverse() * center_base_mm;
+  std::vector<Vector3> near;
+  for (const Vector3& point : points_scanner_mm) {
+    if ((point - center_scanner_mm).squaredNorm() <= radius_mm * radius_mm) near.push_back(point);
+  }
+  return near;
 }
 
 namespace {

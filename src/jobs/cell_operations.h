@@ -13,6 +13,7 @@
 
 #include "calib/scanner_calibration_file.h"
 #include "calib/synthetic_sphere_scan.h"
+#include "geometry/irb4400_kinematics.h"
 #include "jobs/cell_devices.h"
 #include "jobs/cell_setup.h"
 #include "jobs/job_runner.h"
@@ -48,16 +49,38 @@ CalibrationsInUse load_calibrations(const store::CellStore& store, const nlohman
 nlohmann::json tcp_calibration_data(const Isometry3& flange_from_scanner, const nlohmann::json& report);
 nlohmann::json turntable_calibration_data(const Isometry3& base_from_table, const nlohmann::json& report);
 
+// A target the arm cannot reach by any means the daemon plans (out of reach or outside the joint limits in
+// every configuration). Thrown before anything moves.
+class UnreachableTarget : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
 // A stop-and-go robot move: checks the target (and the straight path from where the robot is) against the
 // safety limits, moves, waits with a deadline derived from the distance, settles, and reads the pose.
-// Throws UnsafeMotion before moving, JobCancelled when stopped on request, DeviceError on a device fault.
+// With the arm's kinematics known (cell.robot_kinematics), a target the controller could not drive to on a
+// straight path from where the arm stands (a wrist singularity or a configuration change on the way) is
+// approached by a joint move to the solution nearest the present joints, its swept flange positions checked
+// against the workspace box. Throws UnsafeMotion or UnreachableTarget before moving, JobCancelled when
+// stopped on request, DeviceError on a device fault.
 drivers::RobotSample move_robot_and_settle(JobContext& job, const CellContext& cell, const Isometry3& base_from_flange,
                                            double speed_mm_s);
+// A joint move to `joints_deg` (nothing when the arm is already there), its swept path checked against the
+// workspace box, then settled and the pose read: how a scan pass planned with the kinematics is started.
+drivers::RobotSample move_robot_to_joints_and_settle(JobContext& job, const CellContext& cell,
+                                                     const drivers::JointsDeg& joints_deg);
+// The arm's nominal kinematics when the cell names them (cell.robot_kinematics), else null.
+const geometry::Irb4400Model* robot_kinematics(const CellSetup& setup);
+
 // The same for a measuring pose that may be left out (calibration poses, sphere sweeps): a move the
-// controller ends unreached because its straight path crosses a configuration the arm cannot drive
-// (abb-link.md −4) returns nothing, and the robot stays where it stopped. Other faults throw as above.
+// controller refuses or ends unreached (abb-link.md −4/−5), or that the kinematics say no configuration
+// reaches, returns nothing, and the robot goes back to where it stood. Other faults throw as above.
 std::optional<drivers::RobotSample> move_robot_or_skip(JobContext& job, const CellContext& cell,
                                                        const Isometry3& base_from_flange, double speed_mm_s);
+// The points (scanner frame) within `radius_mm` of a point known in base (see sphere_search_margin_mm).
+std::vector<Vector3> points_near(const std::vector<Vector3>& points_scanner_mm, const Isometry3& base_from_scanner,
+                                 const Vector3& center_base_mm, double radius_mm);
+
 // Turns the table (deadline from the angle and speed); throws UnsafeMotion outside the table's range.
 void move_table(JobContext& job, const CellContext& cell, double angle_deg);
 void move_stage(JobContext& job, const CellContext& cell, double position_mm);

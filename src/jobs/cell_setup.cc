@@ -109,6 +109,9 @@ void CellSetup::Check() const {
   if (!(depth_of_field_mm > 0)) throw std::invalid_argument("'cell.depth_of_field_mm' must be positive");
   if (stage_positions_mm.size() < 2) throw std::invalid_argument("'cell.stage_positions_mm' needs at least 2 positions");
   if (!(hole_pitch_mm > 0)) throw std::invalid_argument("'cell.hole_pitch_mm' must be positive");
+  if (stage_direction != "square" && stage_direction != "estimate") {
+    throw std::invalid_argument("'cell.stage_direction' must be \"square\" or \"estimate\"");
+  }
   if (camera_model != "dlt" && camera_model != "opencv") {
     throw std::invalid_argument("'cell.camera_model' must be \"dlt\" or \"opencv\"");
   }
@@ -124,9 +127,16 @@ void CellSetup::Check() const {
     throw std::invalid_argument("'cell.validation_scanner_yaws_deg' needs one yaw per validation angle");
   }
   if (sweep_profiles < 5) throw std::invalid_argument("'cell.sweep_profiles' must be at least 5");
+  if (!(sphere_search_margin_mm > 0)) throw std::invalid_argument("'cell.sphere_search_margin_mm' must be positive");
   if (!(ball_radius_mm > 0 && ball_bar_length_mm > 0)) throw std::invalid_argument("'cell.ball_*' must be positive");
   if (!(travel_speed_mm_s > 0 && table_speed_deg_s > 0 && stage_speed_mm_s > 0)) {
     throw std::invalid_argument("'cell.*_speed_*' must be positive");
+  }
+  if (robot_kinematics != "irb4400" && robot_kinematics != "none") {
+    throw std::invalid_argument("'cell.robot_kinematics' must be \"irb4400\" or \"none\"");
+  }
+  if (!(transit_joint_speed_percent > 0 && transit_joint_speed_percent <= 100)) {
+    throw std::invalid_argument("'cell.transit_joint_speed_percent' must be in (0, 100]");
   }
   if (!(settle_s >= 0 && settle_s < 10)) throw std::invalid_argument("'cell.settle_s' must be in [0, 10)");
   if (!(reach_mm > 0)) throw std::invalid_argument("'cell.reach_mm' must be positive");
@@ -196,6 +206,7 @@ CellSetup parse_cell_setup(const Json& cell) {
   }
   reader.number("hole_pitch_mm", setup.hole_pitch_mm);
   reader.text("camera_model", setup.camera_model);
+  reader.text("stage_direction", setup.stage_direction);
   reader.vector3("tcp_sphere_center_base_mm", setup.tcp_sphere_center_base_mm);
   reader.number("sphere_radius_mm", setup.sphere_radius_mm);
   reader.pose("nominal_flange_from_scanner", setup.nominal_flange_from_scanner);
@@ -208,16 +219,23 @@ CellSetup parse_cell_setup(const Json& cell) {
   reader.numbers("turntable_angles_deg", setup.turntable_angles_deg);
   reader.numbers("turntable_scanner_yaws_deg", setup.turntable_scanner_yaws_deg);
   reader.integer("sweep_profiles", setup.sweep_profiles);
+  reader.number("sphere_search_margin_mm", setup.sphere_search_margin_mm);
   reader.vector3("validation_sphere_table_mm", setup.validation_sphere_table_mm);
   reader.numbers("validation_angles_deg", setup.validation_angles_deg);
   reader.numbers("validation_scanner_yaws_deg", setup.validation_scanner_yaws_deg);
   reader.number("ball_bar_scanner_yaw_deg", setup.ball_bar_scanner_yaw_deg);
-  reader.number("scan_scanner_yaw_deg", setup.scan_scanner_yaw_deg);
+  if (cell.contains("scan_scanner_yaw_deg")) {
+    double yaw = 0.0;
+    reader.number("scan_scanner_yaw_deg", yaw);
+    setup.scan_scanner_yaw_deg = yaw;
+  }
   reader.vector3("ball_bar_a_base_mm", setup.ball_bar_a_base_mm);
   reader.vector3("ball_bar_b_base_mm", setup.ball_bar_b_base_mm);
   reader.number("ball_radius_mm", setup.ball_radius_mm);
   reader.number("ball_bar_length_mm", setup.ball_bar_length_mm);
   reader.number("travel_speed_mm_s", setup.travel_speed_mm_s);
+  reader.text("robot_kinematics", setup.robot_kinematics);
+  reader.number("transit_joint_speed_percent", setup.transit_joint_speed_percent);
   reader.number("settle_s", setup.settle_s);
   reader.number("table_speed_deg_s", setup.table_speed_deg_s);
   reader.number("stage_speed_mm_s", setup.stage_speed_mm_s);

@@ -4,6 +4,7 @@
 // scanner's depth of field and acquisition settings, and motion speeds. The config's "cell" object
 // (config/README.md); every key has a default, the reference cell of config/simulated-scene.json.
 
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -29,6 +30,9 @@ struct CellSetup {
   Isometry3 scanner_calibration_base_from_flange = Isometry3::Identity();
   std::vector<double> stage_positions_mm = {0, 4, 8, 12, 16, 20};
   double hole_pitch_mm = 4.0;
+  // "square": the stage moves the block along its normal (mounted square, as in the paper); "estimate":
+  // the calibration estimates the stage's tilt (a stage known not to be square to the block).
+  std::string stage_direction = "square";
   std::string camera_model = "dlt";  // dlt or opencv
   optics::HoleGridDetectorOptions hole_grid;  // image directions of the block's axes, the anchor hole
   // The block frame at stage position 0 (origin at hole (0, 0), X along columns, Y along rows) in base, as
@@ -56,19 +60,28 @@ struct CellSetup {
   std::vector<double> turntable_angles_deg = {0, 45, 90, 135, 180, 315};
   std::vector<double> turntable_scanner_yaws_deg = {90, 90, 90, 90, 90, 90};
   int sweep_profiles = 25;
+  // A sweep over a sphere keeps the points within its radius plus this of where the sphere is expected,
+  // leaving out whatever else the laser line crossed (its fixture, a part next to it). It must cover the
+  // error of the expected position (the nominal table pose for the turntable calibration).
+  double sphere_search_margin_mm = 15.0;
   // Validation: a sphere on the table scanned at 0/120/240° (paper 4.3) and a ball bar fixed in the cell.
   Vector3 validation_sphere_table_mm = Vector3(-200.0, 200.0, 60.0);
   std::vector<double> validation_angles_deg = {0.0, 120.0, 240.0};
   std::vector<double> validation_scanner_yaws_deg = {90.0, 60.0, 90.0};
   double ball_bar_scanner_yaw_deg = 30.0;
-  // Default scanner yaw of scan passes at each table angle (a scan request may give its own).
-  double scan_scanner_yaw_deg = 0.0;
+  // Default yaw of the laser line of scan passes (degrees from base x) at every table angle; a scan request
+  // may give its own. Unset: chosen per angle by the planner (scan/scan_planner.h).
+  std::optional<double> scan_scanner_yaw_deg;
   Vector3 ball_bar_a_base_mm = Vector3(1150.0, 250.0, 600.0);
   Vector3 ball_bar_b_base_mm = Vector3(1390.0, 250.0, 780.0);
   double ball_radius_mm = 12.7;
   double ball_bar_length_mm = 300.0;
   // Motion.
   double travel_speed_mm_s = 150.0;  // between measuring poses
+  // The arm's kinematics the daemon plans with: "irb4400" (a target the controller cannot reach on a
+  // straight path from where the arm stands is approached by a joint move), or "none" (straight moves only).
+  std::string robot_kinematics = "irb4400";
+  double transit_joint_speed_percent = 10.0;  // joint moves between work zones
   double settle_s = 0.1;             // after a move, before the pose is read and the frame taken
   double table_speed_deg_s = 20.0;
   double stage_speed_mm_s = 5.0;

@@ -24,6 +24,10 @@ namespace {
 using Json = nlohmann::json;
 using namespace std::chrono_literals;
 
+// The highest frame rate a continuous scan may ask of the camera (GigE Vision line-scan rates are higher,
+// but the pipeline's sustained rate is the limit; see bench/RESULTS.md).
+constexpr double kMaxFrameRateHz = 1000.0;
+
 Json vector_json(const Vector3& v) { return Json::array({v.x(), v.y(), v.z()}); }
 
 std::string crc32_of_file(const std::filesystem::path& path) {
@@ -128,7 +132,7 @@ class ScanJob final : public JobKind {
 
   void validate(const Json& request) const override {
     check_request_keys(request, {"mode", "frame", "passes", "box", "table_angles_deg", "overlap", "speed_mm_s",
-                                 "step_mm", "run_in_mm", "label"});
+                                 "step_mm", "run_in_mm", "scanner_yaw_deg", "profile_spacing_mm", "label"});
     const std::string mode = request.value("mode", "continuous");
     if (mode != "continuous" && mode != "stop_and_go") throw InvalidJob("'mode' must be continuous or stop_and_go");
     try {
@@ -136,8 +140,17 @@ class ScanJob final : public JobKind {
     } catch (const std::exception&) {
       throw InvalidJob("'frame' must be base or table");
     }
-    if (request.contains("step_mm") && !(request["step_mm"].is_number() && request["step_mm"].get<double>() > 0)) {
-      throw InvalidJob("'step_mm' must be a positive number");
+    for (const char* key : {"step_mm", "profile_spacing_mm"}) {
+      if (request.contains(key) && !(request[key].is_number() && request[key].get<double>() > 0)) {
+        throw InvalidJob(std::string("'") + key + "' must be a positive number");
+      }
+    }
+    if (request.contains("profile_spacing_mm")) {
+      const double rate_hz = request.value("speed_mm_s", 20.0) / request["profile_spacing_mm"].get<double>();
+      if (rate_hz > kMaxFrameRateHz) {
+        throw InvalidJob("'profile_spacing_mm' asks " + std::to_string(rate_hz) + " frames/s at this speed; at most " +
+                         std::to_string(kMaxFrameRateHz) + " (slow down or space the profiles further)");
+      }
     }
     const PassPlan plan = make_plan(request, load_calibrations(store_, request, kNeedScanner | kNeedTcp | kNeedTurntable));
     if (plan.passes.empty()) throw InvalidJob("the plan has no pass within reach");
@@ -183,6 +196,10 @@ class ScanJob final : public JobKind {
     drivers::Camera& camera = *cell_.devices.camera;
     drivers::CameraSettings settings = cell_.setup.camera;
     settings.trigger_mode = continuous ? drivers::TriggerMode::free_run : drivers::TriggerMode::software;
+    // Continuous scans: the frame rate that spaces the profiles as asked along the pass.
+    if (continuous && request.contains("profile_spacing_mm")) {
+      settings.frame_rate_hz = request.value("speed_mm_s", 20.0) / request["profile_spacing_mm"].get<double>();
+    }
     camera.configure(settings, drivers::deadline_in(3s));
     camera.set_output(drivers::CameraOutput::light, false, drivers::deadline_in(3s));
     camera.set_output(drivers::CameraOutput::laser, true, drivers::deadline_in(3s));
@@ -206,7 +223,12 @@ class ScanJob final : public JobKind {
         move_table(job, cell_, pass.table_angle_deg);
         table_angle_deg = pass.table_angle_deg;
       }
-      move_robot_and_settle(job, cell_, pass.start_base_from_flange, cell_.setup.travel_speed_mm_s);
+      if (pass.start_joints_deg) {
+        // The configuration the planner checked the straight pass from.
+        move_robot_to_joints_and_settle(job, cell_, *pass.start_joints_deg);
+      } else {
+        move_robot_and_settle(job, cell_, pass.start_base_from_flange, cell_.setup.travel_speed_mm_s);
+      }
       const double angle_rad = geometry::radians_from_degrees(pass.table_angle_deg);
       if (continuous) {
         scan_continuous(job, pass, angle_rad, pipeline, output);
@@ -225,9 +247,13 @@ class ScanJob final : public JobKind {
     result["frames"] = statistics.frames_in;
     result["frames_dropped_by_pipeline"] = statistics.frames_dropped;
     result["frames_without_pose"] = statistics.frames_without_pose;
-    result["frames_lost_by_camera"] = (camera_after.frames_lost - camera_before.frames_lost) +
-                                      (camera_after.frames_incomplete - camera_before.frames_incomplete) +
-                                      (camera_after.frames_dropped - camera_before.frames_dropped);
+    const std::uint64_t missing = camera_after.frames_lost - camera_before.frames_lost;
+    const std::uint64_t incomplete = camera_after.frames_incomplete - camera_before.frames_incomplete;
+    const std::uint64_t dropped = camera_after.frames_dropped - camera_before.frames_dropped;
+    result["frames_lost_by_camera"] = missing + incomplete + dropped;
+    result["camera_losses"] = {{"frame_ids_missing", missing},
+                               {"frames_incomplete", incomplete},
+                               {"frames_dropped_by_driver_queue", dropped}};
     result["kept_length_fraction"] = plan.kept_length_fraction;
     result["plan_notes"] = plan.notes;
     return result;
@@ -332,6 +358,19 @@ class ScanJob final : public JobKind {
     if (request.contains("table_angles_deg")) {
       options.table_angles_deg = request["table_angles_deg"].get<std::vector<double>>();
     }
+    if (request.contains("scanner_yaw_deg")) {
+      const Json& yaw = request["scanner_yaw_deg"];
+      if (yaw.is_number()) {
+        options.scanner_yaws_deg = {yaw.get<double>()};
+      } else if (yaw.is_array() && std::all_of(yaw.begin(), yaw.end(), [](const Json& v) { return v.is_number(); })) {
+        options.scanner_yaws_deg = yaw.get<std::vector<double>>();
+      } else {
+        throw InvalidJob("'scanner_yaw_deg' must be a number or one number per table angle");
+      }
+    } else if (cell_.setup.scan_scanner_yaw_deg) {
+      options.scanner_yaws_deg = {*cell_.setup.scan_scanner_yaw_deg};
+    }
+    options.kinematics = robot_kinematics(cell_.setup);
     options.overlap = request.value("overlap", options.overlap);
     options.run_in_mm = request.value("run_in_mm", options.run_in_mm);
     options.speed_mm_s = speed;
@@ -386,6 +425,7 @@ class ValidateJob final : public JobKind {
     std::size_t step = 0;
     // The merged sphere: each view through equation (15) to base at θ = 0.
     std::vector<Vector3> merged;
+    const double search_radius_mm = cell_.setup.sphere_radius_mm + cell_.setup.sphere_search_margin_mm;
     for (std::size_t a = 0; a < table_angles.size(); ++a) {
       const double angle = table_angles[a];
       const double yaw = a < cell_.setup.validation_scanner_yaws_deg.size() ? cell_.setup.validation_scanner_yaws_deg[a]
@@ -398,10 +438,14 @@ class ValidateJob final : public JobKind {
       for (const auto& pose : calib::plan_sphere_sweep(center, cell_.setup.sphere_radius_mm, calibration.flange_from_scanner,
                                                        scanner, static_cast<std::size_t>(cell_.setup.sweep_profiles),
                                                        scanner_rotation_for_yaw(yaw))) {
-        const drivers::RobotSample sample = move_robot_and_settle(job, cell_, pose, speed);
-        const Isometry3 out = scan::output_from_scanner(calibration, sample.base_from_flange, angle_rad,
+        const auto reached = move_robot_or_skip(job, cell_, pose, speed);
+        if (!reached) continue;
+        const Isometry3 out = scan::output_from_scanner(calibration, reached->base_from_flange, angle_rad,
                                                         scan::OutputFrame::kBaseAtZero);
-        for (const auto& p : camera.take().points_scanner_mm) merged.push_back(out * p);
+        const Isometry3 base_from_scanner = reached->base_from_flange * calibration.flange_from_scanner;
+        for (const auto& p : points_near(camera.take().points_scanner_mm, base_from_scanner, center, search_radius_mm)) {
+          merged.push_back(out * p);
+        }
       }
     }
     move_table(job, cell_, 0.0);
@@ -419,9 +463,13 @@ class ValidateJob final : public JobKind {
         for (const auto& pose : calib::plan_sphere_sweep(ball, cell_.setup.ball_radius_mm, calibration.flange_from_scanner,
                                                          scanner, static_cast<std::size_t>(cell_.setup.sweep_profiles),
                                                          scanner_rotation_for_yaw(cell_.setup.ball_bar_scanner_yaw_deg))) {
-          const drivers::RobotSample sample = move_robot_and_settle(job, cell_, pose, speed);
-          const Isometry3 base_from_scanner = sample.base_from_flange * calibration.flange_from_scanner;
-          for (const auto& p : camera.take().points_scanner_mm) bar_points.push_back(base_from_scanner * p);
+          const auto reached = move_robot_or_skip(job, cell_, pose, speed);
+          if (!reached) continue;
+          const Isometry3 base_from_scanner = reached->base_from_flange * calibration.flange_from_scanner;
+          const double ball_search_mm = cell_.setup.ball_radius_mm + cell_.setup.sphere_search_margin_mm;
+          for (const auto& p : points_near(camera.take().points_scanner_mm, base_from_scanner, ball, ball_search_mm)) {
+            bar_points.push_back(base_from_scanner * p);
+          }
         }
       }
       const scan::BallBarValidation bar =

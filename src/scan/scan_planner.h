@@ -2,14 +2,18 @@
 // Scan planning (issue 7): the linear passes that sweep the laser plane over an object's bounding box from
 // a few table angles, within the scanner's measuring field, the robot's reach and the cell's workspace.
 //
-// The scanner looks down (its depth direction along base −z) with the laser line along base x and sweeps
-// along the laser plane's normal (base y). Passes are laid side by side across x with the requested overlap
-// of the line's width, and in layers across z when the box is deeper than the depth of field. Each pass is
-// one constant-speed MOVE_L (abb-link.md: a scan pass is one linear move). Nothing here moves anything.
+// The scanner looks down (its depth direction along base −z) with the laser line along a horizontal
+// direction (its yaw) and sweeps along the laser plane's normal. Passes are laid side by side along the line
+// with the requested overlap of the line's width, and in layers across z when the box is deeper than the
+// depth of field. Each pass is one constant-speed MOVE_L (abb-link.md: a scan pass is one linear move).
+// With the arm's kinematics given, each pass is trimmed to what the arm can drive on a straight line and
+// carries the joints to start it from. Nothing here moves anything.
 
+#include <optional>
 #include <string>
 #include <vector>
 
+#include "geometry/irb4400_kinematics.h"
 #include "geometry/rigid_transform.h"
 #include "optics/camera_model.h"
 #include "optics/laser_plane.h"
@@ -42,6 +46,9 @@ struct ScanPass {
   Isometry3 end_base_from_flange = Isometry3::Identity();
   double speed_mm_s = 0.0;
   std::string label;  // "table 120°, layer 1, pass 3 of 5"
+  double scanner_yaw_deg = 0.0;
+  // With kinematics: the joints at the start (a configuration from which the straight pass can be driven).
+  std::optional<geometry::JointsDeg> start_joints_deg;
 };
 
 struct ScanPlanOptions {
@@ -49,6 +56,10 @@ struct ScanPlanOptions {
   Vector3 box_min_table_mm = Vector3(-100, -100, 0);
   Vector3 box_max_table_mm = Vector3(100, 100, 100);
   std::vector<double> table_angles_deg = {0.0, 120.0, 240.0};
+  // The laser line's direction in base xy, degrees from base +x, one per table angle (or one for all).
+  // Empty: chosen per angle, the line across the turned box's longer side (fewer, longer passes), the
+  // opposite yaw when the arm keeps more of the passes that way.
+  std::vector<double> scanner_yaws_deg;
   // Fraction of the line's width (and of the depth of field) that neighbouring passes (layers) share.
   double overlap = 0.25;
   // Run-in and run-out beyond the box along the sweep, so the pass is at speed over the object (mm).
@@ -60,6 +71,8 @@ struct ScanPlanOptions {
   Vector3 workspace_min_mm = Vector3(-2000, -2000, 0);
   Vector3 workspace_max_mm = Vector3(2000, 2000, 2200);
   double min_pass_mm = 20.0;
+  // The arm's kinematics (nominal), or null for the reach sphere alone.
+  const geometry::Irb4400Model* kinematics = nullptr;
   void Check() const;  // throws std::invalid_argument naming the field
 };
 

@@ -70,6 +70,32 @@ double merge_error_mm(const TurntableCalibrationReport& report, const SyntheticT
   return std::sqrt(sum / count);
 }
 
+TEST(TurntableCalibration, AlignedFrameKeepsTheAxisAndTakesTheNominalOriginAndX) {
+  // A fitted frame with its origin 80 mm up the axis (at a sphere's circle centre) and x along base x; the
+  // nominal frame is 6 mm off, its x turned 30° about z.
+  const Vector3 axis = Vector3(0.004, -0.003, 1.0).normalized();
+  const Isometry3 fitted = base_from_table_from_axis(Vector3(1400.3, 799.7, 480.0), axis);
+  const Isometry3 nominal =
+      geometry::make_isometry(geometry::rotation_about_z(radians_from_degrees(30.0)).linear(), Vector3(1404.0, 796.0, 400.0));
+  const Isometry3 aligned = align_table_frame_to_nominal(fitted, nominal);
+  EXPECT_LT((aligned.linear().col(2) - axis).norm(), 1e-12);
+  // Still on the fitted axis, at the nominal origin's height along it.
+  const Vector3 off_axis = aligned.translation() - fitted.translation();
+  EXPECT_LT((off_axis - off_axis.dot(axis) * axis).norm(), 1e-9);
+  EXPECT_NEAR((aligned.translation() - nominal.translation()).dot(axis), 0.0, 1e-9);
+  EXPECT_NEAR(aligned.translation().z(), 400.0, 0.1);
+  // x is the nominal x made normal to the axis: 30° from base x.
+  EXPECT_NEAR(std::atan2(aligned.linear()(1, 0), aligned.linear()(0, 0)), radians_from_degrees(30.0), 1e-5);
+  // A point at θ = 0 seen through equation (15) is the same in both frames.
+  const Vector3 point(1650.0, 810.0, 480.0);
+  for (const double angle : {0.0, 0.7, 2.5}) {
+    const auto through = [&](const Isometry3& base_from_table) {
+      return Vector3(base_from_table * (geometry::rotation_about_z(-angle) * (base_from_table.inverse() * point)));
+    };
+    EXPECT_LT((through(aligned) - through(fitted)).norm(), 1e-9);
+  }
+}
+
 TEST(TurntableCalibration, ZeroNoiseRecoversTheAxisWithBothMethods) {
   for (bool raised : {false, true}) {
     const auto scene = paper_table({0.0, 120.0, 240.0}, raised);

@@ -1,15 +1,19 @@
 #!/usr/bin/env python3
 """End to end: scancell-sim and scancelld with its real drivers over loopback, driven by the Python client.
-Calibrates the scanner and the TCP from scratch and scores both against the simulator's ground truth.
+Calibrates the whole cell from scratch, validates, scans, and scores each step against the simulator's ground truth.
 
 Runs in its own network namespace (the simulated GigE camera needs port 3956 on 127.0.0.1 to itself):
 ctest starts it under `unshare -n`. usage: test_daemon_calibrates_simulated_cell.py BUILD_DIR SOURCE_DIR
 
-Not yet covered here (issue 7, unfinished): the turntable calibration, validation and the mould scan.
+The steps run in order, each needing the ones before: scanner, TCP and turntable calibration, validation,
+a scan of the mould at three table angles (scored against the true surface), and a daemon killed in the
+middle of a scan and restarted.
 """
 import json
 import math
 import os
+import socket
+import struct
 import subprocess
 import sys
 import tempfile
@@ -61,6 +65,8 @@ def angle_deg(ra, rb):
 
 
 class DaemonCalibratesTheSimulatedCell(unittest.TestCase):
+    done = set()  # the steps that succeeded; each later step needs the ones before it
+
     @classmethod
     def setUpClass(cls):
         subprocess.run(["ip", "link", "set", "lo", "up"], check=True)
@@ -73,6 +79,7 @@ class DaemonCalibratesTheSimulatedCell(unittest.TestCase):
              "--ports-file", os.path.join(work, "ports.json"), "--ground-truth", os.path.join(work, "truth")],
             stdout=cls.sim_log, stderr=cls.sim_log)
         ports = cls.wait_json(os.path.join(work, "ports.json"))
+        cls.control_port = ports["control"]
         with open(os.path.join(SOURCE, "config", "simulated-cell.json")) as file:
             config = json.load(file)
         devices = config["devices"]
@@ -84,15 +91,24 @@ class DaemonCalibratesTheSimulatedCell(unittest.TestCase):
         with open(os.path.join(work, "daemon.json"), "w") as file:
             json.dump(config, file)
         cls.daemon_log = open(os.path.join(work, "daemon.log"), "w")
+        cls.start_daemon()
+        with open(os.path.join(work, "truth", "ground_truth.json")) as file:
+            cls.truth = json.load(file)
+
+    @classmethod
+    def start_daemon(cls):
+        """Starts scancelld on the work directory's config and state, and waits for its devices."""
+        work = cls.directory.name
+        port_file = os.path.join(work, "port")
+        if os.path.exists(port_file):
+            os.unlink(port_file)
         cls.daemon = subprocess.Popen(
             [os.path.join(BUILD, "src", "daemon", "scancelld"), "--config", os.path.join(work, "daemon.json"),
-             "--port-file", os.path.join(work, "port")], stdout=cls.daemon_log, stderr=cls.daemon_log)
-        port = int(cls.wait_text(os.path.join(work, "port")))
+             "--port-file", port_file], stdout=cls.daemon_log, stderr=cls.daemon_log)
+        port = int(cls.wait_text(port_file))
         with open(os.path.join(work, "token")) as file:
             token = file.readline().strip()
         cls.client = scancell_client.ScancellClient(port=port, token=token, timeout_s=30)
-        with open(os.path.join(work, "truth", "ground_truth.json")) as file:
-            cls.truth = json.load(file)
         deadline = time.monotonic() + 20
         while time.monotonic() < deadline:
             devices = cls.client.status()["devices"]
@@ -109,6 +125,7 @@ class DaemonCalibratesTheSimulatedCell(unittest.TestCase):
         for log in (cls.daemon_log, cls.sim_log):
             log.close()
         if os.environ.get("SCANCELL_KEEP_E2E"):
+            cls.directory._finalizer.detach()
             print("e2e work directory kept:", cls.directory.name)
         else:
             cls.directory.cleanup()
@@ -127,53 +144,232 @@ class DaemonCalibratesTheSimulatedCell(unittest.TestCase):
     def wait_json(cls, path):
         return json.loads(cls.wait_text(path))
 
+    def sim_control(self, request):
+        """One request to the simulator's control endpoint (faults, ground truth)."""
+        with socket.create_connection(("127.0.0.1", self.control_port), timeout=10) as connection:
+            connection.sendall((json.dumps(request) + "\n").encode())
+            reply = b""
+            while not reply.endswith(b"\n"):
+                chunk = connection.recv(1 << 20)
+                if not chunk:
+                    break
+                reply += chunk
+        return json.loads(reply)
+
     def run_job(self, job, timeout_s):
+        started = time.monotonic()
         job_id = self.client.submit(job)
         record = self.client.wait(job_id, timeout_s)
+        print(f"{job['kind']}: {record['state']} in {time.monotonic() - started:.1f} s")
         self.assertEqual(record["state"], "succeeded", record.get("error"))
         return record["result"]
 
-    def test_scanner_then_tcp_calibration_against_ground_truth(self):
+    def require(self, step):
+        if step not in type(self).done:
+            self.skipTest(f"needs the {step} step, which did not succeed")
+
+    def test_1_scanner_calibration(self):
         truth = self.truth
         scanner = self.run_job({"kind": "calibrate_scanner", "activate": True}, 300)
         print("calibrate_scanner:", json.dumps(scanner))
         self.assertLess(abs(scanner["fx_px"] / truth["camera"]["fx_px"] - 1), 1e-3)
         self.assertLess(abs(scanner["fy_px"] / truth["camera"]["fy_px"] - 1), 1e-3)
         self.assertLess(scanner["d_n_mm"], 0.015)
+        type(self).done.add("scanner")
 
+    def test_2_tcp_calibration(self):
+        self.require("scanner")
+        truth = self.truth
         tcp = self.run_job({"kind": "calibrate_tcp", "activate": True}, 600)
         print("calibrate_tcp:", json.dumps({k: v for k, v in tcp.items() if k != "skipped_poses"}))
-        # The calibrated scanner frame is the hole block's, the simulator's is its own: compare the camera,
-        # which both know, as flange_from_camera = flange_from_scanner · scanner_from_camera.
+        # The calibrated scanner frame is the hole block's frame at stage position 0, seen from the flange
+        # pose the scanner calibration was taken at: so the true value of what calibrate_tcp estimates is
+        # flange_from_block = flange_from_base(taught pose, as read) · base_from_block (the simulator's).
         calibration = self.client.call("calibration.get", {"id": tcp["scanner_calibration_id"]})["data"]
-        estimated = compose(from_pose(tcp["flange_from_scanner"]),
-                            inverse(*from_matrix(calibration["camera"]["camera_from_scanner"])))
-        true = compose(from_matrix(truth["flange_from_scanner"]),
-                       inverse(*from_matrix(truth["camera"]["camera_from_scanner"])))
-        translation_error_mm = math.dist(estimated[1], true[1])
-        rotation_error_deg = angle_deg(estimated[0], true[0])
+        block = next(o for o in truth["objects"] if o["kind"] == "hole_block")
+        base_from_block = compose(from_matrix(truth["stage"]["base_from_stage_at_motor_zero"]),
+                                  from_matrix(block["parent_from_object"]))
+        ideal = compose(inverse(*from_pose(calibration["taken_at"]["base_from_flange"])), base_from_block)
+        estimated = from_pose(tcp["flange_from_scanner"])
+        translation_error_mm = math.dist(estimated[1], ideal[1])
+        rotation_error_deg = angle_deg(estimated[0], ideal[0])
+        # Where a point of the measuring field lands (the field lies ~20 mm around the camera's optical axis
+        # in the block frame, at the stage travel's middle).
+        field_error_mm = 0.0
+        for x in (0.0, 16.0, 32.0):
+            for y in (0.0, 16.0, 32.0):
+                for z in (0.0, 10.0, 20.0):
+                    a = [u + v for u, v in zip(apply(estimated[0], [x, y, z]), estimated[1])]
+                    b = [u + v for u, v in zip(apply(ideal[0], [x, y, z]), ideal[1])]
+                    field_error_mm = max(field_error_mm, math.dist(a, b))
         sphere = next(o for o in truth["objects"] if o["name"] == "fixed_sphere")["centre_in_frame_mm"]
         sphere_error_mm = math.dist(tcp["sphere_center_base_mm"], sphere)
-        # What matters for a scan: where a point of the measuring field lands (camera frame, ~132 mm out).
-        field_error_mm = 0.0
-        for x in (-15.0, 0.0, 15.0):
-            for y in (-15.0, 0.0, 15.0):
-                q = [x, y, 132.0]
-                a = [u + v for u, v in zip(apply(estimated[0], q), estimated[1])]
-                b = [u + v for u, v in zip(apply(true[0], q), true[1])]
-                field_error_mm = max(field_error_mm, math.dist(a, b))
-        print(f"TCP against truth: camera position {translation_error_mm:.4f} mm, rotation {rotation_error_deg:.4f}°, "
+        print(f"TCP against truth: translation {translation_error_mm:.4f} mm, rotation {rotation_error_deg:.4f}°, "
               f"worst field point {field_error_mm:.4f} mm, sphere centre {sphere_error_mm:.4f} mm, {tcp['poses']} poses")
         self.assertLess(sphere_error_mm, 0.1)
-        # Issue 7 asks 0.1 mm and 0.05° for the TCP. The camera-frame comparison above also carries the
-        # scanner calibration's camera-pose error (its principal point is free, DESIGN.md §2.1), which the
-        # TCP absorbs, so it overstates the error of a measured point; measured here: ~0.49 mm, ~0.13°,
-        # ~0.69 mm at field points. The proper figure (a stripe pixel triangulated through the estimated
-        # calibration against the true surface point) is issue 7's remaining work; these bounds only catch a
-        # TCP that is grossly wrong.
-        self.assertLess(translation_error_mm, 1.0)
-        self.assertLess(rotation_error_deg, 0.25)
-        self.assertLess(field_error_mm, 1.0)
+        self.assertLess(translation_error_mm, 0.1)
+        self.assertLess(rotation_error_deg, 0.05)
+        type(self).done.add("tcp")
+
+    def test_3_turntable_calibration(self):
+        self.require("tcp")
+        table = self.run_job({"kind": "calibrate_turntable", "activate": True}, 900)
+        print("calibrate_turntable:", json.dumps(table))
+        true_direction = self.truth["turntable"]["axis_direction"]
+        true_point = self.truth["turntable"]["axis_point_mm"]
+        direction = table["axis_direction_base"]
+        cosine = sum(a * b for a, b in zip(direction, true_direction))
+        direction_error_deg = math.degrees(math.acos(max(-1.0, min(1.0, cosine))))
+        # The axis position: the true axis point's distance from the estimated axis line.
+        offset = [a - b for a, b in zip(true_point, table["axis_point_base_mm"])]
+        along = sum(a * b for a, b in zip(offset, direction))
+        position_error_mm = math.sqrt(max(0.0, sum(a * a for a in offset) - along * along))
+        print(f"turntable against truth: axis direction {direction_error_deg:.4f}°, position {position_error_mm:.4f} mm")
+        self.assertLess(direction_error_deg, 0.02)
+        self.assertLess(position_error_mm, 0.1)
+        type(self).done.add("turntable")
+
+    def test_4_validation(self):
+        self.require("turntable")
+        validation = self.run_job({"kind": "validate"}, 600)
+        print("validate:", json.dumps(validation))
+        self.assertLess(validation["merged_sphere"]["d_system_mm"], 0.05)
+        type(self).done.add("validate")
+
+    def test_5_scan_the_mould(self):
+        self.require("turntable")
+        # A patch of the mould (table frame; the mould's own frame is table + (0, −150, 120)), its height
+        # range within two layers of the depth of field, from three table angles.
+        box = {"min_table_mm": [-250.0, -300.0, 100.0], "max_table_mm": [100.0, 0.0, 137.0]}
+        work = self.directory.name
+        scan = self.run_job({"kind": "scan", "mode": "continuous", "frame": "base", "box": box,
+                             "table_angles_deg": [0, 120, 240], "speed_mm_s": 60, "profile_spacing_mm": 2.0}, 900)
+        print("scan:", json.dumps({k: v for k, v in scan.items() if k != "plan_notes"}))
+        self.assertEqual(scan["frames_lost_by_camera"], 0)
+        self.assertEqual(scan["frames_dropped_by_pipeline"], 0)
+        path = os.path.join(work, "mould.ply")
+        fetched = self.client.fetch_cloud(scan["cloud_id"], path)
+        self.assertTrue(fetched["verified_whole_file"])
+        points = read_binary_ply(path)
+        self.assertEqual(len(points), scan["points"])
+
+        mould = next(o for o in self.truth["objects"] if o["name"] == "mould")
+        surface = mould["surface"]
+        # The true surface in base at θ = 0 (the cloud's frame): base_from_table · table_from_mould.
+        base_from_mould = compose(from_matrix(self.truth["turntable"]["base_from_table_at_motor_zero"]),
+                                  from_matrix(mould["parent_from_object"]))
+        mould_from_base = inverse(*base_from_mould)
+        offset = mould["parent_from_object"]["translation_mm"]
+        # The patch in the mould's frame, on a 3 mm grid, for coverage.
+        lo = [box["min_table_mm"][i] - offset[i] for i in (0, 1)]
+        hi = [box["max_table_mm"][i] - offset[i] for i in (0, 1)]
+        lo = [max(lo[0], -surface["half_x_mm"]), max(lo[1], -surface["half_y_mm"])]
+        hi = [min(hi[0], surface["half_x_mm"]), min(hi[1], surface["half_y_mm"])]
+        cell_mm = 3.0
+        columns, rows = int((hi[0] - lo[0]) // cell_mm), int((hi[1] - lo[1]) // cell_mm)
+        seen = set()
+        squares, counted, outliers = 0.0, 0, 0
+        for k, p in enumerate(points):
+            q = [u + v for u, v in zip(apply(mould_from_base[0], p), mould_from_base[1])]
+            if abs(q[0]) > surface["half_x_mm"] or abs(q[1]) > surface["half_y_mm"]:
+                continue
+            column, row = int((q[0] - lo[0]) // cell_mm), int((q[1] - lo[1]) // cell_mm)
+            if 0 <= column < columns and 0 <= row < rows:
+                seen.add((column, row))
+            if k % 5 == 0:  # every fifth point for the distance: plenty for an RMS
+                distance = q[2] - freeform_height(surface, q[0], q[1])
+                squares += distance * distance
+                counted += 1
+                outliers += abs(distance) > 0.5
+        rms_mm = math.sqrt(squares / max(1, counted))
+        coverage = len(seen) / float(columns * rows)
+        print(f"mould against truth: RMS {rms_mm:.4f} mm over {counted} points ({outliers} beyond 0.5 mm), "
+              f"coverage {100 * coverage:.1f} % of the patch in {cell_mm:g} mm cells, "
+              f"plan kept {100 * scan['kept_length_fraction']:.1f} % of its pass length")
+        self.assertGreater(counted, 10000)
+        self.assertLess(rms_mm, 0.1)
+        self.assertGreater(coverage, 0.95)
+        type(self).done.add("scan")
+
+    def test_6_daemon_killed_mid_scan(self):
+        self.require("turntable")
+        before = {"jobs": self.client.call("job.list", {})["jobs"],
+                  "calibrations": self.client.call("calibration.list", {})["calibrations"],
+                  "clouds": self.client.call("cloud.list", {})["clouds"]}
+        box = {"min_table_mm": [-250.0, -300.0, 100.0], "max_table_mm": [100.0, 0.0, 137.0]}
+        job_id = self.client.submit({"kind": "scan", "mode": "continuous", "box": box, "table_angles_deg": [0],
+                                     "speed_mm_s": 60, "profile_spacing_mm": 2.0})
+        # Kill it once a good part of the cloud is on disk.
+        deadline = time.monotonic() + 300
+        while True:
+            self.assertLess(time.monotonic(), deadline, "the scan never got going")
+            record = self.client.job(job_id)
+            self.assertIn(record["state"], ("queued", "running"), record.get("error"))
+            clouds = self.client.call("cloud.list", {"job_id": job_id})["clouds"]
+            if record["state"] == "running" and record.get("progress", {}).get("fraction", 0) > 0.3 and clouds:
+                break
+            time.sleep(0.3)
+        self.client.close()
+        self.daemon.kill()
+        self.daemon.wait(10)
+        # The links dropped with the daemon: the controller stops the move (abb-link.md).
+        time.sleep(0.5)
+        first = self.sim_control({"command": "ground_truth"})["ground_truth"]["robot"]["joints_deg"]
+        time.sleep(1.0)
+        second = self.sim_control({"command": "ground_truth"})["ground_truth"]["robot"]["joints_deg"]
+        self.assertLess(max(abs(a - b) for a, b in zip(first, second)), 1e-6, "the robot still moves")
+        type(self).start_daemon()
+        client = self.client
+        record = client.job(job_id)
+        self.assertEqual(record["state"], "interrupted", record)
+        [cloud] = client.call("cloud.list", {"job_id": job_id})["clouds"]
+        self.assertFalse(cloud["complete"])
+        path = os.path.join(self.directory.name, "partial.ply")
+        client.fetch_cloud(cloud["id"], path)
+        points = read_binary_ply(path, partial=True)
+        print(f"killed scan: job {job_id} interrupted, its partial cloud holds {len(points)} points")
+        self.assertGreater(len(points), 1000)
+        # Nothing else changed: the jobs, calibrations and clouds from before are as they were.
+        after_jobs = {j["id"]: j for j in client.call("job.list", {})["jobs"]}
+        for job in before["jobs"]:
+            self.assertEqual(after_jobs[job["id"]], job)
+        self.assertEqual(client.call("calibration.list", {})["calibrations"], before["calibrations"])
+        after_clouds = {c["id"]: c for c in client.call("cloud.list", {})["clouds"]}
+        for old in before["clouds"]:
+            self.assertEqual(after_clouds[old["id"]], old)
+
+
+def read_binary_ply(path, partial=False):
+    """The points of a binary little-endian PLY of float x, y, z (the daemon's clouds). A partial cloud (a
+    killed scan) may hold a few bytes beyond the count in its header, which a reader ignores."""
+    with open(path, "rb") as file:
+        header = b""
+        while not header.endswith(b"end_header\n"):
+            line = file.readline()
+            if not line:
+                raise AssertionError("PLY header without end_header")
+            header += line
+        text = header.decode("ascii")
+        assert text.startswith("ply\nformat binary_little_endian 1.0\n"), text[:60]
+        count = int(next(l for l in text.splitlines() if l.startswith("element vertex")).split()[2])
+        data = file.read()
+    if partial:
+        assert len(data) >= 12 * count, f"{len(data)} bytes for {count} vertices"
+        data = data[:12 * count]
+    assert len(data) == 12 * count, f"{len(data)} bytes for {count} vertices"
+    return list(struct.iter_unpack("<3f", data))
+
+
+def freeform_height(surface, x, y):
+    """The mould's height over its frame's x–y (the formula of its ground truth)."""
+    z = 0.0
+    for bump in surface["bumps"]:
+        dx, dy = x - bump["x_mm"], y - bump["y_mm"]
+        z += bump["amplitude_mm"] * math.exp(-(dx * dx + dy * dy) / (2 * bump["sigma_mm"] ** 2))
+    z += (surface["wave_amplitude_mm"] * math.sin(2 * math.pi * x / surface["wave_length_mm"] + surface["wave_phase_rad"])
+          * math.cos(math.pi * y / (2 * surface["half_y_mm"])))
+    return z
+
 
 if __name__ == "__main__":
     del sys.argv[1:3]

@@ -39,6 +39,7 @@ TEST(ScanPlanner, PassesPutTheFieldCentreOverTheBoxAndSweepAcrossIt) {
   options.box_min_table_mm = Vector3(-60, -60, 0);
   options.box_max_table_mm = Vector3(60, 60, 30);
   options.table_angles_deg = {0.0};
+  options.scanner_yaws_deg = {0.0};  // the line along base x
   const Isometry3 base_from_table = geometry::make_isometry(geometry::Matrix3::Identity(), Vector3(1200, 0, 600));
   const Isometry3 flange_from_scanner = paper_like_flange_from_scanner();
   const MeasuringField field = reference_field();
@@ -70,6 +71,7 @@ TEST(ScanPlanner, AnObjectBeyondReachIsTrimmedAndOtherAnglesBringItBack) {
   options.box_min_table_mm = Vector3(-750, -150, 0);
   options.box_max_table_mm = Vector3(750, 150, 60);
   options.table_angles_deg = {0.0};
+  options.scanner_yaws_deg = {0.0};
   const Isometry3 base_from_table = geometry::make_isometry(geometry::Matrix3::Identity(), Vector3(1300, 0, 500));
   {
     // Where the flange would be over the near and the far end of the mould (the scanner sits ~680 mm
@@ -97,9 +99,57 @@ TEST(ScanPlanner, AnObjectBeyondReachIsTrimmedAndOtherAnglesBringItBack) {
   EXPECT_GT(four.passes.size(), one.passes.size());
 }
 
+TEST(ScanPlanner, WithoutAYawTheLineRunsAcrossTheLongerSideAtEachAngle) {
+  ScanPlanOptions options;
+  options.box_min_table_mm = Vector3(-200, -40, 0);
+  options.box_max_table_mm = Vector3(200, 40, 10);
+  options.table_angles_deg = {0.0, 90.0};
+  const Isometry3 base_from_table = geometry::make_isometry(geometry::Matrix3::Identity(), Vector3(1200, 0, 600));
+  const Isometry3 flange_from_scanner = paper_like_flange_from_scanner();
+  const MeasuringField field = reference_field();
+  const ScanPlan plan = plan_scan(options, field, base_from_table, flange_from_scanner);
+  // 80 mm across at ~31 mm per pass: 3 passes per angle (one layer), each sweeping the 400 mm side.
+  ASSERT_EQ(plan.passes.size(), 6u);
+  for (const ScanPass& pass : plan.passes) {
+    const Vector3 sweep = (pass.end_base_from_flange.translation() - pass.start_base_from_flange.translation());
+    const Vector3 long_side = geometry::rotation_about_z(geometry::radians_from_degrees(pass.table_angle_deg)).linear() *
+                              Vector3::UnitX();
+    EXPECT_NEAR(std::abs(sweep.normalized().dot(long_side)), 1.0, 1e-9) << pass.label;
+    EXPECT_NEAR(sweep.norm(), 400.0 + 2 * options.run_in_mm, 1e-6);
+  }
+}
+
+TEST(ScanPlanner, WithTheArmsKinematicsEveryPassCanBeDrivenStraightFromItsStartJoints) {
+  // The mould of the reference cell, far enough out that the kinematics cut passes the reach sphere keeps.
+  ScanPlanOptions options;
+  options.box_min_table_mm = Vector3(-750, -300, 100);
+  options.box_max_table_mm = Vector3(750, 0, 160);
+  options.table_angles_deg = {0.0, 120.0, 240.0};
+  const geometry::Irb4400Model model = geometry::Irb4400Model::nominal();
+  options.kinematics = &model;
+  const Isometry3 base_from_table = geometry::make_isometry(geometry::Matrix3::Identity(), Vector3(1400, 800, 400));
+  const ScanPlan plan = plan_scan(options, reference_field(), base_from_table, paper_like_flange_from_scanner());
+  ASSERT_FALSE(plan.passes.empty());
+  options.kinematics = nullptr;
+  const ScanPlan by_reach = plan_scan(options, reference_field(), base_from_table, paper_like_flange_from_scanner());
+  EXPECT_LE(plan.kept_length_fraction, by_reach.kept_length_fraction + 1e-9);
+  for (const ScanPass& pass : plan.passes) {
+    ASSERT_TRUE(pass.start_joints_deg.has_value()) << pass.label;
+    EXPECT_TRUE(model.check_limits(*pass.start_joints_deg).empty());
+    EXPECT_LT(geometry::difference(model.forward(*pass.start_joints_deg), pass.start_base_from_flange).translation_mm,
+              1e-6);
+    const auto path = geometry::plan_linear_path(model, *pass.start_joints_deg, pass.end_base_from_flange);
+    EXPECT_TRUE(path.feasible) << pass.label << ": " << path.failure;
+  }
+}
+
 TEST(ScanPlanner, RefusesBadOptions) {
   ScanPlanOptions options;
   options.overlap = 0.95;
+  EXPECT_THROW(plan_scan(options, reference_field(), Isometry3::Identity(), Isometry3::Identity()),
+               std::invalid_argument);
+  options = {};
+  options.scanner_yaws_deg = {0.0, 90.0};  // three angles by default
   EXPECT_THROW(plan_scan(options, reference_field(), Isometry3::Identity(), Isometry3::Identity()),
                std::invalid_argument);
   options = {};
