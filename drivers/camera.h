@@ -61,6 +61,10 @@ struct Frame {
   double exposure_us = 0.0;
   int width = 0;
   int height = 0;
+  // Where the frame's first pixel lies on the sensor (the region of interest's offset): image coordinates
+  // of the sensor, which the calibration uses, are these plus the frame's own.
+  int offset_x = 0;
+  int offset_y = 0;
   PixelFormat pixel_format = PixelFormat::mono8;
   // Row-major, rows packed (stride = width × bytes_per_pixel), little-endian for 16-bit formats.
   std::vector<std::uint8_t> pixels;

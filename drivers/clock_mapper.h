@@ -23,7 +23,9 @@ struct ClockMapperOptions {
   double bucket_s = 0.5;
   // The window must span this many device seconds before drift is estimated.
   double min_drift_span_s = 5.0;
-  // Drifts beyond this (parts per million) are taken as a broken clock and refused (offset only).
+  // Drifts beyond this (parts per million) are taken as a broken clock and refused (offset only). A
+  // simulated cell whose clocks run at its time scale (scancell-sim --time-scale 4: −75 % against the
+  // host) needs a larger bound, or every stamp falls back to its own receive time, jitter and all.
   double max_drift_ppm = 500.0;
   // A device time that jumps backwards by more than this (a reset, a new stream) restarts the mapping.
   double max_backward_jump_s = 1.0;

@@ -83,6 +83,7 @@ AbbRobotOptions AbbRobotOptions::from_json(const nlohmann::json& settings) {
   reader.vector3("workspace_min_mm", options.workspace_min_mm);
   reader.vector3("workspace_max_mm", options.workspace_max_mm);
   reader.number("clock_window_s", options.clock.window_s, 1.0, 86400.0);
+  reader.number("clock_max_drift_ppm", options.clock.max_drift_ppm, 0.0, 999999.0);
   reader.refuse_unknown();
   options.Check();
   return options;

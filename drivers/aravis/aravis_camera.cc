@@ -146,6 +146,7 @@ AravisCameraOptions AravisCameraOptions::from_json(const nlohmann::json& setting
   reader.integer("queue_frames", options.queue_frames, 1, 1024);
   reader.integer("socket_buffer_bytes", options.socket_buffer_bytes, 0, 1 << 30);
   reader.integer("frame_timeout_ms", options.frame_timeout_ms, 100, 600000);
+  reader.number("clock_max_drift_ppm", options.clock.max_drift_ppm, 0.0, 999999.0);
   std::string mark = "exposure_start";
   reader.text("timestamp_mark", mark);
   if (mark != "exposure_start" && mark != "exposure_end") throw std::invalid_argument("'timestamp_mark' must be exposure_start or exposure_end");
@@ -454,6 +455,8 @@ struct AravisCamera::Impl {
     frame.width = arv_buffer_get_image_width(buffer);
     frame.height = arv_buffer_get_image_height(buffer);
     frame.pixel_format = *format;
+    frame.offset_x = static_cast<int>(arv_buffer_get_image_x(buffer));
+    frame.offset_y = static_cast<int>(arv_buffer_get_image_y(buffer));
     frame.exposure_us = applied ? applied->exposure_us : 0.0;
     size_t size = 0;
     const auto* data = static_cast<const std::uint8_t*>(arv_buffer_get_data(buffer, &size));

@@ -264,6 +264,7 @@ int main(int argc, char** argv) {
   runner.add_kind(scancell::jobs::make_calibrate_scanner_job(cell, *store));
   runner.add_kind(scancell::jobs::make_calibrate_tcp_job(cell, *store));
   runner.add_kind(scancell::jobs::make_calibrate_turntable_job(cell, *store));
+  runner.add_kind(scancell::jobs::make_calibrate_time_offset_job(cell, *store));
   runner.add_kind(scancell::jobs::make_validate_job(cell, *store));
   runner.add_kind(scancell::jobs::make_scan_job(cell, *store));
   runner.add_kind(scancell::jobs::make_reprocess_job(*store));

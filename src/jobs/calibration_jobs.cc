@@ -1,14 +1,15 @@
 #include "jobs/calibration_jobs.h"
 
 #include <algorithm>
-
 #include <fstream>
+#include <future>
 #include <set>
 
 #include <spdlog/spdlog.h>
 
 #include "calib/calibration_dataset.h"
 #include "calib/dataset_json.h"
+#include "calib/sphere_fit.h"
 #include "calib/sphere_pose_planner.h"
 #include "calib/tcp_calibration.h"
 #include "calib/turntable_calibration.h"
@@ -142,7 +143,7 @@ class CalibrateScannerJob final : public JobKind {
       move_stage(job, cell_, positions[i]);
       camera.set_output(drivers::CameraOutput::laser, false, drivers::deadline_in(3s));
       camera.set_output(drivers::CameraOutput::light, true, drivers::deadline_in(3s));
-      const drivers::Frame target = camera.trigger_frame(drivers::deadline_in(3s));
+      const drivers::Frame target = trigger_frame_retrying(camera);
       image_size = {target.width, target.height};
       const optics::HoleGridDetection holes = optics::detect_hole_grid(image_view(target), cell_.setup.hole_grid);
       calib::TargetView view;
@@ -156,7 +157,7 @@ class CalibrateScannerJob final : public JobKind {
       targets.push_back(std::move(view));
       camera.set_output(drivers::CameraOutput::light, false, drivers::deadline_in(3s));
       camera.set_output(drivers::CameraOutput::laser, true, drivers::deadline_in(3s));
-      const drivers::Frame laser = camera.trigger_frame(drivers::deadline_in(3s));
+      const drivers::Frame laser = trigger_frame_retrying(camera);
       extractor.extract(image_view(laser), stripe);
       calib::LaserView laser_view;
       laser_view.stage_position_mm = positions[i];
@@ -468,6 +469,205 @@ class CalibrateTurntableJob final : public JobKind {
   store::CellStore& store_;
 };
 
+// ---------------------------------------------------------------------------------------------------------
+// The camera-to-robot time offset (DESIGN.md §2.6): continuous passes over the fixed sphere, one way and
+// back. A frame stamped δ late is given the pose the flange had δ later, so each pass puts the sphere
+// v·δ further along its own direction: the centres of the two directions lie 2·v·δ apart along the pass,
+// δ = (c_forward − c_backward)·d / (2 v).
+class CalibrateTimeOffsetJob final : public JobKind {
+ public:
+  CalibrateTimeOffsetJob(CellContext cell, store::CellStore& store) : cell_(cell), store_(store) {}
+  std::string name() const override { return "calibrate_time_offset"; }
+  bool uses_hardware() const override { return true; }
+
+  void validate(const Json& request) const override {
+    check_request_keys(request, {"speed_mm_s", "pairs"});
+    if (request.contains("pairs") && !(request["pairs"].is_number_integer() && request["pairs"].get<int>() >= 1 &&
+                                       request["pairs"].get<int>() <= 20)) {
+      throw InvalidJob("'pairs' must be an integer in 1…20");
+    }
+    const CalibrationsInUse in_use = load_calibrations(store_, request, kNeedScanner | kNeedTcp);
+    const Pass pass = plan(in_use);
+    cell_.safety.check_linear_move(pass.start.translation(), pass.end.translation(), speed(request), "time-offset pass");
+  }
+
+  Json calibrations_used(const Json& request) const override {
+    return load_calibrations(store_, request, kNeedScanner | kNeedTcp).ids();
+  }
+
+  Json run(JobContext& job, const Json& request) override {
+    const CalibrationsInUse in_use = load_calibrations(store_, request, kNeedScanner | kNeedTcp);
+    cell_.devices.require_ready({"robot", "camera"});
+    const Pass pass = plan(in_use);
+    const double speed_mm_s = speed(request);
+    const int pairs = request.value("pairs", 2);
+    const Vector3 direction = (pass.end.translation() - pass.start.translation()).normalized();
+    drivers::Robot& robot = *cell_.devices.robot;
+    drivers::Camera& camera = *cell_.devices.camera;
+    drivers::CameraSettings settings = cell_.setup.camera;
+    settings.trigger_mode = drivers::TriggerMode::free_run;
+    settings.frame_rate_hz = std::min(200.0, speed_mm_s / 0.2);  // a profile every 0.2 mm
+    camera.configure(settings, drivers::deadline_in(3s));
+    camera.set_output(drivers::CameraOutput::light, false, drivers::deadline_in(3s));
+    camera.set_output(drivers::CameraOutput::laser, true, drivers::deadline_in(3s));
+    struct LaserOff {
+      drivers::Camera& camera;
+      ~LaserOff() {
+        try {
+          if (camera.streaming()) camera.stop_stream(drivers::deadline_in(3s));
+          camera.set_output(drivers::CameraOutput::laser, false, drivers::deadline_in(3s));
+        } catch (...) {
+        }
+      }
+    } laser_off{camera};
+    robot.start_pose_stream(4, drivers::deadline_in(3s));
+    optics::StripeExtractor extractor(cell_.setup.stripe);
+    Json passes = Json::array();
+    std::vector<double> offsets_s;
+    for (int pair = 0; pair < pairs; ++pair) {
+      Vector3 centers[2];
+      double host_speed_mm_s[2] = {0.0, 0.0};
+      for (int way = 0; way < 2; ++way) {
+        job.report_progress(double(2 * pair + way) / (2 * pairs),
+                            std::string(way == 0 ? "forward" : "backward") + " pass " + std::to_string(pair + 1));
+        const Isometry3& from = way == 0 ? pass.start : pass.end;
+        const Isometry3& to = way == 0 ? pass.end : pass.start;
+        move_robot_and_settle(job, cell_, from, cell_.setup.travel_speed_mm_s);
+        const auto [seen, measured_speed] = sweep(job, extractor, in_use, to, speed_mm_s);
+        host_speed_mm_s[way] = measured_speed;
+        calib::SphereFitOptions fit;
+        fit.known_radius_mm = cell_.setup.sphere_radius_mm;
+        if (seen.size() < 50) {
+          throw std::runtime_error("time offset: the " + std::string(way == 0 ? "forward" : "backward") +
+                                   " pass saw " + std::to_string(seen.size()) + " points of the sphere");
+        }
+        centers[way] = calib::fit_sphere(seen, fit).center_mm;
+      }
+      // The speed on the host's clock, as the stamps are (measured from the pose stream: a simulated cell's
+      // clocks may run at another rate).
+      const double offset_s = (centers[0] - centers[1]).dot(direction) / (host_speed_mm_s[0] + host_speed_mm_s[1]);
+      offsets_s.push_back(offset_s);
+      passes.push_back({{"forward_center_base_mm", vector_json(centers[0])},
+                        {"backward_center_base_mm", vector_json(centers[1])},
+                        {"offset_s", offset_s},
+                        {"host_speed_mm_s", host_speed_mm_s[0]},
+                        {"across_the_pass_mm", ((centers[0] - centers[1]) - (centers[0] - centers[1]).dot(direction) * direction).norm()}});
+    }
+    robot.stop_pose_stream(drivers::deadline_in(3s));
+    double mean_s = 0.0;
+    for (const double value : offsets_s) mean_s += value;
+    mean_s /= static_cast<double>(offsets_s.size());
+    double spread_s = 0.0;
+    for (const double value : offsets_s) spread_s = std::max(spread_s, std::abs(value - mean_s));
+    const Json report = {{"passes", passes}, {"speed_mm_s", speed_mm_s}, {"spread_s", spread_s}};
+    const std::int64_t id = store_calibration(
+        store_, job, "time_offset", {{"camera_to_robot_time_offset_s", mean_s}, {"report", report}}, request);
+    return {{"calibration_id", id},
+            {"camera_to_robot_time_offset_s", mean_s},
+            {"spread_s", spread_s},
+            {"passes", passes},
+            {"activated", wants_activation(request)}};
+  }
+
+  void stop_now() override { cell_.devices.stop_motion(); }
+
+ private:
+  struct Pass {
+    Isometry3 start, end;
+    Vector3 sphere_center_base_mm;
+  };
+  double speed(const Json& request) const { return request.value("speed_mm_s", 50.0); }
+
+  // Across the fixed sphere along the laser plane's normal, with run-in, at the TCP calibration's yaw.
+  Pass plan(const CalibrationsInUse& in_use) const {
+    Pass pass;
+    pass.sphere_center_base_mm = cell_.setup.tcp_sphere_center_base_mm;
+    if (const auto record = store_.calibration(*in_use.tcp_id)) {
+      const Json& report = record->data.value("report", Json::object());
+      if (report.contains("sphere_center_base_mm")) {
+        pass.sphere_center_base_mm = calib::point_from_json(report["sphere_center_base_mm"], "sphere_center_base_mm");
+      }
+    }
+    const auto poses = calib::plan_sphere_sweep(pass.sphere_center_base_mm, cell_.setup.sphere_radius_mm,
+                                                *in_use.flange_from_scanner,
+                                                planning_scanner_model(*in_use.scanner, cell_.setup.depth_of_field_mm),
+                                                2, scanner_rotation_for_yaw(cell_.setup.tcp_scanner_yaw_deg), 0.9);
+    // From 0.9 r before the centre to 0.9 r after it; run in and out as far again, so the robot is at speed
+    // over the sphere.
+    const Vector3 run_in = poses.back().translation() - poses.front().translation();
+    pass.start = poses.front();
+    pass.end = poses.back();
+    pass.start.translation() -= run_in;
+    pass.end.translation() += run_in;
+    return pass;
+  }
+
+  // One constant-speed pass to `to`: the sphere's points in base, each frame with the pose at its time, and
+  // the flange's speed over them in mm per host second.
+  std::pair<std::vector<Vector3>, double> sweep(JobContext& job, optics::StripeExtractor& extractor, const CalibrationsInUse& in_use,
+                             const Isometry3& to, double speed_mm_s) {
+    drivers::Robot& robot = *cell_.devices.robot;
+    drivers::Camera& camera = *cell_.devices.camera;
+    struct Profile {
+      double time_s;
+      std::vector<Vector3> points_scanner_mm;
+    };
+    std::vector<Profile> profiles;
+    std::vector<optics::StripePoint> stripe;
+    const double started_s = drivers::host_monotonic_s();
+    const double length_mm = (to.translation() - robot.get_pose(drivers::deadline_in(3s)).base_from_flange.translation()).norm();
+    cell_.safety.check_linear_move(robot.get_pose(drivers::deadline_in(3s)).base_from_flange.translation(), to.translation(),
+                                   speed_mm_s, "time-offset pass");
+    camera.start_stream(drivers::deadline_in(3s));
+    const drivers::MoveId move = robot.move_linear(to, speed_mm_s, drivers::deadline_in(3s));
+    const auto budget = std::chrono::milliseconds(static_cast<std::int64_t>((2.0 * length_mm / speed_mm_s + 10.0) * 1000));
+    auto done = std::async(std::launch::async, [&robot, move, budget] { return robot.wait_move(move, drivers::deadline_in(budget)); });
+    auto take = [&](std::optional<drivers::Frame> frame) {
+      if (!frame) return;
+      extractor.extract(image_view(*frame), stripe);
+      to_sensor_pixels(stripe, *frame);
+      profiles.push_back({frame->mid_exposure_time_s, ProfileCamera::triangulate_stripe(*in_use.scanner, stripe)});
+    };
+    while (done.wait_for(0ms) != std::future_status::ready) {
+      if (job.cancel_requested()) robot.stop(drivers::deadline_in(2s));
+      take(camera.wait_frame(drivers::deadline_in(100ms)));
+    }
+    const drivers::RobotMoveResult result = done.get();
+    camera.stop_stream(drivers::deadline_in(3s));
+    while (auto frame = camera.wait_frame(drivers::deadline_in(0ms))) take(std::move(frame));
+    if (!result.reached) {
+      job.check_cancelled();
+      throw drivers::DeviceError("robot", drivers::DeviceErrorKind::motion_failed, "the pass was stopped");
+    }
+    robot.wait_for_sample_after(drivers::host_monotonic_s(), drivers::deadline_in(1s));
+    const auto samples = drivers::timed_poses(robot.pose_samples(started_s - 1.0, drivers::host_monotonic_s()));
+    std::vector<Vector3> seen;
+    const double search_mm = cell_.setup.sphere_radius_mm + cell_.setup.sphere_search_margin_mm;
+    const Vector3 center = plan(in_use).sphere_center_base_mm;
+    std::optional<std::pair<double, Vector3>> first_seen, last_seen;
+    for (const Profile& profile : profiles) {
+      // Measured with no offset: that is what the two directions disagree by.
+      const auto base_from_flange = geometry::interpolate_pose_at(samples, profile.time_s, 0.05);
+      if (!base_from_flange) continue;
+      if (!first_seen) first_seen.emplace(profile.time_s, base_from_flange->translation());
+      last_seen.emplace(profile.time_s, base_from_flange->translation());
+      const Isometry3 base_from_scanner = *base_from_flange * *in_use.flange_from_scanner;
+      for (const Vector3& p : points_near(profile.points_scanner_mm, base_from_scanner, center, search_mm)) {
+        seen.push_back(base_from_scanner * p);
+      }
+    }
+    double host_speed_mm_s = 0.0;
+    if (first_seen && last_seen && last_seen->first - first_seen->first > 1e-3) {
+      host_speed_mm_s = (last_seen->second - first_seen->second).norm() / (last_seen->first - first_seen->first);
+    }
+    if (!(host_speed_mm_s > 0.0)) throw std::runtime_error("time offset: no robot poses under the pass's frames");
+    return {std::move(seen), host_speed_mm_s};
+  }
+
+  CellContext cell_;
+  store::CellStore& store_;
+};
+
 }  // namespace
 
 void check_request_keys(const Json& request, std::initializer_list<const char*> allowed) {
@@ -538,6 +738,9 @@ std::unique_ptr<JobKind> make_calibrate_tcp_job(CellContext cell, store::CellSto
 }
 std::unique_ptr<JobKind> make_calibrate_turntable_job(CellContext cell, store::CellStore& store) {
   return std::make_unique<CalibrateTurntableJob>(cell, store);
+}
+std::unique_ptr<JobKind> make_calibrate_time_offset_job(CellContext cell, store::CellStore& store) {
+  return std::make_unique<CalibrateTimeOffsetJob>(cell, store);
 }
 
 }  // namespace scancell::jobs

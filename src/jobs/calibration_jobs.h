@@ -7,6 +7,8 @@
 //    robot moves; one profile (or several) per pose; calib::calibrate_tcp (paper 2.2, DESIGN.md §2.3).
 //  - calibrate_turntable: the spheres on the table (a fixture, or one sphere the operator moves) swept at
 //    each commanded table angle; calib::calibrate_turntable_joint (paper 2.3, DESIGN.md §2.4).
+//  - calibrate_time_offset: continuous passes over the fixed sphere one way and back; the shift between
+//    the two directions' sphere centres gives the camera-to-robot time offset (DESIGN.md §2.6).
 // Each stores a new calibration (not active: calibration.activate makes it so, unless the request says
 // "activate": true) and writes its raw dataset to the state directory's recordings/ for offline reruns
 // with scancell-tool.
@@ -20,6 +22,7 @@ namespace scancell::jobs {
 std::unique_ptr<JobKind> make_calibrate_scanner_job(CellContext cell, store::CellStore& store);
 std::unique_ptr<JobKind> make_calibrate_tcp_job(CellContext cell, store::CellStore& store);
 std::unique_ptr<JobKind> make_calibrate_turntable_job(CellContext cell, store::CellStore& store);
+std::unique_ptr<JobKind> make_calibrate_time_offset_job(CellContext cell, store::CellStore& store);
 
 // The scanner's field as the TCP and turntable planners model it, from a scanner calibration.
 calib::SyntheticScannerModel planning_scanner_model(const calib::ScannerCalibration& scanner, double depth_of_field_mm);

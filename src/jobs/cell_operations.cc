@@ -263,6 +263,42 @@ geometry::Matrix3 scanner_rotation_for_yaw(double yaw_deg) {
   return geometry::Matrix3(Eigen::AngleAxisd(geometry::radians_from_degrees(yaw_deg), Vector3::UnitZ()));
 }
 
+void to_sensor_pixels(std::vector<optics::StripePoint>& stripe, const drivers::Frame& frame) {
+  for (auto& point : stripe) {
+    point.u_px += static_cast<float>(frame.offset_x);
+    point.v_px += static_cast<float>(frame.offset_y);
+  }
+}
+
+drivers::CameraSettings with_field_roi(drivers::CameraSettings settings, const optics::CameraModel& camera,
+                                       const scan::MeasuringField& field) {
+  constexpr int kAlignPx = 16, kMarginPx = 16;
+  const drivers::CameraSettings full = settings;
+  const int sensor_width = camera.image_size().width_px, sensor_height = camera.image_size().height_px;
+  double u_min = sensor_width, u_max = 0, v_min = sensor_height, v_max = 0;
+  for (const double w : {-0.5, 0.0, 0.5}) {
+    for (const double d : {-0.5, 0.0, 0.5}) {
+      // Beyond the line's ends the image edge bounds it anyway; along depth, the field's limits.
+      const Vector3 corner = field.center_mm + w * 4.0 * field.width_mm * field.width_direction +
+                             d * field.depth_of_field_mm * field.depth_direction;
+      const auto pixel = camera.project(corner);
+      if (!pixel) return full;  // behind the camera: leave the full sensor
+      u_min = std::min(u_min, pixel->x()), u_max = std::max(u_max, pixel->x());
+      v_min = std::min(v_min, pixel->y()), v_max = std::max(v_max, pixel->y());
+    }
+  }
+  auto span = [&](double lo, double hi, int size, int& offset, int& extent) {
+    const int from = std::clamp(static_cast<int>(std::floor(lo)) - kMarginPx, 0, size) / kAlignPx * kAlignPx;
+    const int to = std::clamp(static_cast<int>(std::ceil(hi)) + kMarginPx, 0, size);
+    extent = std::min(size - from, (to - from + kAlignPx - 1) / kAlignPx * kAlignPx);
+    offset = from;
+  };
+  span(u_min, u_max, sensor_width, settings.offset_x, settings.width);
+  span(v_min, v_max, sensor_height, settings.offset_y, settings.height);
+  if (settings.width <= 0 || settings.height <= 0) return full;  // the field is not in the image
+  return settings;
+}
+
 optics::ImageView image_view(const drivers::Frame& frame) {
   optics::ImageView view;
   view.data = frame.pixels.data();
@@ -272,6 +308,17 @@ optics::ImageView image_view(const drivers::Frame& frame) {
                                                                    : optics::PixelFormat::kMono16;
   view.stride_bytes = static_cast<std::ptrdiff_t>(frame.width) * view.bytes_per_pixel();
   return view;
+}
+
+drivers::Frame trigger_frame_retrying(drivers::Camera& camera, int attempts, std::chrono::milliseconds per_attempt) {
+  for (int attempt = 1;; ++attempt) {
+    try {
+      return camera.trigger_frame(drivers::deadline_in(per_attempt));
+    } catch (const drivers::DeviceError& error) {
+      if (error.kind() != drivers::DeviceErrorKind::timeout || attempt >= attempts) throw;
+      spdlog::warn("camera: triggered frame {} of {} lost ({}), triggering again", attempt, attempts, error.what());
+    }
+  }
 }
 
 ProfileCamera::ProfileCamera(drivers::Camera& camera, const calib::ScannerCalibration& scanner,
@@ -289,10 +336,11 @@ void ProfileCamera::start(const drivers::CameraSettings& settings) {
 }
 
 ProfileCamera::Profile ProfileCamera::take() {
-  const drivers::Frame frame = camera_.trigger_frame(drivers::deadline_in(kRequestBudget));
+  const drivers::Frame frame = trigger_frame_retrying(camera_);
   Profile profile;
   profile.mid_exposure_time_s = frame.mid_exposure_time_s;
   extractor_.extract(image_view(frame), profile.stripe);
+  to_sensor_pixels(profile.stripe, frame);
   profile.points_scanner_mm = triangulate_stripe(scanner_, profile.stripe);
   return profile;
 }

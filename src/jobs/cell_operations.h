@@ -3,6 +3,7 @@
 // names), stop-and-go moves that check the safety limits first, and laser profiles taken with the camera,
 // extracted and triangulated through the scanner calibration.
 
+#include <chrono>
 #include <cstdint>
 #include <memory>
 #include <optional>
@@ -19,6 +20,7 @@
 #include "jobs/job_runner.h"
 #include "jobs/safety_limits.h"
 #include "optics/stripe_extractor.h"
+#include "scan/scan_planner.h"
 #include "store/cell_store.h"
 
 namespace scancell::jobs {
@@ -85,6 +87,12 @@ std::vector<Vector3> points_near(const std::vector<Vector3>& points_scanner_mm, 
 void move_table(JobContext& job, const CellContext& cell, double angle_deg);
 void move_stage(JobContext& job, const CellContext& cell, double position_mm);
 
+// A software-triggered frame, triggered again when one is lost on the way (a GigE Vision frame with missing
+// packets never arrives whole): up to `attempts` triggers, each waited for `per_attempt`. Other faults, and
+// the last timeout, throw as the camera does.
+drivers::Frame trigger_frame_retrying(drivers::Camera& camera, int attempts = 3,
+                                      std::chrono::milliseconds per_attempt = std::chrono::milliseconds(1500));
+
 // Software-triggered frames with the laser on, and their stripes triangulated into scanner-frame points.
 class ProfileCamera {
  public:
@@ -116,6 +124,14 @@ class ProfileCamera {
 
 // The scanner looking down, turned by yaw_deg about base +z (what the planners take as its orientation).
 geometry::Matrix3 scanner_rotation_for_yaw(double yaw_deg);
+
+// Stripe points of a frame (found in the frame's own pixels) moved into sensor pixels by its ROI offset.
+void to_sensor_pixels(std::vector<optics::StripePoint>& stripe, const drivers::Frame& frame);
+
+// The camera settings with a region of interest around the measuring field (its depth of field, the whole
+// line), aligned to 16 pixels: a line scanner sends only the rows or columns its stripe can be in.
+drivers::CameraSettings with_field_roi(drivers::CameraSettings settings, const optics::CameraModel& camera,
+                                       const scan::MeasuringField& field);
 
 // An image view of a camera frame.
 optics::ImageView image_view(const drivers::Frame& frame);

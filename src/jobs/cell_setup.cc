@@ -207,6 +207,7 @@ CellSetup parse_cell_setup(const Json& cell) {
   reader.number("hole_pitch_mm", setup.hole_pitch_mm);
   reader.text("camera_model", setup.camera_model);
   reader.text("stage_direction", setup.stage_direction);
+  reader.boolean("scan_roi", setup.scan_roi);
   reader.vector3("tcp_sphere_center_base_mm", setup.tcp_sphere_center_base_mm);
   reader.number("sphere_radius_mm", setup.sphere_radius_mm);
   reader.pose("nominal_flange_from_scanner", setup.nominal_flange_from_scanner);

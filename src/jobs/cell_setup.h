@@ -25,6 +25,9 @@ struct CellSetup {
   double depth_of_field_mm = 24.0;
   optics::StripeExtractorOptions stripe;
   drivers::CameraSettings camera;  // exposure, gain, frame rate for continuous scans
+  // Scans read only the sensor's region the measuring field images to (with_field_roi), when `camera`
+  // gives no region of its own: fewer bytes per frame, so a higher frame rate without losses.
+  bool scan_roi = true;
   // Scanner calibration: the flange pose taught over the hole block (camera looking at the block), the
   // stage positions (spanning the depth of field: a short span ruins the focal length), the block's pitch.
   Isometry3 scanner_calibration_base_from_flange = Isometry3::Identity();

@@ -181,6 +181,7 @@ class ScanJob final : public JobKind {
     scan::ProfilePipelineOptions options;
     options.stripe = cell_.setup.stripe;
     options.frame = frame;
+    options.field = scan::measuring_field(*in_use.scanner->camera, in_use.scanner->laser_plane, cell_.setup.depth_of_field_mm);
     options.worker_threads = std::max(1u, std::min(2u, std::thread::hardware_concurrency()));
     drivers::Robot& robot = *cell_.devices.robot;
     scan::ProfilePipeline pipeline(
@@ -195,6 +196,9 @@ class ScanJob final : public JobKind {
 
     drivers::Camera& camera = *cell_.devices.camera;
     drivers::CameraSettings settings = cell_.setup.camera;
+    if (cell_.setup.scan_roi && settings.width == 0 && settings.height == 0 && options.field) {
+      settings = with_field_roi(settings, *in_use.scanner->camera, *options.field);
+    }
     settings.trigger_mode = continuous ? drivers::TriggerMode::free_run : drivers::TriggerMode::software;
     // Continuous scans: the frame rate that spaces the profiles as asked along the pass.
     if (continuous && request.contains("profile_spacing_mm")) {
@@ -244,9 +248,12 @@ class ScanJob final : public JobKind {
     const auto camera_after = camera.statistics();
     Json result = output.finish();
     result["passes"] = plan.passes.size();
+    result["camera_region"] = {{"offset_x", settings.offset_x}, {"offset_y", settings.offset_y},
+                               {"width", settings.width}, {"height", settings.height}};
     result["frames"] = statistics.frames_in;
     result["frames_dropped_by_pipeline"] = statistics.frames_dropped;
     result["frames_without_pose"] = statistics.frames_without_pose;
+    result["points_outside_field"] = statistics.points_outside_field;
     const std::uint64_t missing = camera_after.frames_lost - camera_before.frames_lost;
     const std::uint64_t incomplete = camera_after.frames_incomplete - camera_before.frames_incomplete;
     const std::uint64_t dropped = camera_after.frames_dropped - camera_before.frames_dropped;
@@ -255,6 +262,20 @@ class ScanJob final : public JobKind {
                                {"frames_incomplete", incomplete},
                                {"frames_dropped_by_driver_queue", dropped}};
     result["kept_length_fraction"] = plan.kept_length_fraction;
+    // Where each pass's field swept, in the table frame at θ = 0: what the plan could see of the object.
+    Json footprint = Json::array();
+    for (const auto& pass : plan.passes) {
+      const Isometry3 table_from_base =
+          (*in_use.base_from_table * geometry::rotation_about_z(geometry::radians_from_degrees(pass.table_angle_deg))).inverse();
+      const Vector3 from = table_from_base * (pass.start_base_from_flange * *in_use.flange_from_scanner * options.field->center_mm);
+      const Vector3 to = table_from_base * (pass.end_base_from_flange * *in_use.flange_from_scanner * options.field->center_mm);
+      footprint.push_back({{"table_angle_deg", pass.table_angle_deg},
+                           {"from_table_mm", vector_json(from)},
+                           {"to_table_mm", vector_json(to)},
+                           {"width_mm", options.field->width_mm},
+                           {"depth_of_field_mm", options.field->depth_of_field_mm}});
+    }
+    result["footprint"] = footprint;
     result["plan_notes"] = plan.notes;
     return result;
   }
@@ -299,7 +320,7 @@ class ScanJob final : public JobKind {
       Isometry3 pose = pass.start_base_from_flange;
       pose.translation() = from + (to - from) * (double(k) / steps);
       const drivers::RobotSample sample = move_robot_and_settle(job, cell_, pose, cell_.setup.travel_speed_mm_s);
-      drivers::Frame frame = camera.trigger_frame(drivers::deadline_in(3s));
+      drivers::Frame frame = trigger_frame_retrying(camera);
       scan::PipelineFrame input = to_pipeline_frame(frame, angle_rad);
       input.base_from_flange = sample.base_from_flange;
       // Stop-and-go waits for the pipeline rather than drop: nothing here runs at the camera's rate.
@@ -316,6 +337,8 @@ class ScanJob final : public JobKind {
     input.pixels = std::move(frame.pixels);
     input.width_px = frame.width;
     input.height_px = frame.height;
+    input.offset_x_px = frame.offset_x;
+    input.offset_y_px = frame.offset_y;
     input.format = frame.pixel_format == drivers::PixelFormat::mono8 ? optics::PixelFormat::kMono8
                                                                       : optics::PixelFormat::kMono16;
     input.mid_exposure_time_s = frame.mid_exposure_time_s;

@@ -91,16 +91,25 @@ void ProfilePipeline::work() {
           base_from_flange ? scan::output_from_scanner(calibration_, *base_from_flange, frame.table_angle_rad,
                                                        options_.frame)
                            : Isometry3::Identity();
-      for (const auto& point : stripe) {
+      std::uint64_t outside_field = 0;
+      for (auto& point : stripe) {
         if (!point.valid) continue;
+        point.u_px += static_cast<float>(frame.offset_x_px);
+        point.v_px += static_cast<float>(frame.offset_y_px);
         profile.stripe_pixels.emplace_back(point.u_px, point.v_px);
         if (!base_from_flange) continue;
         if (const auto p = optics::triangulate(camera_, plane_, {point.u_px, point.v_px})) {
+          if (options_.field && std::abs((*p - options_.field->center_mm).dot(options_.field->depth_direction)) >
+                                    0.5 * options_.field->depth_of_field_mm) {
+            ++outside_field;
+            continue;
+          }
           profile.points_out_mm.push_back(output_from_scanner * *p);
         }
       }
       {
         std::lock_guard lock(mutex_);
+        statistics_.points_outside_field += outside_field;
         if (!base_from_flange) ++statistics_.frames_without_pose;
         ++statistics_.profiles;
         statistics_.points += profile.points_out_mm.size();

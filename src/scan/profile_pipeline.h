@@ -21,6 +21,7 @@
 #include "optics/laser_plane.h"
 #include "optics/stripe_extractor.h"
 #include "scan/cell_chain.h"
+#include "scan/scan_planner.h"
 
 namespace scancell::scan {
 
@@ -28,6 +29,9 @@ struct PipelineFrame {
   std::vector<std::uint8_t> pixels;  // row-major, packed rows
   int width_px = 0;
   int height_px = 0;
+  // The region of interest's place on the sensor: stripe points are moved by it into sensor pixels.
+  int offset_x_px = 0;
+  int offset_y_px = 0;
   optics::PixelFormat format = optics::PixelFormat::kMono8;
   double mid_exposure_time_s = 0.0;  // host clock
   double table_angle_rad = 0.0;
@@ -49,6 +53,10 @@ struct ProfilePipelineOptions {
   std::size_t queue_frames = 16;
   optics::StripeExtractorOptions stripe;
   OutputFrame frame = OutputFrame::kBaseAtZero;
+  // When given, points beyond the field's depth of field (along its depth direction, from its centre) are
+  // left out: the calibration holds only over the depth it was taken over, and a stripe out of focus is
+  // found with a bias (they are counted in points_outside_field).
+  std::optional<MeasuringField> field;
   void Check() const;  // throws std::invalid_argument
 };
 
@@ -58,6 +66,7 @@ struct ProfilePipelineStatistics {
   std::uint64_t frames_without_pose = 0; // no pose for the frame's time (outside the stream or across a gap)
   std::uint64_t profiles = 0;
   std::uint64_t points = 0;
+  std::uint64_t points_outside_field = 0;
 };
 
 class ProfilePipeline {
