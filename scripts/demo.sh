@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # The demo: installs what is missing, builds, starts the simulated cell (scancell-sim on its default
 # loopback ports) and scancelld with its real drivers on config/simulated-cell.json, prints the cell's
-# status, then calibrates the scanner and the TCP from scratch through the API.
-# Not yet in the demo (issue 7, unfinished): turntable calibration, validation and the mould scan.
+# status, then through the API calibrates the cell from scratch (scanner, TCP, camera-to-robot time offset,
+# turntable), validates it, scans a patch of the mould from three table angles and fetches its cloud as a
+# binary PLY into demo-output/ (or $SCANCELL_DEMO_OUTPUT). Takes about 5 minutes on two cores.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh
@@ -42,9 +43,16 @@ client=(/usr/bin/python3 api/scancell_client.py --port "$port")
 sleep 2  # the supervisor connects the devices
 "${client[@]}" status
 token_file="$work/token"
-for job in config/examples/calibrate_scanner.json config/examples/calibrate_tcp.json; do
-  echo "== $job"
-  "${client[@]}" --token-file "$token_file" submit "$job" --watch --wait-timeout 900
+for job in calibrate_scanner calibrate_tcp calibrate_time_offset calibrate_turntable validate scan_mould; do
+  echo "== config/examples/$job.json"
+  "${client[@]}" --token-file "$token_file" submit "config/examples/$job.json" --watch --wait-timeout 900
   "${client[@]}" --token-file "$token_file" jobs --limit 1
 done
 "${client[@]}" calibrations
+# The scan's cloud, checksum verified.
+scan_job=$("${client[@]}" --json jobs --limit 1 | /usr/bin/python3 -c 'import json, sys; print(json.load(sys.stdin)[0]["id"])')
+cloud=$("${client[@]}" job "$scan_job" | /usr/bin/python3 -c 'import json, sys; print(json.load(sys.stdin)["result"]["cloud_id"])')
+output=${SCANCELL_DEMO_OUTPUT:-$PWD/demo-output}
+mkdir -p "$output"
+"${client[@]}" fetch "$cloud" -o "$output/mould.ply"
+echo "demo: the mould's cloud (binary PLY, base frame, mm) is $output/mould.ply"

@@ -427,18 +427,24 @@ struct AravisCamera::Impl {
       ++statistics.frames_incomplete;
       return;
     }
+    std::uint64_t frame_id = 0;  // this frame's id, unwrapped (set below)
     if (last_raw_frame_id && is_late_frame(*last_raw_frame_id, raw_id)) {
       // A frame completed after a later one (Aravis finishes an incomplete frame at its timeout): it was
       // counted as skipped when the later one came, so it is not lost; it is still delivered.
       if (raw_id != *last_raw_frame_id && statistics.frames_lost > 0) --statistics.frames_lost;
+      const std::uint64_t last = *last_raw_frame_id;
+      const std::uint64_t behind = (last > 0xFFFF || raw_id > 0xFFFF) ? last - raw_id : ((last - raw_id) & 0xFFFF);
+      frame_id = unwrapped_frame_id - std::min(behind, unwrapped_frame_id);
     } else if (last_raw_frame_id) {
       const std::uint64_t skipped = frames_skipped(*last_raw_frame_id, raw_id);
       statistics.frames_lost += skipped;
       unwrapped_frame_id += skipped + 1;
       last_raw_frame_id = raw_id;
+      frame_id = unwrapped_frame_id;
     } else {
       unwrapped_frame_id = raw_id;
       last_raw_frame_id = raw_id;
+      frame_id = unwrapped_frame_id;
     }
     if (status != ARV_BUFFER_STATUS_SUCCESS) {
       ++statistics.frames_incomplete;
@@ -451,7 +457,7 @@ struct AravisCamera::Impl {
     }
     Frame frame;
     frame.frame_index = frame_index++;
-    frame.camera_frame_id = unwrapped_frame_id;
+    frame.camera_frame_id = frame_id;
     frame.width = arv_buffer_get_image_width(buffer);
     frame.height = arv_buffer_get_image_height(buffer);
     frame.pixel_format = *format;

@@ -143,19 +143,27 @@ void TurntableCalibrationOptions::Check() const {
   if (max_iterations < 1) throw std::invalid_argument("turntable calibration: max_iterations must be >= 1");
 }
 
+namespace {
+
+// The right-handed frame at `origin` with z = `z` (unit) and x the hint made normal to z (unit).
+Isometry3 frame_from_z_and_x(const Vector3& z, Vector3 x_hint, const Vector3& origin) {
+  x_hint = (x_hint - x_hint.dot(z) * z).normalized();
+  geometry::Matrix3 rotation;
+  rotation.col(0) = x_hint;
+  rotation.col(1) = z.cross(x_hint);
+  rotation.col(2) = z;
+  return geometry::make_isometry(rotation, origin);
+}
+
+}  // namespace
+
 Isometry3 base_from_table_from_axis(const Vector3& point_mm, const Vector3& axis) {
   if (!(axis.norm() > 0.0) || !axis.allFinite() || !point_mm.allFinite()) {
     throw std::invalid_argument("turntable frame: the axis direction is zero or not finite");
   }
   const Vector3 z = axis.normalized();
-  Vector3 x = Vector3::UnitX() - Vector3::UnitX().dot(z) * z;
-  if (x.norm() < 1e-6) x = Vector3::UnitY() - Vector3::UnitY().dot(z) * z;
-  x.normalize();
-  geometry::Matrix3 rotation;
-  rotation.col(0) = x;
-  rotation.col(1) = z.cross(x);
-  rotation.col(2) = z;
-  return geometry::make_isometry(rotation, point_mm);
+  const bool along_x = (Vector3::UnitX() - Vector3::UnitX().dot(z) * z).norm() < 1e-6;
+  return frame_from_z_and_x(z, along_x ? Vector3::UnitY() : Vector3::UnitX(), point_mm);
 }
 
 Isometry3 align_table_frame_to_nominal(const Isometry3& base_from_table, const Isometry3& nominal_base_from_table) {
@@ -164,14 +172,10 @@ Isometry3 align_table_frame_to_nominal(const Isometry3& base_from_table, const I
   const Vector3 nominal_origin = nominal_base_from_table.translation();
   const Vector3 origin = axis_point + (nominal_origin - axis_point).dot(z) * z;
   const Vector3 nominal_x = nominal_base_from_table.linear().col(0);
-  Vector3 x = nominal_x - nominal_x.dot(z) * z;
-  if (!(x.norm() > 1e-6)) throw std::invalid_argument("turntable frame: the nominal table x axis lies along the axis");
-  x.normalize();
-  geometry::Matrix3 rotation;
-  rotation.col(0) = x;
-  rotation.col(1) = z.cross(x);
-  rotation.col(2) = z;
-  return geometry::make_isometry(rotation, origin);
+  if (!((nominal_x - nominal_x.dot(z) * z).norm() > 1e-6)) {
+    throw std::invalid_argument("turntable frame: the nominal table x axis lies along the axis");
+  }
+  return frame_from_z_and_x(z, nominal_x, origin);
 }
 
 Isometry3 base_from_table_from_circle_centres(const Vector3& first_center_mm, const Vector3& second_center_mm,

@@ -487,7 +487,12 @@ class CalibrateTimeOffsetJob final : public JobKind {
       throw InvalidJob("'pairs' must be an integer in 1…20");
     }
     const CalibrationsInUse in_use = load_calibrations(store_, request, kNeedScanner | kNeedTcp);
-    const Pass pass = plan(in_use);
+    Pass pass;
+    try {
+      pass = plan(in_use);
+    } catch (const std::invalid_argument& error) {
+      throw InvalidJob(std::string("no pass over the fixed sphere can be planned: ") + error.what());
+    }
     cell_.safety.check_linear_move(pass.start.translation(), pass.end.translation(), speed(request), "time-offset pass");
   }
 
@@ -507,19 +512,7 @@ class CalibrateTimeOffsetJob final : public JobKind {
     drivers::CameraSettings settings = cell_.setup.camera;
     settings.trigger_mode = drivers::TriggerMode::free_run;
     settings.frame_rate_hz = std::min(200.0, speed_mm_s / 0.2);  // a profile every 0.2 mm
-    camera.configure(settings, drivers::deadline_in(3s));
-    camera.set_output(drivers::CameraOutput::light, false, drivers::deadline_in(3s));
-    camera.set_output(drivers::CameraOutput::laser, true, drivers::deadline_in(3s));
-    struct LaserOff {
-      drivers::Camera& camera;
-      ~LaserOff() {
-        try {
-          if (camera.streaming()) camera.stop_stream(drivers::deadline_in(3s));
-          camera.set_output(drivers::CameraOutput::laser, false, drivers::deadline_in(3s));
-        } catch (...) {
-        }
-      }
-    } laser_off{camera};
+    const LaserSession laser(camera, settings);
     robot.start_pose_stream(4, drivers::deadline_in(3s));
     optics::StripeExtractor extractor(cell_.setup.stripe);
     Json passes = Json::array();

@@ -263,6 +263,21 @@ geometry::Matrix3 scanner_rotation_for_yaw(double yaw_deg) {
   return geometry::Matrix3(Eigen::AngleAxisd(geometry::radians_from_degrees(yaw_deg), Vector3::UnitZ()));
 }
 
+LaserSession::LaserSession(drivers::Camera& camera, const drivers::CameraSettings& settings) : camera_(camera) {
+  camera_.configure(settings, drivers::deadline_in(kRequestBudget));
+  camera_.set_output(drivers::CameraOutput::light, false, drivers::deadline_in(kRequestBudget));
+  camera_.set_output(drivers::CameraOutput::laser, true, drivers::deadline_in(kRequestBudget));
+}
+
+LaserSession::~LaserSession() {
+  try {
+    if (camera_.streaming()) camera_.stop_stream(drivers::deadline_in(kRequestBudget));
+    camera_.set_output(drivers::CameraOutput::laser, false, drivers::deadline_in(kRequestBudget));
+  } catch (...) {
+    // The camera is gone or the link is down: its own fault is what the job reports.
+  }
+}
+
 void to_sensor_pixels(std::vector<optics::StripePoint>& stripe, const drivers::Frame& frame) {
   for (auto& point : stripe) {
     point.u_px += static_cast<float>(frame.offset_x);

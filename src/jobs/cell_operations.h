@@ -93,6 +93,19 @@ void move_stage(JobContext& job, const CellContext& cell, double position_mm);
 drivers::Frame trigger_frame_retrying(drivers::Camera& camera, int attempts = 3,
                                       std::chrono::milliseconds per_attempt = std::chrono::milliseconds(1500));
 
+// The camera configured and the laser on (light off) for as long as this lives; on the way out the stream
+// is stopped and the laser switched off, whatever happened (best effort, never throws).
+class LaserSession {
+ public:
+  LaserSession(drivers::Camera& camera, const drivers::CameraSettings& settings);
+  ~LaserSession();
+  LaserSession(const LaserSession&) = delete;
+  LaserSession& operator=(const LaserSession&) = delete;
+
+ private:
+  drivers::Camera& camera_;
+};
+
 // Software-triggered frames with the laser on, and their stripes triangulated into scanner-frame points.
 class ProfileCamera {
  public:

@@ -183,6 +183,17 @@ class ScanJob final : public JobKind {
     options.frame = frame;
     options.field = scan::measuring_field(*in_use.scanner->camera, in_use.scanner->laser_plane, cell_.setup.depth_of_field_mm);
     options.worker_threads = std::max(1u, std::min(2u, std::thread::hardware_concurrency()));
+    // Room for ~0.5 s of frames at 100 frames/s when they are small (a region of interest), to ride out a
+    // busy moment without dropping any; bounded by memory (64 MiB) for full frames.
+    {
+      const drivers::CameraSettings region =
+          cell_.setup.scan_roi && cell_.setup.camera.width == 0 && cell_.setup.camera.height == 0
+              ? with_field_roi(cell_.setup.camera, *in_use.scanner->camera, *options.field)
+              : cell_.setup.camera;
+      const double frame_bytes = static_cast<double>(region.width > 0 ? region.width : in_use.scanner->camera->image_size().width_px) *
+                                 (region.height > 0 ? region.height : in_use.scanner->camera->image_size().height_px);
+      options.queue_frames = static_cast<std::size_t>(std::clamp(64.0 * 1024 * 1024 / frame_bytes, 16.0, 64.0));
+    }
     drivers::Robot& robot = *cell_.devices.robot;
     scan::ProfilePipeline pipeline(
         *in_use.scanner->camera, in_use.scanner->laser_plane, cell_calibration(in_use), options,
@@ -204,19 +215,7 @@ class ScanJob final : public JobKind {
     if (continuous && request.contains("profile_spacing_mm")) {
       settings.frame_rate_hz = request.value("speed_mm_s", 20.0) / request["profile_spacing_mm"].get<double>();
     }
-    camera.configure(settings, drivers::deadline_in(3s));
-    camera.set_output(drivers::CameraOutput::light, false, drivers::deadline_in(3s));
-    camera.set_output(drivers::CameraOutput::laser, true, drivers::deadline_in(3s));
-    struct LaserGuard {
-      drivers::Camera& camera;
-      ~LaserGuard() {
-        try {
-          if (camera.streaming()) camera.stop_stream(drivers::deadline_in(3s));
-          camera.set_output(drivers::CameraOutput::laser, false, drivers::deadline_in(3s));
-        } catch (...) {
-        }
-      }
-    } guard{camera};
+    const LaserSession laser(camera, settings);
     if (continuous) robot.start_pose_stream(4, drivers::deadline_in(3s));
     const auto camera_before = camera.statistics();
     double table_angle_deg = std::numeric_limits<double>::quiet_NaN();

@@ -3,4 +3,6 @@
 add_test(NAME e2e.daemon_calibrates_simulated_cell
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/run_in_own_network_namespace.sh /usr/bin/python3
                  ${CMAKE_CURRENT_SOURCE_DIR}/test_daemon_calibrates_simulated_cell.py ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR})
-set_tests_properties(e2e.daemon_calibrates_simulated_cell PROPERTIES TIMEOUT 900 SKIP_RETURN_CODE 77)
+# RESOURCE_LOCK: one simulated cell at a time (each renders and streams at full speed on the 2 cores).
+set_tests_properties(e2e.daemon_calibrates_simulated_cell PROPERTIES TIMEOUT 900 SKIP_RETURN_CODE 77
+                     RESOURCE_LOCK simulated_cell_cpu)

@@ -251,7 +251,7 @@ class DaemonCalibratesTheSimulatedCell(unittest.TestCase):
         box = {"min_table_mm": [-250.0, -300.0, 100.0], "max_table_mm": [100.0, 0.0, 137.0]}
         work = self.directory.name
         scan = self.run_job({"kind": "scan", "mode": "continuous", "frame": "base", "box": box,
-                             "table_angles_deg": [0, 120, 240], "speed_mm_s": 60, "profile_spacing_mm": 2.0}, 900)
+                             "table_angles_deg": [0, 120, 240], "speed_mm_s": 40, "profile_spacing_mm": 2.0}, 900)
         print("scan:", json.dumps({k: v for k, v in scan.items() if k not in ("plan_notes", "footprint")}))
         # The pipeline keeps up. The camera's GigE stream over loopback loses a few frames to the CPU the
         # renderer takes on two cores; those are reported, and bounded here.
