@@ -43,7 +43,8 @@ class Axis : public Device {
   // DeviceError(alarm) with the alarm's meaning, (motion_failed) when the drive did not start or missed its
   // own deadline, (link_lost)/(timeout) on the link. On any throw the driver has tried to stop the drive.
   virtual AxisMoveResult wait_move(MoveId move, Deadline deadline) = 0;
-  // Quick stop; a move being waited for then returns reached = false.
+  // Quick stop; a move started before it then returns reached = false from wait_move (whether the wait
+  // began before or after the stop).
   virtual void stop(Deadline deadline) = 0;
   // Runs the drive's homing and waits for the homed bit; the axis' zero stays as configured.
   virtual void home(Deadline deadline) = 0;

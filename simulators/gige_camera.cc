@@ -89,6 +89,9 @@ void SimulatedGigeCamera::create() {
   write(camera, kCameraUserOutputRegister + 0, 1);  // laser on at power-on
   write(camera, kCameraUserOutputRegister + 4, 0);  // light off
   arv_fake_camera_set_fill_pattern(camera, fill_callback, this);
+  // The fake camera's thread reads the ratio per packet without a lock; a double store is atomic on the
+  // platforms Aravis runs on, and a packet sent under the old ratio is of no consequence.
+  g_object_set(gv_camera, "gvsp-lost-ratio", packet_loss_ratio_, nullptr);
   gv_camera_ = gv_camera;
   fake_camera_ = camera;
 }
@@ -114,6 +117,14 @@ void SimulatedGigeCamera::disappear() {
 void SimulatedGigeCamera::reappear() {
   std::lock_guard lock(mutex_);
   if (gv_camera_ == nullptr) create();
+}
+
+void SimulatedGigeCamera::set_packet_loss(double ratio, std::uint64_t seed) {
+  if (!(ratio >= 0.0 && ratio <= 1.0)) throw std::invalid_argument("camera: packet loss ratio must be in [0, 1]");
+  std::lock_guard lock(mutex_);
+  packet_loss_ratio_ = ratio;
+  g_random_set_seed(static_cast<guint32>(seed));
+  if (gv_camera_ != nullptr) g_object_set(static_cast<ArvGvFakeCamera*>(gv_camera_), "gvsp-lost-ratio", ratio, nullptr);
 }
 
 void SimulatedGigeCamera::follow_frame_period() {

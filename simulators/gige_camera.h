@@ -51,6 +51,12 @@ class SimulatedGigeCamera {
   // control channel go silent, the client's heartbeat fails) and comes back with its power-on settings.
   void disappear();
   void reappear();
+  // Fault: each GVSP packet (leader, data, trailer) is lost with probability `ratio` in [0, 1], through
+  // Aravis' own "gvsp-lost-ratio" property of its fake camera (Aravis 0.8.26), drawn from GLib's global
+  // generator, seeded here with `seed`. The fake camera does not serve packet resends, so a frame with a
+  // lost packet reaches the client incomplete (ARV_BUFFER_STATUS_MISSING_PACKETS), as on a congested
+  // link. Kept across disappear()/reappear(). Throws std::invalid_argument for a ratio outside [0, 1].
+  void set_packet_loss(double ratio, std::uint64_t seed);
 
   // The fill callback's work, public for the benchmark and in-process use.
   void fill(void* buffer);
@@ -67,6 +73,7 @@ class SimulatedGigeCamera {
   mutable std::mutex mutex_;
   void* gv_camera_ = nullptr;  // ArvGvFakeCamera*
   void* fake_camera_ = nullptr;  // ArvFakeCamera*
+  double packet_loss_ratio_ = 0.0;
   std::atomic<std::uint64_t> frames_rendered_{0};
   std::atomic<bool> stopping_{false};
   std::thread period_thread_;

@@ -175,8 +175,8 @@ std::string SimulatedCell::apply_fault(const FaultEvent& fault) {
       if (!camera_) return "the camera is not running (--no-camera)";
       if (kind == "disappear") camera_->disappear();
       else if (kind == "reappear") camera_->reappear();
-      else if (kind == "packet_loss") return "camera packet loss is not implemented: Aravis' fake camera has no hook to drop stream packets";
-      else return "camera fault '" + kind + "' unknown (disappear, reappear)";
+      else if (kind == "packet_loss") camera_->set_packet_loss(parameter(fault, "ratio", 0.001), static_cast<std::uint64_t>(parameter(fault, "seed", 1)));
+      else return "camera fault '" + kind + "' unknown (disappear, reappear, packet_loss)";
     } else {
       return "unknown device '" + fault.device + "' (robot, turntable, stage, camera)";
     }
@@ -189,6 +189,7 @@ std::string SimulatedCell::apply_fault(const FaultEvent& fault) {
       else if (kind == "reply_delay") undo.parameters["ms"] = 0;
       else if (kind == "motors_off") undo.kind = "motors_on";
       else if (kind == "disappear") undo.kind = "reappear";
+      else if (kind == "packet_loss") undo.parameters["ratio"] = 0;
       else if (kind == "alarm") undo.kind = "clear_alarm";
       else return "";
       std::lock_guard lock(schedule_mutex_);

@@ -157,9 +157,12 @@ RobotSample SimulatedRobot::sample(double world_s) {
   advance_locked(world_s);
   RobotSample sample;
   sample.controller_time_s = controller_time_s(world_s);
+  // Also right for a time before the latest advance (the in-process pose stream catching up after the host
+  // was busy samples its scheduled ticks): a move that has ended since is still under way at that time.
   const Motion* motion = motion_at_locked(world_s);
-  if (motion != nullptr && !motion->ended) {
-    sample.joints_deg = joints_at_locked(*motion, fraction_at_locked(*motion, world_s));
+  if (motion != nullptr) {
+    const bool over = motion->ended && world_s >= end_time_locked(*motion);
+    sample.joints_deg = joints_at_locked(*motion, over ? end_fraction_locked(*motion) : fraction_at_locked(*motion, world_s));
   } else {
     sample.joints_deg = rest_joints_;
   }

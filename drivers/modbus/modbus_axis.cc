@@ -434,6 +434,7 @@ MoveId ModbusAxis::start_move(double position, double speed, Deadline deadline) 
   const AxisProfile& profile = options_.profile;
   const double rpm = std::max(motor_rpm_from_speed(speed), 1.0);
   Move move;
+  move.stops_at_start = stop_generation_.load();
   move.target_pulses = target;
   move.start_feedback = drive.feedback;
   if (std::llabs(drive.feedback - target) > options_.tolerance_pulses) {
@@ -471,7 +472,8 @@ AxisMoveResult ModbusAxis::wait_move(MoveId id, Deadline deadline) {
     if (!move_ || move_->id != id) throw std::invalid_argument(name() + ": move " + std::to_string(id) + " is not the latest move");
     move = *move_;
   }
-  const std::uint64_t stops_before = stop_generation_.load();
+  // A stop since the move was started (also one before this wait began) ends it unreached.
+  const std::uint64_t stops_before = move.stops_at_start;
   auto finish = [&](bool reached, std::int64_t feedback) {
     std::lock_guard lock(state_mutex_);
     if (move_ && move_->id == id) move_->finished = true;

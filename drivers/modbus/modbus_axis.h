@@ -96,6 +96,7 @@ class ModbusAxis final : public Axis {
     std::int64_t start_feedback = 0;
     HostClock::time_point triggered;
     HostClock::time_point own_deadline;
+    std::uint64_t stops_at_start = 0;  // stop_generation_ when the move was started
     bool triggered_at_all = false;  // false: already at the target, nothing sent
     bool started = false;
     bool finished = false;

@@ -4,7 +4,7 @@ scancell_add_library(NAME daemon
 
 scancell_add_executable(NAME scancelld LAYER daemon
   SOURCES scancelld_main.cc
-  DEPENDS daemon api jobs store drivers
+  DEPENDS daemon api jobs store drivers simulators
   LIBS spdlog::spdlog PkgConfig::SYSTEMD scancell_asio)
 
 install(TARGETS scancelld RUNTIME DESTINATION ${CMAKE_INSTALL_SBINDIR})

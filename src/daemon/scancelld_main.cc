@@ -35,6 +35,7 @@
 #include "jobs/device_supervisor.h"
 #include "jobs/job_runner.h"
 #include "jobs/safety_limits.h"
+#include "simulators/in_process_devices.h"
 #include "store/cell_store.h"
 
 namespace {
@@ -164,6 +165,8 @@ Json device_json(const scancell::daemon::DeviceConfig& device) {
 scancell::jobs::CellDevices make_devices(const scancell::daemon::DaemonConfig& config) {
   scancell::drivers::DriverRegistry registry;
   scancell::drivers::register_hardware_drivers(registry);
+  // "simulated": the whole cell in this process (one world shared by the devices that name it).
+  scancell::simulators::register_simulated_drivers(registry);
   scancell::jobs::CellDevices devices;
   auto wrap = [](const char* name, auto&& make) {
     try {

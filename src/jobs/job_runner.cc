@@ -254,6 +254,9 @@ void JobRunner::run_job(std::int64_t id) {
     store_.set_job_state(id, "cancelled", "cancelled on request");
     spdlog::info("job {} ({}) cancelled", id, kind->name());
   } catch (const std::exception& error) {
+    // A job that failed half way (a device lost, a step that threw) may have left something moving that no
+    // one waits for any more, e.g. the robot on a pass whose camera dropped: stop it now.
+    if (kind->uses_hardware()) kind->stop_now();
     store_.set_job_state(id, "failed", error.what());
     spdlog::error("job {} ({}) failed: {}", id, kind->name(), error.what());
   }

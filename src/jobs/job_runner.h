@@ -101,7 +101,8 @@ class JobKind {
   // Does the work; returns the result recorded with the job. Throws JobCancelled, or anything else for a
   // failure (its message becomes the job's error: name the device or the step).
   virtual nlohmann::json run(JobContext& context, const nlohmann::json& request) = 0;
-  // Called on the cancelling thread while run() is in progress: stop the robot and the table now.
+  // Called on the cancelling thread while run() is in progress, and by the runner after a hardware job's
+  // run() failed (something may still move that no one waits for): stop the robot and the table now.
   virtual void stop_now() {}
 };
 

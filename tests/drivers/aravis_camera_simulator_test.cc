@@ -6,6 +6,8 @@
 #include <sched.h>
 
 #include <cstdlib>
+#include <iostream>
+#include <thread>
 #include <memory>
 #include <vector>
 
@@ -111,6 +113,44 @@ TEST_F(AravisCameraSimulator, VanishedCameraIsReportedAndReconfiguredWhenBack) {
   EXPECT_EQ(camera.integer_feature("Width"), 320);
   camera.start_stream(deadline_in(2s));
   EXPECT_TRUE(camera.wait_frame(deadline_in(3s)));
+}
+
+// Packet loss on the stream (the simulator's packet_loss fault, Aravis' fake-camera lost-packet ratio):
+// frames with a lost packet are counted incomplete and never handed out; the others arrive whole.
+TEST_F(AravisCameraSimulator, LostStreamPacketsAreCountedAsIncompleteFramesAndNeverDelivered) {
+  AravisCameraOptions options;
+  options.camera = "127.0.0.1";
+  AravisCamera camera("camera", options);
+  camera.connect(deadline_in(5s));
+  // 320 × 256 Mono8 at the default packet size: some 57 packets a frame.
+  camera.configure(CameraSettings{.width = 320, .height = 256, .exposure_us = 1000.0, .frame_rate_hz = 50.0},
+                   deadline_in(5s));
+  simulated->set_packet_loss(0.01, 5);  // P(a frame arrives whole) = 0.99^57 ≈ 0.56
+  camera.start_stream(deadline_in(2s));
+  int delivered = 0;
+  const auto start = HostClock::now();
+  while (delivered < 30 && HostClock::now() - start < 20s) {
+    auto frame = camera.wait_frame(deadline_in(2s));
+    if (!frame) continue;
+    ++delivered;
+    EXPECT_EQ(frame->pixels.size(), 320u * 256u);
+  }
+  const CameraStatistics lossy = camera.statistics();
+  EXPECT_EQ(delivered, 30);
+  const double rendered = static_cast<double>(simulated->frames_rendered());
+  std::cout << "packet loss 1 %: " << lossy.frames_delivered << " delivered, " << lossy.frames_incomplete
+            << " incomplete, " << lossy.frames_lost << " lost of " << rendered << " sent\n";
+  EXPECT_GT(lossy.frames_incomplete + lossy.frames_lost, 5u);
+  EXPECT_GT(lossy.frames_incomplete, 0u);
+  // Loss off: every frame whole again.
+  simulated->set_packet_loss(0.0, 5);
+  std::this_thread::sleep_for(300ms);
+  const CameraStatistics before = camera.statistics();
+  for (int i = 0; i < 20; ++i) ASSERT_TRUE(camera.wait_frame(deadline_in(2s)));
+  const CameraStatistics after = camera.statistics();
+  EXPECT_EQ(after.frames_incomplete, before.frames_incomplete);
+  EXPECT_EQ(after.frames_lost, before.frames_lost);
+  camera.stop_stream(deadline_in(2s));
 }
 
 }  // namespace

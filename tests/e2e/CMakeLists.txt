@@ -4,3 +4,9 @@ add_test(NAME e2e.daemon_calibrates_simulated_cell
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/run_in_own_network_namespace.sh /usr/bin/python3
                  ${CMAKE_CURRENT_SOURCE_DIR}/test_daemon_calibrates_simulated_cell.py ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR})
 set_tests_properties(e2e.daemon_calibrates_simulated_cell PROPERTIES TIMEOUT 900 SKIP_RETURN_CODE 77)
+
+# scancelld with the whole simulated cell in-process (driver "simulated"): no camera port, no namespace.
+add_test(NAME e2e.daemon_runs_in_process_cell
+         COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/test_daemon_runs_in_process_cell.py
+                 ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR})
+set_tests_properties(e2e.daemon_runs_in_process_cell PROPERTIES TIMEOUT 600)

@@ -1,1 +1,2 @@
-scancell_add_test(NAME jobs_tests SOURCES job_runner_test.cc safety_limits_test.cc LIBS scancell::jobs scancell_test_support)
+scancell_add_test(NAME jobs_tests SOURCES job_runner_test.cc safety_limits_test.cc simulated_cell_jobs_test.cc
+  LIBS scancell::jobs scancell::simulators scancell_test_support)

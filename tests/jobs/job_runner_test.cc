@@ -144,6 +144,8 @@ TEST_F(JobRunnerTest, FailureRecordsTheMessage) {
   const auto id = runner.submit("count", {{"steps", 5}, {"fail_at", 2}});
   EXPECT_EQ(wait_for_state(id, {"failed"}), "failed");
   EXPECT_EQ(store.job(id)->error, "robot: link lost during move");
+  // A failed hardware job has its devices stopped: something it started may still move.
+  EXPECT_EQ(counting_job->stops.load(), 1);
   // The next job works.
   const auto next = runner.submit("count", {{"steps", 2}});
   EXPECT_EQ(wait_for_state(next, {"succeeded"}), "succeeded");

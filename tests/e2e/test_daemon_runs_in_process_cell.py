@@ -1,0 +1,99 @@
+#!/usr/bin/env python3
+"""scancelld with the whole simulated cell inside it (every device's driver "simulated",
+config/simulated-in-process.json), driven through the API by the Python client: the devices come up, and a
+scanner calibration from scratch is scored against the simulator's ground truth (written by scancell-sim
+for the same built-in scene). No sockets but the API's, so no network namespace is needed.
+
+usage: test_daemon_runs_in_process_cell.py BUILD_DIR SOURCE_DIR
+"""
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+import unittest
+
+BUILD, SOURCE = sys.argv[1], sys.argv[2]
+sys.path.insert(0, os.path.join(SOURCE, "api"))
+import scancell_client  # noqa: E402
+
+TIME_SCALE = 10.0
+
+
+def wait_text(path, timeout_s=20):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if os.path.exists(path) and os.path.getsize(path) > 0:
+            with open(path) as file:
+                return file.read()
+        time.sleep(0.05)
+    raise AssertionError(f"{path} did not appear")
+
+
+class DaemonRunsTheInProcessCell(unittest.TestCase):
+    @classmethod
+    def setUpClass(cls):
+        cls.directory = tempfile.TemporaryDirectory(prefix="scancell-in-process-")
+        work = cls.directory.name
+        # The ground truth of the built-in scene, from the simulator (servers on free ports, no camera).
+        sim = subprocess.Popen(
+            [os.path.join(BUILD, "simulators", "scancell-sim"), "--no-camera", "--abb-command-port", "0",
+             "--abb-stream-port", "0", "--turntable-port", "0", "--stage-port", "0", "--control-port", "0",
+             "--ports-file", os.path.join(work, "ports.json"), "--ground-truth", os.path.join(work, "truth")],
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        try:
+            wait_text(os.path.join(work, "ports.json"))
+            cls.truth = json.loads(wait_text(os.path.join(work, "truth", "ground_truth.json")))
+        finally:
+            sim.terminate()
+            sim.wait(20)
+        with open(os.path.join(SOURCE, "config", "simulated-in-process.json")) as file:
+            config = json.load(file)
+        for device in config["devices"].values():
+            device["time_scale"] = TIME_SCALE
+        config["api"] = {"port": 0, "token_file": os.path.join(work, "token")}
+        config["state_directory"] = os.path.join(work, "state")
+        with open(os.path.join(work, "daemon.json"), "w") as file:
+            json.dump(config, file)
+        cls.daemon_log = open(os.path.join(work, "daemon.log"), "w")
+        cls.daemon = subprocess.Popen(
+            [os.path.join(BUILD, "src", "daemon", "scancelld"), "--config", os.path.join(work, "daemon.json"),
+             "--port-file", os.path.join(work, "port")], stdout=cls.daemon_log, stderr=cls.daemon_log)
+        port = int(wait_text(os.path.join(work, "port")))
+        with open(os.path.join(work, "token")) as file:
+            token = file.readline().strip()
+        cls.client = scancell_client.ScancellClient(port=port, token=token, timeout_s=30)
+
+    @classmethod
+    def tearDownClass(cls):
+        cls.client.close()
+        cls.daemon.terminate()
+        cls.daemon.wait(20)
+        cls.daemon_log.close()
+        cls.directory.cleanup()
+
+    def test_devices_come_up_and_the_scanner_calibrates_against_ground_truth(self):
+        deadline = time.monotonic() + 20
+        devices = {}
+        while time.monotonic() < deadline:
+            devices = self.client.status()["devices"]
+            if all(devices[d]["state"] == "ready" for d in ("camera", "robot", "turntable", "stage")):
+                break
+            time.sleep(0.1)
+        for name in ("camera", "robot", "turntable", "stage"):
+            self.assertEqual(devices[name]["state"], "ready", devices)
+            self.assertEqual(devices[name]["driver"], "simulated")
+        job_id = self.client.submit({"kind": "calibrate_scanner", "activate": True})
+        record = self.client.wait(job_id, 300)
+        self.assertEqual(record["state"], "succeeded", record.get("error"))
+        result = record["result"]
+        print("calibrate_scanner in-process:", json.dumps(result))
+        self.assertLess(abs(result["fx_px"] / self.truth["camera"]["fx_px"] - 1), 1e-3)
+        self.assertLess(abs(result["fy_px"] / self.truth["camera"]["fy_px"] - 1), 1e-3)
+        self.assertLess(result["d_n_mm"], 0.015)
+
+
+if __name__ == "__main__":
+    del sys.argv[1:3]
+    unittest.main(verbosity=2)
