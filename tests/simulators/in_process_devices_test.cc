@@ -59,18 +59,18 @@ TEST_F(InProcessCellTest, RobotMoveIsAnsweredAtOnceThenWaitedForAndEndsAtTheTarg
   EXPECT_NE(robot->info(soon()).find("robot_type=IRB 4400/60"), std::string::npos);
   const drivers::RobotSample start = robot->get_pose(soon());
   const geometry::Isometry3 target = shifted(start.base_from_flange, 100.0, -50.0);
-  const drivers::MoveId move = robot->move_linear(target, 200.0, soon());
+  const drivers::MoveId move = robot->move_linear(target, 20.0, soon());
   const double accepted_s = drivers::host_monotonic_s();
   EXPECT_EQ(robot->state(), DeviceState::busy);  // until waited for
   const drivers::RobotMoveResult result = robot->wait_move(move, soon());
   EXPECT_TRUE(result.reached);
-  // Answered at once: the call returned before the move ended (whatever the load on this machine).
+  // Answered at once: the call returned well before the move ended (5.6 s of world time, 0.28 s here).
   EXPECT_LT(accepted_s, result.end.time_s);
   EXPECT_LT((result.end.base_from_flange.translation() - target.translation()).norm(), 1e-6);
-  // ~0.6 s of world time for 112 mm at 200 mm/s with ramps, stamped on the host clock.
+  // 112 mm at 20 mm/s with ramps, stamped on the host clock.
   const double duration_world_s = (result.end.time_s - start.time_s) * kTimeScale;
-  EXPECT_GT(duration_world_s, 112.0 / 200.0);
-  EXPECT_LT(duration_world_s, 1.5);
+  EXPECT_GT(duration_world_s, 112.0 / 20.0);
+  EXPECT_LT(duration_world_s, 6.5);
   const drivers::RobotStatus status = robot->status(soon());
   EXPECT_FALSE(status.flags.moving);
   EXPECT_TRUE(status.flags.in_position);
