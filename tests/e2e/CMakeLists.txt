@@ -6,3 +6,9 @@ add_test(NAME e2e.daemon_calibrates_simulated_cell
 # RESOURCE_LOCK: one simulated cell at a time (each renders and streams at full speed on the 2 cores).
 set_tests_properties(e2e.daemon_calibrates_simulated_cell PROPERTIES TIMEOUT 900 SKIP_RETURN_CODE 77
                      RESOURCE_LOCK simulated_cell_cpu)
+
+# scancelld with the whole simulated cell in-process (driver "simulated"): no camera port, no namespace.
+add_test(NAME e2e.daemon_runs_in_process_cell
+         COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/test_daemon_runs_in_process_cell.py
+                 ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR})
+set_tests_properties(e2e.daemon_runs_in_process_cell PROPERTIES TIMEOUT 600 RESOURCE_LOCK simulated_cell_cpu)
