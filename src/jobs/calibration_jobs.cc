@@ -2,7 +2,6 @@
 
 #include <algorithm>
 #include <fstream>
-#include <future>
 #include <set>
 
 #include <spdlog/spdlog.h>
@@ -513,7 +512,7 @@ class CalibrateTimeOffsetJob final : public JobKind {
     settings.trigger_mode = drivers::TriggerMode::free_run;
     settings.frame_rate_hz = std::min(200.0, speed_mm_s / 0.2);  // a profile every 0.2 mm
     const LaserSession laser(camera, settings);
-    robot.start_pose_stream(4, drivers::deadline_in(3s));
+    const PoseStreamSession pose_stream(robot, 4);
     optics::StripeExtractor extractor(cell_.setup.stripe);
     Json passes = Json::array();
     std::vector<double> offsets_s;
@@ -546,7 +545,6 @@ class CalibrateTimeOffsetJob final : public JobKind {
                         {"host_speed_mm_s", host_speed_mm_s[0]},
                         {"across_the_pass_mm", ((centers[0] - centers[1]) - (centers[0] - centers[1]).dot(direction) * direction).norm()}});
     }
-    robot.stop_pose_stream(drivers::deadline_in(3s));
     double mean_s = 0.0;
     for (const double value : offsets_s) mean_s += value;
     mean_s /= static_cast<double>(offsets_s.size());
@@ -608,30 +606,13 @@ class CalibrateTimeOffsetJob final : public JobKind {
     std::vector<Profile> profiles;
     std::vector<optics::StripePoint> stripe;
     const double started_s = drivers::host_monotonic_s();
-    const double length_mm = (to.translation() - robot.get_pose(drivers::deadline_in(3s)).base_from_flange.translation()).norm();
     cell_.safety.check_linear_move(robot.get_pose(drivers::deadline_in(3s)).base_from_flange.translation(), to.translation(),
                                    speed_mm_s, "time-offset pass");
-    camera.start_stream(drivers::deadline_in(3s));
-    const drivers::MoveId move = robot.move_linear(to, speed_mm_s, drivers::deadline_in(3s));
-    const auto budget = std::chrono::milliseconds(static_cast<std::int64_t>((2.0 * length_mm / speed_mm_s + 10.0) * 1000));
-    auto done = std::async(std::launch::async, [&robot, move, budget] { return robot.wait_move(move, drivers::deadline_in(budget)); });
-    auto take = [&](std::optional<drivers::Frame> frame) {
-      if (!frame) return;
-      extractor.extract(image_view(*frame), stripe);
-      to_sensor_pixels(stripe, *frame);
-      profiles.push_back({frame->mid_exposure_time_s, ProfileCamera::triangulate_stripe(*in_use.scanner, stripe)});
-    };
-    while (done.wait_for(0ms) != std::future_status::ready) {
-      if (job.cancel_requested()) robot.stop(drivers::deadline_in(2s));
-      take(camera.wait_frame(drivers::deadline_in(100ms)));
-    }
-    const drivers::RobotMoveResult result = done.get();
-    camera.stop_stream(drivers::deadline_in(3s));
-    while (auto frame = camera.wait_frame(drivers::deadline_in(0ms))) take(std::move(frame));
-    if (!result.reached) {
-      job.check_cancelled();
-      throw drivers::DeviceError("robot", drivers::DeviceErrorKind::motion_failed, "the pass was stopped");
-    }
+    continuous_pass(job, robot, camera, to, speed_mm_s, [&](drivers::Frame& frame) {
+      extractor.extract(image_view(frame), stripe);
+      to_sensor_pixels(stripe, frame);
+      profiles.push_back({frame.mid_exposure_time_s, ProfileCamera::triangulate_stripe(*in_use.scanner, stripe)});
+    });
     robot.wait_for_sample_after(drivers::host_monotonic_s(), drivers::deadline_in(1s));
     const auto samples = drivers::timed_poses(robot.pose_samples(started_s - 1.0, drivers::host_monotonic_s()));
     std::vector<Vector3> seen;

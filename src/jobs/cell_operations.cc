@@ -1,6 +1,7 @@
 #include "jobs/cell_operations.h"
 
 #include <cmath>
+#include <future>
 #include <thread>
 
 #include <spdlog/spdlog.h>
@@ -275,6 +276,50 @@ LaserSession::~LaserSession() {
     camera_.set_output(drivers::CameraOutput::laser, false, drivers::deadline_in(kRequestBudget));
   } catch (...) {
     // The camera is gone or the link is down: its own fault is what the job reports.
+  }
+}
+
+PoseStreamSession::PoseStreamSession(drivers::Robot& robot, int period_ms) : robot_(robot) {
+  robot_.start_pose_stream(period_ms, drivers::deadline_in(kRequestBudget));
+}
+
+PoseStreamSession::~PoseStreamSession() {
+  try {
+    robot_.stop_pose_stream(drivers::deadline_in(kRequestBudget));
+  } catch (...) {
+    // The link is down: the stream went with it.
+  }
+}
+
+void continuous_pass(JobContext& job, drivers::Robot& robot, drivers::Camera& camera, const Isometry3& to,
+                     double speed_mm_s, const std::function<void(drivers::Frame&)>& each_frame) {
+  const double length_mm =
+      (to.translation() - robot.get_pose(drivers::deadline_in(kRequestBudget)).base_from_flange.translation()).norm();
+  camera.start_stream(drivers::deadline_in(kRequestBudget));
+  const drivers::MoveId move = robot.move_linear(to, speed_mm_s, drivers::deadline_in(kRequestBudget));
+  const auto budget = seconds_to_ms(2.0 * length_mm / speed_mm_s + kMoveMarginS);
+  // The move is waited for on its own thread while this one takes the frames.
+  auto done = std::async(std::launch::async, [&robot, move, budget] { return robot.wait_move(move, drivers::deadline_in(budget)); });
+  try {
+    while (done.wait_for(std::chrono::milliseconds(0)) != std::future_status::ready) {
+      if (job.cancel_requested()) robot.stop(drivers::deadline_in(kRequestBudget));
+      if (auto frame = camera.wait_frame(drivers::deadline_in(std::chrono::milliseconds(100)))) each_frame(*frame);
+    }
+  } catch (...) {
+    try {
+      robot.stop(drivers::deadline_in(kRequestBudget));
+    } catch (...) {
+      // The robot's link is down too: the controller stops a move whose link drops.
+    }
+    done.wait();
+    throw;
+  }
+  const drivers::RobotMoveResult result = done.get();  // rethrows a link loss or a failure
+  camera.stop_stream(drivers::deadline_in(kRequestBudget));
+  while (auto frame = camera.wait_frame(drivers::deadline_in(std::chrono::milliseconds(0)))) each_frame(*frame);
+  if (!result.reached) {
+    job.check_cancelled();
+    throw drivers::DeviceError("robot", drivers::DeviceErrorKind::motion_failed, "the pass was stopped");
   }
 }
 

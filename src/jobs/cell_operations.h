@@ -5,6 +5,7 @@
 
 #include <chrono>
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <optional>
 #include <string>
@@ -105,6 +106,26 @@ class LaserSession {
  private:
   drivers::Camera& camera_;
 };
+
+// The robot's pose stream for as long as this lives (stopped on the way out, best effort).
+class PoseStreamSession {
+ public:
+  PoseStreamSession(drivers::Robot& robot, int period_ms);
+  ~PoseStreamSession();
+  PoseStreamSession(const PoseStreamSession&) = delete;
+  PoseStreamSession& operator=(const PoseStreamSession&) = delete;
+
+ private:
+  drivers::Robot& robot_;
+};
+
+// One continuous pass: the camera streams while the flange moves straight to `to` at `speed_mm_s`, and
+// `each_frame` gets every frame of the pass (those still queued at its end too). Cancel stops the robot; a
+// fault on this side (the camera, `each_frame`) stops it before it is rethrown, so the arm never finishes a
+// pass nobody records. Throws JobCancelled when stopped on request, DeviceError(motion_failed) when the
+// pass ended unreached, and the robot's own errors.
+void continuous_pass(JobContext& job, drivers::Robot& robot, drivers::Camera& camera, const Isometry3& to,
+                     double speed_mm_s, const std::function<void(drivers::Frame&)>& each_frame);
 
 // Software-triggered frames with the laser on, and their stripes triangulated into scanner-frame points.
 class ProfileCamera {

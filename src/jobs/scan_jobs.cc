@@ -4,7 +4,6 @@
 
 #include <cstdio>
 #include <fstream>
-#include <future>
 #include <thread>
 
 #include <spdlog/spdlog.h>
@@ -216,7 +215,8 @@ class ScanJob final : public JobKind {
       settings.frame_rate_hz = request.value("speed_mm_s", 20.0) / request["profile_spacing_mm"].get<double>();
     }
     const LaserSession laser(camera, settings);
-    if (continuous) robot.start_pose_stream(4, drivers::deadline_in(3s));
+    std::optional<PoseStreamSession> pose_stream;
+    if (continuous) pose_stream.emplace(robot, 4);
     const auto camera_before = camera.statistics();
     double table_angle_deg = std::numeric_limits<double>::quiet_NaN();
     for (std::size_t i = 0; i < plan.passes.size(); ++i) {
@@ -240,7 +240,7 @@ class ScanJob final : public JobKind {
       }
       pipeline.rethrow_if_failed();
     }
-    if (continuous) robot.stop_pose_stream(drivers::deadline_in(3s));
+    pose_stream.reset();
     pipeline.finish();
     pipeline.rethrow_if_failed();
     const auto statistics = pipeline.statistics();
@@ -285,27 +285,15 @@ class ScanJob final : public JobKind {
   void scan_continuous(JobContext& job, const scan::ScanPass& pass, double angle_rad, scan::ProfilePipeline& pipeline,
                        CloudOutput& output) {
     drivers::Robot& robot = *cell_.devices.robot;
-    drivers::Camera& camera = *cell_.devices.camera;
-    camera.start_stream(drivers::deadline_in(3s));
     const double started_s = drivers::host_monotonic_s();
-    const double length_mm = (pass.end_base_from_flange.translation() - pass.start_base_from_flange.translation()).norm();
-    const drivers::MoveId move = robot.move_linear(pass.end_base_from_flange, pass.speed_mm_s, drivers::deadline_in(3s));
-    const auto budget = std::chrono::milliseconds(static_cast<std::int64_t>((2.0 * length_mm / pass.speed_mm_s + 10.0) * 1000));
-    // The move is waited for on its own thread while this one feeds frames to the pipeline.
-    auto done = std::async(std::launch::async, [&robot, move, budget] { return robot.wait_move(move, drivers::deadline_in(budget)); });
-    while (done.wait_for(0ms) != std::future_status::ready) {
-      if (job.cancel_requested()) robot.stop(drivers::deadline_in(2s));
-      if (auto frame = camera.wait_frame(drivers::deadline_in(100ms))) pipeline.push(to_pipeline_frame(*frame, angle_rad));
+    try {
+      continuous_pass(job, robot, *cell_.devices.camera, pass.end_base_from_flange, pass.speed_mm_s,
+                      [&](drivers::Frame& frame) { pipeline.push(to_pipeline_frame(frame, angle_rad)); });
+    } catch (...) {
+      output.add_pose_samples(robot.pose_samples(started_s - 1.0, drivers::host_monotonic_s()));
+      throw;
     }
-    const drivers::RobotMoveResult result = done.get();  // rethrows a link loss or a failure
-    camera.stop_stream(drivers::deadline_in(3s));
-    // Frames still queued in the driver belong to the pass.
-    while (auto frame = camera.wait_frame(drivers::deadline_in(0ms))) pipeline.push(to_pipeline_frame(*frame, angle_rad));
     output.add_pose_samples(robot.pose_samples(started_s - 1.0, drivers::host_monotonic_s()));
-    if (!result.reached) {
-      job.check_cancelled();
-      throw drivers::DeviceError("robot", drivers::DeviceErrorKind::motion_failed, "the pass was stopped");
-    }
   }
 
   void scan_stop_and_go(JobContext& job, const Json& request, const scan::ScanPass& pass, double angle_rad,
