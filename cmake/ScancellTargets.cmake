@@ -6,13 +6,14 @@ set(SCANCELL_ALLOWED_geometry "")
 set(SCANCELL_ALLOWED_optics geometry)
 set(SCANCELL_ALLOWED_calib geometry optics)
 set(SCANCELL_ALLOWED_scan geometry optics calib)
+set(SCANCELL_ALLOWED_report geometry optics calib scan)
 set(SCANCELL_ALLOWED_drivers geometry)
 set(SCANCELL_ALLOWED_simulators geometry optics drivers)
 set(SCANCELL_ALLOWED_store geometry optics calib scan drivers)
-set(SCANCELL_ALLOWED_jobs geometry optics calib scan drivers store)
-set(SCANCELL_ALLOWED_api jobs geometry optics calib scan store)
-set(SCANCELL_ALLOWED_tool geometry optics calib scan)
-set(SCANCELL_ALLOWED_daemon geometry optics calib scan drivers simulators store jobs api daemon)
+set(SCANCELL_ALLOWED_jobs geometry optics calib scan report drivers store)
+set(SCANCELL_ALLOWED_api jobs geometry optics calib scan report store)
+set(SCANCELL_ALLOWED_tool geometry optics calib scan report)
+set(SCANCELL_ALLOWED_daemon geometry optics calib scan report drivers simulators store jobs api daemon)
 
 # Warnings for our own code only; third-party headers come in through imported targets, which CMake
 # treats as system includes, so -Werror does not trip on OpenCV's or Boost's warnings.

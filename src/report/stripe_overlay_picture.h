@@ -1,0 +1,29 @@
+#pragma once
+// A camera frame with the detected laser stripe drawn on it (issue 8): the valid sub-pixel stripe points in
+// green, and a red tick at the start of every line where the extractor found a peak but rejected it (double
+// peak, bad width, failed fit), so a person sees at a glance whether the stripe is found where it is and
+// where it is lost. Lines rejected as too dim (no stripe there) are left unmarked.
+
+#include <string>
+#include <vector>
+
+#include "optics/image_view.h"
+#include "optics/stripe_extractor.h"
+#include "report/picture.h"
+
+namespace scancell::report {
+
+struct StripeOverlayData {
+  std::string title;  // drawn in a band above the frame, e.g. "job 12, frame 340"
+  optics::ImageView image;
+  std::vector<optics::StripePoint> stripe;  // as StripeExtractor::extract gives it, one per line
+  optics::StripeScan scan = optics::StripeScan::kPerRow;  // the extractor's: which way its lines run
+  double mono16_scale = 256.0;  // Mono16 to 8-bit display: value / scale
+};
+
+// The frame (grey) under a title band of 60 px; panel "frame" is where the image is, 1:1 in pixels, panel
+// "rejected" the 6 px strip left of (per row) or above (per column) it with the red ticks.
+// Throws std::invalid_argument for an invalid image view.
+Picture render_stripe_overlay(const StripeOverlayData& data);
+
+}  // namespace scancell::report
