@@ -112,6 +112,52 @@ std::string crc32_hex(const char* data, std::size_t size) {
   return text;
 }
 
+// One chunk of a file as base64 with its CRC-32, for cloud.read and picture.read: {offset, length,
+// file_bytes, eof, crc32, data}. `what` names the file in errors ("cloud 3", "picture report of job 12").
+Json read_file_chunk(const fs::path& path, std::int64_t offset, std::int64_t length, const std::string& what) {
+  std::ifstream file(path, std::ios::binary);
+  if (!file) throw RpcError(error_code::kNotFound, "the file of " + what + " is missing");
+  file.seekg(0, std::ios::end);
+  const std::int64_t size = file.tellg();
+  if (offset > size) {
+    throw RpcError(error_code::kInvalidParams,
+                   "'offset' = " + std::to_string(offset) + " is past the end (" + std::to_string(size) + " bytes)");
+  }
+  std::string chunk(static_cast<std::size_t>(std::min(length, size - offset)), '\0');
+  file.seekg(offset);
+  file.read(chunk.data(), static_cast<std::streamsize>(chunk.size()));
+  return Json{{"offset", offset},
+              {"length", chunk.size()},
+              {"file_bytes", size},
+              {"eof", offset + static_cast<std::int64_t>(chunk.size()) >= size},
+              {"crc32", crc32_hex(chunk.data(), chunk.size())},
+              {"data", base64_encode(chunk)}};
+}
+
+// The pictures a job's result lists (jobs/job_pictures.h), each with its file's presence checked.
+Json job_pictures(const store::CellStore& store, std::int64_t job_id) {
+  const auto job = store.job(job_id);
+  if (!job) throw RpcError(error_code::kJobNotFound, "no job " + std::to_string(job_id));
+  Json pictures = Json::array();
+  if (job->result.is_object() && job->result.contains("pictures") && job->result["pictures"].is_array()) {
+    for (Json picture : job->result["pictures"]) {
+      if (picture.contains("path")) {
+        const std::string path = picture["path"].get<std::string>();
+        std::error_code error;
+        // Only files the job wrote below reports/ are served; the path comes from our own record, but a
+        // hand-edited database must not turn this into a way to read any file.
+        const bool inside = path.rfind("reports/", 0) == 0 && path.find("..") == std::string::npos;
+        if (!inside || !fs::is_regular_file(store.state_directory() / path, error)) {
+          picture["error"] = inside ? "the file is missing" : "not a picture of the state directory";
+          picture.erase("path");
+        }
+      }
+      pictures.push_back(std::move(picture));
+    }
+  }
+  return pictures;
+}
+
 store::CloudRecord find_cloud(store::CellStore& store, std::int64_t id) {
   const auto cloud = store.cloud(id);
   if (!cloud) throw RpcError(error_code::kNotFound, "no cloud " + std::to_string(id));
@@ -280,24 +326,41 @@ void register_cell_methods(MethodTable& methods, jobs::JobRunner& runner, store:
     const store::CloudRecord cloud = find_cloud(store, reader.id());
     const std::int64_t offset = reader.integer("offset", 0, 0, std::numeric_limits<std::int64_t>::max());
     const std::int64_t length = reader.integer("length", kMaxCloudChunkBytes, 1, kMaxCloudChunkBytes);
-    std::ifstream file(store.state_directory() / cloud.path, std::ios::binary);
-    if (!file) throw RpcError(error_code::kNotFound, "the file of cloud " + std::to_string(cloud.id) + " is missing");
-    file.seekg(0, std::ios::end);
-    const std::int64_t size = file.tellg();
-    if (offset > size) {
-      throw RpcError(error_code::kInvalidParams,
-                     "'offset' = " + std::to_string(offset) + " is past the end (" + std::to_string(size) + " bytes)");
+    Json chunk = read_file_chunk(store.state_directory() / cloud.path, offset, length, "cloud " + std::to_string(cloud.id));
+    chunk["id"] = cloud.id;
+    return chunk;
+  });
+
+  methods.add("picture.list", [&store](const Json& params, const CallContext&) {
+    const std::int64_t job_id = Params(params, {"job_id"}).id("job_id");
+    return Json{{"job_id", job_id}, {"pictures", job_pictures(store, job_id)}, {"max_chunk_bytes", kMaxCloudChunkBytes}};
+  });
+
+  methods.add("picture.read", [&store](const Json& params, const CallContext&) {
+    const Params reader(params, {"job_id", "name", "offset", "length"});
+    const std::int64_t job_id = reader.id("job_id");
+    const std::string name = reader.string("name");
+    if (name.empty()) throw RpcError(error_code::kInvalidParams, "missing parameter 'name' (a picture of picture.list)");
+    const std::int64_t offset = reader.integer("offset", 0, 0, std::numeric_limits<std::int64_t>::max());
+    const std::int64_t length = reader.integer("length", kMaxCloudChunkBytes, 1, kMaxCloudChunkBytes);
+    const Json pictures = job_pictures(store, job_id);
+    std::string names;
+    for (const Json& picture : pictures) {
+      if (picture.value("name", "") != name) {
+        names += (names.empty() ? "" : ", ") + picture.value("name", "");
+        continue;
+      }
+      const std::string what = "picture '" + name + "' of job " + std::to_string(job_id);
+      if (!picture.contains("path")) {
+        throw RpcError(error_code::kNotFound, what + " was not made: " + picture.value("error", "no file"));
+      }
+      Json chunk = read_file_chunk(store.state_directory() / picture["path"].get<std::string>(), offset, length, what);
+      chunk["job_id"] = job_id;
+      chunk["name"] = name;
+      return chunk;
     }
-    std::string chunk(static_cast<std::size_t>(std::min(length, size - offset)), '\0');
-    file.seekg(offset);
-    file.read(chunk.data(), static_cast<std::streamsize>(chunk.size()));
-    return Json{{"id", cloud.id},
-                {"offset", offset},
-                {"length", chunk.size()},
-                {"file_bytes", size},
-                {"eof", offset + static_cast<std::int64_t>(chunk.size()) >= size},
-                {"crc32", crc32_hex(chunk.data(), chunk.size())},
-                {"data", base64_encode(chunk)}};
+    throw RpcError(error_code::kNotFound, "job " + std::to_string(job_id) + " has no picture '" + name + "'" +
+                                              (names.empty() ? " (it has none)" : " (it has: " + names + ")"));
   });
 
   methods.add("cloud.export", [&store](const Json& params, const CallContext&) {

@@ -12,6 +12,8 @@ command-line script:
     scancell_client.py jobs [--state running]
     scancell_client.py calibrations [--kind tcp] | activate 7
     scancell_client.py clouds | fetch 3 -o mould.ply
+    scancell_client.py pictures 12 [-d DIR]   # a job's pictures (PNG); -d fetches them all into DIR
+    scancell_client.py fetch-picture 12 report -o report.png
 
 Connection: --host/--port (or $SCANCELL_HOST, $SCANCELL_PORT); token from --token, $SCANCELL_TOKEN, or the
 token file (--token-file, $SCANCELL_TOKEN_FILE, default /etc/scancell/token).
@@ -23,7 +25,7 @@ Exit codes, for shell scripts:
   3 cannot connect, or the connection broke or timed out
   4 the job failed
   5 the job was cancelled or interrupted
-  6 a fetched cloud did not match its checksum
+  6 a fetched cloud or picture did not match its checksum
   7 gave up waiting (--timeout)
 """
 import argparse
@@ -148,17 +150,38 @@ class ScancellClient:
         """Reads a cloud in chunks into `path`, checking each chunk's CRC-32 and the whole file's. Writes to
         `path + '.part'` and renames at the end, so a broken fetch never leaves a file that looks whole."""
         info = self.call("cloud.info", {"id": cloud_id})
-        chunk_bytes = int(info.get("max_chunk_bytes", 524288))
-        total = int(info.get("file_bytes", 0))
+        result = self._fetch_file("cloud.read", {"id": cloud_id}, f"cloud {cloud_id}", path,
+                                  int(info.get("max_chunk_bytes", 524288)), int(info.get("file_bytes", 0)),
+                                  info.get("crc32"), on_progress)
+        result["complete"] = info.get("complete", False)
+        return result
+
+    def pictures(self, job_id):
+        """The pictures a job wrote: [{name, path, bytes, crc32, width_px, height_px}] or {name, error}."""
+        return self.call("picture.list", {"job_id": job_id})["pictures"]
+
+    def fetch_picture(self, job_id, name, path, on_progress=None):
+        """Reads one of a job's pictures (PNG) into `path`, verified like fetch_cloud."""
+        listing = self.call("picture.list", {"job_id": job_id})
+        entry = next((p for p in listing["pictures"] if p.get("name") == name), None)
+        if entry is None or "path" not in entry:
+            # Let the daemon word the refusal (no such picture, or why it was not made).
+            self.call("picture.read", {"job_id": job_id, "name": name, "length": 1})
+        return self._fetch_file("picture.read", {"job_id": job_id, "name": name}, f"picture {name} of job {job_id}",
+                                path, int(listing.get("max_chunk_bytes", 524288)), int(entry.get("bytes", 0)),
+                                entry.get("crc32"), on_progress)
+
+    def _fetch_file(self, method, params, what, path, chunk_bytes, total, expected_crc, on_progress):
         partial = path + ".part"
         whole_crc = 0
         offset = 0
         with open(partial, "wb") as out:
             while True:
-                reply = self.call("cloud.read", {"id": cloud_id, "offset": offset, "length": chunk_bytes})
+                reply = self.call(method, dict(params, offset=offset, length=chunk_bytes))
                 data = base64.b64decode(reply["data"])
                 if len(data) != reply["length"] or f"{zlib.crc32(data) & 0xffffffff:08x}" != reply["crc32"]:
-                    raise ChecksumMismatch(f"chunk at offset {offset} of cloud {cloud_id} is corrupt")
+                    os.unlink(partial)
+                    raise ChecksumMismatch(f"chunk at offset {offset} of {what} is corrupt")
                 out.write(data)
                 whole_crc = zlib.crc32(data, whole_crc)
                 offset += len(data)
@@ -166,13 +189,11 @@ class ScancellClient:
                     on_progress(offset, max(total, int(reply["file_bytes"])))
                 if reply["eof"] or not data:
                     break
-        expected = info.get("crc32")
-        if expected and f"{whole_crc & 0xffffffff:08x}" != expected:
+        if expected_crc and f"{whole_crc & 0xffffffff:08x}" != expected_crc:
             os.unlink(partial)
-            raise ChecksumMismatch(f"cloud {cloud_id}: file CRC-32 {whole_crc & 0xffffffff:08x}, expected {expected}")
+            raise ChecksumMismatch(f"{what}: file CRC-32 {whole_crc & 0xffffffff:08x}, expected {expected_crc}")
         os.replace(partial, path)
-        return {"bytes": offset, "crc32": f"{whole_crc & 0xffffffff:08x}", "verified_whole_file": bool(expected),
-                "complete": info.get("complete", False)}
+        return {"bytes": offset, "crc32": f"{whole_crc & 0xffffffff:08x}", "verified_whole_file": bool(expected_crc)}
 
     # --- transport ---
     def call(self, method, params=None, needs_token=False):
@@ -316,6 +337,13 @@ def build_parser():
     fetch = commands.add_parser("fetch", help="download a point cloud, checksum verified")
     fetch.add_argument("cloud_id", type=int)
     fetch.add_argument("-o", "--output", required=True)
+    pictures = commands.add_parser("pictures", help="list a job's pictures (PNG), or fetch them all with -d")
+    pictures.add_argument("job_id", type=int)
+    pictures.add_argument("-d", "--directory", help="fetch every picture into this folder (as job-N-NAME.png)")
+    fetch_picture = commands.add_parser("fetch-picture", help="download one of a job's pictures, checksum verified")
+    fetch_picture.add_argument("job_id", type=int)
+    fetch_picture.add_argument("name", help="as `pictures` lists it: report, stripe, preview")
+    fetch_picture.add_argument("-o", "--output", required=True)
     return parser
 
 
@@ -392,6 +420,23 @@ def run(args, out=sys.stdout, err=sys.stderr):
                 err.write("\n")
             note = "" if result["complete"] else " (the cloud is incomplete: its job did not finish)"
             print(f"wrote {args.output}: {result['bytes']} bytes, crc32 {result['crc32']}{note}", file=out)
+        elif command == "pictures":
+            records = client.pictures(args.job_id)
+            if args.json and not args.directory:
+                print(json.dumps(records, indent=2), file=out)
+            for record in [] if args.json and not args.directory else records:
+                if "path" not in record:
+                    print(f"{record['name']}: not made ({record.get('error', 'no file')})", file=out)
+                elif args.directory:
+                    target = os.path.join(args.directory, f"job-{args.job_id}-{record['name']}.png")
+                    result = client.fetch_picture(args.job_id, record["name"], target)
+                    print(f"wrote {target}: {result['bytes']} bytes, crc32 {result['crc32']}", file=out)
+                else:
+                    print(f"{record['name']}: {record.get('width_px', '?')}x{record.get('height_px', '?')} PNG, "
+                          f"{record.get('bytes', '?')} bytes", file=out)
+        elif command == "fetch-picture":
+            result = client.fetch_picture(args.job_id, args.name, args.output)
+            print(f"wrote {args.output}: {result['bytes']} bytes, crc32 {result['crc32']}", file=out)
     return EXIT_OK
 
 

@@ -11,6 +11,7 @@
 #include "calib/tcp_calibration.h"
 #include "calib/turntable_calibration.h"
 #include "drivers/device_error.h"
+#include "jobs/job_pictures.h"
 #include "scan/scan_planner.h"
 
 namespace scancell::jobs {
@@ -134,6 +135,7 @@ class CalibrateScannerJob final : public JobKind {
     std::vector<calib::LaserView> lasers;
     optics::ImageSize image_size;
     std::vector<optics::StripePoint> stripe;
+    FrameSampler laser_frames;
     for (std::size_t i = 0; i < positions.size(); ++i) {
       const std::string where = "stage " + std::to_string(positions[i]) + " mm";
       job.report_progress(0.05 + 0.8 * double(i) / positions.size(), where + ": moving");
@@ -155,6 +157,7 @@ class CalibrateScannerJob final : public JobKind {
       camera.set_output(drivers::CameraOutput::light, false, drivers::deadline_in(3s));
       camera.set_output(drivers::CameraOutput::laser, true, drivers::deadline_in(3s));
       const drivers::Frame laser = camera.trigger_frame(drivers::deadline_in(3s));
+      laser_frames.offer(laser);
       extractor.extract(image_view(laser), stripe);
       calib::LaserView laser_view;
       laser_view.stage_position_mm = positions[i];
@@ -173,7 +176,7 @@ class CalibrateScannerJob final : public JobKind {
     data["taken_at"] = {{"base_from_flange", calib::pose_to_json(at.base_from_flange)},
                         {"base_from_block", calib::pose_to_json(cell_.setup.base_from_block)}};
     const std::int64_t id = store_calibration(store_, job, "scanner", data, request);
-    return {{"calibration_id", id},
+    Json result = {{"calibration_id", id},
             {"reprojection_rms_px", report.reprojection.rms_px},
             {"dlt_only_reprojection_rms_px", report.dlt_reprojection.rms_px},
             {"d_n_mm", report.laser.d_n_mm},
@@ -181,6 +184,9 @@ class CalibrateScannerJob final : public JobKind {
             {"fx_px", report.camera->intrinsics().fx_px},
             {"fy_px", report.camera->intrinsics().fy_px},
             {"activated", wants_activation(request)}};
+    result["pictures"] = scanner_calibration_pictures(store_, job.job_id(), report, targets, lasers, options.hole_pitch_mm,
+                                                      laser_frames, cell_.setup.stripe);
+    return result;
   }
 
   void stop_now() override { cell_.devices.stop_motion(); }
@@ -237,7 +243,8 @@ class CalibrateTcpJob final : public JobKind {
     cell_.devices.require_ready({"robot", "camera"});
     const double speed = request.value("speed_mm_s", cell_.setup.travel_speed_mm_s);
     const int profiles_per_pose = request.value("profiles_per_pose", cell_.setup.tcp_profiles_per_pose);
-    ProfileCamera camera(*cell_.devices.camera, *in_use.scanner, cell_.setup.stripe);
+    FrameSampler frames;
+    ProfileCamera camera(*cell_.devices.camera, *in_use.scanner, cell_.setup.stripe, &frames);
     camera.start(cell_.setup.camera);
     calib::TcpDataset dataset;
     dataset.sphere_radius_mm = cell_.setup.sphere_radius_mm;
@@ -288,6 +295,8 @@ class CalibrateTcpJob final : public JobKind {
     result["calibration_id"] = id;
     result["flange_from_scanner"] = calib::pose_to_json(*report.flange_from_scanner);
     result["activated"] = wants_activation(request);
+    result["pictures"] = tcp_calibration_pictures(store_, job.job_id(), dataset.observations, report, *in_use.scanner,
+                                                  frames, cell_.setup.stripe);
     return result;
   }
 
@@ -345,6 +354,7 @@ class CalibrateTurntableJob final : public JobKind {
     const std::size_t spheres = cell_.setup.table_spheres_table_mm.size();
     const std::size_t steps = spheres * angles.size();
     std::size_t step = 0;
+    FrameSampler frames;
     for (std::size_t sphere = 0; sphere < spheres; ++sphere) {
       if (cell_.setup.operator_moves_table_sphere && sphere > 0) {
         move_table(job, cell_, angles.front());
@@ -353,7 +363,7 @@ class CalibrateTurntableJob final : public JobKind {
                               std::to_string(p.x()) + ", " + std::to_string(p.y()) + ", " + std::to_string(p.z()) +
                               " mm), then resume the job");
       }
-      ProfileCamera camera(*cell_.devices.camera, *in_use.scanner, cell_.setup.stripe);
+      ProfileCamera camera(*cell_.devices.camera, *in_use.scanner, cell_.setup.stripe, &frames);
       camera.start(cell_.setup.camera);
       for (const double angle : angles) {
         job.report_progress(0.9 * double(step++) / steps, "sphere " + std::to_string(sphere + 1) + " of " +
@@ -402,6 +412,8 @@ class CalibrateTurntableJob final : public JobKind {
     result["calibration_id"] = id;
     result["base_from_table"] = calib::pose_to_json(joint.base_from_table);
     result["activated"] = wants_activation(request);
+    result["pictures"] = turntable_calibration_pictures(store_, job.job_id(), dataset.observations, joint, options,
+                                                        *in_use.scanner, frames, cell_.setup.stripe);
     return result;
   }
 

@@ -7,6 +7,7 @@
 
 #include "calib/dataset_json.h"
 #include "drivers/device_error.h"
+#include "jobs/job_pictures.h"
 #include "optics/laser_plane.h"
 
 namespace scancell::jobs {
@@ -187,8 +188,8 @@ optics::ImageView image_view(const drivers::Frame& frame) {
 }
 
 ProfileCamera::ProfileCamera(drivers::Camera& camera, const calib::ScannerCalibration& scanner,
-                             const optics::StripeExtractorOptions& stripe)
-    : camera_(camera), scanner_(scanner), extractor_(stripe) {}
+                             const optics::StripeExtractorOptions& stripe, FrameSampler* frames)
+    : camera_(camera), scanner_(scanner), extractor_(stripe), frames_(frames) {}
 
 void ProfileCamera::start(const drivers::CameraSettings& settings) {
   drivers::CameraSettings triggered = settings;
@@ -202,6 +203,7 @@ void ProfileCamera::start(const drivers::CameraSettings& settings) {
 
 ProfileCamera::Profile ProfileCamera::take() {
   const drivers::Frame frame = camera_.trigger_frame(drivers::deadline_in(kRequestBudget));
+  if (frames_) frames_->offer(frame);
   Profile profile;
   profile.mid_exposure_time_s = frame.mid_exposure_time_s;
   extractor_.extract(image_view(frame), profile.stripe);

@@ -22,6 +22,8 @@
 
 namespace scancell::jobs {
 
+class FrameSampler;  // jobs/job_pictures.h
+
 // Everything a job of the cell needs, owned by the daemon.
 struct CellContext {
   CellDevices& devices;
@@ -65,8 +67,9 @@ void move_stage(JobContext& job, const CellContext& cell, double position_mm);
 // Software-triggered frames with the laser on, and their stripes triangulated into scanner-frame points.
 class ProfileCamera {
  public:
+  // `frames`, when given, keeps a sample of the frames taken (for the job's stripe picture).
   ProfileCamera(drivers::Camera& camera, const calib::ScannerCalibration& scanner,
-                const optics::StripeExtractorOptions& stripe);
+                const optics::StripeExtractorOptions& stripe, FrameSampler* frames = nullptr);
   // Configures software trigger, switches the laser on (light off) and starts the stream.
   void start(const drivers::CameraSettings& settings);
   // One frame, its stripe and its points (scanner frame).
@@ -88,6 +91,7 @@ class ProfileCamera {
   drivers::Camera& camera_;
   const calib::ScannerCalibration& scanner_;
   optics::StripeExtractor extractor_;
+  FrameSampler* frames_ = nullptr;
   bool started_ = false;
 };
 

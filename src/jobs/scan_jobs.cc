@@ -13,6 +13,7 @@
 #include "calib/sphere_pose_planner.h"
 #include "drivers/device_error.h"
 #include "jobs/calibration_jobs.h"
+#include "jobs/job_pictures.h"
 #include "scan/profile_pipeline.h"
 #include "scan/scan_planner.h"
 #include "scan/streaming_ply_writer.h"
@@ -156,6 +157,7 @@ class ScanJob final : public JobKind {
     const CalibrationsInUse in_use = load_calibrations(store_, request, kNeedScanner | kNeedTcp | kNeedTurntable);
     const PassPlan plan = make_plan(request, in_use);
     cell_.devices.require_ready({"robot", "camera", "turntable"});
+    frames_.clear();
     const bool continuous = request.value("mode", "continuous") == "continuous";
     const scan::OutputFrame frame = scan::output_frame_from_string(request.value("frame", "base"));
     const Json header = {{"format", kRecordingFormat},
@@ -230,6 +232,8 @@ class ScanJob final : public JobKind {
                                       (camera_after.frames_dropped - camera_before.frames_dropped);
     result["kept_length_fraction"] = plan.kept_length_fraction;
     result["plan_notes"] = plan.notes;
+    result["pictures"] = scan_pictures(store_, job.job_id(), "Scan, job " + std::to_string(job.job_id()), result["path"],
+                                       scan::to_string(frame), &frames_, cell_.setup.stripe);
     return result;
   }
 
@@ -285,7 +289,8 @@ class ScanJob final : public JobKind {
     camera.stop_stream(drivers::deadline_in(3s));
   }
 
-  static scan::PipelineFrame to_pipeline_frame(drivers::Frame& frame, double angle_rad) {
+  scan::PipelineFrame to_pipeline_frame(drivers::Frame& frame, double angle_rad) {
+    frames_.offer(frame);  // before its pixels move on: a sample for the stripe picture
     scan::PipelineFrame input;
     input.pixels = std::move(frame.pixels);
     input.width_px = frame.width;
@@ -353,6 +358,7 @@ class ScanJob final : public JobKind {
 
   CellContext cell_;
   store::CellStore& store_;
+  FrameSampler frames_;  // of the job running now (hardware jobs run one at a time)
 };
 
 // ---------------------------------------------------------------------------------------------------------
@@ -380,7 +386,8 @@ class ValidateJob final : public JobKind {
     const double speed = request.value("speed_mm_s", cell_.setup.travel_speed_mm_s);
     const calib::SyntheticScannerModel scanner = planning_scanner_model(*in_use.scanner, cell_.setup.depth_of_field_mm);
     const scan::CellCalibration calibration = cell_calibration(in_use);
-    ProfileCamera camera(*cell_.devices.camera, *in_use.scanner, cell_.setup.stripe);
+    FrameSampler frames;
+    ProfileCamera camera(*cell_.devices.camera, *in_use.scanner, cell_.setup.stripe, &frames);
     camera.start(cell_.setup.camera);
     const std::size_t steps = table_angles.size() + (ball_bar ? 2 : 0);
     std::size_t step = 0;
@@ -448,6 +455,8 @@ class ValidateJob final : public JobKind {
     record.complete = true;
     record.crc32_hex = crc32_of_file(store_.state_directory() / record.path);
     result["cloud_id"] = store_.add_cloud(record);
+    result["pictures"] = scan_pictures(store_, job.job_id(), "Validation, job " + std::to_string(job.job_id()) + ": the merged sphere",
+                                       record.path, "base", &frames, cell_.setup.stripe);
     return result;
   }
 
@@ -558,6 +567,8 @@ class ReprocessJob final : public JobKind {
     Json result = output.finish();
     result["source_job_id"] = source;
     result["profiles_without_pose"] = skipped;
+    result["pictures"] = scan_pictures(store_, job.job_id(), "Reprocessed scan, job " + std::to_string(job.job_id()),
+                                       result["path"], scan::to_string(frame), nullptr, optics::StripeExtractorOptions{});
     return result;
   }
 

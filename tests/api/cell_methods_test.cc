@@ -36,10 +36,63 @@ class SleepJob : public jobs::JobKind {
   }
 };
 
+// Writes a picture file as a job does (jobs/job_pictures.h) and lists it, one that was not made, and one
+// whose path leaves reports/ (as a hand-edited database could have it).
+class PictureJob : public jobs::JobKind {
+ public:
+  explicit PictureJob(std::filesystem::path state, std::string content) : state_(std::move(state)), content_(std::move(content)) {}
+  std::string name() const override { return "pictures"; }
+  bool uses_hardware() const override { return false; }
+  void validate(const Json&) const override {}
+  Json run(jobs::JobContext& context, const Json&) override {
+    const std::string path = "reports/job-" + std::to_string(context.job_id()) + "-report.png";
+    std::ofstream(state_ / path, std::ios::binary) << content_;
+    return {{"pictures", {{{"name", "report"}, {"path", path}, {"bytes", content_.size()}},
+                          {{"name", "stripe"}, {"error", "the job kept no camera frame"}},
+                          {{"name", "outside"}, {"path", "clouds/c.ply"}}}}};
+  }
+
+ private:
+  std::filesystem::path state_;
+  std::string content_;
+};
+
+// Base64 decoded test-side, independent of the encoder under test (a lookup table).
+std::string decode_base64(const std::string& data) {
+  std::string decoded;
+  int value = 0, bits = -8;
+  for (char c : data) {
+    if (c == '=') break;
+    const auto position = std::string("ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/").find(c);
+    value = (value << 6) + static_cast<int>(position);
+    bits += 6;
+    if (bits >= 0) {
+      decoded.push_back(static_cast<char>((value >> bits) & 0xFF));
+      bits -= 8;
+    }
+  }
+  return decoded;
+}
+
+std::string crc32_of(const std::string& data) {
+  const uLong crc = ::crc32(0L, reinterpret_cast<const Bytef*>(data.data()), static_cast<uInt>(data.size()));
+  char hex[9];
+  std::snprintf(hex, sizeof hex, "%08lx", static_cast<unsigned long>(crc));
+  return hex;
+}
+
+// Some bytes that are not all alike (so a chunk at the wrong offset shows).
+std::string test_content(std::size_t size) {
+  std::string content(size, '\0');
+  for (std::size_t i = 0; i < content.size(); ++i) content[i] = static_cast<char>((i * 7919) % 251);
+  return content;
+}
+
 class CellMethodsTest : public ::testing::Test {
  protected:
   void SetUp() override {
     runner.add_kind(std::make_unique<SleepJob>());
+    runner.add_kind(std::make_unique<PictureJob>(directory.path(), picture_content));
     runner.start();
     methods.set_token("t0ken");
     CellInfo info;
@@ -54,8 +107,26 @@ class CellMethodsTest : public ::testing::Test {
     return Json::parse(*methods.handle_line(request.dump(), {}));
   }
   int error_code_of(const Json& reply) { return reply.contains("error") ? reply["error"]["code"].get<int>() : 0; }
+  // Reads a file through `method` in chunks of `length`, checking each chunk's length and CRC-32.
+  std::string read_in_chunks(const std::string& method, Json params, std::int64_t length) {
+    std::string reassembled;
+    std::int64_t offset = 0;
+    for (int chunk = 0; chunk < 10; ++chunk) {
+      params["offset"] = offset;
+      params["length"] = length;
+      const Json reply = call(method, params)["result"];
+      const std::string decoded = decode_base64(reply["data"]);
+      EXPECT_EQ(decoded.size(), reply["length"].get<std::size_t>());
+      EXPECT_EQ(reply["crc32"], crc32_of(decoded));
+      reassembled += decoded;
+      offset += static_cast<std::int64_t>(decoded.size());
+      if (reply["eof"]) break;
+    }
+    return reassembled;
+  }
 
   testing::TempDirectory directory;
+  const std::string picture_content = test_content(700'000);
   store::CellStore store{directory.path()};
   jobs::JobRunner runner{store};
   MethodTable methods;
@@ -123,8 +194,7 @@ TEST_F(CellMethodsTest, CalibrationsListGetActivate) {
 }
 
 TEST_F(CellMethodsTest, CloudReadInChunksWithChecksums) {
-  std::string content(1'300'000, '\0');
-  for (std::size_t i = 0; i < content.size(); ++i) content[i] = static_cast<char>((i * 7919) % 251);
+  const std::string content = test_content(1'300'000);
   std::ofstream(directory / "clouds" / "c.ply", std::ios::binary) << content;
   store::CloudRecord record;
   record.path = "clouds/c.ply";
@@ -134,34 +204,7 @@ TEST_F(CellMethodsTest, CloudReadInChunksWithChecksums) {
   const Json info = call("cloud.info", {{"id", id}})["result"];
   EXPECT_EQ(info["file_bytes"], content.size());
 
-  std::string reassembled;
-  std::int64_t offset = 0;
-  for (int chunk = 0; chunk < 10; ++chunk) {
-    const Json reply = call("cloud.read", {{"id", id}, {"offset", offset}, {"length", 500000}})["result"];
-    const std::string data = reply["data"];
-    // Decode base64 (test-side, independent of the encoder under test: via a lookup table).
-    std::string decoded;
-    int value = 0, bits = -8;
-    for (char c : data) {
-      if (c == '=') break;
-      const auto position = std::string("ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/").find(c);
-      value = (value << 6) + static_cast<int>(position);
-      bits += 6;
-      if (bits >= 0) {
-        decoded.push_back(static_cast<char>((value >> bits) & 0xFF));
-        bits -= 8;
-      }
-    }
-    EXPECT_EQ(decoded.size(), reply["length"].get<std::size_t>());
-    const uLong crc = ::crc32(0L, reinterpret_cast<const Bytef*>(decoded.data()), static_cast<uInt>(decoded.size()));
-    char hex[9];
-    std::snprintf(hex, sizeof hex, "%08lx", static_cast<unsigned long>(crc));
-    EXPECT_EQ(reply["crc32"], hex);
-    reassembled += decoded;
-    offset += static_cast<std::int64_t>(decoded.size());
-    if (reply["eof"]) break;
-  }
-  EXPECT_EQ(reassembled, content);
+  EXPECT_EQ(read_in_chunks("cloud.read", {{"id", id}}, 500000), content);
   EXPECT_EQ(error_code_of(call("cloud.read", {{"id", id}, {"length", 10'000'000}})), error_code::kInvalidParams);
   EXPECT_EQ(error_code_of(call("cloud.read", {{"id", id}, {"offset", 99'000'000}})), error_code::kInvalidParams);
 
@@ -170,6 +213,52 @@ TEST_F(CellMethodsTest, CloudReadInChunksWithChecksums) {
   EXPECT_EQ(call("cloud.export", {{"id", id}, {"path", target}}, true)["result"]["bytes"], content.size());
   EXPECT_EQ(error_code_of(call("cloud.export", {{"id", id}, {"path", target}}, true)), error_code::kInvalidParams);
   EXPECT_TRUE(call("cloud.export", {{"id", id}, {"path", target}, {"overwrite", true}}, true).contains("result"));
+}
+
+TEST_F(CellMethodsTest, PicturesOfAJobAreListedAndReadInChunksWithChecksums) {
+  const auto id = call("job.submit", {{"job", {{"kind", "pictures"}}}}, true)["result"]["id"].get<std::int64_t>();
+  for (int i = 0; i < 400 && store.job(id)->state != "succeeded"; ++i) std::this_thread::sleep_for(5ms);
+  ASSERT_EQ(store.job(id)->state, "succeeded");
+  const Json listed = call("picture.list", {{"job_id", id}})["result"];
+  ASSERT_EQ(listed["pictures"].size(), 3u) << listed.dump();
+  EXPECT_EQ(listed["pictures"][0]["name"], "report");
+  EXPECT_EQ(listed["pictures"][0]["path"], "reports/job-" + std::to_string(id) + "-report.png");
+  EXPECT_EQ(listed["pictures"][1]["error"], "the job kept no camera frame");
+  // A path outside reports/ is not served, even though the file exists.
+  EXPECT_FALSE(listed["pictures"][2].contains("path"));
+  EXPECT_EQ(listed["pictures"][2]["error"], "not a picture of the state directory");
+  EXPECT_EQ(read_in_chunks("picture.read", {{"job_id", id}, {"name", "report"}}, 300000), picture_content);
+}
+
+TEST_F(CellMethodsTest, PictureMethodsRefuseBadInputClearly) {
+  std::ofstream(directory / "clouds" / "c.ply") << "ply";
+  const auto id = call("job.submit", {{"job", {{"kind", "pictures"}}}}, true)["result"]["id"].get<std::int64_t>();
+  for (int i = 0; i < 400 && store.job(id)->state != "succeeded"; ++i) std::this_thread::sleep_for(5ms);
+  const auto message_of = [](const Json& reply) { return reply["error"]["message"].get<std::string>(); };
+  EXPECT_EQ(error_code_of(call("picture.list", {{"job_id", 999}})), error_code::kJobNotFound);
+  EXPECT_EQ(error_code_of(call("picture.list")), error_code::kInvalidParams);
+  EXPECT_EQ(error_code_of(call("picture.list", {{"job_id", "one"}})), error_code::kInvalidParams);
+  EXPECT_EQ(error_code_of(call("picture.list", {{"job_id", id}, {"junk", 1}})), error_code::kInvalidParams);
+  EXPECT_EQ(error_code_of(call("picture.read", {{"job_id", id}})), error_code::kInvalidParams);
+  const Json unknown = call("picture.read", {{"job_id", id}, {"name", "nope"}});
+  EXPECT_EQ(error_code_of(unknown), error_code::kNotFound);
+  EXPECT_NE(message_of(unknown).find("it has: report, stripe, outside"), std::string::npos) << unknown.dump();
+  const Json not_made = call("picture.read", {{"job_id", id}, {"name", "stripe"}});
+  EXPECT_EQ(error_code_of(not_made), error_code::kNotFound);
+  EXPECT_NE(message_of(not_made).find("the job kept no camera frame"), std::string::npos);
+  EXPECT_EQ(error_code_of(call("picture.read", {{"job_id", id}, {"name", "outside"}})), error_code::kNotFound);
+  EXPECT_EQ(error_code_of(call("picture.read", {{"job_id", id}, {"name", "report"}, {"offset", -1}})),
+            error_code::kInvalidParams);
+  EXPECT_EQ(error_code_of(call("picture.read", {{"job_id", id}, {"name", "report"}, {"offset", 800'000}})),
+            error_code::kInvalidParams);
+  EXPECT_EQ(error_code_of(call("picture.read", {{"job_id", id}, {"name", "report"}, {"length", 10'000'000}})),
+            error_code::kInvalidParams);
+  // A job without pictures lists none; a deleted file is reported missing.
+  const auto sleep_id = call("job.submit", {{"job", {{"kind", "sleep"}, {"ms", 0}}}}, true)["result"]["id"].get<std::int64_t>();
+  EXPECT_TRUE(call("picture.list", {{"job_id", sleep_id}})["result"]["pictures"].empty());
+  std::filesystem::remove(directory / ("reports/job-" + std::to_string(id) + "-report.png"));
+  EXPECT_EQ(call("picture.list", {{"job_id", id}})["result"]["pictures"][0]["error"], "the file is missing");
+  EXPECT_EQ(error_code_of(call("picture.read", {{"job_id", id}, {"name", "report"}})), error_code::kNotFound);
 }
 
 TEST(Base64, MatchesRfc4648Vectors) {

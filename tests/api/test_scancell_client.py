@@ -106,6 +106,45 @@ class ClientAgainstDaemon(unittest.TestCase):
         self.assertFalse(os.path.exists(output2))
         self.assertFalse(os.path.exists(output2 + ".part"))
 
+    def test_pictures_are_listed_and_fetched_verified(self):
+        state = os.path.join(self.directory.name, "state")
+        content = bytes((i * 31) % 253 for i in range(700_000))  # more than one chunk
+        with open(os.path.join(state, "reports", "job-1-report.png"), "wb") as file:
+            file.write(content)
+        pictures = [{"name": "report", "path": "reports/job-1-report.png", "bytes": len(content),
+                     "crc32": f"{zlib.crc32(content) & 0xffffffff:08x}", "width_px": 1280, "height_px": 960},
+                    {"name": "stripe", "error": "the job kept no camera frame"}]
+        with sqlite3.connect(os.path.join(state, "scancell.db")) as database:
+            database.execute("INSERT INTO jobs (kind, state, request, result, created_unix_s) "
+                             "VALUES ('calibrate_tcp', 'succeeded', '{}', ?, 0)", (json.dumps({"pictures": pictures}),))
+        code, out, _ = self.run_client("pictures", "1")
+        self.assertEqual(code, 0)
+        self.assertIn("report: 1280x960 PNG, 700000 bytes", out)
+        self.assertIn("stripe: not made (the job kept no camera frame)", out)
+        output = os.path.join(self.directory.name, "report.png")
+        code, out, _ = self.run_client("fetch-picture", "1", "report", "-o", output)
+        self.assertEqual(code, 0, out)
+        with open(output, "rb") as file:
+            self.assertEqual(file.read(), content)
+        folder = os.path.join(self.directory.name, "all")
+        os.mkdir(folder)
+        code, out, _ = self.run_client("pictures", "1", "-d", folder)
+        self.assertEqual(code, 0)
+        self.assertEqual(sorted(os.listdir(folder)), ["job-1-report.png"])
+        # A picture that was not made, or does not exist, is refused with the daemon's reason.
+        code, _, _ = self.run_client("fetch-picture", "1", "stripe", "-o", output)
+        self.assertEqual(code, scancell_client.EXIT_RPC_ERROR)
+        self.assertEqual(scancell_client.main(["--port", str(self.port), "fetch-picture", "1", "nope", "-o", output]),
+                         scancell_client.EXIT_RPC_ERROR)
+        # A whole-file checksum that does not match leaves nothing behind.
+        pictures[0]["crc32"] = "00000000"
+        with sqlite3.connect(os.path.join(state, "scancell.db")) as database:
+            database.execute("UPDATE jobs SET result = ? WHERE id = 1", (json.dumps({"pictures": pictures}),))
+        output2 = os.path.join(self.directory.name, "report2.png")
+        self.assertEqual(self.run_client_catching("fetch-picture", "1", "report", "-o", output2)[0],
+                         scancell_client.EXIT_CHECKSUM)
+        self.assertFalse(os.path.exists(output2) or os.path.exists(output2 + ".part"))
+
     def run_client_catching(self, *arguments):
         try:
             return self.run_client(*arguments)
