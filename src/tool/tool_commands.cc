@@ -11,6 +11,7 @@ int run_reconstruct(const std::vector<std::string>& arguments);
 int run_stripe(const std::vector<std::string>& arguments);
 int run_calibrate_scanner(const std::vector<std::string>& arguments);
 int run_triangulate(const std::vector<std::string>& arguments);
+int run_preview(const std::vector<std::string>& arguments);
 
 const std::vector<Command>& commands() {
   static const std::vector<Command> table = {
@@ -22,6 +23,9 @@ const std::vector<Command>& commands() {
        "base_from_table from sphere scans at several table angles", run_calibrate_turntable},
       {"fit-sphere", "CLOUD.(ply|xyz) [--radius-mm R] [--output FILE]", "geometric sphere fit of a point cloud",
        run_fit_sphere},
+      {"preview", "CLOUD.(ply|xyz) --output PICTURE.png [--title T] [--frame NAME] "
+                  "[--sphere-center X,Y,Z --sphere-radius-mm R]",
+       "the scan preview picture of a cloud (three views), by height or by distance to a sphere", run_preview},
       {"reconstruct", "RECORDING.(json|jsonl) --tcp FILE [--turntable FILE] [--scanner FILE] --output CLOUD.(ply|xyz|pcd) "
                       "[--frame base|table] "
                       "[--time-offset-s T] [--max-pose-gap-s G]",

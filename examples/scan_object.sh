@@ -1,0 +1,30 @@
+#!/usr/bin/env bash
+# Scans an object with the active calibrations and fetches the result: the cloud (binary PLY, checksum
+# verified) and the job's pictures (scan preview, a camera frame with its stripe).
+#
+# usage: examples/scan_object.sh OUTPUT_DIR [SCAN_JOB.json]   (default config/examples/scan_box.json)
+# Connection and exit codes as examples/calibrate_cell.sh. Prints the path of the cloud on success.
+set -uo pipefail
+here=$(cd "$(dirname "$0")" && pwd)
+root=$(dirname "$here")
+if [ $# -lt 1 ]; then
+  echo "usage: $0 OUTPUT_DIR [SCAN_JOB.json]" >&2
+  exit 2
+fi
+output=$1
+job_file=${2:-$root/config/examples/scan_box.json}
+mkdir -p "$output"
+client=(/usr/bin/python3 "$root/api/scancell_client.py" --timeout 30)
+
+echo "== $(basename "$job_file")" >&2
+job=$("${client[@]}" submit "$job_file" --watch --wait-timeout 3600)
+code=$?
+[ -n "$job" ] && "${client[@]}" job "$job" >"$output/job-$job.json"
+if [ $code -ne 0 ]; then
+  echo "scan_object: the scan did not succeed (exit $code); job record in $output/job-$job.json" >&2
+  exit $code
+fi
+cloud=$(/usr/bin/python3 -c 'import json, sys; print(json.load(open(sys.argv[1]))["result"]["cloud_id"])' "$output/job-$job.json")
+"${client[@]}" fetch "$cloud" -o "$output/scan-job-$job.ply" >&2 || exit $?
+"${client[@]}" pictures "$job" -d "$output" >&2 || exit $?
+echo "$output/scan-job-$job.ply"
