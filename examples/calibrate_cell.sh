@@ -31,7 +31,7 @@ run_job() {  # run_job JOB_FILE: submits, shows progress, fetches the pictures; 
     "${client[@]}" job "$job" >"$output/job-$job.json"
   fi
   if [ $code -ne 0 ]; then
-    echo "calibrate_cell: $(basename "$file") did not succeed (exit $code); job record in $output/job-$job.json" >&2
+    echo "calibrate_cell: $(basename "$file") did not succeed (exit $code)${job:+; job record in $output/job-$job.json}" >&2
     exit $code
   fi
   echo "$job"

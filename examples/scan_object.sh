@@ -21,7 +21,7 @@ job=$("${client[@]}" submit "$job_file" --watch --wait-timeout 3600)
 code=$?
 [ -n "$job" ] && "${client[@]}" job "$job" >"$output/job-$job.json"
 if [ $code -ne 0 ]; then
-  echo "scan_object: the scan did not succeed (exit $code); job record in $output/job-$job.json" >&2
+  echo "scan_object: the scan did not succeed (exit $code)${job:+; job record in $output/job-$job.json}" >&2
   exit $code
 fi
 cloud=$(/usr/bin/python3 -c 'import json, sys; print(json.load(open(sys.argv[1]))["result"]["cloud_id"])' "$output/job-$job.json")
