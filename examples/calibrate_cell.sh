@@ -8,16 +8,11 @@
 # Exit code: 0 when all calibrations succeeded, else the client's code of the step that failed
 # (1 refused, 3 no connection, 4 job failed, 5 cancelled, 7 timed out; see api/scancell_client.py).
 set -uo pipefail
-here=$(cd "$(dirname "$0")" && pwd)
-root=$(dirname "$here")
-if [ $# -lt 1 ]; then
-  echo "usage: $0 OUTPUT_DIR [--skip-turntable]" >&2
-  exit 2
-fi
+source "$(dirname "$0")/common.sh"
+usage_unless_arguments 1 "OUTPUT_DIR [--skip-turntable]" "$@"
 output=$1
 skip_turntable=${2:-}
 mkdir -p "$output"
-client=(/usr/bin/python3 "$root/api/scancell_client.py" --timeout 30)
 
 "${client[@]}" ping || exit $?
 

@@ -5,16 +5,11 @@
 # usage: examples/scan_object.sh OUTPUT_DIR [SCAN_JOB.json]   (default config/examples/scan_box.json)
 # Connection and exit codes as examples/calibrate_cell.sh. Prints the path of the cloud on success.
 set -uo pipefail
-here=$(cd "$(dirname "$0")" && pwd)
-root=$(dirname "$here")
-if [ $# -lt 1 ]; then
-  echo "usage: $0 OUTPUT_DIR [SCAN_JOB.json]" >&2
-  exit 2
-fi
+source "$(dirname "$0")/common.sh"
+usage_unless_arguments 1 "OUTPUT_DIR [SCAN_JOB.json]" "$@"
 output=$1
 job_file=${2:-$root/config/examples/scan_box.json}
 mkdir -p "$output"
-client=(/usr/bin/python3 "$root/api/scancell_client.py" --timeout 30)
 
 echo "== $(basename "$job_file")" >&2
 job=$("${client[@]}" submit "$job_file" --watch --wait-timeout 3600)

@@ -72,6 +72,25 @@ void add_sphere_residuals(const std::vector<Observation>& observations, const ca
 
 }  // namespace
 
+Json write_stripe_overlay(const store::CellStore& store, std::int64_t job_id, const FrameSampler& frames,
+                          const optics::StripeExtractorOptions& stripe);
+
+namespace {
+// A calibration job's two pictures: its report (drawn from what `build` fills in) and its stripe overlay.
+template <typename Build>
+Json calibration_pictures(const store::CellStore& store, std::int64_t job_id, const FrameSampler& frames,
+                          const optics::StripeExtractorOptions& stripe, Build&& build) {
+  Json pictures = Json::array();
+  pictures.push_back(save(store, job_id, "report", [&] {
+    report::CalibrationReportData data;
+    build(data);
+    return report::render_calibration_report(data);
+  }));
+  pictures.push_back(write_stripe_overlay(store, job_id, frames, stripe));
+  return pictures;
+}
+}  // namespace
+
 // ---------------------------------------------------------------------------------------------------------
 void FrameSampler::offer(const drivers::Frame& frame) {
   if (seen_++ % stride_ != 0) return;
@@ -128,10 +147,8 @@ Json scanner_calibration_pictures(const store::CellStore& store, std::int64_t jo
                                   const std::vector<calib::TargetView>& targets,
                                   const std::vector<calib::LaserView>& lasers, double hole_pitch_mm,
                                   const FrameSampler& frames, const optics::StripeExtractorOptions& stripe) {
-  Json pictures = Json::array();
-  pictures.push_back(save(store, job_id, "report", [&] {
+  return calibration_pictures(store, job_id, frames, stripe, [&](report::CalibrationReportData& data) {
     const optics::CameraModel& camera = *report.camera;
-    report::CalibrationReportData data;
     data.title = "Scanner calibration, job " + std::to_string(job_id) + " (" + calib::to_string(report.model) + " model)";
     data.summary_lines = {
         "reprojection RMS " + number_text(report.reprojection.rms_px, 4) + " px over " +
@@ -175,10 +192,7 @@ Json scanner_calibration_pictures(const store::CellStore& store, std::int64_t jo
                        {"stage dir x", report.stage_direction.x(), std::nan(""), ""},
                        {"stage dir y", report.stage_direction.y(), std::nan(""), ""}};
     data.parameter_note = "The scanner calibration does not estimate a covariance yet (issue 8, unfinished).";
-    return report::render_calibration_report(data);
-  }));
-  pictures.push_back(write_stripe_overlay(store, job_id, frames, stripe));
-  return pictures;
+  });
 }
 
 // ---------------------------------------------------------------------------------------------------------
@@ -186,11 +200,9 @@ Json tcp_calibration_pictures(const store::CellStore& store, std::int64_t job_id
                               const std::vector<calib::TcpObservation>& observations,
                               const calib::TcpCalibrationReport& report, const calib::ScannerCalibration& scanner,
                               const FrameSampler& frames, const optics::StripeExtractorOptions& stripe) {
-  Json pictures = Json::array();
-  pictures.push_back(save(store, job_id, "report", [&] {
+  return calibration_pictures(store, job_id, frames, stripe, [&](report::CalibrationReportData& data) {
     if (!report.flange_from_scanner) throw std::runtime_error("the TCP calibration has no result");
     const Isometry3& flange_from_scanner = *report.flange_from_scanner;
-    report::CalibrationReportData data;
     data.title = "TCP calibration, job " + std::to_string(job_id);
     add_sphere_residuals(observations, scanner,
                          [&](const calib::TcpObservation& o, const Vector3& p) {
@@ -219,10 +231,7 @@ Json tcp_calibration_pictures(const store::CellStore& store, std::int64_t job_id
                        {"X rot z", rotation_vector_deg.z(), sigma(2) * to_deg, "deg"},
                        {"sphere r", report.sphere_radius_mm, std::nan(""), "mm"}};
     data.parameter_note = "rot: X's rotation vector; its sigma is of a small left rotation (flange frame)";
-    return report::render_calibration_report(data);
-  }));
-  pictures.push_back(write_stripe_overlay(store, job_id, frames, stripe));
-  return pictures;
+  });
 }
 
 // ---------------------------------------------------------------------------------------------------------
@@ -232,9 +241,7 @@ Json turntable_calibration_pictures(const store::CellStore& store, std::int64_t 
                                     const calib::TurntableCalibrationOptions& options,
                                     const calib::ScannerCalibration& scanner, const FrameSampler& frames,
                                     const optics::StripeExtractorOptions& stripe) {
-  Json pictures = Json::array();
-  pictures.push_back(save(store, job_id, "report", [&] {
-    report::CalibrationReportData data;
+  return calibration_pictures(store, job_id, frames, stripe, [&](report::CalibrationReportData& data) {
     data.title = "Turntable calibration, job " + std::to_string(job_id);
     scan::CellCalibration cell;
     cell.flange_from_scanner = options.flange_from_scanner;
@@ -284,10 +291,7 @@ Json turntable_calibration_pictures(const store::CellStore& store, std::int64_t 
                                  report.angle_offsets_deg[i], std::nan(""), "deg"});
     }
     data.parameter_note = "The turntable fit does not estimate a covariance yet (issue 8, unfinished).";
-    return report::render_calibration_report(data);
-  }));
-  pictures.push_back(write_stripe_overlay(store, job_id, frames, stripe));
-  return pictures;
+  });
 }
 
 // ---------------------------------------------------------------------------------------------------------
