@@ -2,13 +2,14 @@
 # Scans an object with the active calibrations and fetches the result: the cloud (binary PLY, checksum
 # verified) and the job's pictures (scan preview, a camera frame with its stripe).
 #
-# usage: examples/scan_object.sh OUTPUT_DIR [SCAN_JOB.json]   (default config/examples/scan_box.json)
+# usage: examples/scan_object.sh OUTPUT_DIR [SCAN_JOB.json]   (default config/examples/scan_mould.json: a patch
+# of the simulated cell's mould from three table angles)
 # Connection and exit codes as examples/calibrate_cell.sh. Prints the path of the cloud on success.
 set -uo pipefail
 source "$(dirname "$0")/common.sh"
 usage_unless_arguments 1 "OUTPUT_DIR [SCAN_JOB.json]" "$@"
 output=$1
-job_file=${2:-$root/config/examples/scan_box.json}
+job_file=${2:-$root/config/examples/scan_mould.json}
 mkdir -p "$output"
 
 echo "== $(basename "$job_file")" >&2

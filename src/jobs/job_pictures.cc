@@ -196,45 +196,111 @@ Json scanner_calibration_pictures(const store::CellStore& store, std::int64_t jo
 }
 
 // ---------------------------------------------------------------------------------------------------------
+report::CalibrationReportData tcp_report_data(std::int64_t job_id, const std::vector<calib::TcpObservation>& observations,
+                                             const calib::TcpCalibrationReport& report,
+                                             const calib::ScannerCalibration& scanner) {
+  report::CalibrationReportData data;
+  if (!report.flange_from_scanner) throw std::runtime_error("the TCP calibration has no result");
+  const Isometry3& flange_from_scanner = *report.flange_from_scanner;
+  data.title = "TCP calibration, job " + std::to_string(job_id);
+  add_sphere_residuals(observations, scanner,
+                       [&](const calib::TcpObservation& o, const Vector3& p) {
+                         return (o.base_from_flange * flange_from_scanner * p - report.sphere_center_base_mm).norm() -
+                                report.sphere_radius_mm;
+                       },
+                       data);
+  data.summary_lines = {
+      "residual |base_from_flange * X * p - c| - r: RMS " + number_text(rms_of(data.residuals), 4) + " mm over " +
+          std::to_string(data.residuals.size()) + " points, " + std::to_string(observations.size()) +
+          " poses (solver's RMS " + number_text(report.rms_residual_mm, 4) + " mm)",
+      "1 sigma: translation " + number_text(report.translation_sigma_mm, 4) + " mm, rotation " +
+          number_text(report.rotation_sigma_deg, 4) + " deg (pose-clustered); Jacobian condition " +
+          number_text(report.observability.condition_number, 1),
+      "a small residual does not prove X right (DESIGN.md 2.3): judge it by validation"};
+  const Vector3 t = flange_from_scanner.translation();
+  const Eigen::AngleAxisd rotation(flange_from_scanner.rotation());
+  const Vector3 rotation_vector_deg = geometry::degrees_from_radians(rotation.angle()) * rotation.axis();
+  const auto sigma = [&](int i) { return std::sqrt(std::max(0.0, report.covariance(i, i))); };
+  const double to_deg = geometry::degrees_from_radians(1.0);
+  data.parameters = {{"X tx", t.x(), sigma(3), "mm"},
+                     {"X ty", t.y(), sigma(4), "mm"},
+                     {"X tz", t.z(), sigma(5), "mm"},
+                     {"X rot x", rotation_vector_deg.x(), sigma(0) * to_deg, "deg"},
+                     {"X rot y", rotation_vector_deg.y(), sigma(1) * to_deg, "deg"},
+                     {"X rot z", rotation_vector_deg.z(), sigma(2) * to_deg, "deg"},
+                     {"sphere r", report.sphere_radius_mm, std::nan(""), "mm"}};
+  data.parameter_note = "rot: X's rotation vector; its sigma is of a small left rotation (flange frame)";
+  return data;
+}
+
 Json tcp_calibration_pictures(const store::CellStore& store, std::int64_t job_id,
                               const std::vector<calib::TcpObservation>& observations,
                               const calib::TcpCalibrationReport& report, const calib::ScannerCalibration& scanner,
                               const FrameSampler& frames, const optics::StripeExtractorOptions& stripe) {
   return calibration_pictures(store, job_id, frames, stripe, [&](report::CalibrationReportData& data) {
-    if (!report.flange_from_scanner) throw std::runtime_error("the TCP calibration has no result");
-    const Isometry3& flange_from_scanner = *report.flange_from_scanner;
-    data.title = "TCP calibration, job " + std::to_string(job_id);
-    add_sphere_residuals(observations, scanner,
-                         [&](const calib::TcpObservation& o, const Vector3& p) {
-                           return (o.base_from_flange * flange_from_scanner * p - report.sphere_center_base_mm).norm() -
-                                  report.sphere_radius_mm;
-                         },
-                         data);
-    data.summary_lines = {
-        "residual |base_from_flange * X * p - c| - r: RMS " + number_text(rms_of(data.residuals), 4) + " mm over " +
-            std::to_string(data.residuals.size()) + " points, " + std::to_string(observations.size()) +
-            " poses (solver's RMS " + number_text(report.rms_residual_mm, 4) + " mm)",
-        "1 sigma: translation " + number_text(report.translation_sigma_mm, 4) + " mm, rotation " +
-            number_text(report.rotation_sigma_deg, 4) + " deg (pose-clustered); Jacobian condition " +
-            number_text(report.observability.condition_number, 1),
-        "a small residual does not prove X right (DESIGN.md 2.3): judge it by validation"};
-    const Vector3 t = flange_from_scanner.translation();
-    const Eigen::AngleAxisd rotation(flange_from_scanner.rotation());
-    const Vector3 rotation_vector_deg = geometry::degrees_from_radians(rotation.angle()) * rotation.axis();
-    const auto sigma = [&](int i) { return std::sqrt(std::max(0.0, report.covariance(i, i))); };
-    const double to_deg = geometry::degrees_from_radians(1.0);
-    data.parameters = {{"X tx", t.x(), sigma(3), "mm"},
-                       {"X ty", t.y(), sigma(4), "mm"},
-                       {"X tz", t.z(), sigma(5), "mm"},
-                       {"X rot x", rotation_vector_deg.x(), sigma(0) * to_deg, "deg"},
-                       {"X rot y", rotation_vector_deg.y(), sigma(1) * to_deg, "deg"},
-                       {"X rot z", rotation_vector_deg.z(), sigma(2) * to_deg, "deg"},
-                       {"sphere r", report.sphere_radius_mm, std::nan(""), "mm"}};
-    data.parameter_note = "rot: X's rotation vector; its sigma is of a small left rotation (flange frame)";
+    data = tcp_report_data(job_id, observations, report, scanner);
   });
 }
 
 // ---------------------------------------------------------------------------------------------------------
+report::CalibrationReportData turntable_report_data(std::int64_t job_id,
+                                                   const std::vector<calib::TurntableObservation>& observations,
+                                                   const calib::TurntableCalibrationReport& report,
+                                                   const calib::TurntableCalibrationOptions& options,
+                                                   const calib::ScannerCalibration& scanner) {
+  report::CalibrationReportData data;
+  data.title = "Turntable calibration, job " + std::to_string(job_id);
+  scan::CellCalibration cell;
+  cell.flange_from_scanner = options.flange_from_scanner;
+  cell.base_from_table = report.base_from_table;
+  // The joint method's offsets per commanded angle, when it estimated them (actual = commanded + offset).
+  std::map<long, double> offset_deg;
+  for (std::size_t i = 0; i < report.commanded_angles_deg.size() && i < report.angle_offsets_deg.size(); ++i) {
+    offset_deg[std::lround(report.commanded_angles_deg[i] * 1000.0)] = report.angle_offsets_deg[i];
+  }
+  add_sphere_residuals(
+      observations, scanner,
+      [&](const calib::TurntableObservation& o, const Vector3& p) {
+        double angle_deg = geometry::degrees_from_radians(o.table_angle_rad);
+        if (const auto it = offset_deg.find(std::lround(angle_deg * 1000.0)); it != offset_deg.end()) angle_deg += it->second;
+        // The point carried back to θ = 0 by equation (15), against its sphere's centre at θ = 0.
+        const Vector3 at_zero = scan::output_from_scanner(cell, o.base_from_flange, geometry::radians_from_degrees(angle_deg),
+                                                          scan::OutputFrame::kBaseAtZero) * p;
+        const auto sphere = static_cast<std::size_t>(o.sphere);
+        if (sphere >= report.sphere_centers_at_zero_base_mm.size()) return std::nan("");
+        return (at_zero - report.sphere_centers_at_zero_base_mm[sphere]).norm() - options.sphere_radius_mm;
+      },
+      data);
+  // A point of a sphere the fit has no centre for is left out rather than drawn as NaN.
+  const auto not_finite = [](double r) { return !std::isfinite(r); };
+  data.residuals.erase(std::remove_if(data.residuals.begin(), data.residuals.end(), not_finite), data.residuals.end());
+  data.image_residuals.erase(std::remove_if(data.image_residuals.begin(), data.image_residuals.end(),
+                                            [](const auto& r) { return !std::isfinite(r.residual); }),
+                             data.image_residuals.end());
+  for (auto& pose : data.per_pose) {
+    if (!std::isfinite(pose.rms)) pose.rms = 0.0;
+  }
+  data.summary_lines = {
+      "residual: distance of each point, turned back to table angle 0, to its sphere: RMS " +
+          number_text(rms_of(data.residuals), 4) + " mm over " + std::to_string(data.residuals.size()) +
+          " points (solver's RMS " + number_text(report.rms_residual_mm, 4) + " mm)",
+      "axis direction (" + number_text(report.axis_direction_base.x(), 5) + ", " +
+          number_text(report.axis_direction_base.y(), 5) + ", " + number_text(report.axis_direction_base.z(), 5) +
+          ") through (" + number_text(report.axis_point_base_mm.x(), 2) + ", " +
+          number_text(report.axis_point_base_mm.y(), 2) + ", " + number_text(report.axis_point_base_mm.z(), 2) + ") mm, base frame"};
+  const Vector3& a = report.axis_direction_base;
+  const Vector3& o = report.axis_point_base_mm;
+  data.parameters = {{"axis x", a.x(), std::nan(""), ""},  {"axis y", a.y(), std::nan(""), ""},
+                     {"axis z", a.z(), std::nan(""), ""},  {"point x", o.x(), std::nan(""), "mm"},
+                     {"point y", o.y(), std::nan(""), "mm"}, {"point z", o.z(), std::nan(""), "mm"}};
+  for (std::size_t i = 0; i < report.commanded_angles_deg.size() && i < report.angle_offsets_deg.size(); ++i) {
+    data.parameters.push_back({"offset at " + number_text(report.commanded_angles_deg[i], 0) + " deg",
+                               report.angle_offsets_deg[i], std::nan(""), "deg"});
+  }
+  data.parameter_note = "The turntable fit does not estimate a covariance yet (issue 8, unfinished).";
+  return data;
+}
+
 Json turntable_calibration_pictures(const store::CellStore& store, std::int64_t job_id,
                                     const std::vector<calib::TurntableObservation>& observations,
                                     const calib::TurntableCalibrationReport& report,
@@ -242,55 +308,7 @@ Json turntable_calibration_pictures(const store::CellStore& store, std::int64_t 
                                     const calib::ScannerCalibration& scanner, const FrameSampler& frames,
                                     const optics::StripeExtractorOptions& stripe) {
   return calibration_pictures(store, job_id, frames, stripe, [&](report::CalibrationReportData& data) {
-    data.title = "Turntable calibration, job " + std::to_string(job_id);
-    scan::CellCalibration cell;
-    cell.flange_from_scanner = options.flange_from_scanner;
-    cell.base_from_table = report.base_from_table;
-    // The joint method's offsets per commanded angle, when it estimated them (actual = commanded + offset).
-    std::map<long, double> offset_deg;
-    for (std::size_t i = 0; i < report.commanded_angles_deg.size() && i < report.angle_offsets_deg.size(); ++i) {
-      offset_deg[std::lround(report.commanded_angles_deg[i] * 1000.0)] = report.angle_offsets_deg[i];
-    }
-    add_sphere_residuals(
-        observations, scanner,
-        [&](const calib::TurntableObservation& o, const Vector3& p) {
-          double angle_deg = geometry::degrees_from_radians(o.table_angle_rad);
-          if (const auto it = offset_deg.find(std::lround(angle_deg * 1000.0)); it != offset_deg.end()) angle_deg += it->second;
-          // The point carried back to θ = 0 by equation (15), against its sphere's centre at θ = 0.
-          const Vector3 at_zero = scan::output_from_scanner(cell, o.base_from_flange, geometry::radians_from_degrees(angle_deg),
-                                                            scan::OutputFrame::kBaseAtZero) * p;
-          const auto sphere = static_cast<std::size_t>(o.sphere);
-          if (sphere >= report.sphere_centers_at_zero_base_mm.size()) return std::nan("");
-          return (at_zero - report.sphere_centers_at_zero_base_mm[sphere]).norm() - options.sphere_radius_mm;
-        },
-        data);
-    // A point of a sphere the fit has no centre for is left out rather than drawn as NaN.
-    const auto not_finite = [](double r) { return !std::isfinite(r); };
-    data.residuals.erase(std::remove_if(data.residuals.begin(), data.residuals.end(), not_finite), data.residuals.end());
-    data.image_residuals.erase(std::remove_if(data.image_residuals.begin(), data.image_residuals.end(),
-                                              [](const auto& r) { return !std::isfinite(r.residual); }),
-                               data.image_residuals.end());
-    for (auto& pose : data.per_pose) {
-      if (!std::isfinite(pose.rms)) pose.rms = 0.0;
-    }
-    data.summary_lines = {
-        "residual: distance of each point, turned back to table angle 0, to its sphere: RMS " +
-            number_text(rms_of(data.residuals), 4) + " mm over " + std::to_string(data.residuals.size()) +
-            " points (solver's RMS " + number_text(report.rms_residual_mm, 4) + " mm)",
-        "axis direction (" + number_text(report.axis_direction_base.x(), 5) + ", " +
-            number_text(report.axis_direction_base.y(), 5) + ", " + number_text(report.axis_direction_base.z(), 5) +
-            ") through (" + number_text(report.axis_point_base_mm.x(), 2) + ", " +
-            number_text(report.axis_point_base_mm.y(), 2) + ", " + number_text(report.axis_point_base_mm.z(), 2) + ") mm, base frame"};
-    const Vector3& a = report.axis_direction_base;
-    const Vector3& o = report.axis_point_base_mm;
-    data.parameters = {{"axis x", a.x(), std::nan(""), ""},  {"axis y", a.y(), std::nan(""), ""},
-                       {"axis z", a.z(), std::nan(""), ""},  {"point x", o.x(), std::nan(""), "mm"},
-                       {"point y", o.y(), std::nan(""), "mm"}, {"point z", o.z(), std::nan(""), "mm"}};
-    for (std::size_t i = 0; i < report.commanded_angles_deg.size() && i < report.angle_offsets_deg.size(); ++i) {
-      data.parameters.push_back({"offset at " + number_text(report.commanded_angles_deg[i], 0) + " deg",
-                                 report.angle_offsets_deg[i], std::nan(""), "deg"});
-    }
-    data.parameter_note = "The turntable fit does not estimate a covariance yet (issue 8, unfinished).";
+    data = turntable_report_data(job_id, observations, report, options, scanner);
   });
 }
 

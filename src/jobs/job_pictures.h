@@ -20,6 +20,7 @@
 #include "calib/turntable_calibration.h"
 #include "drivers/camera.h"
 #include "optics/stripe_extractor.h"
+#include "report/calibration_report_picture.h"
 #include "store/cell_store.h"
 
 namespace scancell::jobs {
@@ -67,6 +68,16 @@ nlohmann::json tcp_calibration_pictures(const store::CellStore& store, std::int6
                                         const calib::TcpCalibrationReport& report,
                                         const calib::ScannerCalibration& scanner, const FrameSampler& frames,
                                         const optics::StripeExtractorOptions& stripe);
+
+// The numbers of those two reports (the pictures draw them; tests check them against the solvers' own RMS).
+report::CalibrationReportData tcp_report_data(std::int64_t job_id, const std::vector<calib::TcpObservation>& observations,
+                                             const calib::TcpCalibrationReport& report,
+                                             const calib::ScannerCalibration& scanner);
+report::CalibrationReportData turntable_report_data(std::int64_t job_id,
+                                                   const std::vector<calib::TurntableObservation>& observations,
+                                                   const calib::TurntableCalibrationReport& report,
+                                                   const calib::TurntableCalibrationOptions& options,
+                                                   const calib::ScannerCalibration& scanner);
 
 // The report of calibrate_turntable: the distance of each point to its sphere turned by the table (the
 // joint method's model), per pose, over the image, and the axis.

@@ -5,15 +5,9 @@ add_test(NAME e2e.daemon_calibrates_simulated_cell
                  ${CMAKE_CURRENT_SOURCE_DIR}/test_daemon_calibrates_simulated_cell.py ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR})
 set_tests_properties(e2e.daemon_calibrates_simulated_cell PROPERTIES TIMEOUT 900 SKIP_RETURN_CODE 77)
 
-# The example scripts (examples/) against the simulated cell, with what they fetch checked (issue 8).
-add_test(NAME e2e.example_scripts_calibrate
+# The example scripts (examples/) against the simulated cell: calibrate the whole cell, scan the mould, and
+# check what they fetch (issue 8).
+add_test(NAME e2e.example_scripts
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/run_in_own_network_namespace.sh /usr/bin/python3
                  ${CMAKE_CURRENT_SOURCE_DIR}/test_example_scripts.py ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR})
-set_tests_properties(e2e.example_scripts_calibrate PROPERTIES TIMEOUT 900 SKIP_RETURN_CODE 77)
-# WAITING (issue 7): the turntable calibration and the scan do not yet run end to end against the simulated
-# cell; this test is disabled until they do. Enable it by removing DISABLED once they are on main.
-add_test(NAME e2e.example_scripts_scan
-         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/run_in_own_network_namespace.sh /usr/bin/python3
-                 ${CMAKE_CURRENT_SOURCE_DIR}/test_example_scripts.py ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR}
-                 --with-turntable-and-scan)
-set_tests_properties(e2e.example_scripts_scan PROPERTIES TIMEOUT 1800 SKIP_RETURN_CODE 77 DISABLED TRUE)
+set_tests_properties(e2e.example_scripts PROPERTIES TIMEOUT 1800 SKIP_RETURN_CODE 77)

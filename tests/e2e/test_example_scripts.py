@@ -3,9 +3,9 @@
 they must succeed, and what they fetch must be what a user expects: every picture a valid PNG of plausible,
 non-blank content, the cloud a valid binary PLY that Open3D opens (when python3-open3d is installed).
 
-usage: test_example_scripts.py BUILD_DIR SOURCE_DIR [--with-turntable-and-scan]
-Without the flag: the scanner and TCP calibrations only. With it: also the turntable calibration and a scan
-(ctest's e2e.example_scripts_scan, disabled until the turntable and scan jobs run end to end: issue 7).
+usage: test_example_scripts.py BUILD_DIR SOURCE_DIR [--scanner-and-tcp-only]
+The whole cell by default (scanner, TCP, turntable, then a scan of the mould); with the flag only the
+scanner and TCP calibrations (a quick run by hand: the turntable calibration takes minutes).
 """
 import os
 import struct
@@ -15,7 +15,7 @@ import unittest
 import zlib
 
 BUILD, SOURCE = sys.argv[1], sys.argv[2]
-WITH_SCAN = "--with-turntable-and-scan" in sys.argv
+WITH_SCAN = "--scanner-and-tcp-only" not in sys.argv
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from simulated_cell import SimulatedCell  # noqa: E402
 
@@ -91,6 +91,7 @@ class ExampleScripts(unittest.TestCase):
             if not WITH_SCAN:
                 return
             cloud = self.run_script(cell, "scan_object.sh", output).strip().splitlines()[-1]
+            self.assertTrue(cloud.endswith(".ply"), cloud)
             self.check_picture(cloud.replace("scan-job-", "job-").replace(".ply", "-preview.png"), 1380, 560)
             self.check_picture(cloud.replace("scan-job-", "job-").replace(".ply", "-stripe.png"))
             checker = os.path.join(SOURCE, "tests", "clouds", "check_ply.py")
@@ -104,6 +105,6 @@ class ExampleScripts(unittest.TestCase):
 
 if __name__ == "__main__":
     del sys.argv[1:3]
-    if WITH_SCAN:
-        sys.argv.remove("--with-turntable-and-scan")
+    if not WITH_SCAN:
+        sys.argv.remove("--scanner-and-tcp-only")
     unittest.main(verbosity=2)

@@ -1,1 +1,1 @@
-scancell_add_test(NAME jobs_tests SOURCES job_runner_test.cc safety_limits_test.cc LIBS scancell::jobs scancell_test_support)
+scancell_add_test(NAME jobs_tests SOURCES job_runner_test.cc safety_limits_test.cc job_pictures_test.cc LIBS scancell::jobs scancell_test_support)
