@@ -9,6 +9,7 @@
 #include "calib/dataset_json.h"
 #include "drivers/device_error.h"
 #include "geometry/irb4400_kinematics.h"
+#include "jobs/job_pictures.h"
 #include "optics/laser_plane.h"
 
 namespace scancell::jobs {
@@ -382,8 +383,8 @@ drivers::Frame trigger_frame_retrying(drivers::Camera& camera, int attempts, std
 }
 
 ProfileCamera::ProfileCamera(drivers::Camera& camera, const calib::ScannerCalibration& scanner,
-                             const optics::StripeExtractorOptions& stripe)
-    : camera_(camera), scanner_(scanner), extractor_(stripe) {}
+                             const optics::StripeExtractorOptions& stripe, FrameSampler* frames)
+    : camera_(camera), scanner_(scanner), extractor_(stripe), frames_(frames) {}
 
 void ProfileCamera::start(const drivers::CameraSettings& settings) {
   drivers::CameraSettings triggered = settings;
@@ -397,6 +398,7 @@ void ProfileCamera::start(const drivers::CameraSettings& settings) {
 
 ProfileCamera::Profile ProfileCamera::take() {
   const drivers::Frame frame = trigger_frame_retrying(camera_);
+  if (frames_) frames_->offer(frame);
   Profile profile;
   profile.mid_exposure_time_s = frame.mid_exposure_time_s;
   extractor_.extract(image_view(frame), profile.stripe);

@@ -12,3 +12,10 @@ add_test(NAME e2e.daemon_runs_in_process_cell
          COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/test_daemon_runs_in_process_cell.py
                  ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR})
 set_tests_properties(e2e.daemon_runs_in_process_cell PROPERTIES TIMEOUT 600 RESOURCE_LOCK simulated_cell_cpu)
+
+# The example scripts (examples/) against the simulated cell: calibrate the whole cell, scan the mould, and
+# check what they fetch (issue 8).
+add_test(NAME e2e.example_scripts
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/run_in_own_network_namespace.sh /usr/bin/python3
+                 ${CMAKE_CURRENT_SOURCE_DIR}/test_example_scripts.py ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR})
+set_tests_properties(e2e.example_scripts PROPERTIES TIMEOUT 1800 SKIP_RETURN_CODE 77 RESOURCE_LOCK simulated_cell_cpu)
