@@ -12,3 +12,16 @@ scancell_add_benchmark(NAME tcp_calibration_bench SOURCES tcp_calibration_bench.
 scancell_add_benchmark(NAME stripe_bench SOURCES stripe_bench.cc LIBS scancell::optics opencv_core)
 target_include_directories(stripe_bench PRIVATE "${PROJECT_SOURCE_DIR}/tests/optics")  # synthetic_stripe.h
 scancell_add_benchmark(NAME simulators_bench SOURCES simulators_bench.cc LIBS scancell::simulators)
+
+# Issue 7: the scan pipeline on realistic frames rendered once by the simulator (mould_scan_frames), its
+# frame rate from memory, its peak memory per scan size (one process per size), and a continuous scan from
+# the simulated GigE camera through the Aravis driver.
+add_library(scancell_bench_mould_frames STATIC mould_scan_frames.cc)
+target_link_libraries(scancell_bench_mould_frames PUBLIC scancell::scan scancell::simulators)
+scancell_set_warnings(scancell_bench_mould_frames)
+scancell_add_benchmark(NAME scan_pipeline_bench SOURCES scan_pipeline_bench.cc LIBS scancell_bench_mould_frames)
+add_executable(scan_pipeline_peak_memory scan_pipeline_peak_memory.cc)
+target_link_libraries(scan_pipeline_peak_memory PRIVATE scancell_bench_mould_frames)
+scancell_set_warnings(scan_pipeline_peak_memory)
+scancell_add_benchmark(NAME continuous_scan_camera_bench SOURCES continuous_scan_camera_bench.cc
+                       LIBS scancell_bench_mould_frames scancell::drivers)

@@ -6,3 +6,8 @@ scancell_add_test(NAME api_tests
 add_test(NAME api.python_client
          COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/test_scancell_client.py $<TARGET_FILE:scancelld>)
 set_tests_properties(api.python_client PROPERTIES TIMEOUT 120)
+
+# Every method's bad inputs, each refused with its documented code and changing nothing (issue 7).
+scancell_add_test(NAME api_bad_input_tests
+  SOURCES cell_methods_bad_input_test.cc
+  LIBS scancell::api scancell_test_support scancell_asio)
