@@ -6,7 +6,8 @@
 // frame rate is raised run by run until frames drop. Everything runs in this one process, in a network
 // namespace of its own (GigE Vision's port 3956; needs root, else the runs are skipped).
 //
-// Per requested rate, one run of kStreamSeconds (Iterations(1): this measures a rate, not a loop):
+// Per requested rate and GVSP packet size (0: what the driver negotiates, 1400 bytes here, as the daemon's
+// default config; 8192: jumbo packets, fine on loopback and on a jumbo-frame NIC), one run of kStreamSeconds (Iterations(1): this measures a rate, not a loop):
 //   pipeline:0   the camera and the driver only, frames discarded — the baseline: what the simulator's
 //                rendering and the transport cost by themselves
 //   pipeline:1   the same stream into the pipeline and the PLY writer, as a scan job does
@@ -107,9 +108,11 @@ void BM_ContinuousScanFromSimulatedCamera(benchmark::State& state) {
   }
   const double requested_fps = static_cast<double>(state.range(0));
   const bool with_pipeline = state.range(1) != 0;
+  const int packet_bytes = static_cast<int>(state.range(2));
   drivers::CameraSettings settings;
   settings.exposure_us = 2000.0;  // the scan jobs' exposure (src/jobs/cell_setup.cc)
   settings.frame_rate_hz = requested_fps;
+  settings.packet_size_bytes = packet_bytes;  // 0: the negotiated size, as the daemon's default config
   const auto report = r.camera->configure(settings, drivers::deadline_in(5s));
   std::string directory_pattern = (std::filesystem::temp_directory_path() / "scancell-camera-bench-XXXXXX").string();
   if (!::mkdtemp(directory_pattern.data())) {
@@ -175,8 +178,8 @@ void BM_ContinuousScanFromSimulatedCamera(benchmark::State& state) {
   state.counters["packet_bytes"] = report.applied.packet_size_bytes;
 }
 BENCHMARK(BM_ContinuousScanFromSimulatedCamera)
-    ->ArgNames({"fps", "pipeline"})
-    ->ArgsProduct({{25, 50, 100, 150, 200, 300}, {0, 1}})
+    ->ArgNames({"fps", "pipeline", "packet"})
+    ->ArgsProduct({{25, 50, 100, 200}, {0, 1}, {0, 8192}})
     ->Iterations(1)
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime()

@@ -4,6 +4,7 @@
 // rendered once before the timing; each one is copied into a new buffer when it is pushed, as the camera
 // driver hands the pipeline a new buffer per frame. Cases, all in the same run:
 //   BM_ReadPassSum                 a plain pass summing every byte of a frame: the memory-bound floor
+//   BM_CopyFrameToNewBuffer        a new 1.3 MB buffer and a copy per frame: the hand-over the driver does
 //   BM_StripeExtractorOnly         the stripe extractor alone on one thread (the pipeline's main cost)
 //   BM_ExtractTriangulateChain     extractor + triangulation + chain on one thread, no queue, no file
 //   BM_PipelineToPly/workers:N     the whole pipeline with N worker threads and the PLY writer as its sink
@@ -63,6 +64,20 @@ void BM_ReadPassSum(benchmark::State& state) {
   state.SetBytesProcessed(static_cast<std::int64_t>(state.iterations()) * f.width_px * f.height_px);
 }
 BENCHMARK(BM_ReadPassSum)->Unit(benchmark::kMicrosecond)->UseRealTime();
+
+// What handing a frame over costs before any processing: a new buffer and a copy of 1.3 MB, as the driver
+// does for every frame (drivers::Frame owns its pixels) and as BM_PipelineToPly does per push.
+void BM_CopyFrameToNewBuffer(benchmark::State& state) {
+  const MouldScanFrames& f = frames();
+  std::size_t i = 0;
+  for (auto _ : state) {
+    scancell::scan::PipelineFrame frame = f.pipeline_frame(i++, 0.0);
+    benchmark::DoNotOptimize(frame.pixels.data());
+    benchmark::ClobberMemory();
+  }
+  set_frame_counters(state, static_cast<double>(state.iterations()), 0.0);
+}
+BENCHMARK(BM_CopyFrameToNewBuffer)->Unit(benchmark::kMicrosecond)->UseRealTime();
 
 void BM_StripeExtractorOnly(benchmark::State& state) {
   const MouldScanFrames& f = frames();

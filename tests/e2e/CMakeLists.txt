@@ -4,3 +4,9 @@ add_test(NAME e2e.daemon_calibrates_simulated_cell
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/run_in_own_network_namespace.sh /usr/bin/python3
                  ${CMAKE_CURRENT_SOURCE_DIR}/test_daemon_calibrates_simulated_cell.py ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR})
 set_tests_properties(e2e.daemon_calibrates_simulated_cell PROPERTIES TIMEOUT 900 SKIP_RETURN_CODE 77)
+
+# 50 clients polling the daemon while a scan runs (issue 7): every poll answered, no frame dropped.
+add_test(NAME e2e.concurrent_clients_during_a_scan
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/run_in_own_network_namespace.sh /usr/bin/python3
+                 ${CMAKE_CURRENT_SOURCE_DIR}/test_concurrent_clients.py ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR})
+set_tests_properties(e2e.concurrent_clients_during_a_scan PROPERTIES TIMEOUT 900 SKIP_RETURN_CODE 77)
