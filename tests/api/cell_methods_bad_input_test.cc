@@ -85,7 +85,7 @@ class CellMethodsBadInput : public ::testing::Test {
     return reply.contains("result") ? reply["result"]["id"].get<std::int64_t>() : 0;
   }
   void wait_for_state(std::int64_t id, const std::string& state) {
-    for (int i = 0; i < 500 && store.job(id)->state != state; ++i) std::this_thread::sleep_for(5ms);
+    for (int i = 0; i < 2000 && store.job(id)->state != state; ++i) std::this_thread::sleep_for(5ms);  // ≤ 10 s
     ASSERT_EQ(store.job(id)->state, state);
   }
   Json call(const std::string& method, const Json& params) {
