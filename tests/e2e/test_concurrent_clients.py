@@ -29,15 +29,18 @@ import scancell_client  # noqa: E402
 CLIENTS = int(os.environ.get("SCANCELL_E2E_CLIENTS", 50))  # the environment only for diagnosis
 POLL_PERIOD_S = float(os.environ.get("SCANCELL_E2E_POLL_PERIOD_S", 0.5))  # 2 requests/s each, 100/s in all
 TURNTABLE_TIMEOUT_S = 90
-# On this 2-core machine under load a software-triggered frame is sometimes lost (the simulated camera
-# neither resends nor paces its packets) and the job then fails at once: the calibration jobs do not retry a
-# trigger yet (issue 7, unfinished). Such a job is submitted once more, and the test says so; any other
-# failure, or a second one, fails the test.
+# On this 2-core machine under load a software-triggered frame sometimes does not come within the job's 3 s
+# and the job fails at once: the calibration jobs do not retry a trigger yet (issue 7, unfinished). Seen in
+# 2 of 5 TCP calibrations with 50 clients at 10 polls/s each, 0 of 3 with one client, and once in the scanner
+# calibration with no client at a load average of 9. Such a job is submitted once more, and the test says
+# so; any other failure, or a second one, fails the test.
 LOST_TRIGGER = "no frame came for the software trigger"
 # A patch of the mould in the table frame at θ = 0 (the default scene's mould: table frame (0, −150, 120)
-# plus its height field, about 114–118 mm here): one line width across x, 100 mm along the sweep (y), and
-# less than the 24 mm depth of field deep, so the planner makes a single pass.
-MOULD_PATCH = {"min_table_mm": [-120, -190, 104], "max_table_mm": [-90, -90, 126]}
+# plus its height field, 142 mm at the patch's centre): one line width across x, 100 mm along the sweep (y),
+# 16 mm deep (less than one layer of the 24 mm depth of field with the planner's 25 % overlap), so the planner
+# makes a single pass. Checked offline against the planner with the simulator's true calibration: at table
+# x ≥ 400 mm its pass is within the IRB 4400's joint limits; nearer the robot (x ≤ 300) it is not.
+MOULD_PATCH = {"min_table_mm": [485, -200, 134], "max_table_mm": [515, -100, 150]}
 
 
 class Poller(threading.Thread):
