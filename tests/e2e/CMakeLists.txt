@@ -9,4 +9,6 @@ set_tests_properties(e2e.daemon_calibrates_simulated_cell PROPERTIES TIMEOUT 900
 add_test(NAME e2e.concurrent_clients_during_a_scan
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/run_in_own_network_namespace.sh /usr/bin/python3
                  ${CMAKE_CURRENT_SOURCE_DIR}/test_concurrent_clients.py ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR})
-set_tests_properties(e2e.concurrent_clients_during_a_scan PROPERTIES TIMEOUT 900 SKIP_RETURN_CODE 77)
+# Alone (RUN_SERIAL): it counts the frames a scan loses, and a second simulated cell rendering beside it on
+# the 2 cores makes the simulated camera lose more (and the other e2e test's triggered frames late).
+set_tests_properties(e2e.concurrent_clients_during_a_scan PROPERTIES TIMEOUT 900 SKIP_RETURN_CODE 77 RUN_SERIAL TRUE)
