@@ -33,6 +33,14 @@ class SimulatedCellDaemon:
             stdout=self._sim_log, stderr=self._sim_log)
         self.daemon = None
         self._daemon_log = None
+        try:
+            self._start_daemon(build, source)
+        except BaseException:
+            self.close()  # the simulator (and a daemon) already run
+            raise
+
+    def _start_daemon(self, build, source):
+        work = self.work
         ports = json.loads(self.wait_text(os.path.join(work, "ports.json")))
         with open(os.path.join(source, "config", "simulated-cell.json")) as file:
             config = json.load(file)

@@ -123,11 +123,15 @@ class ConcurrentClients(unittest.TestCase):
     @classmethod
     def setUpClass(cls):
         cls.cell = SimulatedCellDaemon(BUILD, SOURCE, prefix="scancell-e2e-clients-")
-        cls.client = cls.cell.client()
-        cls.cell.wait_until_devices_ready(cls.client)
-        record = run_hardware_job(cls.client, {"kind": "calibrate_scanner", "activate": True}, 300)
-        if record["state"] != "succeeded":
-            raise AssertionError(f"calibrate_scanner: {record.get('error')}")
+        try:
+            cls.client = cls.cell.client()
+            cls.cell.wait_until_devices_ready(cls.client)
+            record = run_hardware_job(cls.client, {"kind": "calibrate_scanner", "activate": True}, 300)
+            if record["state"] != "succeeded":
+                raise AssertionError(f"calibrate_scanner: {record.get('error')}")
+        except BaseException:
+            cls.cell.close()  # tearDownClass does not run after a failed setUpClass
+            raise
 
     @classmethod
     def tearDownClass(cls):
