@@ -19,3 +19,12 @@ add_test(NAME e2e.example_scripts
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/run_in_own_network_namespace.sh /usr/bin/python3
                  ${CMAKE_CURRENT_SOURCE_DIR}/test_example_scripts.py ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR})
 set_tests_properties(e2e.example_scripts PROPERTIES TIMEOUT 1800 SKIP_RETURN_CODE 77 RESOURCE_LOCK simulated_cell_cpu)
+
+# 50 clients polling the daemon while a scan runs (issue 7): every poll answered, no frame dropped.
+add_test(NAME e2e.concurrent_clients_during_a_scan
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/run_in_own_network_namespace.sh /usr/bin/python3
+                 ${CMAKE_CURRENT_SOURCE_DIR}/test_concurrent_clients.py ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR})
+# One simulated cell at a time: it counts the frames a scan loses, and a second simulated cell rendering
+# beside it on the 2 cores makes the simulated camera lose more (and the other's triggered frames late).
+set_tests_properties(e2e.concurrent_clients_during_a_scan PROPERTIES TIMEOUT 900 SKIP_RETURN_CODE 77
+                     RESOURCE_LOCK simulated_cell_cpu)
