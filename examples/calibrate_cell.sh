@@ -34,6 +34,7 @@ run_job() {  # run_job JOB_FILE: submits, shows progress, fetches the pictures; 
 
 run_job "$root/config/examples/calibrate_scanner.json" >/dev/null
 run_job "$root/config/examples/calibrate_tcp.json" >/dev/null
+run_job "$root/config/examples/calibrate_time_offset.json" >/dev/null
 if [ "$skip_turntable" != "--skip-turntable" ]; then
   run_job "$root/config/examples/calibrate_turntable.json" >/dev/null
 fi

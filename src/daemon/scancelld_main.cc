@@ -4,6 +4,7 @@
 // Devices come from config through the driver registry and are kept connected by a supervisor thread; the
 // cell's job kinds (calibrations, validation, scans, reprocessing) run on the job runner's threads.
 
+#include <malloc.h>
 #include <sys/stat.h>
 #include <systemd/sd-daemon.h>
 
@@ -193,6 +194,11 @@ scancell::jobs::CellDevices make_devices(const scancell::daemon::DaemonConfig& c
 }  // namespace
 
 int main(int argc, char** argv) {
+  // Frames (up to 1.3 MB) are allocated and freed hundreds of times a second; with glibc's defaults each
+  // free trims the heap and each new frame is fresh pages, which cost 2.6x of the pipeline's time
+  // (bench/RESULTS.md, scan pipeline). Keep up to 256 MiB of freed memory and serve frames from the heap.
+  mallopt(M_TRIM_THRESHOLD, 256 << 20);
+  mallopt(M_MMAP_THRESHOLD, 32 << 20);
   int exit_code = 0;
   const auto command_line = parse_command_line(argc, argv, exit_code);
   if (!command_line) return exit_code;
