@@ -77,15 +77,17 @@ class ExampleScripts(unittest.TestCase):
             output = os.path.join(cell.work, "out")
             arguments = ["calibrate_cell.sh", output] + ([] if WITH_SCAN else ["--skip-turntable"])
             listing = self.run_script(cell, *arguments)
-            kinds = ("scanner", "tcp", "turntable") if WITH_SCAN else ("scanner", "tcp")
+            kinds = ("scanner", "tcp", "time_offset", "turntable") if WITH_SCAN else ("scanner", "tcp", "time_offset")
             for kind in kinds:
                 self.assertRegex(listing, rf"\d+: {kind} v1 \(active\)")
-            # The calibration jobs are 1, 2 (and 3): each a report (1280x960) and a stripe overlay.
-            for job in range(1, len(kinds) + 1):
+            # The jobs run in that order (1 scanner, 2 TCP, 3 time offset, 4 turntable). The scanner, TCP
+            # and turntable jobs each write a report (1280x960) and a stripe overlay; the time offset none.
+            pictured = [1, 2, 4] if WITH_SCAN else [1, 2]
+            for job in pictured:
                 self.check_picture(os.path.join(output, f"job-{job}-report.png"), 1280, 960)
                 self.check_picture(os.path.join(output, f"job-{job}-stripe.png"))
             with cell.client() as client:
-                for job in range(1, len(kinds) + 1):
+                for job in pictured:
                     names = [p["name"] for p in client.pictures(job) if "path" in p]
                     self.assertEqual(names, ["report", "stripe"], client.pictures(job))
             if not WITH_SCAN:
