@@ -184,17 +184,22 @@ class ScanJob final : public JobKind {
     options.frame = frame;
     options.field = scan::measuring_field(*in_use.scanner->camera, in_use.scanner->laser_plane, cell_.setup.depth_of_field_mm);
     options.worker_threads = std::max(1u, std::min(2u, std::thread::hardware_concurrency()));
+    // The camera's settings for the scan: a region of interest around the measuring field unless the cell
+    // gives its own, free-run at the frame rate that spaces the profiles as asked (continuous).
+    drivers::CameraSettings settings = cell_.setup.camera;
+    if (cell_.setup.scan_roi && settings.width == 0 && settings.height == 0) {
+      settings = with_field_roi(settings, *in_use.scanner->camera, *options.field);
+    }
+    settings.trigger_mode = continuous ? drivers::TriggerMode::free_run : drivers::TriggerMode::software;
+    if (continuous && request.contains("profile_spacing_mm")) {
+      settings.frame_rate_hz = request.value("speed_mm_s", 20.0) / request["profile_spacing_mm"].get<double>();
+    }
     // Room for ~0.5 s of frames at 100 frames/s when they are small (a region of interest), to ride out a
     // busy moment without dropping any; bounded by memory (64 MiB) for full frames.
-    {
-      const drivers::CameraSettings region =
-          cell_.setup.scan_roi && cell_.setup.camera.width == 0 && cell_.setup.camera.height == 0
-              ? with_field_roi(cell_.setup.camera, *in_use.scanner->camera, *options.field)
-              : cell_.setup.camera;
-      const double frame_bytes = static_cast<double>(region.width > 0 ? region.width : in_use.scanner->camera->image_size().width_px) *
-                                 (region.height > 0 ? region.height : in_use.scanner->camera->image_size().height_px);
-      options.queue_frames = static_cast<std::size_t>(std::clamp(64.0 * 1024 * 1024 / frame_bytes, 16.0, 64.0));
-    }
+    const auto& sensor = in_use.scanner->camera->image_size();
+    const double frame_bytes = static_cast<double>(settings.width > 0 ? settings.width : sensor.width_px) *
+                               (settings.height > 0 ? settings.height : sensor.height_px);
+    options.queue_frames = static_cast<std::size_t>(std::clamp(64.0 * 1024 * 1024 / frame_bytes, 16.0, 64.0));
     drivers::Robot& robot = *cell_.devices.robot;
     scan::ProfilePipeline pipeline(
         *in_use.scanner->camera, in_use.scanner->laser_plane, cell_calibration(in_use), options,
@@ -207,15 +212,6 @@ class ScanJob final : public JobKind {
         [&output](const scan::ProcessedProfile& profile) { output.add(profile); });
 
     drivers::Camera& camera = *cell_.devices.camera;
-    drivers::CameraSettings settings = cell_.setup.camera;
-    if (cell_.setup.scan_roi && settings.width == 0 && settings.height == 0 && options.field) {
-      settings = with_field_roi(settings, *in_use.scanner->camera, *options.field);
-    }
-    settings.trigger_mode = continuous ? drivers::TriggerMode::free_run : drivers::TriggerMode::software;
-    // Continuous scans: the frame rate that spaces the profiles as asked along the pass.
-    if (continuous && request.contains("profile_spacing_mm")) {
-      settings.frame_rate_hz = request.value("speed_mm_s", 20.0) / request["profile_spacing_mm"].get<double>();
-    }
     const LaserSession laser(camera, settings);
     std::optional<PoseStreamSession> pose_stream;
     if (continuous) pose_stream.emplace(robot, 4);
