@@ -7,6 +7,7 @@
 #include <benchmark/benchmark.h>
 
 #include <cstdint>
+#include <emmintrin.h>  // SSE2, part of x86-64
 #include <opencv2/core.hpp>
 #include <random>
 #include <vector>
@@ -43,9 +44,22 @@ ImageView view_of(const std::vector<std::uint8_t>& frame) {
   return ImageView{frame.data(), kWidth, kHeight, kWidth, PixelFormat::kMono8};
 }
 
+// The argument is the instruction set (StripeInstructionSet): 0 = the widest this CPU has, the default
+// in the product; 1 = baseline (SSE2, every x86-64); 2 = AVX2. One the CPU lacks is skipped.
+StripeExtractorOptions options_for(const benchmark::State& state) {
+  StripeExtractorOptions options;
+  options.instruction_set = static_cast<StripeInstructionSet>(state.range(0));
+  return options;
+}
+
 void BM_StripeExtractor(benchmark::State& state) {
   const auto& all = frames();
-  StripeExtractor extractor({});
+  if (!is_supported(options_for(state).instruction_set)) {
+    state.SkipWithError("this CPU lacks the instruction set");
+    return;
+  }
+  StripeExtractor extractor(options_for(state));
+  state.SetLabel(to_string(extractor.instruction_set()));
   std::vector<StripePoint> points;
   size_t index = 0;
   int valid = 0;
@@ -59,7 +73,26 @@ void BM_StripeExtractor(benchmark::State& state) {
   state.SetBytesProcessed(static_cast<int64_t>(state.iterations()) * kWidth * kHeight);
   state.SetItemsProcessed(static_cast<int64_t>(state.iterations()));  // frames
 }
-BENCHMARK(BM_StripeExtractor);
+BENCHMARK(BM_StripeExtractor)->DenseRange(0, 2);
+
+// One frame over and over, so it stays in cache: the extractor's compute alone, without the memory.
+void BM_StripeExtractorOneFrameInCache(benchmark::State& state) {
+  const auto& all = frames();
+  if (!is_supported(options_for(state).instruction_set)) {
+    state.SkipWithError("this CPU lacks the instruction set");
+    return;
+  }
+  StripeExtractor extractor(options_for(state));
+  state.SetLabel(to_string(extractor.instruction_set()));
+  std::vector<StripePoint> points;
+  for (auto _ : state) {
+    extractor.extract(view_of(all[0]), points);
+    benchmark::DoNotOptimize(points.data());
+  }
+  state.SetBytesProcessed(static_cast<int64_t>(state.iterations()) * kWidth * kHeight);
+  state.SetItemsProcessed(static_cast<int64_t>(state.iterations()));
+}
+BENCHMARK(BM_StripeExtractorOneFrameInCache)->DenseRange(0, 2);
 
 void BM_ReadPassSum(benchmark::State& state) {
   const auto& all = frames();
@@ -80,6 +113,27 @@ void BM_ReadPassSum(benchmark::State& state) {
   state.SetItemsProcessed(static_cast<int64_t>(state.iterations()));
 }
 BENCHMARK(BM_ReadPassSum);
+
+// The same read pass with the widest byte-summing instruction (SSE2 psadbw: one per 16 bytes), so it is
+// limited by memory and not by the widening adds of the plain loop above. This is the real memory-bound
+// limit; the plain loop's speed depends on where the compiler places it (63-110 µs for the same code).
+void BM_ReadPassSad(benchmark::State& state) {
+  const auto& all = frames();
+  size_t index = 0;
+  for (auto _ : state) {
+    const std::uint8_t* data = all[index].data();
+    __m128i total = _mm_setzero_si128();
+    for (size_t i = 0; i < all[index].size(); i += 16) {
+      const __m128i bytes = _mm_loadu_si128(reinterpret_cast<const __m128i*>(data + i));
+      total = _mm_add_epi64(total, _mm_sad_epu8(bytes, _mm_setzero_si128()));
+    }
+    benchmark::DoNotOptimize(total);
+    index = (index + 1) % all.size();
+  }
+  state.SetBytesProcessed(static_cast<int64_t>(state.iterations()) * kWidth * kHeight);
+  state.SetItemsProcessed(static_cast<int64_t>(state.iterations()));
+}
+BENCHMARK(BM_ReadPassSad);
 
 void BM_OpenCvRowBaseline(benchmark::State& state) {
   const auto& all = frames();

@@ -6,5 +6,7 @@ scancell_add_library(NAME optics
   LIBS Eigen3::Eigen
   PRIVATE_LIBS opencv_core opencv_imgproc opencv_calib3d)
 # The stripe extractor's per-pixel loops use GCC vector types; -fno-trapping-math lets GCC if-convert the
-# remaining scalar float selects (we never rely on floating-point traps).
-set_source_files_properties(stripe_extractor.cc PROPERTIES COMPILE_OPTIONS "-fno-trapping-math")
+# remaining scalar float selects (we never rely on floating-point traps). -Wno-psabi: its 32-byte vectors
+# only pass between inlined functions of that file, so GCC's note that their calling convention differs
+# with and without AVX does not apply.
+set_source_files_properties(stripe_extractor.cc PROPERTIES COMPILE_OPTIONS "-fno-trapping-math;-Wno-psabi")

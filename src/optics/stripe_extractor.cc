@@ -1,10 +1,13 @@
 #include "optics/stripe_extractor.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstring>
 #include <stdexcept>
+#include <string>
 #include <type_traits>
+#include <utility>
 
 namespace scancell::optics {
 namespace {
@@ -56,22 +59,113 @@ template <typename Pixel>
 }
 
 // Line maxima by chunks of kChunk pixels: one pass over the line keeping, per chunk, the lane-wise maximum
-// of its 16-byte vectors (GCC vector extensions, so it is portable and needs no -march: SSE2 pmaxub on
-// x86-64), without reducing each chunk to a scalar. The line's maximum, its position and the strongest
-// competitor outside any window then come from these few chunk vectors plus at most two partial chunks,
-// read again from L1 (the previous version reduced every chunk to an int; a plain scalar search for the
-// maximum's position cost half the time per line).
+// of its vectors, without reducing each chunk to a scalar. The line's maximum, its position and the
+// strongest competitor outside any window then come from these few chunk vectors plus at most two
+// partial chunks, read again from L1 (an earlier version reduced every chunk to an int; a plain scalar
+// search for the maximum's position cost half the time per line).
 constexpr int kChunk = 64;
+constexpr int kWidestVectorBytes = 32;
 
-template <typename Pixel>
-struct LineVectors {
-  typedef Pixel Vector __attribute__((vector_size(16)));
-  typedef std::uint64_t Words __attribute__((vector_size(16)));
-  typedef std::make_signed_t<Pixel> LaneIndex;
-  typedef LaneIndex Lanes __attribute__((vector_size(16)));
-  static constexpr int kLanes = 16 / static_cast<int>(sizeof(Pixel));
+// Nearest integer (half up), inline: std::lround is a libm call, 4 % of the time per frame.
+inline int round_to_int(double x) {
+  const double shifted = x + 0.5;
+  const int truncated = static_cast<int>(shifted);
+  return shifted < truncated ? truncated - 1 : truncated;
+}
+
+// e^x for the reported amplitude (never used for the position), inline: the libm call was 3 % of the
+// time per frame. 2^(x log2 e): the integer part into the exponent bits, the fraction in [−½, ½] by its
+// Taylor series to the 6th power (relative error < 1e-7). Valid for |x| < 80.
+inline float fast_exp(float x) {
+  const float y = x * 1.44269504f;
+  const float whole = static_cast<float>(round_to_int(y));
+  const float f = (y - whole) * 0.69314718f;
+  const float series =
+      1.0f + f * (1.0f + f * (0.5f + f * (1.0f / 6 + f * (1.0f / 24 + f * (1.0f / 120 + f * (1.0f / 720))))));
+  const std::int32_t bits = (static_cast<std::int32_t>(whole) + 127) << 23;
+  float scale;
+  std::memcpy(&scale, &bits, sizeof scale);
+  return series * scale;
+}
+
+// The weighted log-parabola ln I ≈ a + b x + c x² from its normal equations (the moments of the fit
+// window); the Gaussian's centre is at −b / 2c, σ² = −1 / 2c.
+inline bool solve_log_parabola(float s0, float s1, float s2, float s3, float s4, float t0, float t1, float t2,
+                               int centre, const LineParameters& p, double& position, double& amplitude,
+                               double& sigma) {
+  // Solve [s0 s1 s2; s1 s2 s3; s2 s3 s4] [a b c]ᵀ = [t0 t1 t2]ᵀ by Cramer's rule (3x3, symmetric), in
+  // double: a = Da/D, b = Db/D, c = Dc/D. The centre −b/2c = −Db/2Dc and σ² = −D/2Dc need one reciprocal,
+  // the amplitude the other; the two are independent, so their latencies overlap (this chain of
+  // divisions, not the arithmetic, was what each line waited on).
+  const double m00 = double(s2) * s4 - double(s3) * s3, m01 = double(s1) * s4 - double(s2) * s3,
+               m02 = double(s1) * s3 - double(s2) * s2;
+  const double d = s0 * m00 - s1 * m01 + s2 * m02;
+  const double d_a = t0 * m00 - s1 * (double(t1) * s4 - double(s3) * t2) + s2 * (double(t1) * s3 - double(s2) * t2);
+  const double d_b = s0 * (double(t1) * s4 - double(s3) * t2) - t0 * m01 + s2 * (double(s1) * t2 - double(t1) * s2);
+  const double d_c = s0 * (double(s2) * t2 - double(s3) * t1) - s1 * (double(s1) * t2 - double(s2) * t1) + t0 * m02;
+  if (!(std::abs(d) > 1e-9 * double(s0) * s0 * s0)) return false;
+  if (!(d_c * d < 0.0)) return false;  // c < 0: a maximum
+  const double inverse_d_c = 1.0 / d_c, inverse_d = 1.0 / d;
+  const double offset = -0.5 * d_b * inverse_d_c;
+  if (!(std::abs(offset) <= 0.5 * p.window)) return false;
+  position = centre + offset;
+  sigma = std::sqrt(-0.5 * d * inverse_d_c);
+  amplitude = fast_exp(static_cast<float>((d_a + 0.5 * d_b * offset) * inverse_d));
+  return true;
+}
+
+// The hardware prefetcher alone left the line pass waiting on memory for a third of the time per frame:
+// the work on a line in cache is long enough for a whole line to arrive meanwhile, so ask for the line
+// kPrefetchLines ahead, one request per cache line.
+constexpr int kPrefetchLines = 2;
+constexpr int kCacheLine = 64;
+inline void prefetch_line(const std::uint8_t* begin, size_t bytes) {
+  for (size_t offset = 0; offset < bytes; offset += kCacheLine) __builtin_prefetch(begin + offset);
+  __builtin_prefetch(begin + bytes - 1);
+}
+
+static_assert(__BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__, "first_lane assumes little-endian lanes");
+
+// The lines of one extract() call.
+struct LineBatch {
+  const std::uint8_t* origin;
+  std::ptrdiff_t stride_bytes;
+  int lines, length;          // number of lines, pixels per line
+  int first_line, first_position;  // image coordinates of the batch's first line and first pixel
+  bool per_row;
+  const LineParameters* p;
+  std::uint8_t* chunk_maxima;  // (length / kChunk + 1) * kWidestVectorBytes bytes
+  StripePoint* points;         // `lines` of them
+};
+
+// The per-line work, written with GCC vector extensions kBytes wide: portable C++ that GCC lowers to the
+// target's instructions. It is compiled for 16 bytes (SSE2, in every x86-64; NEON elsewhere) and for 32
+// (AVX2), and the CPU's widest is chosen at run time (StripeInstructionSet): one source for both instead
+// of hand-written intrinsics per instruction set. A width is only compiled for a target that has it,
+// because GCC scalarises vector operations wider than the hardware. (A 64-byte AVX-512 build ran 1.5x
+// slower than AVX2 on the Zen 4 this was measured on: its compares go through mask registers and back.)
+// A GCC vector of T, kBytes wide (a typedef with a dependent vector_size directly in LineKernel loses
+// the attribute).
+template <typename T, int kBytes>
+struct VectorOf {
+  typedef T type __attribute__((vector_size(kBytes)));
+};
+
+template <typename Pixel, int kBytes>
+struct LineKernel {
+  typedef typename VectorOf<Pixel, kBytes>::type Vector;
+  typedef typename VectorOf<std::uint64_t, kBytes>::type Words;
+  typedef typename VectorOf<float, kBytes>::type Floats;
+  typedef typename VectorOf<std::int32_t, kBytes>::type Ints;
+  typedef typename VectorOf<std::uint16_t, kBytes / 2>::type Wide;  // kFloatLanes 16-bit pixels
+  static constexpr int kLanes = kBytes / static_cast<int>(sizeof(Pixel));
   static constexpr int kPerChunk = kChunk / kLanes;
+  static constexpr int kWords = kBytes / 8;
+  static constexpr int kLanesPerWord = 8 / static_cast<int>(sizeof(Pixel));
+  static constexpr int kFloatLanes = kBytes / 4;
+  static_assert(kPerChunk >= 1 && kBytes <= kWidestVectorBytes);
 
+  // --- Pixel vectors ---------------------------------------------------------------------------------
   static Vector load(const Pixel* pixels) {
     Vector v;
     std::memcpy(&v, pixels, sizeof v);  // unaligned load
@@ -86,27 +180,46 @@ struct LineVectors {
   static void store_chunk(std::uint8_t* chunks, int c, Vector v) { std::memcpy(chunks + c * sizeof(Vector), &v, sizeof v); }
   static Vector splat(Pixel value) { return Vector{} + value; }
   static Vector max(Vector a, Vector b) { return a > b ? a : b; }
-  static int reduce(Vector v) {
-    Pixel best = 0;
-    for (int i = 0; i < kLanes; ++i) best = std::max(best, static_cast<Pixel>(v[i]));
-    return best;
+  // Horizontal maximum: fold the vector onto itself, half its lanes at a time.
+  template <int Shift, size_t... I>
+  static Vector rotate(Vector v, std::index_sequence<I...>) {
+    return __builtin_shufflevector(v, v, ((I + Shift) % kLanes)...);
   }
+  template <int Shift>
+  static Vector fold(Vector v) {
+    if constexpr (Shift == 0) {
+      return v;
+    } else {
+      return fold<Shift / 2>(max(v, rotate<Shift>(v, std::make_index_sequence<kLanes>{})));
+    }
+  }
+  static int reduce(Vector v) { return fold<kLanes / 2>(v)[0]; }
   static bool any(Vector mask) {
     const Words words = reinterpret_cast<Words>(mask);
-    return (words[0] | words[1]) != 0;
+    std::uint64_t bits = 0;
+    for (int k = 0; k < kWords; ++k) bits |= words[k];
+    return bits != 0;
   }
+  // The first lane set in a compare result, or -1.
+  static int first_lane(Vector mask) {
+    const Words words = reinterpret_cast<Words>(mask);
+    for (int k = 0; k < kWords; ++k) {
+      if (words[k] != 0) return k * kLanesPerWord + __builtin_ctzll(words[k]) / (8 * static_cast<int>(sizeof(Pixel)));
+    }
+    return -1;
+  }
+  // A mask of all-ones lanes [0, count) and zero lanes from `count` on, as a window into a constant
+  // table (comparing lane indices instead compiled to scalar code for 64 byte lanes).
+  static constexpr auto kOnesThenZeros = [] {
+    std::array<Pixel, 2 * kLanes> table{};
+    for (int i = 0; i < kLanes; ++i) table[static_cast<size_t>(i)] = static_cast<Pixel>(~Pixel{0});
+    return table;
+  }();
+  static Vector lanes_below(int count) { return load(kOnesThenZeros.data() + kLanes - std::clamp(count, 0, kLanes)); }
   // `v` with its lanes [first, end) zeroed (clipped to the vector).
-  static Vector outside(Vector v, int first, int end) {
-    Lanes index{};
-    for (int i = 0; i < kLanes; ++i) index[i] = static_cast<LaneIndex>(i);
-    const auto lo = static_cast<LaneIndex>(std::clamp(first, 0, kLanes));
-    const auto hi = static_cast<LaneIndex>(std::clamp(end, 0, kLanes));
-    return v & ~reinterpret_cast<Vector>((index >= lo) & (index < hi));
-  }
+  static Vector outside(Vector v, int first, int end) { return v & (lanes_below(first) | ~lanes_below(end)); }
   // Whether some lane of `v` is >= value.
-  static bool reaches(Vector v, int value) {
-    return any(reinterpret_cast<Vector>(max(v, splat(static_cast<Pixel>(value))) == v));
-  }
+  static bool reaches(Vector v, int value) { return any(reinterpret_cast<Vector>(v >= splat(static_cast<Pixel>(value)))); }
   // Lane-wise maximum of line[first, last) by whole vectors, the remainder (< kLanes pixels) into `tail`.
   static Vector partial(const Pixel* line, int first, int last, int& tail) {
     Vector best{};
@@ -115,307 +228,300 @@ struct LineVectors {
     for (; i < last; ++i) tail = std::max(tail, static_cast<int>(line[i]));
     return best;
   }
-};
 
-// Fills `chunks` (one 16-byte vector per whole chunk; the line's end past the last whole chunk goes into
-// one more entry) and returns the line's maximum.
-template <typename Pixel>
-int chunk_maxima(const Pixel* line, int n, std::uint8_t* chunks) {
-  using V = LineVectors<Pixel>;
-  const int full = n / kChunk;
-  typename V::Vector line_max{};
-  for (int c = 0; c < full; ++c) {
-    const Pixel* chunk = line + c * kChunk;
-    typename V::Vector best = V::load(chunk);
-    for (int k = 1; k < V::kPerChunk; ++k) best = V::max(best, V::load(chunk + k * V::kLanes));
-    V::store_chunk(chunks, c, best);
-    line_max = V::max(line_max, best);
-  }
-  if (full * kChunk < n) {
-    int tail = 0;
-    const typename V::Vector rest = V::partial(line, full * kChunk, n, tail);
-    const typename V::Vector last = V::max(rest, V::splat(static_cast<Pixel>(tail)));
-    V::store_chunk(chunks, full, last);
-    line_max = V::max(line_max, last);
-  }
-  return V::reduce(line_max);
-}
-
-template <typename Pixel>
-int find_value(const Pixel* line, int first, int last, int value) {
-  using V = LineVectors<Pixel>;
-  int i = first;
-  for (; i + V::kLanes <= last; i += V::kLanes) {
-    // Whole vectors first: one compare per 16 bytes, then the lanes of the one that holds the value.
-    const typename V::Vector hit = reinterpret_cast<typename V::Vector>(V::load(line + i) == V::splat(static_cast<Pixel>(value)));
-    if (V::any(hit)) break;
-  }
-  for (; i < last; ++i) {
-    if (line[i] == value) return i;
-  }
-  return -1;
-}
-
-// Maximum of the line outside [zone_first, zone_end): the chunks clear of the zone from their vectors, the
-// (at most few) whole chunks it overlaps by masked vectors, a partial last chunk it overlaps pixel by pixel.
-template <typename Pixel>
-int max_outside(const Pixel* line, int n, const std::uint8_t* chunks, int zone_first, int zone_end) {
-  using V = LineVectors<Pixel>;
-  const int full = n / kChunk;
-  typename V::Vector best{};
-  for (int c = 0; c < full; ++c) {
-    const int begin = c * kChunk;
-    if (begin + kChunk <= zone_first || begin >= zone_end) {
-      best = V::max(best, V::chunk(chunks, c));
-      continue;
+  // --- Search ----------------------------------------------------------------------------------------
+  // Fills `chunks` (one vector per whole chunk; the line's end past the last whole chunk goes into one
+  // more entry) and returns the line's maximum.
+  static int chunk_maxima(const Pixel* line, int n, std::uint8_t* chunks) {
+    const int full = n / kChunk;
+    Vector line_max{};
+    for (int c = 0; c < full; ++c) {
+      const Pixel* pixels = line + c * kChunk;
+      Vector best = load(pixels);
+      for (int k = 1; k < kPerChunk; ++k) best = max(best, load(pixels + k * kLanes));
+      store_chunk(chunks, c, best);
+      line_max = max(line_max, best);
     }
-    for (int k = 0; k < V::kPerChunk; ++k) {
-      const int base = begin + k * V::kLanes;
-      best = V::max(best, V::outside(V::load(line + base), zone_first - base, zone_end - base));
+    if (full * kChunk < n) {
+      int tail = 0;
+      const Vector whole_vectors = partial(line, full * kChunk, n, tail);  // sets tail: a statement of its own
+      const Vector last = max(whole_vectors, splat(static_cast<Pixel>(tail)));
+      store_chunk(chunks, full, last);
+      line_max = max(line_max, last);
     }
+    return reduce(line_max);
   }
-  int tail = 0;
-  if (full * kChunk < n) {
-    if (n <= zone_first || full * kChunk >= zone_end) {
-      best = V::max(best, V::chunk(chunks, full));
-    } else {
-      for (int i = full * kChunk; i < n; ++i) {
-        if (i < zone_first || i >= zone_end) tail = std::max(tail, static_cast<int>(line[i]));
+
+  static int find_value(const Pixel* line, int first, int last, int value) {
+    int i = first;
+    for (; i + kLanes <= last; i += kLanes) {
+      // Whole vectors first: one compare per vector, then the first lane that holds the value.
+      const int lane = first_lane(reinterpret_cast<Vector>(load(line + i) == splat(static_cast<Pixel>(value))));
+      if (lane >= 0) return i + lane;
+    }
+    for (; i < last; ++i) {
+      if (line[i] == value) return i;
+    }
+    return -1;
+  }
+
+  // Maximum of the line outside [zone_first, zone_end): the chunks clear of the zone from their vectors,
+  // the (at most few) whole chunks it overlaps by masked vectors, a partial last chunk it overlaps pixel
+  // by pixel.
+  static int max_outside(const Pixel* line, int n, const std::uint8_t* chunks, int zone_first, int zone_end) {
+    const int full = n / kChunk;
+    const int zone_first_chunk = std::min(full, zone_first / kChunk);
+    const int zone_end_chunk = std::min(full, (zone_end + kChunk - 1) / kChunk);
+    Vector best{};
+    for (int c = 0; c < zone_first_chunk; ++c) best = max(best, chunk(chunks, c));
+    for (int c = zone_end_chunk; c < full; ++c) best = max(best, chunk(chunks, c));
+    for (int c = zone_first_chunk; c < zone_end_chunk; ++c) {
+      for (int k = 0; k < kPerChunk; ++k) {
+        const int base = c * kChunk + k * kLanes;
+        best = max(best, outside(load(line + base), zone_first - base, zone_end - base));
       }
     }
-  }
-  return std::max(V::reduce(best), tail);
-}
-
-// First position of `value` in line[first, last), searching only chunks that reach it.
-template <typename Pixel>
-int find_in_chunks(const Pixel* line, const std::uint8_t* chunks, int first, int last, int value) {
-  for (int i = first; i < last;) {
-    const int c = i / kChunk;
-    const int chunk_end = std::min(last, (c + 1) * kChunk);
-    if (LineVectors<Pixel>::reaches(LineVectors<Pixel>::chunk(chunks, c), value)) {
-      const int found = find_value(line, i, chunk_end, value);
-      if (found >= 0) return found;
+    int tail = 0;
+    if (full * kChunk < n) {
+      if (n <= zone_first || full * kChunk >= zone_end) {
+        best = max(best, chunk(chunks, full));
+      } else {
+        for (int i = full * kChunk; i < n; ++i) {
+          if (i < zone_first || i >= zone_end) tail = std::max(tail, static_cast<int>(line[i]));
+        }
+      }
     }
-    i = chunk_end;
-  }
-  return -1;
-}
-
-// Nearest integer (half up), inline: std::lround is a libm call, 4 % of the time per frame.
-inline int round_to_int(double x) {
-  const double shifted = x + 0.5;
-  const int truncated = static_cast<int>(shifted);
-  return shifted < truncated ? truncated - 1 : truncated;
-}
-
-// The weighted log-parabola ln I ≈ a + b x + c x² from its normal equations (the moments of the fit
-// window); the Gaussian's centre is at −b / 2c, σ² = −1 / 2c.
-inline bool solve_log_parabola(float s0, float s1, float s2, float s3, float s4, float t0, float t1, float t2,
-                               int centre, const LineParameters& p, double& position, double& amplitude,
-                               double& sigma) {
-  // Solve [s0 s1 s2; s1 s2 s3; s2 s3 s4] [a b c]ᵀ = [t0 t1 t2]ᵀ by Cramer's rule (3x3, symmetric).
-  const double m00 = double(s2) * s4 - double(s3) * s3, m01 = double(s1) * s4 - double(s2) * s3,
-               m02 = double(s1) * s3 - double(s2) * s2;
-  const double determinant = s0 * m00 - s1 * m01 + s2 * m02;
-  if (!(std::abs(determinant) > 1e-9 * double(s0) * s0 * s0)) return false;
-  const double inverse_determinant = 1.0 / determinant;
-  const double a = (t0 * m00 - s1 * (double(t1) * s4 - double(s3) * t2) + s2 * (double(t1) * s3 - double(s2) * t2)) * inverse_determinant;
-  const double b = (s0 * (double(t1) * s4 - double(s3) * t2) - t0 * m01 + s2 * (double(s1) * t2 - double(t1) * s2)) * inverse_determinant;
-  const double c = (s0 * (double(s2) * t2 - double(s3) * t1) - s1 * (double(s1) * t2 - double(s2) * t1) + t0 * m02) * inverse_determinant;
-  if (!(c < 0.0)) return false;
-  const double inverse_2c = 0.5 / c;
-  const double offset = -b * inverse_2c;
-  if (!(std::abs(offset) <= 0.5 * p.window)) return false;
-  position = centre + offset;
-  sigma = std::sqrt(-inverse_2c);
-  // The amplitude is reported, not used for the position: float exp is plenty.
-  amplitude = std::exp(static_cast<float>(a + b * offset * 0.5));
-  return true;
-}
-
-// Four float lanes (GCC vector extensions: SSE on x86-64, NEON on ARM, no -march needed). The centre of
-// gravity and the fit are written with them explicitly: in the auto-vectorised form of the same loops the
-// profile still showed scalar fast_log code on the hot path, and the window work was then over half the
-// time per frame.
-typedef float Float4 __attribute__((vector_size(16)));
-typedef std::int32_t Int4 __attribute__((vector_size(16)));
-
-// fast_log on four lanes, the same bit manipulation and series.
-inline Float4 fast_log(Float4 v) {
-  const Int4 shifted = reinterpret_cast<Int4>(v) + (0x3504F3 - 0x3F800000);
-  const Int4 exponent = shifted >> 23;
-  const Int4 mantissa_bits = (shifted & 0x7FFFFF) + (0x3F800000 - 0x3504F3);
-  const Float4 m = reinterpret_cast<Float4>(mantissa_bits);
-  const Float4 t = (m - 1.0f) / (m + 1.0f), t2 = t * t;
-  const Float4 series = 2.0f * t * (1.0f + t2 * (1.0f / 3 + t2 * (1.0f / 5 + t2 * (1.0f / 7 + t2 * (1.0f / 9)))));
-  return __builtin_convertvector(exponent, Float4) * 0.69314718f + series;
-}
-
-// line[begin, begin + 4) as floats, lanes from `remaining` on (the window's end) or past the line's end 0.
-template <typename Pixel>
-inline Float4 window_block(const Pixel* line, int begin, int remaining, int n) {
-  typedef Pixel Pixel4 __attribute__((vector_size(4 * sizeof(Pixel))));
-  if (begin + 4 <= n) {
-    Pixel4 pixels;
-    std::memcpy(&pixels, line + begin, sizeof pixels);
-    const Int4 lane_index = {0, 1, 2, 3};
-    const Float4 raw = __builtin_convertvector(pixels, Float4);
-    return reinterpret_cast<Float4>(reinterpret_cast<Int4>(raw) & (lane_index < remaining));
-  }
-  Float4 raw{};
-  for (int k = 0; k < std::min(remaining, n - begin); ++k) raw[k] = static_cast<float>(line[begin + k]);
-  return raw;
-}
-
-inline float lane_sum(Float4 v) { return (v[0] + v[1]) + (v[2] + v[3]); }
-
-// Weighted least-squares parabola through ln(I − background) over [centre − window, centre + window],
-// weights ((I − background)/height)², saturated and sub-floor pixels left out (weight 0). The window is
-// processed branch-free, four lanes at a time; the 3x3 solve is in double. On success sets the sub-pixel
-// position, the amplitude and the Gaussian σ.
-template <typename Pixel>
-bool gaussian_fit(const Pixel* line, int n, int centre, float bg_offset, float bg_slope, float floor_value,
-                  float height, const LineParameters& p, double& position, double& amplitude, double& sigma) {
-  const int first = std::max(0, centre - p.window), last = std::min(n - 1, centre + p.window);
-  const int count = last - first + 1;
-  const int blocks = (count + 3) / 4;
-  const float inverse_height = 1.0f / height;
-  const float saturation = static_cast<float>(p.saturation_level);
-  const Float4 lane_offset = {0.0f, 1.0f, 2.0f, 3.0f};
-  const Int4 lane_index = {0, 1, 2, 3};
-  Float4 s0{}, s1{}, s2{}, s3{}, s4{}, t0{}, t1{}, t2{};
-  Int4 used{};
-  for (int b = 0; b < blocks; ++b) {
-    const int i = 4 * b;  // index in the window
-    const Float4 raw = window_block(line, first + i, count - i, n);
-    const Float4 x = lane_offset + static_cast<float>(first + i - centre);
-    const Float4 value = raw - (bg_offset + bg_slope * x);
-    const Int4 use = (lane_index + i < count) & (value >= floor_value) & (raw < saturation);
-    const Float4 relative = value * inverse_height;
-    const Float4 w = reinterpret_cast<Float4>(reinterpret_cast<Int4>(relative * relative) & use);
-    const Float4 l = fast_log(value > 1.0f ? value : Float4{} + 1.0f);
-    const Float4 x2 = x * x, wl = w * l;
-    s0 += w;
-    s1 += w * x;
-    s2 += w * x2;
-    s3 += w * x2 * x;
-    s4 += w * x2 * x2;
-    t0 += wl;
-    t1 += wl * x;
-    t2 += wl * x2;
-    used -= use;  // lanes in use are -1
-  }
-  if (used[0] + used[1] + used[2] + used[3] < 3) return false;
-  return solve_log_parabola(lane_sum(s0), lane_sum(s1), lane_sum(s2), lane_sum(s3), lane_sum(s4), lane_sum(t0),
-                            lane_sum(t1), lane_sum(t2), centre, p, position, amplitude, sigma);
-}
-
-template <typename Pixel>
-void extract_line(const Pixel* line, int n, const LineParameters& p, std::uint8_t* maxima, StripePoint& point,
-                  float& position_out) {
-  point.valid = false;
-  point.saturated = false;
-  point.peak_height = 0.0f;
-  point.width_px = 0.0f;
-  point.background = 0.0f;
-  position_out = 0.0f;
-
-  const int peak_value = chunk_maxima(line, n, maxima);
-  int peak = find_in_chunks(line, maxima, 0, n, peak_value);
-  if (peak_value >= p.saturation_level) {
-    // A clipped top: the plateau's middle is the starting point.
-    int end = peak;
-    while (end + 1 < n && line[end + 1] >= p.saturation_level) ++end;
-    peak = (peak + end) / 2;
-    point.saturated = true;
-  }
-  float bg_offset = 0.0f, bg_slope = 0.0f;
-  local_background(line, n, peak, p, bg_offset, bg_slope);
-  const float height = static_cast<float>(peak_value) - bg_offset;
-  point.background = bg_offset;
-  if (height < p.min_peak_height) {
-    point.rejection = StripeRejection::kTooDim;
-    return;
+    return std::max(reduce(best), tail);
   }
 
-  // The strongest competitor outside the stripe's own window and background samples.
-  const int exclusion = p.window + p.background_samples;
-  const int left_end = std::max(0, peak - exclusion), right_begin = std::min(n, peak + exclusion + 1);
-  const int second_value = max_outside(line, n, maxima, left_end, right_begin);
-  if (static_cast<float>(second_value) - bg_offset >= std::max(p.min_peak_height, p.double_peak_ratio * height)) {
-    int second = find_in_chunks(line, maxima, 0, left_end, second_value);
-    if (second < 0) second = find_in_chunks(line, maxima, right_begin, n, second_value);
-    float second_offset = 0.0f, second_slope = 0.0f;
-    local_background(line, n, second, p, second_offset, second_slope);
-    const float second_height = static_cast<float>(second_value) - second_offset;
-    if (second_height >= p.min_peak_height && second_height >= p.double_peak_ratio * height) {
-      point.rejection = StripeRejection::kDoublePeak;
-      return;
+  // First position of `value` in line[first, last), searching only chunks that reach it.
+  static int find_in_chunks(const Pixel* line, const std::uint8_t* chunks, int first, int last, int value) {
+    for (int i = first; i < last;) {
+      const int c = i / kChunk;
+      const int chunk_end = std::min(last, (c + 1) * kChunk);
+      if (reaches(chunk(chunks, c), value)) {
+        const int found = find_value(line, i, chunk_end, value);
+        if (found >= 0) return found;
+      }
+      i = chunk_end;
+    }
+    return -1;
+  }
+
+  // --- Gaussian fit ----------------------------------------------------------------------------------
+  // Float lanes as wide as the pixel vectors. The fit is written with them explicitly: in the
+  // auto-vectorised form of the same loops the profile still showed scalar log code on the hot path.
+  static Floats lane_offsets() {
+    Floats offsets{};
+    for (int k = 0; k < kFloatLanes; ++k) offsets[k] = static_cast<float>(k);
+    return offsets;
+  }
+  static Ints lane_indices() {
+    Ints indices{};
+    for (int k = 0; k < kFloatLanes; ++k) indices[k] = k;
+    return indices;
+  }
+
+  // Natural log on every lane, division-free (an earlier atanh series divided once per lane): the
+  // exponent from the float's bits, the mantissa m shifted into [√½, √2), ln(1 + f) for f = m − 1 by
+  // f + f² P(f), P of degree 4 fitted by least squares on that interval. Absolute error < 2.3e-6, far
+  // below the ~1e-2 noise of ln I on a stripe pixel. Inputs must be positive and normal.
+  static Floats fast_log(Floats v) {
+    const Ints shifted = reinterpret_cast<Ints>(v) + (0x3504F3 - 0x3F800000);
+    const Ints exponent = shifted >> 23;
+    const Ints mantissa_bits = (shifted & 0x7FFFFF) + (0x3F800000 - 0x3504F3);
+    const Floats f = reinterpret_cast<Floats>(mantissa_bits) - 1.0f;
+    const Floats poly =
+        -0.499824822f + f * (0.332738281f + f * (-0.255723011f + f * (0.219374281f + f * -0.134410054f)));
+    return __builtin_convertvector(exponent, Floats) * 0.69314718f + (f + f * f * poly);
+  }
+
+  // line[begin, begin + kFloatLanes) as floats; lanes from `remaining` on (the window's end) are 0.
+  static Floats window_block(const Pixel* line, int begin, int remaining, int n) {
+    // Mono8 reads 16 bytes, widened to 16 bits (the conversion GCC vectorises for every width), of which
+    // the first kFloatLanes are used; Mono16 reads kFloatLanes pixels. Near the line's end: pixel by pixel.
+    constexpr int kLoadPixels = sizeof(Pixel) == 1 ? 16 : kFloatLanes;
+    if (begin + kLoadPixels <= n) {
+      Wide wide;
+      if constexpr (sizeof(Pixel) == 1) {
+        typedef std::uint8_t Bytes __attribute__((vector_size(16)));
+        typedef std::uint16_t Bytes16 __attribute__((vector_size(32)));
+        Bytes bytes;
+        std::memcpy(&bytes, line + begin, sizeof bytes);
+        const Bytes16 widened = __builtin_convertvector(bytes, Bytes16);
+        std::memcpy(&wide, &widened, sizeof wide);
+      } else {
+        std::memcpy(&wide, line + begin, sizeof wide);
+      }
+      const Floats raw = __builtin_convertvector(__builtin_convertvector(wide, Ints), Floats);
+      return reinterpret_cast<Floats>(reinterpret_cast<Ints>(raw) & (lane_indices() < remaining));
+    }
+    Floats raw{};
+    for (int k = 0; k < std::min({remaining, n - begin, kFloatLanes}); ++k) raw[k] = static_cast<float>(line[begin + k]);
+    return raw;
+  }
+
+  // Sum of the lanes, folding the vector onto itself (a plain loop over the lanes compiles to scalar adds).
+  template <int Shift, size_t... I>
+  static Floats rotate_floats(Floats v, std::index_sequence<I...>) {
+    return __builtin_shufflevector(v, v, ((I + Shift) % kFloatLanes)...);
+  }
+  template <int Shift>
+  static Floats fold_sum(Floats v) {
+    if constexpr (Shift == 0) {
+      return v;
+    } else {
+      return fold_sum<Shift / 2>(v + rotate_floats<Shift>(v, std::make_index_sequence<kFloatLanes>{}));
     }
   }
+  static float lane_sum(Floats v) { return fold_sum<kFloatLanes / 2>(v)[0]; }
 
-  // Centre of gravity over the window, background removed.
-  float weight_sum = 0.0f, moment = 0.0f;
-  {
-    const int first = std::max(0, peak - p.window), last = std::min(n - 1, peak + p.window);
+  // Weighted least-squares parabola through ln(I − background) over [centre − window, centre + window],
+  // weights ((I − background)/height)², saturated and sub-floor pixels left out (weight 0). The window is
+  // processed branch-free, kFloatLanes lanes at a time; the 3x3 solve is in double. On success sets the
+  // sub-pixel position, the amplitude and the Gaussian σ.
+  static bool gaussian_fit(const Pixel* line, int n, int centre, float bg_offset, float bg_slope, float floor_value,
+                           float height, const LineParameters& p, double& position, double& amplitude, double& sigma) {
+    const int first = std::max(0, centre - p.window), last = std::min(n - 1, centre + p.window);
     const int count = last - first + 1;
-    const Float4 lane_offset = {0.0f, 1.0f, 2.0f, 3.0f};
-    Float4 weights{}, moments{};
-    for (int i = 0; i < count; i += 4) {
-      const Float4 raw = window_block(line, first + i, count - i, n);
-      const Float4 x = lane_offset + static_cast<float>(first + i - peak);
-      const Float4 value = raw - (bg_offset + bg_slope * x);
-      const Float4 positive = reinterpret_cast<Float4>(reinterpret_cast<Int4>(value) & (value > 0.0f));
-      weights += positive;
-      moments += positive * x;
+    const float inverse_height = 1.0f / height;
+    const float saturation = static_cast<float>(p.saturation_level);
+    Floats s0{}, s1{}, s2{}, s3{}, s4{}, t0{}, t1{}, t2{};
+    Ints used{};
+    for (int i = 0; i < count; i += kFloatLanes) {  // i: index in the window
+      const Floats raw = window_block(line, first + i, count - i, n);
+      const Floats x = lane_offsets() + static_cast<float>(first + i - centre);
+      const Floats value = raw - (bg_offset + bg_slope * x);
+      const Ints use = (lane_indices() + i < count) & (value >= floor_value) & (raw < saturation);
+      const Floats relative = value * inverse_height;
+      const Floats w = reinterpret_cast<Floats>(reinterpret_cast<Ints>(relative * relative) & use);
+      const Floats l = fast_log(value > 1.0f ? value : Floats{} + 1.0f);
+      const Floats x2 = x * x, wl = w * l;
+      s0 += w;
+      s1 += w * x;
+      s2 += w * x2;
+      s3 += w * x2 * x;
+      s4 += w * x2 * x2;
+      t0 += wl;
+      t1 += wl * x;
+      t2 += wl * x2;
+      used -= use;  // lanes in use are -1
     }
-    weight_sum = lane_sum(weights);
-    moment = lane_sum(moments);
+    int used_count = 0;
+    for (int k = 0; k < kFloatLanes; ++k) used_count += used[k];
+    if (used_count < 3) return false;
+    return solve_log_parabola(lane_sum(s0), lane_sum(s1), lane_sum(s2), lane_sum(s3), lane_sum(s4), lane_sum(t0),
+                              lane_sum(t1), lane_sum(t2), centre, p, position, amplitude, sigma);
   }
-  const double centre_of_gravity = peak + (weight_sum > 0.0f ? moment / weight_sum : 0.0f);
 
-  // Gaussian refinement, on a window centred on the centre of gravity, then once more on its own result
-  // (a window that is symmetric about the peak removes the truncation bias).
-  const float floor_value = std::max(1.0f, p.fit_floor_fraction * height);
-  double position = centre_of_gravity, amplitude = 0.0, sigma = 0.0;
-  int centre = round_to_int(centre_of_gravity);
-  for (int pass = 0; pass < 2; ++pass) {
-    const float centre_bg = bg_offset + bg_slope * static_cast<float>(centre - peak);
-    if (!gaussian_fit(line, n, centre, centre_bg, bg_slope, floor_value, height, p, position, amplitude, sigma)) {
-      point.rejection = StripeRejection::kFitFailed;
+  // --- One line, all lines ---------------------------------------------------------------------------
+  static void extract_line(const Pixel* line, int n, const LineParameters& p, std::uint8_t* maxima, StripePoint& point,
+                           float& position_out) {
+    point.valid = false;
+    point.saturated = false;
+    point.peak_height = 0.0f;
+    point.width_px = 0.0f;
+    point.background = 0.0f;
+    position_out = 0.0f;
+
+    const int peak_value = chunk_maxima(line, n, maxima);
+    int peak = find_in_chunks(line, maxima, 0, n, peak_value);
+    if (peak_value >= p.saturation_level) {
+      // A clipped top: the plateau's middle is the starting point.
+      int end = peak;
+      while (end + 1 < n && line[end + 1] >= p.saturation_level) ++end;
+      peak = (peak + end) / 2;
+      point.saturated = true;
+    }
+    float bg_offset = 0.0f, bg_slope = 0.0f;
+    local_background(line, n, peak, p, bg_offset, bg_slope);
+    const float height = static_cast<float>(peak_value) - bg_offset;
+    point.background = bg_offset;
+    if (height < p.min_peak_height) {
+      point.rejection = StripeRejection::kTooDim;
       return;
     }
-    const int next = round_to_int(position);
-    if (next == centre) break;
-    centre = next;
+
+    // The strongest competitor outside the stripe's own window and background samples.
+    const int exclusion = p.window + p.background_samples;
+    const int left_end = std::max(0, peak - exclusion), right_begin = std::min(n, peak + exclusion + 1);
+    const int second_value = max_outside(line, n, maxima, left_end, right_begin);
+    if (static_cast<float>(second_value) - bg_offset >= std::max(p.min_peak_height, p.double_peak_ratio * height)) {
+      int second = find_in_chunks(line, maxima, 0, left_end, second_value);
+      if (second < 0) second = find_in_chunks(line, maxima, right_begin, n, second_value);
+      float second_offset = 0.0f, second_slope = 0.0f;
+      local_background(line, n, second, p, second_offset, second_slope);
+      const float second_height = static_cast<float>(second_value) - second_offset;
+      if (second_height >= p.min_peak_height && second_height >= p.double_peak_ratio * height) {
+        point.rejection = StripeRejection::kDoublePeak;
+        return;
+      }
+    }
+
+    // Gaussian refinement on a window centred on the maximum, again on a window centred on its own result
+    // when that lies over a pixel away (a window much off-centre cuts one flank: truncation bias). An
+    // earlier version first took a centre of gravity to place the window; the fit alone is as accurate
+    // (StripeExtractor.SubPixelAccuracyOnSyntheticStripes) and a third faster.
+    const float floor_value = std::max(1.0f, p.fit_floor_fraction * height);
+    double position = peak, amplitude = 0.0, sigma = 0.0;
+    int centre = peak;
+    for (int pass = 0; pass < 2; ++pass) {
+      const float centre_bg = bg_offset + bg_slope * static_cast<float>(centre - peak);
+      if (!gaussian_fit(line, n, centre, centre_bg, bg_slope, floor_value, height, p, position, amplitude, sigma)) {
+        point.rejection = StripeRejection::kFitFailed;
+        return;
+      }
+      if (std::abs(position - centre) <= 1.0) break;
+      centre = round_to_int(position);
+    }
+    const float fwhm = static_cast<float>(2.3548200450309493 * sigma);
+    point.peak_height = static_cast<float>(amplitude);
+    point.width_px = fwhm;
+    position_out = static_cast<float>(position);
+    if (fwhm < p.min_width_px || fwhm > p.max_width_px) {
+      point.rejection = StripeRejection::kBadWidth;
+      return;
+    }
+    point.valid = true;
+    point.rejection = StripeRejection::kNone;
   }
-  const float fwhm = static_cast<float>(2.3548200450309493 * sigma);
-  point.peak_height = static_cast<float>(amplitude);
-  point.width_px = fwhm;
-  position_out = static_cast<float>(position);
-  if (fwhm < p.min_width_px || fwhm > p.max_width_px) {
-    point.rejection = StripeRejection::kBadWidth;
-    return;
+
+  static void extract_lines(const LineBatch& batch) {
+    const size_t line_bytes = static_cast<size_t>(batch.length) * sizeof(Pixel);
+    for (int l = 0; l < batch.lines; ++l) {
+      const Pixel* line = reinterpret_cast<const Pixel*>(batch.origin + l * batch.stride_bytes);
+      if (l + kPrefetchLines < batch.lines) prefetch_line(batch.origin + (l + kPrefetchLines) * batch.stride_bytes, line_bytes);
+      StripePoint& point = batch.points[l];
+      float position = 0.0f;
+      extract_line(line, batch.length, *batch.p, batch.chunk_maxima, point, position);
+      const float along = static_cast<float>(batch.first_position) + position;
+      const float across = static_cast<float>(batch.first_line + l);
+      point.u_px = batch.per_row ? along : across;
+      point.v_px = batch.per_row ? across : along;
+    }
   }
-  point.valid = true;
-  point.rejection = StripeRejection::kNone;
+};
+
+// One entry point per instruction set; flatten inlines the whole kernel into each, so all of it is
+// compiled for that target.
+template <typename Pixel>
+[[gnu::flatten]] void extract_lines_baseline(const LineBatch& batch) {
+  LineKernel<Pixel, 16>::extract_lines(batch);
 }
+#if defined(__x86_64__)
+template <typename Pixel>
+[[gnu::target("arch=x86-64-v3"), gnu::flatten]] void extract_lines_avx2(const LineBatch& batch) {
+  LineKernel<Pixel, 32>::extract_lines(batch);
+}
+#endif
 
 template <typename Pixel>
-void extract_lines(const std::uint8_t* origin, std::ptrdiff_t stride_bytes, int lines, int length,
-                   int first_line, int first_position, bool per_row, const LineParameters& p,
-                   std::vector<std::uint8_t>& maxima, std::vector<StripePoint>& points) {
-  maxima.resize(static_cast<size_t>(length / kChunk + 1) * 16);
-  for (int l = 0; l < lines; ++l) {
-    const Pixel* line = reinterpret_cast<const Pixel*>(origin + l * stride_bytes);
-    StripePoint& point = points[static_cast<size_t>(l)];
-    float position = 0.0f;
-    extract_line(line, length, p, maxima.data(), point, position);
-    const float along = static_cast<float>(first_position) + position;
-    const float across = static_cast<float>(first_line + l);
-    point.u_px = per_row ? along : across;
-    point.v_px = per_row ? across : along;
+void extract_lines(StripeInstructionSet instructions, const LineBatch& batch) {
+  switch (instructions) {
+#if defined(__x86_64__)
+    case StripeInstructionSet::kAvx2: return extract_lines_avx2<Pixel>(batch);
+#endif
+    default: return extract_lines_baseline<Pixel>(batch);
   }
 }
 
@@ -442,6 +548,33 @@ const char* to_string(StripeRejection rejection) {
   return "unknown";
 }
 
+const char* to_string(StripeInstructionSet instructions) {
+  switch (instructions) {
+    case StripeInstructionSet::kAuto: return "auto";
+    case StripeInstructionSet::kBaseline: return "baseline";
+    case StripeInstructionSet::kAvx2: return "avx2";
+  }
+  return "unknown";
+}
+
+bool is_supported(StripeInstructionSet instructions) {
+  switch (instructions) {
+    case StripeInstructionSet::kAuto:
+    case StripeInstructionSet::kBaseline: return true;
+#if defined(__x86_64__)
+    case StripeInstructionSet::kAvx2: return __builtin_cpu_supports("x86-64-v3");
+#else
+    case StripeInstructionSet::kAvx2: return false;
+#endif
+  }
+  return false;
+}
+
+StripeInstructionSet widest_supported_instruction_set() {
+  if (is_supported(StripeInstructionSet::kAvx2)) return StripeInstructionSet::kAvx2;
+  return StripeInstructionSet::kBaseline;
+}
+
 void StripeExtractorOptions::Check() const {
   if (roi.x_px < 0 || roi.y_px < 0 || roi.width_px < 0 || roi.height_px < 0) {
     throw std::invalid_argument("stripe options: ROI offsets and sizes must be >= 0");
@@ -459,9 +592,17 @@ void StripeExtractorOptions::Check() const {
         "stripe options: min_peak_height, double_peak_ratio, mono16_scale > 0; 0 <= min_width_px < max_width_px; "
         "0 <= fit_floor_fraction < 1; saturation_level >= 0");
   }
+  if (!is_supported(instruction_set)) {
+    throw std::invalid_argument(std::string("stripe options: this CPU cannot run instruction_set ") +
+                                to_string(instruction_set));
+  }
 }
 
-StripeExtractor::StripeExtractor(const StripeExtractorOptions& options) : options_(options) { options_.Check(); }
+StripeExtractor::StripeExtractor(const StripeExtractorOptions& options) : options_(options) {
+  options_.Check();
+  instructions_ = options_.instruction_set == StripeInstructionSet::kAuto ? widest_supported_instruction_set()
+                                                                           : options_.instruction_set;
+}
 
 void StripeExtractor::extract(const ImageView& image, std::vector<StripePoint>& points) {
   image.Check();
@@ -486,25 +627,38 @@ void StripeExtractor::extract(const ImageView& image, std::vector<StripePoint>& 
 
   const bool per_row = options_.scan == StripeScan::kPerRow;
   const int lines = per_row ? roi.height_px : roi.width_px;
+  const int length = per_row ? roi.width_px : roi.height_px;
   points.resize(static_cast<size_t>(lines));
+  chunk_maxima_.resize(static_cast<size_t>(length / kChunk + 1) * kWidestVectorBytes);
   const int bytes = image.bytes_per_pixel();
+  LineBatch batch{};
+  batch.lines = lines;
+  batch.length = length;
+  batch.per_row = per_row;
+  batch.p = &p;
+  batch.chunk_maxima = chunk_maxima_.data();
+  batch.points = points.data();
   if (per_row) {
-    const std::uint8_t* origin = image.data + roi.y_px * image.stride_bytes + roi.x_px * bytes;
-    if (mono8) {
-      extract_lines<std::uint8_t>(origin, image.stride_bytes, lines, roi.width_px, roi.y_px, roi.x_px, true, p, chunk_maxima_, points);
-    } else {
-      extract_lines<std::uint16_t>(origin, image.stride_bytes, lines, roi.width_px, roi.y_px, roi.x_px, true, p, chunk_maxima_, points);
-    }
+    batch.origin = image.data + roi.y_px * image.stride_bytes + roi.x_px * bytes;
+    batch.stride_bytes = image.stride_bytes;
+    batch.first_line = roi.y_px;
+    batch.first_position = roi.x_px;
   } else {
     // Columns are strided in memory: transpose the ROI once so every line is contiguous.
-    const std::ptrdiff_t stride = static_cast<std::ptrdiff_t>(roi.height_px) * bytes;
     if (mono8) {
       transpose<std::uint8_t>(image, roi, transposed_);
-      extract_lines<std::uint8_t>(transposed_.data(), stride, lines, roi.height_px, roi.x_px, roi.y_px, false, p, chunk_maxima_, points);
     } else {
       transpose<std::uint16_t>(image, roi, transposed_);
-      extract_lines<std::uint16_t>(transposed_.data(), stride, lines, roi.height_px, roi.x_px, roi.y_px, false, p, chunk_maxima_, points);
     }
+    batch.origin = transposed_.data();
+    batch.stride_bytes = static_cast<std::ptrdiff_t>(roi.height_px) * bytes;
+    batch.first_line = roi.x_px;
+    batch.first_position = roi.y_px;
+  }
+  if (mono8) {
+    extract_lines<std::uint8_t>(instructions_, batch);
+  } else {
+    extract_lines<std::uint16_t>(instructions_, batch);
   }
 }
 

@@ -47,6 +47,18 @@ struct StripePoint {
   StripeRejection rejection = StripeRejection::kTooDim;
 };
 
+// The vector instructions the extractor runs on. kAuto, the default, takes the widest this CPU has; the
+// others are there for tests and benchmarks (asking for one the CPU lacks is refused by Check()). Off
+// x86-64 only kAuto and kBaseline are available.
+enum class StripeInstructionSet : std::uint8_t {
+  kAuto = 0,
+  kBaseline,  // 16-byte vectors: SSE2, part of every x86-64 CPU (NEON on ARM)
+  kAvx2,      // 32-byte vectors, x86-64-v3 (AVX2, FMA)
+};
+const char* to_string(StripeInstructionSet instructions);
+bool is_supported(StripeInstructionSet instructions);  // by this CPU
+StripeInstructionSet widest_supported_instruction_set();
+
 struct StripeRoi {
   int x_px = 0, y_px = 0;
   int width_px = 0, height_px = 0;  // 0: to the image's edge
@@ -76,6 +88,7 @@ struct StripeExtractorOptions {
   // DN scale of Mono16 relative to the 8-bit thresholds above (256 for a full 16-bit range, 16 for
   // 12-bit data in the low bits, ...).
   double mono16_scale = 256.0;
+  StripeInstructionSet instruction_set = StripeInstructionSet::kAuto;
   // Throws std::invalid_argument on a value out of range.
   void Check() const;
 };
@@ -89,10 +102,13 @@ class StripeExtractor {
   void extract(const ImageView& image, std::vector<StripePoint>& points);
 
   const StripeExtractorOptions& options() const { return options_; }
+  // The instruction set extract() runs on (kAuto resolved).
+  StripeInstructionSet instruction_set() const { return instructions_; }
 
  private:
   StripeExtractorOptions options_;
-  std::vector<std::uint8_t> chunk_maxima_;  // per-line scratch: one 16-byte vector per 64-pixel chunk, reused
+  StripeInstructionSet instructions_ = StripeInstructionSet::kBaseline;
+  std::vector<std::uint8_t> chunk_maxima_;  // per-line scratch: one vector per 64-pixel chunk, reused
   std::vector<std::uint8_t> transposed_;  // per-column scan: the ROI transposed, reused across frames
 };
 

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <string>
 
 #include "synthetic_stripe.h"
 
@@ -53,12 +54,25 @@ ErrorStatistics measure(const StripeSpec& spec, std::mt19937& random, const Stri
   return stats;
 }
 
+// Every test runs on each instruction set this CPU has (the extractor is compiled once per vector width).
+class StripeExtractorTest : public ::testing::TestWithParam<StripeInstructionSet> {
+ protected:
+  void SetUp() override {
+    if (!is_supported(GetParam())) GTEST_SKIP() << "this CPU has no " << to_string(GetParam());
+  }
+  static StripeExtractorOptions base_options() {
+    StripeExtractorOptions options;
+    options.instruction_set = GetParam();
+    return options;
+  }
+};
+
 // The accuracy figure: σ = 2 px, peak 200, noise 2 DN, sub-pixel offsets over a whole pixel and
 // tilts 0–30°. The bias is measured per sub-pixel phase of the true position (20 bins, ~640 rows each),
 // since a phase-dependent error is what a biased estimator shows.
-TEST(StripeExtractor, SubPixelAccuracyOnSyntheticStripes) {
+TEST_P(StripeExtractorTest, SubPixelAccuracyOnSyntheticStripes) {
   std::mt19937 random(31);
-  StripeExtractor extractor({});
+  StripeExtractor extractor(base_options());
   std::vector<StripePoint> points;
   constexpr int kBins = 20;
   std::vector<double> bin_sum(kBins, 0.0);
@@ -98,12 +112,12 @@ TEST(StripeExtractor, SubPixelAccuracyOnSyntheticStripes) {
   EXPECT_LT(rms, 0.025);
 }
 
-TEST(StripeExtractor, ReportsHeightAndWidth) {
+TEST_P(StripeExtractorTest, ReportsHeightAndWidth) {
   std::mt19937 random(32);
   StripeSpec spec;
   spec.noise_sigma = 0.0;
   const auto image = render_stripe<std::uint8_t>(spec, random);
-  StripeExtractor extractor({});
+  StripeExtractor extractor(base_options());
   std::vector<StripePoint> points;
   extractor.extract(view_of(image, spec), points);
   ASSERT_TRUE(points[10].valid);
@@ -114,17 +128,17 @@ TEST(StripeExtractor, ReportsHeightAndWidth) {
   EXPECT_NEAR(points[10].v_px, 10.0f, 0.0f);
 }
 
-TEST(StripeExtractor, EmptyRowsGiveNoDetection) {
+TEST_P(StripeExtractorTest, EmptyRowsGiveNoDetection) {
   std::mt19937 random(33);
   StripeSpec spec;
   spec.peak = 0.0;
   spec.background = 10.0;
   spec.height_px = 1000;
-  const auto stats = measure(spec, random);
+  const auto stats = measure(spec, random, base_options());
   EXPECT_EQ(stats.valid, 0);
 }
 
-TEST(StripeExtractor, DoublePeakRowsAreRejected) {
+TEST_P(StripeExtractorTest, DoublePeakRowsAreRejected) {
   std::mt19937 random(34);
   StripeSpec first;
   first.width_px = 512;
@@ -136,7 +150,7 @@ TEST(StripeExtractor, DoublePeakRowsAreRejected) {
   auto image = render_stripe<std::uint8_t>(first, random);
   const auto reflection = render_stripe<std::uint8_t>(second, random);
   for (size_t i = 0; i < image.size(); ++i) image[i] = static_cast<std::uint8_t>(std::min(255, image[i] + reflection[i]));
-  StripeExtractor extractor({});
+  StripeExtractor extractor(base_options());
   std::vector<StripePoint> points;
   extractor.extract(view_of(image, first), points);
   for (const auto& point : points) {
@@ -158,7 +172,7 @@ TEST(StripeExtractor, DoublePeakRowsAreRejected) {
 // The competitor search works on 64-pixel chunks, masking the stripe's own zone (window and background
 // samples, ±11 px here) inside the chunks it overlaps and treating a line's last partial chunk apart.
 // A reflection in each of these places must still reject the row; 8 and 16 bit.
-TEST(StripeExtractor, DoublePeakIsFoundInEveryChunkPosition) {
+TEST_P(StripeExtractorTest, DoublePeakIsFoundInEveryChunkPosition) {
   struct Case {
     int width_px;
     double stripe_px, reflection_px;
@@ -183,7 +197,7 @@ TEST(StripeExtractor, DoublePeakIsFoundInEveryChunkPosition) {
       reflection.peak = 150.0;
       reflection.noise_sigma = 0.0;
       std::vector<StripePoint> points;
-      StripeExtractor extractor({});
+      StripeExtractor extractor(base_options());
       if (scale == 1.0) {
         auto image = render_stripe<std::uint8_t>(stripe, random);
         const auto second = render_stripe<std::uint8_t>(reflection, random);
@@ -203,14 +217,14 @@ TEST(StripeExtractor, DoublePeakIsFoundInEveryChunkPosition) {
   }
 }
 
-TEST(StripeExtractor, ClippedStripeIsLocatedFromItsFlanks) {
+TEST_P(StripeExtractorTest, ClippedStripeIsLocatedFromItsFlanks) {
   std::mt19937 random(35);
   StripeSpec spec;
   spec.peak = 450.0;  // clipped at 255 over ~4 px
   spec.height_px = 400;
   spec.tilt_deg = 15.0;
   const auto image = render_stripe<std::uint8_t>(spec, random);
-  StripeExtractor extractor({});
+  StripeExtractor extractor(base_options());
   std::vector<StripePoint> points;
   extractor.extract(view_of(image, spec), points);
   double sum_squares = 0.0;
@@ -225,19 +239,19 @@ TEST(StripeExtractor, ClippedStripeIsLocatedFromItsFlanks) {
   EXPECT_LT(rms, 0.05);
 }
 
-TEST(StripeExtractor, DimStripeOverBlackLevelIsFound) {
+TEST_P(StripeExtractorTest, DimStripeOverBlackLevelIsFound) {
   std::mt19937 random(36);
   StripeSpec spec;
   spec.peak = 40.0;
   spec.background = 8.0;
   spec.height_px = 400;
-  const auto stats = measure(spec, random);
+  const auto stats = measure(spec, random, base_options());
   EXPECT_EQ(stats.valid, stats.lines);
   EXPECT_LT(std::abs(stats.mean), 0.02);
   EXPECT_LT(stats.rms, 0.12);  // five times less light than the reference stripe: ~5x its error
 }
 
-TEST(StripeExtractor, BackgroundRampIsRemoved) {
+TEST_P(StripeExtractorTest, BackgroundRampIsRemoved) {
   std::mt19937 random(37);
   StripeSpec spec;
   spec.peak = 150.0;
@@ -245,26 +259,26 @@ TEST(StripeExtractor, BackgroundRampIsRemoved) {
   spec.background_slope = 0.35;  // 10 -> 100 DN across the row
   spec.centre_px = 140.3;
   spec.height_px = 400;
-  const auto stats = measure(spec, random);
+  const auto stats = measure(spec, random, base_options());
   EXPECT_EQ(stats.valid, stats.lines);
   EXPECT_LT(std::abs(stats.mean), 0.01);
   EXPECT_LT(stats.rms, 0.035);
 }
 
-TEST(StripeExtractor, Mono16GivesTheSameResultAsMono8) {
+TEST_P(StripeExtractorTest, Mono16GivesTheSameResultAsMono8) {
   StripeSpec spec;
   spec.scale = 256.0;
   spec.height_px = 400;
   std::mt19937 random8(38), random16(38);
-  const auto stats16 = measure<std::uint16_t>(spec, random16);
+  const auto stats16 = measure<std::uint16_t>(spec, random16, base_options());
   spec.scale = 1.0;
-  const auto stats8 = measure<std::uint8_t>(spec, random8);
+  const auto stats8 = measure<std::uint8_t>(spec, random8, base_options());
   EXPECT_EQ(stats16.valid, stats16.lines);
   EXPECT_LT(stats16.rms, 0.025);
   EXPECT_NEAR(stats16.rms, stats8.rms, 0.005);  // 8-bit rounding costs little at 2 DN noise
 }
 
-TEST(StripeExtractor, PerColumnScanAndRoi) {
+TEST_P(StripeExtractorTest, PerColumnScanAndRoi) {
   std::mt19937 random(39);
   StripeSpec spec;
   spec.width_px = 200;
@@ -282,7 +296,7 @@ TEST(StripeExtractor, PerColumnScanAndRoi) {
   view.width_px = spec.height_px;
   view.height_px = spec.width_px;
   view.stride_bytes = spec.height_px;
-  StripeExtractorOptions options;
+  StripeExtractorOptions options = base_options();
   options.scan = StripeScan::kPerColumn;
   options.roi = {50, 40, 120, 150};  // columns 50..169, rows 40..189
   StripeExtractor extractor(options);
@@ -296,11 +310,11 @@ TEST(StripeExtractor, PerColumnScanAndRoi) {
   }
 }
 
-TEST(StripeExtractor, BadInputIsRefused) {
-  StripeExtractorOptions options;
+TEST_P(StripeExtractorTest, BadInputIsRefused) {
+  StripeExtractorOptions options = base_options();
   options.window_half_width_px = 1;
   EXPECT_THROW(StripeExtractor{options}, std::invalid_argument);
-  options = {};
+  options = base_options();
   options.roi = {10, 10, 300, 10};
   StripeExtractor extractor(options);
   std::vector<std::uint8_t> image(100 * 100);
@@ -310,6 +324,51 @@ TEST(StripeExtractor, BadInputIsRefused) {
   view.stride_bytes = 50;
   EXPECT_THROW(extractor.extract(view, points), std::invalid_argument);
 }
+
+// The widths sum the fit's moments in a different order, nothing else: the same points to float rounding.
+TEST_P(StripeExtractorTest, GivesTheBaselineResult) {
+  std::mt19937 random(40);
+  StripeSpec spec;
+  spec.width_px = 1000;  // 15 whole chunks and a partial one
+  spec.height_px = 300;
+  spec.tilt_deg = 25.0;
+  spec.centre_px = 500.0;
+  const auto image = render_stripe<std::uint8_t>(spec, random);
+  StripeExtractorOptions baseline_options;
+  baseline_options.instruction_set = StripeInstructionSet::kBaseline;
+  StripeExtractor baseline(baseline_options), extractor(base_options());
+  EXPECT_EQ(extractor.instruction_set(), GetParam() == StripeInstructionSet::kAuto ? widest_supported_instruction_set() : GetParam());
+  std::vector<StripePoint> expected, points;
+  baseline.extract(view_of(image, spec), expected);
+  extractor.extract(view_of(image, spec), points);
+  ASSERT_EQ(points.size(), expected.size());
+  for (size_t i = 0; i < points.size(); ++i) {
+    ASSERT_EQ(points[i].valid, expected[i].valid) << "row " << i;
+    EXPECT_NEAR(points[i].u_px, expected[i].u_px, 1e-4) << "row " << i;
+    EXPECT_NEAR(points[i].width_px, expected[i].width_px, 1e-4) << "row " << i;
+    EXPECT_NEAR(points[i].peak_height, expected[i].peak_height, 1e-3) << "row " << i;
+  }
+}
+
+TEST(StripeExtractorOptions, AnInstructionSetTheCpuLacksIsRefused) {
+  for (const auto instructions : {StripeInstructionSet::kBaseline, StripeInstructionSet::kAvx2}) {
+    StripeExtractorOptions options;
+    options.instruction_set = instructions;
+    if (is_supported(instructions)) {
+      EXPECT_NO_THROW(options.Check());
+    } else {
+      EXPECT_THROW(options.Check(), std::invalid_argument);
+    }
+  }
+  EXPECT_TRUE(is_supported(StripeInstructionSet::kBaseline));
+}
+
+INSTANTIATE_TEST_SUITE_P(InstructionSets, StripeExtractorTest,
+                         ::testing::Values(StripeInstructionSet::kAuto, StripeInstructionSet::kBaseline,
+                                           StripeInstructionSet::kAvx2),
+                         [](const ::testing::TestParamInfo<StripeInstructionSet>& info) {
+                           return std::string(to_string(info.param));
+                         });
 
 }  // namespace
 }  // namespace scancell::optics
