@@ -12,6 +12,8 @@
 namespace scancell::optics {
 namespace {
 
+using detail::StripeLineFit;
+
 // Thresholds in DN of the image being processed.
 struct LineParameters {
   int window;             // half-width
@@ -22,6 +24,8 @@ struct LineParameters {
   float max_width_px;
   float fit_floor_fraction;
   int saturation_level;
+  float inverse_background_samples;  // 1 / background_samples
+  float inverse_background_span;     // 1 / the distance between the two sides' centres, 2 window + samples + 1
 };
 
 // Mean of line[first, last] clipped to [0, n); returns false when the range is empty.
@@ -42,6 +46,20 @@ bool side_mean(const Pixel* line, int n, int first, int last, float& mean, float
 // cut off by the line's end). Returns the background as offset + slope * (x - centre).
 template <typename Pixel>
 [[gnu::always_inline]] inline void local_background(const Pixel* line, int n, int centre, const LineParameters& p, float& offset, float& slope) {
+  const int left_first = centre - p.window - p.background_samples, right_first = centre + p.window + 1;
+  if (left_first >= 0 && right_first + p.background_samples <= n) {
+    // Both sides inside the line (nearly every line): the two means are symmetric about the centre.
+    int left_sum = 0, right_sum = 0;
+    for (int k = 0; k < p.background_samples; ++k) {
+      left_sum += line[left_first + k];
+      right_sum += line[right_first + k];
+    }
+    const float left = static_cast<float>(left_sum) * p.inverse_background_samples;
+    const float right = static_cast<float>(right_sum) * p.inverse_background_samples;
+    slope = (right - left) * p.inverse_background_span;
+    offset = 0.5f * (left + right);
+    return;
+  }
   float left = 0, left_x = 0, right = 0, right_x = 0;
   const bool has_left = side_mean(line, n, centre - p.window - p.background_samples, centre - p.window - 1, left, left_x);
   const bool has_right = side_mean(line, n, centre + p.window + 1, centre + p.window + p.background_samples, right, right_x);
@@ -136,6 +154,7 @@ struct LineBatch {
   const LineParameters* p;
   std::uint8_t* chunk_maxima;  // (length / kChunk + 1) * kWidestVectorBytes bytes
   StripePoint* points;         // `lines` of them
+  StripeLineFit* fits;         // `lines` of them
 };
 
 // The per-line work, written with GCC vector extensions kBytes wide: portable C++ that GCC lowers to the
@@ -361,27 +380,11 @@ struct LineKernel {
     return raw;
   }
 
-  // Sum of the lanes, folding the vector onto itself (a plain loop over the lanes compiles to scalar adds).
-  template <int Shift, size_t... I>
-  static Floats rotate_floats(Floats v, std::index_sequence<I...>) {
-    return __builtin_shufflevector(v, v, ((I + Shift) % kFloatLanes)...);
-  }
-  template <int Shift>
-  static Floats fold_sum(Floats v) {
-    if constexpr (Shift == 0) {
-      return v;
-    } else {
-      return fold_sum<Shift / 2>(v + rotate_floats<Shift>(v, std::make_index_sequence<kFloatLanes>{}));
-    }
-  }
-  static float lane_sum(Floats v) { return fold_sum<kFloatLanes / 2>(v)[0]; }
-
-  // Weighted least-squares parabola through ln(I − background) over [centre − window, centre + window],
-  // weights ((I − background)/height)², saturated and sub-floor pixels left out (weight 0). The window is
-  // processed branch-free, kFloatLanes lanes at a time; the 3x3 solve is in double. On success sets the
-  // sub-pixel position, the amplitude and the Gaussian σ.
-  static bool gaussian_fit(const Pixel* line, int n, int centre, float bg_offset, float bg_slope, float floor_value,
-                           float height, const LineParameters& p, double& position, double& amplitude, double& sigma) {
+  // The moments of the weighted least-squares parabola through ln(I − background) over
+  // [centre − window, centre + window], weights ((I − background)/height)², saturated and sub-floor pixels
+  // left out (weight 0). The window is processed branch-free, kFloatLanes lanes at a time.
+  static void fit_moments(const Pixel* line, int n, int centre, float bg_offset, float bg_slope, float floor_value,
+                          float height, const LineParameters& p, StripeLineFit& fit) {
     const int first = std::max(0, centre - p.window), last = std::min(n - 1, centre + p.window);
     const int count = last - first + 1;
     const float inverse_height = 1.0f / height;
@@ -409,20 +412,51 @@ struct LineKernel {
     }
     int used_count = 0;
     for (int k = 0; k < kFloatLanes; ++k) used_count += used[k];
-    if (used_count < 3) return false;
-    return solve_log_parabola(lane_sum(s0), lane_sum(s1), lane_sum(s2), lane_sum(s3), lane_sum(s4), lane_sum(t0),
-                              lane_sum(t1), lane_sum(t2), centre, p, position, amplitude, sigma);
+    fit.centre = centre;
+    fit.usable = used_count >= 3;
+    const Floats sums[8] = {s0, s1, s2, s3, s4, t0, t1, t2};
+    lane_sums(sums, fit.moments);
+  }
+
+  // The lane sums of eight vectors at once, by pairwise sums of lanes and vectors (a transpose as it adds):
+  // seven shuffle pairs for eight lanes instead of three shuffles per vector.
+  template <size_t... I>
+  static Floats pair_sums(Floats a, Floats b, std::index_sequence<I...>) {
+    return __builtin_shufflevector(a, b, (2 * I)...) + __builtin_shufflevector(a, b, (2 * I + 1)...);
+  }
+  static Floats pair_sums(Floats a, Floats b) { return pair_sums(a, b, std::make_index_sequence<kFloatLanes>{}); }
+  static void lane_sums(const Floats (&vectors)[8], float (&sums)[8]) {
+    static_assert(kFloatLanes == 4 || kFloatLanes == 8);
+    Floats level[4];
+    for (int k = 0; k < 4; ++k) level[k] = pair_sums(vectors[2 * k], vectors[2 * k + 1]);
+    // kFloatLanes 4: [Σ0 Σ1 Σ2 Σ3] and [Σ4 .. Σ7]; 8: one vector, [Σ0 .. Σ7].
+    const Floats first = pair_sums(level[0], level[1]), second = pair_sums(level[2], level[3]);
+    if constexpr (kFloatLanes == 4) {
+      std::memcpy(sums, &first, sizeof first);
+      std::memcpy(sums + 4, &second, sizeof second);
+    } else {
+      const Floats all = pair_sums(first, second);
+      std::memcpy(sums, &all, sizeof all);
+    }
+  }
+
+  static bool solve(const StripeLineFit& fit, const LineParameters& p, double& position, double& amplitude, double& sigma) {
+    const float* m = fit.moments;
+    return fit.usable && solve_log_parabola(m[0], m[1], m[2], m[3], m[4], m[5], m[6], m[7], fit.centre, p, position,
+                                            amplitude, sigma);
   }
 
   // --- One line, all lines ---------------------------------------------------------------------------
-  static void extract_line(const Pixel* line, int n, const LineParameters& p, std::uint8_t* maxima, StripePoint& point,
-                           float& position_out) {
+  // A line's search: its maximum, local background, competitor check and the moments of the first
+  // Gaussian fit, into `fit` (pending when a solve is still to come).
+  static void search_line(const Pixel* line, int n, const LineParameters& p, std::uint8_t* maxima, StripePoint& point,
+                          StripeLineFit& fit) {
     point.valid = false;
     point.saturated = false;
     point.peak_height = 0.0f;
     point.width_px = 0.0f;
     point.background = 0.0f;
-    position_out = 0.0f;
+    fit.pending = false;
 
     const int peak_value = chunk_maxima(line, n, maxima);
     int peak = find_in_chunks(line, maxima, 0, n, peak_value);
@@ -458,42 +492,61 @@ struct LineKernel {
       }
     }
 
-    // Gaussian refinement on a window centred on the maximum, again on a window centred on its own result
-    // when that lies over a pixel away (a window much off-centre cuts one flank: truncation bias). An
-    // earlier version first took a centre of gravity to place the window; the fit alone is as accurate
-    // (StripeExtractor.SubPixelAccuracyOnSyntheticStripes) and a third faster.
-    const float floor_value = std::max(1.0f, p.fit_floor_fraction * height);
-    double position = peak, amplitude = 0.0, sigma = 0.0;
-    int centre = peak;
-    for (int pass = 0; pass < 2; ++pass) {
-      const float centre_bg = bg_offset + bg_slope * static_cast<float>(centre - peak);
-      if (!gaussian_fit(line, n, centre, centre_bg, bg_slope, floor_value, height, p, position, amplitude, sigma)) {
+    // The Gaussian refinement's first window is centred on the maximum. (An earlier version first took a
+    // centre of gravity to place it; the fit alone is as accurate, StripeExtractor's SubPixelAccuracy
+    // test, and a third faster.)
+    fit.peak = peak;
+    fit.bg_offset = bg_offset;
+    fit.bg_slope = bg_slope;
+    fit.height = height;
+    fit.floor_value = std::max(1.0f, p.fit_floor_fraction * height);
+    fit_moments(line, n, peak, bg_offset, bg_slope, fit.floor_value, height, p, fit);
+    fit.pending = true;
+  }
+
+  // A pending line's solve; a second window centred on the first result when that lies over a pixel
+  // away (a window much off-centre cuts one flank: truncation bias). Returns the sub-pixel position.
+  static float finish_line(const Pixel* line, int n, const LineParameters& p, StripeLineFit& fit, StripePoint& point) {
+    double position = 0.0, amplitude = 0.0, sigma = 0.0;
+    if (!solve(fit, p, position, amplitude, sigma)) {
+      point.rejection = StripeRejection::kFitFailed;
+      return 0.0f;
+    }
+    if (std::abs(position - fit.centre) > 1.0) {
+      const int centre = round_to_int(position);
+      fit_moments(line, n, centre, fit.bg_offset + fit.bg_slope * static_cast<float>(centre - fit.peak), fit.bg_slope,
+                  fit.floor_value, fit.height, p, fit);
+      if (!solve(fit, p, position, amplitude, sigma)) {
         point.rejection = StripeRejection::kFitFailed;
-        return;
+        return 0.0f;
       }
-      if (std::abs(position - centre) <= 1.0) break;
-      centre = round_to_int(position);
     }
     const float fwhm = static_cast<float>(2.3548200450309493 * sigma);
     point.peak_height = static_cast<float>(amplitude);
     point.width_px = fwhm;
-    position_out = static_cast<float>(position);
     if (fwhm < p.min_width_px || fwhm > p.max_width_px) {
       point.rejection = StripeRejection::kBadWidth;
-      return;
+      return static_cast<float>(position);
     }
     point.valid = true;
     point.rejection = StripeRejection::kNone;
+    return static_cast<float>(position);
   }
 
+  // Two loops over the lines: every line's search and fit moments, then every solve. Each line's solve is
+  // a chain of divisions and a square root that the next line's search does not wait for; in one loop,
+  // the lines queued behind that chain (the profile showed a quarter of the time on it), in a loop of
+  // their own the solves of several lines overlap.
   static void extract_lines(const LineBatch& batch) {
     const size_t line_bytes = static_cast<size_t>(batch.length) * sizeof(Pixel);
+    const auto line_at = [&](int l) { return reinterpret_cast<const Pixel*>(batch.origin + l * batch.stride_bytes); };
     for (int l = 0; l < batch.lines; ++l) {
-      const Pixel* line = reinterpret_cast<const Pixel*>(batch.origin + l * batch.stride_bytes);
       if (l + kPrefetchLines < batch.lines) prefetch_line(batch.origin + (l + kPrefetchLines) * batch.stride_bytes, line_bytes);
+      search_line(line_at(l), batch.length, *batch.p, batch.chunk_maxima, batch.points[l], batch.fits[l]);
+    }
+    for (int l = 0; l < batch.lines; ++l) {
       StripePoint& point = batch.points[l];
-      float position = 0.0f;
-      extract_line(line, batch.length, *batch.p, batch.chunk_maxima, point, position);
+      const float position = batch.fits[l].pending ? finish_line(line_at(l), batch.length, *batch.p, batch.fits[l], point) : 0.0f;
       const float along = static_cast<float>(batch.first_position) + position;
       const float across = static_cast<float>(batch.first_line + l);
       point.u_px = batch.per_row ? along : across;
@@ -624,12 +677,15 @@ void StripeExtractor::extract(const ImageView& image, std::vector<StripePoint>& 
   p.max_width_px = static_cast<float>(options_.max_width_px);
   p.fit_floor_fraction = static_cast<float>(options_.fit_floor_fraction);
   p.saturation_level = options_.saturation_level > 0 ? options_.saturation_level : (mono8 ? 255 : 65535);
+  p.inverse_background_samples = 1.0f / static_cast<float>(p.background_samples);
+  p.inverse_background_span = 1.0f / static_cast<float>(2 * p.window + p.background_samples + 1);
 
   const bool per_row = options_.scan == StripeScan::kPerRow;
   const int lines = per_row ? roi.height_px : roi.width_px;
   const int length = per_row ? roi.width_px : roi.height_px;
   points.resize(static_cast<size_t>(lines));
   chunk_maxima_.resize(static_cast<size_t>(length / kChunk + 1) * kWidestVectorBytes);
+  line_fits_.resize(static_cast<size_t>(lines));
   const int bytes = image.bytes_per_pixel();
   LineBatch batch{};
   batch.lines = lines;
@@ -638,6 +694,7 @@ void StripeExtractor::extract(const ImageView& image, std::vector<StripePoint>& 
   batch.p = &p;
   batch.chunk_maxima = chunk_maxima_.data();
   batch.points = points.data();
+  batch.fits = line_fits_.data();
   if (per_row) {
     batch.origin = image.data + roi.y_px * image.stride_bytes + roi.x_px * bytes;
     batch.stride_bytes = image.stride_bytes;

@@ -93,6 +93,16 @@ struct StripeExtractorOptions {
   void Check() const;
 };
 
+namespace detail {
+// StripeExtractor's scratch, one per line: a line's state between its search and its solve.
+struct StripeLineFit {
+  float moments[8];  // of the log-parabola fit: Σ w xᵏ for k = 0..4, then Σ w ln(I) xᵏ for k = 0..2
+  int centre, peak;  // the fit window's centre, the line's maximum
+  float bg_offset, bg_slope, floor_value, height;
+  bool usable, pending;
+};
+}  // namespace detail
+
 class StripeExtractor {
  public:
   explicit StripeExtractor(const StripeExtractorOptions& options);  // calls options.Check()
@@ -109,6 +119,7 @@ class StripeExtractor {
   StripeExtractorOptions options_;
   StripeInstructionSet instructions_ = StripeInstructionSet::kBaseline;
   std::vector<std::uint8_t> chunk_maxima_;  // per-line scratch: one vector per 64-pixel chunk, reused
+  std::vector<detail::StripeLineFit> line_fits_;  // reused across frames
   std::vector<std::uint8_t> transposed_;  // per-column scan: the ROI transposed, reused across frames
 };
 
