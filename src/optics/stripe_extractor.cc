@@ -135,7 +135,7 @@ inline bool solve_log_parabola(float s0, float s1, float s2, float s3, float s4,
 // The hardware prefetcher alone left the line pass waiting on memory for a third of the time per frame:
 // the work on a line in cache is long enough for a whole line to arrive meanwhile, so ask for the line
 // kPrefetchLines ahead, one request per cache line.
-constexpr int kPrefetchLines = 2;
+constexpr int kPrefetchLines = 4;
 constexpr int kCacheLine = 64;
 inline void prefetch_line(const std::uint8_t* begin, size_t bytes) {
   for (size_t offset = 0; offset < bytes; offset += kCacheLine) __builtin_prefetch(begin + offset);
@@ -143,6 +143,17 @@ inline void prefetch_line(const std::uint8_t* begin, size_t bytes) {
 }
 
 static_assert(__BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__, "first_lane assumes little-endian lanes");
+
+#if defined(__x86_64__)
+// One bit per byte of a compare result (pmovmskb), for `any` and `first_lane`: GCC does not find it in the
+// portable form (an OR of the vector's 64-bit words), which cost 5 % of the time per frame.
+typedef char Bytes16 __attribute__((vector_size(16)));
+typedef char Bytes32 __attribute__((vector_size(32)));
+inline std::uint32_t byte_mask_x86(Bytes16 mask) { return static_cast<std::uint32_t>(__builtin_ia32_pmovmskb128(mask)); }
+[[gnu::target("avx2")]] inline std::uint32_t byte_mask_x86(Bytes32 mask) {
+  return static_cast<std::uint32_t>(__builtin_ia32_pmovmskb256(mask));
+}
+#endif
 
 // The lines of one extract() call.
 struct LineBatch {
@@ -180,7 +191,6 @@ struct LineKernel {
   static constexpr int kLanes = kBytes / static_cast<int>(sizeof(Pixel));
   static constexpr int kPerChunk = kChunk / kLanes;
   static constexpr int kWords = kBytes / 8;
-  static constexpr int kLanesPerWord = 8 / static_cast<int>(sizeof(Pixel));
   static constexpr int kFloatLanes = kBytes / 4;
   static_assert(kPerChunk >= 1 && kBytes <= kWidestVectorBytes);
 
@@ -213,19 +223,22 @@ struct LineKernel {
     }
   }
   static int reduce(Vector v) { return fold<kLanes / 2>(v)[0]; }
-  static bool any(Vector mask) {
+  // One bit per byte of a compare result.
+  static std::uint32_t byte_mask(Vector mask) {
+#if defined(__x86_64__)
+    return byte_mask_x86(reinterpret_cast<typename VectorOf<char, kBytes>::type>(mask));
+#else
     const Words words = reinterpret_cast<Words>(mask);
-    std::uint64_t bits = 0;
-    for (int k = 0; k < kWords; ++k) bits |= words[k];
-    return bits != 0;
+    std::uint32_t bits = 0;
+    for (int b = 0; b < kBytes; ++b) bits |= ((words[b / 8] >> (8 * (b % 8))) & 1u) << b;
+    return bits;
+#endif
   }
+  static bool any(Vector mask) { return byte_mask(mask) != 0; }
   // The first lane set in a compare result, or -1.
   static int first_lane(Vector mask) {
-    const Words words = reinterpret_cast<Words>(mask);
-    for (int k = 0; k < kWords; ++k) {
-      if (words[k] != 0) return k * kLanesPerWord + __builtin_ctzll(words[k]) / (8 * static_cast<int>(sizeof(Pixel)));
-    }
-    return -1;
+    const std::uint32_t bits = byte_mask(mask);
+    return bits != 0 ? __builtin_ctz(bits) / static_cast<int>(sizeof(Pixel)) : -1;
   }
   // A mask of all-ones lanes [0, count) and zero lanes from `count` on, as a window into a constant
   // table (comparing lane indices instead compiled to scalar code for 64 byte lanes).
@@ -418,24 +431,34 @@ struct LineKernel {
     lane_sums(sums, fit.moments);
   }
 
-  // The lane sums of eight vectors at once, by pairwise sums of lanes and vectors (a transpose as it adds):
-  // seven shuffle pairs for eight lanes instead of three shuffles per vector.
+  // The lane sums of eight vectors at once, by pairwise sums of lanes and vectors (a transpose as it adds)
+  // instead of folding each vector on its own.
   template <size_t... I>
   static Floats pair_sums(Floats a, Floats b, std::index_sequence<I...>) {
     return __builtin_shufflevector(a, b, (2 * I)...) + __builtin_shufflevector(a, b, (2 * I + 1)...);
   }
-  static Floats pair_sums(Floats a, Floats b) { return pair_sums(a, b, std::make_index_sequence<kFloatLanes>{}); }
   static void lane_sums(const Floats (&vectors)[8], float (&sums)[8]) {
     static_assert(kFloatLanes == 4 || kFloatLanes == 8);
-    Floats level[4];
-    for (int k = 0; k < 4; ++k) level[k] = pair_sums(vectors[2 * k], vectors[2 * k + 1]);
-    // kFloatLanes 4: [Σ0 Σ1 Σ2 Σ3] and [Σ4 .. Σ7]; 8: one vector, [Σ0 .. Σ7].
-    const Floats first = pair_sums(level[0], level[1]), second = pair_sums(level[2], level[3]);
     if constexpr (kFloatLanes == 4) {
+      // [a0+a1, a2+a3, b0+b1, b2+b3], then [Σa, Σb, Σc, Σd]: shufps and adds.
+      Floats level[4];
+      for (int k = 0; k < 4; ++k) level[k] = pair_sums(vectors[2 * k], vectors[2 * k + 1], std::make_index_sequence<4>{});
+      const Floats first = pair_sums(level[0], level[1], std::make_index_sequence<4>{});
+      const Floats second = pair_sums(level[2], level[3], std::make_index_sequence<4>{});
       std::memcpy(sums, &first, sizeof first);
       std::memcpy(sums + 4, &second, sizeof second);
     } else {
-      const Floats all = pair_sums(first, second);
+      // Pair sums within each 16-byte half (in-lane shuffles, vshufps), twice, then the two halves added:
+      // shuffles across the halves cost an index vector and a permute each.
+      const auto in_halves = [](Floats a, Floats b) {
+        return __builtin_shufflevector(a, b, 0, 2, 8, 10, 4, 6, 12, 14) + __builtin_shufflevector(a, b, 1, 3, 9, 11, 5, 7, 13, 15);
+      };
+      Floats level[4];
+      for (int k = 0; k < 4; ++k) level[k] = in_halves(vectors[2 * k], vectors[2 * k + 1]);
+      const Floats first = in_halves(level[0], level[1]);   // [Σ0..Σ3 of the low halves | of the high halves]
+      const Floats second = in_halves(level[2], level[3]);  // the same for vectors 4..7
+      const Floats all = __builtin_shufflevector(first, second, 0, 1, 2, 3, 8, 9, 10, 11) +
+                         __builtin_shufflevector(first, second, 4, 5, 6, 7, 12, 13, 14, 15);
       std::memcpy(sums, &all, sizeof all);
     }
   }
