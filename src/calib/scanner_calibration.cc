@@ -1,6 +1,7 @@
 #include "calib/scanner_calibration.h"
 
 #include <ceres/autodiff_cost_function.h>
+#include <ceres/covariance.h>
 #include <ceres/loss_function.h>
 #include <ceres/manifold.h>
 #include <ceres/problem.h>
@@ -384,6 +385,34 @@ ScannerCalibrationReport calibrate_scanner(const std::vector<TargetView>& target
   report.solver_message = summary.message;
   if (!summary.IsSolutionUsable()) {
     throw std::runtime_error("scanner calibration: the refinement failed: " + summary.message);
+  }
+
+  // 1σ from the Jacobian at the solution, in units of the residuals' own variance (2 · cost / redundancy).
+  {
+    ceres::Covariance::Options covariance_options;
+    covariance_options.algorithm_type = ceres::DENSE_SVD;  // small, and tolerant of a weakly conditioned block
+    ceres::Covariance covariance(covariance_options);
+    std::vector<std::pair<const double*, const double*>> blocks = {{intrinsics, intrinsics}};
+    if (options.refine_stage_direction) blocks.emplace_back(stage_direction.data(), stage_direction.data());
+    std::vector<double*> parameter_blocks;
+    problem.GetParameterBlocks(&parameter_blocks);
+    int free_parameters = 0;
+    for (double* block : parameter_blocks) {
+      if (!problem.IsParameterBlockConstant(block)) free_parameters += problem.ParameterBlockTangentSize(block);
+    }
+    const int redundancy = problem.NumResiduals() - free_parameters;
+    if (redundancy > 0 && covariance.Compute(blocks, &problem)) {
+      const double variance = 2.0 * summary.final_cost / redundancy;
+      double intrinsics_covariance[16];
+      covariance.GetCovarianceBlock(intrinsics, intrinsics, intrinsics_covariance);
+      for (int i = 0; i < 4; ++i) report.intrinsics_sigma_px(i) = std::sqrt(std::max(0.0, variance * intrinsics_covariance[5 * i]));
+      if (options.refine_stage_direction) {
+        double tilt_covariance[4];  // in the sphere's 2D tangent space, rad²
+        covariance.GetCovarianceBlockInTangentSpace(stage_direction.data(), stage_direction.data(), tilt_covariance);
+        report.stage_tilt_sigma_rad = std::sqrt(std::max(0.0, variance * (tilt_covariance[0] + tilt_covariance[3])));
+      }
+      report.uncertainty_estimated = true;
+    }
   }
 
   PinholeIntrinsics refined;

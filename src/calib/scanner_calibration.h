@@ -109,6 +109,13 @@ struct ScannerCalibrationReport {
   std::unique_ptr<optics::DltCameraModel> dlt_camera;
   ReprojectionStatistics dlt_reprojection;
   LaserPlaneStatistics dlt_laser;
+  // 1σ of the refined fx, fy, x0, y0 (px) and of the stage direction's tilt (rad, 0 when it was held
+  // fixed), from the refinement's Jacobian at the solution (ceres::Covariance) scaled by the residuals' own
+  // variance. The principal point's σ shows how well the data pin it down: with a free stage direction in
+  // the near fronto-parallel geometry of the paper's block it is a pixel or more (the two are confounded).
+  bool uncertainty_estimated = false;
+  Eigen::Vector4d intrinsics_sigma_px = Eigen::Vector4d::Zero();
+  double stage_tilt_sigma_rad = 0.0;
   // Refinement summary.
   int iterations = 0;
   bool converged = false;

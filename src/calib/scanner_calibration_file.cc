@@ -119,6 +119,13 @@ std::string scanner_calibration_to_json(const ScannerCalibrationReport& report, 
         {"huber_px", options.huber_px},
         {"flip_left_handed_target", options.flip_left_handed_target}}},
       {"data", {{"targets", target_data}, {"lasers", laser_data}}}};
+  if (report.uncertainty_estimated) {  // left out when not computed (the chessboard path)
+    out["uncertainty_1sigma"] = {{"fx_px", report.intrinsics_sigma_px(0)},
+                                 {"fy_px", report.intrinsics_sigma_px(1)},
+                                 {"cx_px", report.intrinsics_sigma_px(2)},
+                                 {"cy_px", report.intrinsics_sigma_px(3)},
+                                 {"stage_tilt_rad", report.stage_tilt_sigma_rad}};
+  }
   if (report.dlt_camera) {  // absent for the chessboard path (left out rather than null)
     out["dlt_only"] = {{"camera", camera_json(*report.dlt_camera)},
                        {"reprojection", statistics_json(report.dlt_reprojection)},

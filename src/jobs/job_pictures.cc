@@ -185,13 +185,16 @@ Json scanner_calibration_pictures(const store::CellStore& store, std::int64_t jo
     }
     const auto& k = camera.intrinsics();
     const Vector3& n = report.laser.plane.normal;
-    data.parameters = {{"fx", k.fx_px, std::nan(""), "px"},          {"fy", k.fy_px, std::nan(""), "px"},
-                       {"x0", k.cx_px, std::nan(""), "px"},          {"y0", k.cy_px, std::nan(""), "px"},
+    const auto sigma = [&](int i) { return report.uncertainty_estimated ? report.intrinsics_sigma_px(i) : std::nan(""); };
+    data.parameters = {{"fx", k.fx_px, sigma(0), "px"},              {"fy", k.fy_px, sigma(1), "px"},
+                       {"x0", k.cx_px, sigma(2), "px"},              {"y0", k.cy_px, sigma(3), "px"},
                        {"plane a", n.x(), std::nan(""), ""},         {"plane b", n.y(), std::nan(""), ""},
                        {"plane c", n.z(), std::nan(""), ""},         {"plane d", report.laser.plane.offset_mm, std::nan(""), "mm"},
                        {"stage dir x", report.stage_direction.x(), std::nan(""), ""},
                        {"stage dir y", report.stage_direction.y(), std::nan(""), ""}};
-    data.parameter_note = "The scanner calibration does not estimate a covariance yet (issue 8, unfinished).";
+    data.parameter_note = report.uncertainty_estimated
+                              ? "1 sigma of the intrinsics only: the plane and the stage direction have none yet"
+                              : "This calibration path estimates no covariance (1 sigma not estimated).";
   });
 }
 

@@ -51,6 +51,31 @@ double depth_error_mm(const optics::CameraModel& camera, const optics::LaserPlan
   return std::sqrt(sum / count);
 }
 
+// The d_z that the stripe noise alone gives, whatever the calibration: σ_u times the RMS over the stripe
+// pixels of ∂Z/∂u, the depth change per pixel along the row (the triangulation angle's leverage), taken
+// with the true scanner.
+double d_z_noise_floor_mm(const optics::CameraModel& true_camera, const optics::LaserPlane& true_plane,
+                          const SyntheticScannerSpec& noisy_spec) {
+  SyntheticScannerSpec spec = noisy_spec;
+  spec.hole_noise_px = spec.stripe_noise_px = 0.0;
+  std::vector<TargetView> targets;
+  std::vector<LaserView> lasers;
+  make_views(true_camera, true_plane, spec, targets, lasers);
+  double sum = 0.0;
+  int count = 0;
+  for (const auto& view : lasers) {
+    for (const auto& pixel : view.stripe_pixels) {
+      const auto left = optics::triangulate(true_camera, true_plane, pixel - Eigen::Vector2d(0.5, 0.0));
+      const auto right = optics::triangulate(true_camera, true_plane, pixel + Eigen::Vector2d(0.5, 0.0));
+      if (!left || !right) continue;
+      const double dz_du = right->z() - left->z();  // per pixel
+      sum += dz_du * dz_du;
+      ++count;
+    }
+  }
+  return noisy_spec.stripe_noise_px * std::sqrt(sum / count);
+}
+
 void print_report(const char* title, const ScannerCalibrationReport& report) {
   const auto& k = report.camera->intrinsics();
   const auto& d = report.dlt_camera->intrinsics();
@@ -59,6 +84,11 @@ void print_report(const char* title, const ScannerCalibrationReport& report) {
               title, k.fx_px, k.fy_px, k.cx_px, k.cy_px, report.reprojection.rms_px, report.laser.d_n_mm,
               report.laser.d_z_mm, report.iterations, d.fx_px, d.fy_px, d.cx_px, d.cy_px, report.dlt_reprojection.rms_px,
               report.dlt_laser.d_n_mm, report.dlt_laser.d_z_mm);
+  if (report.uncertainty_estimated) {
+    const auto& sigma = report.intrinsics_sigma_px;
+    std::printf("  1 sigma: fx %.3f fy %.3f x0 %.3f y0 %.3f px, stage tilt %.5f deg\n", sigma(0), sigma(1), sigma(2),
+                sigma(3), report.stage_tilt_sigma_rad * 180.0 / M_PI);
+  }
 }
 
 TEST(ScannerCalibration, ZeroNoiseRecoversEveryParameter) {
@@ -106,12 +136,22 @@ TEST(ScannerCalibration, NoisyDataMeetsTheAccuracyTargets) {
   const auto& k = report.camera->intrinsics();
   EXPECT_NEAR(k.fx_px / 3293.8, 1.0, 1e-3);
   EXPECT_NEAR(k.fy_px / 3291.5, 1.0, 1e-3);
-  // The issue asks for 1 px; with a free stage direction the principal point is confounded with the
-  // stage's tilt in this geometry (see ScannerCalibrationOptions::stage_direction_prior_rad) and lands
-  // 1–4 px off, compensated by the pose: the measured points below stay accurate. With the stage direction
-  // known it is within 1 px (PrincipalPointWithAKnownStageDirection).
+  // The issue asks for 1 px. With a free stage direction the principal point is confounded with the
+  // stage's tilt in this near fronto-parallel geometry (a tilt moves the point the grid converges to as
+  // the depth changes, exactly as a principal point shift does; only the block's ~1.5° tilt and the
+  // distortion tell them apart), and the data pin it down no better than its 1σ, which the covariance
+  // shows to be over a pixel: the error is within 3σ of it and compensated by the pose, so the measured
+  // points below stay accurate. With the stage direction known it is within 1 px
+  // (PrincipalPointWithAKnownStageDirection).
+  ASSERT_TRUE(report.uncertainty_estimated);
+  const auto& sigma = report.intrinsics_sigma_px;
+  EXPECT_LT(std::abs(k.cx_px - 615.11), 3.0 * sigma(2));
+  EXPECT_LT(std::abs(k.cy_px - 522.84), 3.0 * sigma(3));
+  EXPECT_GT(std::max(sigma(2), sigma(3)), 1.0 / 3.0);  // 1 px is beyond what these data can promise
   EXPECT_NEAR(k.cx_px, 615.11, 4.0);
   EXPECT_NEAR(k.cy_px, 522.84, 4.0);
+  EXPECT_LT(std::abs(k.fx_px - 3293.8), 3.0 * sigma(0));
+  EXPECT_LT(std::abs(k.fy_px - 3291.5), 3.0 * sigma(1));
   // The noise floor per 2D point is sqrt(2) σ.
   const double floor_px = std::sqrt(2.0) * spec.hole_noise_px;
   EXPECT_NEAR(report.reprojection.rms_px, floor_px, 0.1 * floor_px);
@@ -125,6 +165,13 @@ TEST(ScannerCalibration, NoisyDataMeetsTheAccuracyTargets) {
   EXPECT_LT(depth_error, 0.015);
   // The paper's scatter figures: d_n from the 0.2 px stripe noise alone is ~0.0075 mm.
   EXPECT_LT(report.laser.d_n_mm, 0.015);
+  // d_z, the per-point depth scatter, is set by the stripe noise and the triangulation angle, not by the
+  // calibration: 0.2 px along the row moves a point ~0.1 mm/px × 0.2 px in depth here, about 0.021 mm,
+  // above the issue's 0.015 mm (which 0.2 px of stripe noise cannot give in this geometry). So it is
+  // checked against that floor, and the calibration's own depth error against the truth above.
+  const double d_z_floor = d_z_noise_floor_mm(truth, plane, spec);
+  std::printf("  d_z noise floor from the stripe noise alone: %.4f mm\n", d_z_floor);
+  EXPECT_NEAR(report.laser.d_z_mm, d_z_floor, 0.1 * d_z_floor);
   EXPECT_TRUE(report.converged);
 }
 
@@ -161,6 +208,12 @@ TEST(ScannerCalibration, PrincipalPointWithAKnownStageDirection) {
   print_report("stage direction known", report);
   EXPECT_NEAR(report.camera->intrinsics().cx_px, 615.11, 1.0);
   EXPECT_NEAR(report.camera->intrinsics().cy_px, 522.84, 1.0);
+  // Known, the stage direction no longer hides the principal point: its 1σ drops from 1.5–3.3 px to
+  // under half a pixel (0.45 and 0.35 px here), so 1 px is about 2σ.
+  ASSERT_TRUE(report.uncertainty_estimated);
+  EXPECT_LT(report.intrinsics_sigma_px(2), 0.5);
+  EXPECT_LT(report.intrinsics_sigma_px(3), 0.5);
+  EXPECT_EQ(report.stage_tilt_sigma_rad, 0.0);
   EXPECT_NEAR(report.camera->intrinsics().fx_px / 3293.8, 1.0, 1e-3);
 }
 

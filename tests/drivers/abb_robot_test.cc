@@ -135,12 +135,14 @@ TEST(AbbRobot, LinkDroppedDuringMoveFailsTheWaitAndReconnectsBeforeMoving) {
   AbbRobot robot("robot", options_for(controller));
   robot.connect(deadline_in(2s));
   const MoveId move = robot.move_linear(robot.get_pose(deadline_in(1s)).base_from_flange, 50.0, deadline_in(1s));
+  // The move dropped the link: every command from here on comes from the reconnection, which may start as
+  // soon as the driver sees the drop (clearing after wait_move raced with it under load).
+  controller.drop_command_link_on_move = false;
+  controller.clear_command_types();
   const auto start = HostClock::now();
   EXPECT_EQ(kind_of([&] { robot.wait_move(move, deadline_in(3s)); }), DeviceErrorKind::link_lost);
   EXPECT_LT(HostClock::now() - start, 1s);
   // The driver reconnects on its own; the first requests after it are PING then STATUS.
-  controller.drop_command_link_on_move = false;
-  controller.clear_command_types();
   const auto reconnect_deadline = HostClock::now() + 3s;
   while (robot.reconnects() < 1 && HostClock::now() < reconnect_deadline) std::this_thread::sleep_for(10ms);
   ASSERT_EQ(robot.reconnects(), 1);

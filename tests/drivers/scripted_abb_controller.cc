@@ -187,12 +187,13 @@ void ScriptedAbbController::handle(int fd, bool command, std::uint16_t type, std
       if (payload.size() != expected) return send(fd, type, sequence, status::bad_message, {});
       if (moving_) return send(fd, type, sequence, status::busy, {});
       if (refuse_moves_unreachable) return send(fd, type, sequence, status::unreachable, {});
+      const bool drop_link = drop_command_link_on_move;  // read before the reply: a test may reset it on the reply
       send(fd, type, sequence, 0, {});
       moving_ = true;
       last_move_status_ = 0;
       move_sequence_ = sequence;
       const std::uint64_t generation = ++move_generation_;
-      if (drop_command_link_on_move) {
+      if (drop_link) {
         ::shutdown(fd, SHUT_RDWR);
         return;
       }
