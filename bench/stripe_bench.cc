@@ -46,19 +46,16 @@ ImageView view_of(const std::vector<std::uint8_t>& frame) {
 
 // The argument is the instruction set (StripeInstructionSet): 0 = the widest this CPU has, the default
 // in the product; 1 = baseline (SSE2, every x86-64); 2 = AVX2. One the CPU lacks is skipped.
-StripeExtractorOptions options_for(const benchmark::State& state) {
+// `frame_count`: how many of the frames it cycles over (64: from memory; 1: one frame kept in cache).
+void run_extractor(benchmark::State& state, size_t frame_count) {
+  const auto& all = frames();
   StripeExtractorOptions options;
   options.instruction_set = static_cast<StripeInstructionSet>(state.range(0));
-  return options;
-}
-
-void BM_StripeExtractor(benchmark::State& state) {
-  const auto& all = frames();
-  if (!is_supported(options_for(state).instruction_set)) {
+  if (!is_supported(options.instruction_set)) {
     state.SkipWithError("this CPU lacks the instruction set");
     return;
   }
-  StripeExtractor extractor(options_for(state));
+  StripeExtractor extractor(options);
   state.SetLabel(to_string(extractor.instruction_set()));
   std::vector<StripePoint> points;
   size_t index = 0;
@@ -67,31 +64,18 @@ void BM_StripeExtractor(benchmark::State& state) {
     extractor.extract(view_of(all[index]), points);
     valid += points[512].valid;
     benchmark::DoNotOptimize(points.data());
-    index = (index + 1) % all.size();
+    index = (index + 1) % frame_count;
   }
   benchmark::DoNotOptimize(valid);
   state.SetBytesProcessed(static_cast<int64_t>(state.iterations()) * kWidth * kHeight);
   state.SetItemsProcessed(static_cast<int64_t>(state.iterations()));  // frames
 }
+
+void BM_StripeExtractor(benchmark::State& state) { run_extractor(state, kFrames); }
 BENCHMARK(BM_StripeExtractor)->DenseRange(0, 2);
 
 // One frame over and over, so it stays in cache: the extractor's compute alone, without the memory.
-void BM_StripeExtractorOneFrameInCache(benchmark::State& state) {
-  const auto& all = frames();
-  if (!is_supported(options_for(state).instruction_set)) {
-    state.SkipWithError("this CPU lacks the instruction set");
-    return;
-  }
-  StripeExtractor extractor(options_for(state));
-  state.SetLabel(to_string(extractor.instruction_set()));
-  std::vector<StripePoint> points;
-  for (auto _ : state) {
-    extractor.extract(view_of(all[0]), points);
-    benchmark::DoNotOptimize(points.data());
-  }
-  state.SetBytesProcessed(static_cast<int64_t>(state.iterations()) * kWidth * kHeight);
-  state.SetItemsProcessed(static_cast<int64_t>(state.iterations()));
-}
+void BM_StripeExtractorOneFrameInCache(benchmark::State& state) { run_extractor(state, 1); }
 BENCHMARK(BM_StripeExtractorOneFrameInCache)->DenseRange(0, 2);
 
 void BM_ReadPassSum(benchmark::State& state) {

@@ -30,13 +30,19 @@ double plane_error_mm(const optics::LaserPlane& fitted, const optics::LaserPlane
 
 // Depth error of the calibrated scanner against the truth: noise-free stripe pixels of the true scanner,
 // triangulated with the calibration, compared with the true points (RMS of the Z difference).
-double depth_error_mm(const optics::CameraModel& camera, const optics::LaserPlane& plane,
-                      const optics::CameraModel& true_camera, const optics::LaserPlane& true_plane) {
-  SyntheticScannerSpec spec;
+// The laser views of the true scanner without noise.
+std::vector<LaserView> noise_free_lasers(const optics::CameraModel& true_camera, const optics::LaserPlane& true_plane,
+                                         SyntheticScannerSpec spec = {}) {
   spec.hole_noise_px = spec.stripe_noise_px = 0.0;
   std::vector<TargetView> targets;
   std::vector<LaserView> lasers;
   make_views(true_camera, true_plane, spec, targets, lasers);
+  return lasers;
+}
+
+double depth_error_mm(const optics::CameraModel& camera, const optics::LaserPlane& plane,
+                      const optics::CameraModel& true_camera, const optics::LaserPlane& true_plane) {
+  const auto lasers = noise_free_lasers(true_camera, true_plane);
   double sum = 0.0;
   int count = 0;
   for (const auto& view : lasers) {
@@ -56,11 +62,7 @@ double depth_error_mm(const optics::CameraModel& camera, const optics::LaserPlan
 // with the true scanner.
 double d_z_noise_floor_mm(const optics::CameraModel& true_camera, const optics::LaserPlane& true_plane,
                           const SyntheticScannerSpec& noisy_spec) {
-  SyntheticScannerSpec spec = noisy_spec;
-  spec.hole_noise_px = spec.stripe_noise_px = 0.0;
-  std::vector<TargetView> targets;
-  std::vector<LaserView> lasers;
-  make_views(true_camera, true_plane, spec, targets, lasers);
+  const auto lasers = noise_free_lasers(true_camera, true_plane, noisy_spec);
   double sum = 0.0;
   int count = 0;
   for (const auto& view : lasers) {
