@@ -7,7 +7,9 @@
 #include <benchmark/benchmark.h>
 
 #include <cstdint>
+#if defined(__x86_64__)
 #include <emmintrin.h>  // SSE2, part of x86-64
+#endif
 #include <opencv2/core.hpp>
 #include <random>
 #include <vector>
@@ -98,6 +100,7 @@ void BM_ReadPassSum(benchmark::State& state) {
 }
 BENCHMARK(BM_ReadPassSum);
 
+#if defined(__x86_64__)
 // The same read pass with the widest byte-summing instruction (SSE2 psadbw: one per 16 bytes), so it is
 // limited by memory and not by the widening adds of the plain loop above. This is the real memory-bound
 // limit; the plain loop's speed depends on where the compiler places it (63-110 µs for the same code).
@@ -118,6 +121,7 @@ void BM_ReadPassSad(benchmark::State& state) {
   state.SetItemsProcessed(static_cast<int64_t>(state.iterations()));
 }
 BENCHMARK(BM_ReadPassSad);
+#endif
 
 void BM_OpenCvRowBaseline(benchmark::State& state) {
   const auto& all = frames();

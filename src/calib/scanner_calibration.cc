@@ -141,6 +141,54 @@ double block_depth_mm(double stage_position_mm, const Eigen::Vector3d& stage_dir
   return stage_position_mm * stage_direction.z();
 }
 
+// Fills the report's 1σ fields (see calibrate_scanner), or says why it could not.
+void estimate_uncertainty(ceres::Problem& problem, const std::vector<ceres::ResidualBlockId>& hole_blocks,
+                          ceres::ResidualBlockId prior_block, const ScannerCalibrationOptions& options,
+                          double* intrinsics, double* stage_direction, ScannerCalibrationReport& report) {
+  std::vector<double*> parameter_blocks;
+  problem.GetParameterBlocks(&parameter_blocks);
+  int free_parameters = 0;
+  for (double* block : parameter_blocks) {
+    if (!problem.IsParameterBlockConstant(block)) free_parameters += problem.ParameterBlockTangentSize(block);
+  }
+  const int redundancy = 2 * static_cast<int>(hole_blocks.size()) - free_parameters;
+  if (redundancy <= 0) {
+    report.uncertainty_note = "no redundancy: as many parameters as hole coordinates";
+    return;
+  }
+  ceres::Problem::EvaluateOptions evaluate;
+  evaluate.residual_blocks = hole_blocks;
+  double hole_cost = 0.0;
+  problem.Evaluate(evaluate, &hole_cost, nullptr, nullptr, nullptr);
+  const double variance = 2.0 * hole_cost / redundancy;  // px²
+  if (prior_block != nullptr && variance > 0.0) {
+    problem.RemoveResidualBlock(prior_block);
+    problem.AddResidualBlock(StageDirectionPrior::Create(options.stage_direction_prior_rad / std::sqrt(variance)),
+                             nullptr, stage_direction);
+  }
+  ceres::Covariance::Options covariance_options;
+  covariance_options.algorithm_type = ceres::DENSE_SVD;  // small, and tolerant of a weakly conditioned block
+  ceres::Covariance covariance(covariance_options);
+  std::vector<std::pair<const double*, const double*>> blocks = {{intrinsics, intrinsics}};
+  if (options.refine_stage_direction) blocks.emplace_back(stage_direction, stage_direction);
+  if (!covariance.Compute(blocks, &problem)) {
+    report.uncertainty_note = "the Jacobian is rank-deficient at the solution: some parameter is not determined by the data";
+    return;
+  }
+  double intrinsics_covariance[16];
+  covariance.GetCovarianceBlock(intrinsics, intrinsics, intrinsics_covariance);
+  for (int i = 0; i < 4; ++i) report.intrinsics_sigma_px(i) = std::sqrt(std::max(0.0, variance * intrinsics_covariance[5 * i]));
+  if (options.refine_stage_direction) {
+    // The ambient 3x3 block of a unit vector: its trace is the variance of the direction's angle (the
+    // tangent-space block is not, Ceres' SphereManifold moves by half the tangent step's length).
+    double direction_covariance[9];
+    covariance.GetCovarianceBlock(stage_direction, stage_direction, direction_covariance);
+    const double trace = direction_covariance[0] + direction_covariance[4] + direction_covariance[8];
+    report.stage_tilt_sigma_rad = std::sqrt(std::max(0.0, variance * trace));
+  }
+  report.uncertainty_estimated = true;
+}
+
 }  // namespace
 
 const char* to_string(CameraModelKind kind) { return kind == CameraModelKind::kDlt ? "dlt" : "opencv"; }
@@ -337,6 +385,8 @@ ScannerCalibrationReport calibrate_scanner(const std::vector<TargetView>& target
   Eigen::Vector3d stage_direction = nominal_direction;
 
   ceres::Problem problem;
+  std::vector<ceres::ResidualBlockId> hole_blocks;
+  ceres::ResidualBlockId prior_block = nullptr;
   ceres::LossFunction* loss = options.huber_px > 0.0 ? new ceres::HuberLoss(options.huber_px) : nullptr;
   for (const auto& view : targets) {
     for (const auto& hole : view.holes) {
@@ -346,16 +396,16 @@ ScannerCalibrationReport calibrate_scanner(const std::vector<TargetView>& target
               ? HoleReprojectionCost<CameraModelKind::kDlt>::Create(hole.pixel, hole_mm, view.stage_position_mm)
               : HoleReprojectionCost<CameraModelKind::kOpenCv>::Create(hole.pixel, hole_mm, view.stage_position_mm);
       // One loss object for all residuals (the problem deletes it once).
-      problem.AddResidualBlock(cost, loss, intrinsics, distortion, rotation.coeffs().data(),
-                               translation.data(), stage_direction.data());
+      hole_blocks.push_back(problem.AddResidualBlock(cost, loss, intrinsics, distortion, rotation.coeffs().data(),
+                                                     translation.data(), stage_direction.data()));
     }
   }
   problem.SetManifold(rotation.coeffs().data(), new ceres::EigenQuaternionManifold());
   if (options.refine_stage_direction) {
     problem.SetManifold(stage_direction.data(), new ceres::SphereManifold<3>());
     if (options.stage_direction_prior_rad > 0.0) {
-      problem.AddResidualBlock(StageDirectionPrior::Create(options.stage_direction_prior_rad), nullptr,
-                               stage_direction.data());
+      prior_block = problem.AddResidualBlock(StageDirectionPrior::Create(options.stage_direction_prior_rad), nullptr,
+                                             stage_direction.data());
     }
   } else {
     problem.SetParameterBlockConstant(stage_direction.data());
@@ -387,33 +437,12 @@ ScannerCalibrationReport calibrate_scanner(const std::vector<TargetView>& target
     throw std::runtime_error("scanner calibration: the refinement failed: " + summary.message);
   }
 
-  // 1σ from the Jacobian at the solution, in units of the residuals' own variance (2 · cost / redundancy).
-  {
-    ceres::Covariance::Options covariance_options;
-    covariance_options.algorithm_type = ceres::DENSE_SVD;  // small, and tolerant of a weakly conditioned block
-    ceres::Covariance covariance(covariance_options);
-    std::vector<std::pair<const double*, const double*>> blocks = {{intrinsics, intrinsics}};
-    if (options.refine_stage_direction) blocks.emplace_back(stage_direction.data(), stage_direction.data());
-    std::vector<double*> parameter_blocks;
-    problem.GetParameterBlocks(&parameter_blocks);
-    int free_parameters = 0;
-    for (double* block : parameter_blocks) {
-      if (!problem.IsParameterBlockConstant(block)) free_parameters += problem.ParameterBlockTangentSize(block);
-    }
-    const int redundancy = problem.NumResiduals() - free_parameters;
-    if (redundancy > 0 && covariance.Compute(blocks, &problem)) {
-      const double variance = 2.0 * summary.final_cost / redundancy;
-      double intrinsics_covariance[16];
-      covariance.GetCovarianceBlock(intrinsics, intrinsics, intrinsics_covariance);
-      for (int i = 0; i < 4; ++i) report.intrinsics_sigma_px(i) = std::sqrt(std::max(0.0, variance * intrinsics_covariance[5 * i]));
-      if (options.refine_stage_direction) {
-        double tilt_covariance[4];  // in the sphere's 2D tangent space, rad²
-        covariance.GetCovarianceBlockInTangentSpace(stage_direction.data(), stage_direction.data(), tilt_covariance);
-        report.stage_tilt_sigma_rad = std::sqrt(std::max(0.0, variance * (tilt_covariance[0] + tilt_covariance[3])));
-      }
-      report.uncertainty_estimated = true;
-    }
-  }
+  // 1σ from the Jacobian at the solution (ceres::Covariance assumes unit-variance residuals), scaled by
+  // the hole residuals' own variance s² = Σr² / redundancy. A stage-direction prior is already in units of
+  // its σ: for the covariance it is re-added with σ / s, so that after the scaling by s² it keeps its own
+  // weight. (With a Huber loss the scale is the robustified cost's: slightly low when residuals exceed
+  // huber_px.)
+  estimate_uncertainty(problem, hole_blocks, prior_block, options, intrinsics, stage_direction.data(), report);
 
   PinholeIntrinsics refined;
   refined.fx_px = intrinsics[0];

@@ -114,8 +114,9 @@ struct ScannerCalibrationReport {
   // variance. The principal point's σ shows how well the data pin it down: with a free stage direction in
   // the near fronto-parallel geometry of the paper's block it is a pixel or more (the two are confounded).
   bool uncertainty_estimated = false;
+  std::string uncertainty_note;  // why not, when it was not estimated
   Eigen::Vector4d intrinsics_sigma_px = Eigen::Vector4d::Zero();
-  double stage_tilt_sigma_rad = 0.0;
+  double stage_tilt_sigma_rad = 0.0;  // of the angle between the estimated and the true direction
   // Refinement summary.
   int iterations = 0;
   bool converged = false;

@@ -125,6 +125,8 @@ std::string scanner_calibration_to_json(const ScannerCalibrationReport& report, 
                                  {"cx_px", report.intrinsics_sigma_px(2)},
                                  {"cy_px", report.intrinsics_sigma_px(3)},
                                  {"stage_tilt_rad", report.stage_tilt_sigma_rad}};
+  } else if (!report.uncertainty_note.empty()) {
+    out["uncertainty_1sigma"] = {{"not_estimated", report.uncertainty_note}};
   }
   if (report.dlt_camera) {  // absent for the chessboard path (left out rather than null)
     out["dlt_only"] = {{"camera", camera_json(*report.dlt_camera)},

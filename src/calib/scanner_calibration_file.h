@@ -9,7 +9,8 @@
 //               "camera_from_scanner": {"rotation": [[3x3]], "translation_mm": [3]},
 //               "dlt_matrix": [[L1..L4], [L5..L8], [L9, L10, L11, 1]]},   (dlt only)
 //    "laser_plane": {"a", "b", "c", "d"}, "stage_direction": [3], "target_flipped",
-//    "residuals": {...}, "dlt_only": {...}, "solver": {...}, "data": {...}}
+//    "residuals": {...}, "dlt_only": {...}, "solver": {...}, "data": {...},
+//    "uncertainty_1sigma": {"fx_px", "fy_px", "cx_px", "cy_px", "stage_tilt_rad"}}  (when estimated)
 // Unknown keys are ignored on reading; a missing or malformed required key is a clear error.
 
 #include <memory>

@@ -192,9 +192,15 @@ Json scanner_calibration_pictures(const store::CellStore& store, std::int64_t jo
                        {"plane c", n.z(), std::nan(""), ""},         {"plane d", report.laser.plane.offset_mm, std::nan(""), "mm"},
                        {"stage dir x", report.stage_direction.x(), std::nan(""), ""},
                        {"stage dir y", report.stage_direction.y(), std::nan(""), ""}};
-    data.parameter_note = report.uncertainty_estimated
-                              ? "1 sigma of the intrinsics only: the plane and the stage direction have none yet"
-                              : "This calibration path estimates no covariance (1 sigma not estimated).";
+    if (report.uncertainty_estimated) {
+      data.parameter_note = "1 sigma of the intrinsics; stage tilt 1 sigma " +
+                            number_text(report.stage_tilt_sigma_rad * 180.0 / M_PI, 4) +
+                            " deg; the laser plane has none yet";
+    } else if (!report.uncertainty_note.empty()) {
+      data.parameter_note = "1 sigma not estimated: " + report.uncertainty_note;
+    } else {
+      data.parameter_note = "This calibration path (chessboard) estimates no covariance.";
+    }
   });
 }
 

@@ -93,9 +93,10 @@ inline int round_to_int(double x) {
 
 // e^x for the reported amplitude (never used for the position), inline: the libm call was 3 % of the
 // time per frame. 2^(x log2 e): the integer part into the exponent bits, the fraction in [−½, ½] by its
-// Taylor series to the 6th power (relative error < 1e-7). Valid for |x| < 80.
+// Taylor series to the 6th power (relative error < 2e-7). x is clamped to ±80 (e^80 ≈ 5.5e34; a
+// stripe's log-amplitude is below 12).
 inline float fast_exp(float x) {
-  const float y = x * 1.44269504f;
+  const float y = std::clamp(x, -80.0f, 80.0f) * 1.44269504f;
   const float whole = static_cast<float>(round_to_int(y));
   const float f = (y - whole) * 0.69314718f;
   const float series =
@@ -147,11 +148,17 @@ static_assert(__BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__, "first_lane assumes lit
 #if defined(__x86_64__)
 // One bit per byte of a compare result (pmovmskb), for `any` and `first_lane`: GCC does not find it in the
 // portable form (an OR of the vector's 64-bit words), which cost 5 % of the time per frame.
+// The 32-byte form takes its two halves with SSE2 rather than one AVX2 vpmovmskb: a function with an AVX2
+// target called from one without (an unoptimised build, where flatten inlines nothing) would pass the
+// 32-byte vector by a different convention. Same speed in the AVX2 kernel (measured A/B).
 typedef char Bytes16 __attribute__((vector_size(16)));
 typedef char Bytes32 __attribute__((vector_size(32)));
 inline std::uint32_t byte_mask_x86(Bytes16 mask) { return static_cast<std::uint32_t>(__builtin_ia32_pmovmskb128(mask)); }
-[[gnu::target("avx2")]] inline std::uint32_t byte_mask_x86(Bytes32 mask) {
-  return static_cast<std::uint32_t>(__builtin_ia32_pmovmskb256(mask));
+inline std::uint32_t byte_mask_x86(Bytes32 mask) {
+  Bytes16 low, high;
+  std::memcpy(&low, &mask, sizeof low);
+  std::memcpy(&high, reinterpret_cast<const char*>(&mask) + sizeof low, sizeof high);
+  return byte_mask_x86(low) | (byte_mask_x86(high) << 16);
 }
 #endif
 
@@ -543,6 +550,11 @@ struct LineKernel {
         point.rejection = StripeRejection::kFitFailed;
         return 0.0f;
       }
+    }
+    // A centre off the line is a fit to a stripe's flank that the line cuts off (or to noise): no point.
+    if (position < 0.0 || position > n - 1) {
+      point.rejection = StripeRejection::kFitFailed;
+      return 0.0f;
     }
     const float fwhm = static_cast<float>(2.3548200450309493 * sigma);
     point.peak_height = static_cast<float>(amplitude);

@@ -38,7 +38,7 @@ enum class StripeRejection : std::uint8_t {
   kTooDim,       // peak height above the local background below min_peak_height
   kDoublePeak,   // a second peak elsewhere on the line is at least double_peak_ratio of the main one
   kBadWidth,     // the fitted width (FWHM) outside [min_width_px, max_width_px]
-  kFitFailed,    // the Gaussian fit found no maximum (not concave) or moved off the window
+  kFitFailed,    // the Gaussian fit found no maximum (not concave), moved off the window or off the line
 };
 const char* to_string(StripeRejection rejection);
 

@@ -3,6 +3,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <cstdio>
 
 #include "geometry/rigid_transform.h"
@@ -90,6 +91,8 @@ void print_report(const char* title, const ScannerCalibrationReport& report) {
     const auto& sigma = report.intrinsics_sigma_px;
     std::printf("  1 sigma: fx %.3f fy %.3f x0 %.3f y0 %.3f px, stage tilt %.5f deg\n", sigma(0), sigma(1), sigma(2),
                 sigma(3), report.stage_tilt_sigma_rad * 180.0 / M_PI);
+  } else {
+    std::printf("  1 sigma not estimated: %s\n", report.uncertainty_note.c_str());
   }
 }
 
@@ -217,6 +220,56 @@ TEST(ScannerCalibration, PrincipalPointWithAKnownStageDirection) {
   EXPECT_LT(report.intrinsics_sigma_px(3), 0.5);
   EXPECT_EQ(report.stage_tilt_sigma_rad, 0.0);
   EXPECT_NEAR(report.camera->intrinsics().fx_px / 3293.8, 1.0, 1e-3);
+}
+
+// The reported 1σ against the truth over seeds: 30 seeded data sets, each calibration's error divided by
+// its own σ. Their RMS is 1 for an honest σ (±13 % from the sampling of 30).
+TEST(ScannerCalibration, UncertaintyMatchesTheSpreadOverSeeds) {
+  const auto truth = optics::reference_dlt_camera();
+  const auto plane = optics::reference_laser_plane();
+  constexpr int kSeeds = 30;
+  double fx = 0.0, cx = 0.0, cy = 0.0, tilt = 0.0;
+  for (unsigned seed = 1; seed <= kSeeds; ++seed) {
+    SyntheticScannerSpec spec;
+    spec.seed = seed;
+    std::vector<TargetView> targets;
+    std::vector<LaserView> lasers;
+    make_views(truth, plane, spec, targets, lasers);
+    const auto report = calibrate_scanner(targets, lasers, truth.image_size());
+    ASSERT_TRUE(report.uncertainty_estimated) << report.uncertainty_note;
+    const auto& k = report.camera->intrinsics();
+    const auto& sigma = report.intrinsics_sigma_px;
+    fx += std::pow((k.fx_px - 3293.8) / sigma(0), 2);
+    cx += std::pow((k.cx_px - 615.11) / sigma(2), 2);
+    cy += std::pow((k.cy_px - 522.84) / sigma(3), 2);
+    const double angle = std::acos(std::min(1.0, report.stage_direction.dot(spec.stage_direction.normalized())));
+    tilt += std::pow(angle / report.stage_tilt_sigma_rad, 2);
+  }
+  const double fx_ratio = std::sqrt(fx / kSeeds), cx_ratio = std::sqrt(cx / kSeeds), cy_ratio = std::sqrt(cy / kSeeds),
+               tilt_ratio = std::sqrt(tilt / kSeeds);
+  std::printf("RMS of error / 1 sigma over %d seeds: fx %.2f, x0 %.2f, y0 %.2f, stage tilt %.2f\n", kSeeds, fx_ratio,
+              cx_ratio, cy_ratio, tilt_ratio);
+  for (const double ratio : {fx_ratio, cx_ratio, cy_ratio, tilt_ratio}) {
+    EXPECT_GT(ratio, 0.6);
+    EXPECT_LT(ratio, 1.5);
+  }
+}
+
+// A prior on the stage tilt much narrower than what the data say (2e-3 rad) dominates: the reported tilt
+// σ is then close to the prior's own, whatever the pixel noise.
+TEST(ScannerCalibration, StageDirectionPriorKeepsItsWeightInTheUncertainty) {
+  const auto truth = optics::reference_dlt_camera();
+  SyntheticScannerSpec spec;
+  spec.stage_direction = Eigen::Vector3d::UnitZ();  // a stage square to the block, as the prior says
+  std::vector<TargetView> targets;
+  std::vector<LaserView> lasers;
+  make_views(truth, optics::reference_laser_plane(), spec, targets, lasers);
+  ScannerCalibrationOptions options;
+  options.stage_direction_prior_rad = 5e-4;
+  const auto report = calibrate_scanner(targets, lasers, truth.image_size(), options);
+  ASSERT_TRUE(report.uncertainty_estimated) << report.uncertainty_note;
+  EXPECT_NEAR(report.stage_tilt_sigma_rad, 5e-4, 1e-4);
+  EXPECT_LT(report.intrinsics_sigma_px(2), 1.0);  // the prior pins the principal point down again
 }
 
 TEST(ScannerCalibration, LeftHandedTargetIsRefusedOrFlipped) {

@@ -9,6 +9,8 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
+
 #include "drivers/device_error.h"
 #include "scripted_abb_controller.h"
 
@@ -134,11 +136,9 @@ TEST(AbbRobot, LinkDroppedDuringMoveFailsTheWaitAndReconnectsBeforeMoving) {
   controller.drop_command_link_on_move = true;
   AbbRobot robot("robot", options_for(controller));
   robot.connect(deadline_in(2s));
-  const MoveId move = robot.move_linear(robot.get_pose(deadline_in(1s)).base_from_flange, 50.0, deadline_in(1s));
-  // The move dropped the link: every command from here on comes from the reconnection, which may start as
-  // soon as the driver sees the drop (clearing after wait_move raced with it under load).
-  controller.drop_command_link_on_move = false;
   controller.clear_command_types();
+  const MoveId move = robot.move_linear(robot.get_pose(deadline_in(1s)).base_from_flange, 50.0, deadline_in(1s));
+  controller.drop_command_link_on_move = false;  // the move dropped the link
   const auto start = HostClock::now();
   EXPECT_EQ(kind_of([&] { robot.wait_move(move, deadline_in(3s)); }), DeviceErrorKind::link_lost);
   EXPECT_LT(HostClock::now() - start, 1s);
@@ -146,10 +146,14 @@ TEST(AbbRobot, LinkDroppedDuringMoveFailsTheWaitAndReconnectsBeforeMoving) {
   const auto reconnect_deadline = HostClock::now() + 3s;
   while (robot.reconnects() < 1 && HostClock::now() < reconnect_deadline) std::this_thread::sleep_for(10ms);
   ASSERT_EQ(robot.reconnects(), 1);
+  // The first two commands after the move that dropped the link (the reconnection may start as soon as
+  // the driver sees the drop, so the list is not cleared in between).
   const auto types = controller.command_types();
-  ASSERT_GE(types.size(), 2u);
-  EXPECT_EQ(types[0], static_cast<std::uint16_t>(MessageType::ping));
-  EXPECT_EQ(types[1], static_cast<std::uint16_t>(MessageType::status));
+  const auto move_command = std::find(types.begin(), types.end(), static_cast<std::uint16_t>(MessageType::move_l));
+  ASSERT_NE(move_command, types.end());
+  ASSERT_GE(types.end() - move_command, 3);
+  EXPECT_EQ(move_command[1], static_cast<std::uint16_t>(MessageType::ping));
+  EXPECT_EQ(move_command[2], static_cast<std::uint16_t>(MessageType::status));
   EXPECT_EQ(robot.status(deadline_in(1s)).last_move_status, status::stopped);
   controller.move_duration_ms = 50;
   const MoveId again = robot.move_linear(robot.get_pose(deadline_in(1s)).base_from_flange, 50.0, deadline_in(1s));

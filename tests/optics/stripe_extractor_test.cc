@@ -325,29 +325,112 @@ TEST_P(StripeExtractorTest, BadInputIsRefused) {
   EXPECT_THROW(extractor.extract(view, points), std::invalid_argument);
 }
 
-// The widths sum the fit's moments in a different order, nothing else: the same points to float rounding.
-TEST_P(StripeExtractorTest, GivesTheBaselineResult) {
-  std::mt19937 random(40);
-  StripeSpec spec;
-  spec.width_px = 1000;  // 15 whole chunks and a partial one
-  spec.height_px = 300;
-  spec.tilt_deg = 25.0;
-  spec.centre_px = 500.0;
-  const auto image = render_stripe<std::uint8_t>(spec, random);
-  StripeExtractorOptions baseline_options;
-  baseline_options.instruction_set = StripeInstructionSet::kBaseline;
-  StripeExtractor baseline(baseline_options), extractor(base_options());
-  EXPECT_EQ(extractor.instruction_set(), GetParam() == StripeInstructionSet::kAuto ? widest_supported_instruction_set() : GetParam());
+// Every field of every point from `extractor` against `baseline`, on one image; returns how many differ.
+// The kernels differ only in the order of the fit's sums and, on AVX2, fused multiply-adds: the same points
+// to float rounding, which an ill-conditioned fit (a clipped stripe cut by the line's end) magnifies to a
+// few 1e-3 px. `tolerance_px` is for positions and widths.
+int count_differences(StripeExtractor& baseline, StripeExtractor& extractor, const ImageView& view, const std::string& what,
+                      float tolerance_px) {
   std::vector<StripePoint> expected, points;
-  baseline.extract(view_of(image, spec), expected);
-  extractor.extract(view_of(image, spec), points);
-  ASSERT_EQ(points.size(), expected.size());
-  for (size_t i = 0; i < points.size(); ++i) {
-    ASSERT_EQ(points[i].valid, expected[i].valid) << "row " << i;
-    EXPECT_NEAR(points[i].u_px, expected[i].u_px, 1e-4) << "row " << i;
-    EXPECT_NEAR(points[i].width_px, expected[i].width_px, 1e-4) << "row " << i;
-    EXPECT_NEAR(points[i].peak_height, expected[i].peak_height, 1e-3) << "row " << i;
+  baseline.extract(view, expected);
+  extractor.extract(view, points);
+  if (points.size() != expected.size()) {
+    ADD_FAILURE() << what << ": " << points.size() << " points, baseline " << expected.size();
+    return 1;
   }
+  int differences = 0;
+  for (size_t i = 0; i < points.size(); ++i) {
+    const StripePoint &a = points[i], &b = expected[i];
+    const bool same = a.valid == b.valid && a.rejection == b.rejection && a.saturated == b.saturated &&
+                      std::abs(a.u_px - b.u_px) < tolerance_px && std::abs(a.v_px - b.v_px) < tolerance_px &&
+                      std::abs(a.width_px - b.width_px) < tolerance_px && std::abs(a.background - b.background) < 1e-3 &&
+                      std::abs(a.peak_height - b.peak_height) < 10 * tolerance_px * std::max(1.0f, b.peak_height);
+    if (!same && differences++ == 0) {
+      ADD_FAILURE() << what << ", line " << i << ": valid " << a.valid << "/" << b.valid << ", rejection "
+                    << to_string(a.rejection) << "/" << to_string(b.rejection) << ", u " << a.u_px << "/" << b.u_px
+                    << ", v " << a.v_px << "/" << b.v_px << ", width " << a.width_px << "/" << b.width_px;
+    }
+  }
+  return differences;
+}
+
+// The wide kernel against the baseline one where their code differs: lines of every length around the
+// vector (16, 32 bytes) and chunk (64 pixels) sizes, stripes at a line's ends (the fit window's
+// pixel-by-pixel fallback, a background from one side), clipped peaks, reflections (double peaks), Mono16,
+// and the per-column scan with an ROI.
+TEST_P(StripeExtractorTest, GivesTheBaselineResult) {
+  StripeExtractorOptions options = base_options(), baseline_options;
+  baseline_options.instruction_set = StripeInstructionSet::kBaseline;
+  StripeExtractor baseline(baseline_options), extractor(options);
+  EXPECT_EQ(extractor.instruction_set(),
+            GetParam() == StripeInstructionSet::kAuto ? widest_supported_instruction_set() : GetParam());
+  std::mt19937 random(40);
+  int images = 0, differences = 0;
+  for (const int width : {5, 15, 16, 17, 31, 33, 63, 64, 65, 100, 129, 1000}) {
+    for (const double where : {0.02, 0.5, 0.97}) {
+      for (const bool mono16 : {false, true}) {
+        for (const int variant : {0, 1, 2}) {  // plain, clipped, with a reflection
+          StripeSpec spec;
+          spec.width_px = width;
+          spec.height_px = 24;
+          spec.centre_px = where * (width - 1);
+          spec.tilt_deg = 12.0;
+          spec.background = 6.0;
+          spec.scale = mono16 ? 256.0 : 1.0;
+          if (variant == 1) spec.peak = 400.0;  // clipped at 255 (x scale)
+          const std::string what = "width " + std::to_string(width) + ", stripe at " + std::to_string(spec.centre_px) +
+                                   (mono16 ? ", Mono16" : ", Mono8") + ", variant " + std::to_string(variant);
+          if (mono16) {
+            auto image = render_stripe<std::uint16_t>(spec, random);
+            if (variant == 2) {
+              StripeSpec reflection = spec;
+              reflection.centre_px = std::fmod(spec.centre_px + 0.5 * width, width);
+              reflection.peak = 150.0;
+              const auto second = render_stripe<std::uint16_t>(reflection, random);
+              for (size_t i = 0; i < image.size(); ++i) image[i] = static_cast<std::uint16_t>(std::min(65535, image[i] + second[i]));
+            }
+            differences += count_differences(baseline, extractor, view_of(image, spec), what, 0.01f);
+          } else {
+            auto image = render_stripe<std::uint8_t>(spec, random);
+            if (variant == 2) {
+              StripeSpec reflection = spec;
+              reflection.centre_px = std::fmod(spec.centre_px + 0.5 * width, width);
+              reflection.peak = 150.0;
+              const auto second = render_stripe<std::uint8_t>(reflection, random);
+              for (size_t i = 0; i < image.size(); ++i) image[i] = static_cast<std::uint8_t>(std::min(255, image[i] + second[i]));
+            }
+            differences += count_differences(baseline, extractor, view_of(image, spec), what, 0.01f);
+          }
+          ++images;
+        }
+      }
+    }
+  }
+  // Per column, with an ROI: a horizontal stripe in a 300 x 200 image.
+  StripeSpec spec;
+  spec.width_px = 200;
+  spec.height_px = 300;
+  spec.centre_px = 120.4;
+  spec.tilt_deg = 8.0;
+  const auto image = render_stripe<std::uint8_t>(spec, random);
+  std::vector<std::uint8_t> transposed(image.size());
+  for (int y = 0; y < spec.height_px; ++y) {
+    for (int x = 0; x < spec.width_px; ++x) transposed[static_cast<size_t>(x) * spec.height_px + y] = image[y * spec.width_px + x];
+  }
+  const ImageView view{transposed.data(), spec.height_px, spec.width_px, spec.height_px, PixelFormat::kMono8};
+  options.scan = baseline_options.scan = StripeScan::kPerColumn;
+  options.roi = baseline_options.roi = {30, 20, 250, 170};
+  StripeExtractor column_baseline(baseline_options), column_extractor(options);
+  differences += count_differences(column_baseline, column_extractor, view, "per column with an ROI", 1e-4f);
+  // And a full camera line of the reference stripe: well conditioned, so to 1e-4 px.
+  StripeSpec wide;
+  wide.width_px = 1280;
+  wide.height_px = 200;
+  wide.centre_px = 640.3;
+  wide.tilt_deg = 25.0;
+  differences += count_differences(baseline, extractor, view_of(render_stripe<std::uint8_t>(wide, random), wide),
+                                   "1280 px lines", 1e-4f);
+  EXPECT_EQ(differences, 0) << "over " << images + 2 << " images";
 }
 
 TEST(StripeExtractorOptions, AnInstructionSetTheCpuLacksIsRefused) {
@@ -361,6 +444,9 @@ TEST(StripeExtractorOptions, AnInstructionSetTheCpuLacksIsRefused) {
     }
   }
   EXPECT_TRUE(is_supported(StripeInstructionSet::kBaseline));
+  StripeExtractorOptions options;
+  options.instruction_set = static_cast<StripeInstructionSet>(7);  // no such instruction set
+  EXPECT_THROW(options.Check(), std::invalid_argument);
 }
 
 INSTANTIATE_TEST_SUITE_P(InstructionSets, StripeExtractorTest,
