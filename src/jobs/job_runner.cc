@@ -238,25 +238,41 @@ void JobRunner::run_job(std::int64_t id) {
   store_.set_job_state(id, "running");
   notify(id);
   spdlog::info("job {} ({}) started", id, kind->name());
+  const auto started = Clock::now();
+  // A finished job's progress keeps its whole run time (the last report may be long before the end, or
+  // there may have been none).
+  const auto record_run_time = [&](bool done) {
+    try {
+      Json progress = store_.job(id)->progress;
+      if (!progress.is_object()) progress = Json::object();
+      progress["elapsed_s"] = std::chrono::duration<double>(Clock::now() - started).count();
+      progress.erase("eta_s");
+      if (done) {
+        progress["fraction"] = 1.0;
+        progress["stage"] = "done";
+      }
+      store_.set_job_progress(id, progress);
+    } catch (const std::exception& error) {  // the job's own outcome matters more than its run time
+      spdlog::warn("job {}: could not record its run time: {}", id, error.what());
+    }
+  };
   try {
     JobContext context(*this, store_, id, cancel_requested);
     context.check_cancelled();
     const Json result = kind->run(context, record->request);
     store_.set_job_result(id, result);
-    Json progress = store_.job(id)->progress;
-    progress["fraction"] = 1.0;
-    progress["stage"] = "done";
-    progress.erase("eta_s");
-    store_.set_job_progress(id, progress);
+    record_run_time(true);
     store_.set_job_state(id, "succeeded");
     spdlog::info("job {} ({}) succeeded", id, kind->name());
   } catch (const JobCancelled&) {
+    record_run_time(false);
     store_.set_job_state(id, "cancelled", "cancelled on request");
     spdlog::info("job {} ({}) cancelled", id, kind->name());
   } catch (const std::exception& error) {
     // A job that failed half way (a device lost, a step that threw) may have left something moving that no
     // one waits for any more, e.g. the robot on a pass whose camera dropped: stop it now.
     if (kind->uses_hardware()) kind->stop_now();
+    record_run_time(false);
     store_.set_job_state(id, "failed", error.what());
     spdlog::error("job {} ({}) failed: {}", id, kind->name(), error.what());
   }

@@ -2,7 +2,7 @@
 """End to end (issue 7, API): 50 clients poll the daemon while hardware jobs run — the TCP calibration, then
 a continuous scan — and every poll is answered, each job succeeds and the scan drops no frame.
 
-scancell-sim and scancelld with its real drivers over loopback (tests/e2e/simulated_cell_daemon.py), in a
+scancell-sim and scancelld with its real drivers over loopback (tests/e2e/simulated_cell.py), in a
 network namespace of its own (ctest starts it under `unshare -n`). The cell is calibrated from scratch through
 the API; 50 client threads, each on its own connection, poll job.get, cell.status and devices.status in turn,
 every POLL_PERIOD_S, first while the TCP calibration runs, then (after the turntable calibration a scan
@@ -19,7 +19,7 @@ import unittest
 
 BUILD, SOURCE = sys.argv[1], sys.argv[2]
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from simulated_cell_daemon import SimulatedCellDaemon  # noqa: E402
+from simulated_cell import SimulatedCell  # noqa: E402
 
 CLIENTS = int(os.environ.get("SCANCELL_E2E_CLIENTS", 50))  # the environment only for diagnosis
 POLL_PERIOD_S = float(os.environ.get("SCANCELL_E2E_POLL_PERIOD_S", 0.5))  # 2 requests/s each, 100/s in all
@@ -122,7 +122,7 @@ def run_hardware_job(client, job, timeout_s, cell=None, test=None):
 class ConcurrentClients(unittest.TestCase):
     @classmethod
     def setUpClass(cls):
-        cls.cell = SimulatedCellDaemon(BUILD, SOURCE, prefix="scancell-e2e-clients-")
+        cls.cell = SimulatedCell(BUILD, SOURCE, prefix="scancell-e2e-clients-")
         try:
             cls.client = cls.cell.client()
             cls.cell.wait_until_devices_ready(cls.client)

@@ -14,15 +14,13 @@ import math
 import os
 import socket
 import struct
-import subprocess
 import sys
-import tempfile
 import time
 import unittest
 
 BUILD, SOURCE = sys.argv[1], sys.argv[2]
-sys.path.insert(0, os.path.join(SOURCE, "api"))
-import scancell_client  # noqa: E402
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from simulated_cell import SimulatedCell  # noqa: E402
 
 
 def matmul(a, b):
@@ -69,80 +67,15 @@ class DaemonCalibratesTheSimulatedCell(unittest.TestCase):
 
     @classmethod
     def setUpClass(cls):
-        subprocess.run(["ip", "link", "set", "lo", "up"], check=True)
-        cls.directory = tempfile.TemporaryDirectory(prefix="scancell-e2e-")
-        work = cls.directory.name
-        cls.sim_log = open(os.path.join(work, "sim.log"), "w")
-        cls.sim = subprocess.Popen(
-            [os.path.join(BUILD, "simulators", "scancell-sim"), "--time-scale", "4", "--abb-command-port", "0",
-             "--abb-stream-port", "0", "--turntable-port", "0", "--stage-port", "0", "--control-port", "0",
-             "--ports-file", os.path.join(work, "ports.json"), "--ground-truth", os.path.join(work, "truth")],
-            stdout=cls.sim_log, stderr=cls.sim_log)
-        ports = cls.wait_json(os.path.join(work, "ports.json"))
-        cls.control_port = ports["control"]
-        with open(os.path.join(SOURCE, "config", "simulated-cell.json")) as file:
-            config = json.load(file)
-        devices = config["devices"]
-        devices["robot"].update({"command_port": ports["abb_command"], "stream_port": ports["abb_stream"]})
-        devices["turntable"]["port"] = ports["turntable_modbus"]
-        devices["stage"]["port"] = ports["stage_modbus"]
-        config["api"] = {"port": 0, "token_file": os.path.join(work, "token")}
-        config["state_directory"] = os.path.join(work, "state")
-        with open(os.path.join(work, "daemon.json"), "w") as file:
-            json.dump(config, file)
-        cls.daemon_log = open(os.path.join(work, "daemon.log"), "w")
-        cls.start_daemon()
-        with open(os.path.join(work, "truth", "ground_truth.json")) as file:
-            cls.truth = json.load(file)
-
-    @classmethod
-    def start_daemon(cls):
-        """Starts scancelld on the work directory's config and state, and waits for its devices."""
-        work = cls.directory.name
-        port_file = os.path.join(work, "port")
-        if os.path.exists(port_file):
-            os.unlink(port_file)
-        cls.daemon = subprocess.Popen(
-            [os.path.join(BUILD, "src", "daemon", "scancelld"), "--config", os.path.join(work, "daemon.json"),
-             "--port-file", port_file], stdout=cls.daemon_log, stderr=cls.daemon_log)
-        port = int(cls.wait_text(port_file))
-        with open(os.path.join(work, "token")) as file:
-            token = file.readline().strip()
-        cls.client = scancell_client.ScancellClient(port=port, token=token, timeout_s=30)
-        deadline = time.monotonic() + 20
-        while time.monotonic() < deadline:
-            devices = cls.client.status()["devices"]
-            if all(devices[d]["state"] == "ready" for d in ("camera", "robot", "turntable", "stage")):
-                break
-            time.sleep(0.2)
+        cls.cell = SimulatedCell(BUILD, SOURCE)
+        cls.truth = cls.cell.truth
+        cls.control_port = cls.cell.control_port
+        cls.client = cls.cell.client()
 
     @classmethod
     def tearDownClass(cls):
         cls.client.close()
-        for process in (cls.daemon, cls.sim):
-            process.terminate()
-            process.wait(20)
-        for log in (cls.daemon_log, cls.sim_log):
-            log.close()
-        if os.environ.get("SCANCELL_KEEP_E2E"):
-            cls.directory._finalizer.detach()
-            print("e2e work directory kept:", cls.directory.name)
-        else:
-            cls.directory.cleanup()
-
-    @staticmethod
-    def wait_text(path, timeout_s=20):
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            if os.path.exists(path) and os.path.getsize(path) > 0:
-                with open(path) as file:
-                    return file.read()
-            time.sleep(0.05)
-        raise AssertionError(f"{path} did not appear")
-
-    @classmethod
-    def wait_json(cls, path):
-        return json.loads(cls.wait_text(path))
+        cls.cell.close()
 
     def sim_control(self, request):
         """One request to the simulator's control endpoint (faults, ground truth)."""
@@ -249,7 +182,7 @@ class DaemonCalibratesTheSimulatedCell(unittest.TestCase):
         # A patch of the mould (table frame; the mould's own frame is table + (0, −150, 120)), its height
         # range within two layers of the depth of field, from three table angles.
         box = {"min_table_mm": [-250.0, -300.0, 100.0], "max_table_mm": [100.0, 0.0, 137.0]}
-        work = self.directory.name
+        work = self.cell.work
         scan = self.run_job({"kind": "scan", "mode": "continuous", "frame": "base", "box": box,
                              "table_angles_deg": [0, 120, 240], "speed_mm_s": 40, "profile_spacing_mm": 2.0}, 900)
         print("scan:", json.dumps({k: v for k, v in scan.items() if k not in ("plan_notes", "footprint")}))
@@ -334,21 +267,20 @@ class DaemonCalibratesTheSimulatedCell(unittest.TestCase):
                 break
             time.sleep(0.3)
         self.client.close()
-        self.daemon.kill()
-        self.daemon.wait(10)
+        self.cell.kill_daemon()
         # The links dropped with the daemon: the controller stops the move (abb-link.md).
         time.sleep(0.5)
         first = self.sim_control({"command": "ground_truth"})["ground_truth"]["robot"]["joints_deg"]
         time.sleep(1.0)
         second = self.sim_control({"command": "ground_truth"})["ground_truth"]["robot"]["joints_deg"]
         self.assertLess(max(abs(a - b) for a, b in zip(first, second)), 1e-6, "the robot still moves")
-        type(self).start_daemon()
-        client = self.client
+        self.cell.start_daemon()
+        client = type(self).client = self.cell.client()
         record = client.job(job_id)
         self.assertEqual(record["state"], "interrupted", record)
         [cloud] = client.call("cloud.list", {"job_id": job_id})["clouds"]
         self.assertFalse(cloud["complete"])
-        path = os.path.join(self.directory.name, "partial.ply")
+        path = os.path.join(self.cell.work, "partial.ply")
         client.fetch_cloud(cloud["id"], path)
         points = read_binary_ply(path, partial=True)
         print(f"killed scan: job {job_id} interrupted, its partial cloud holds {len(points)} points")

@@ -94,6 +94,19 @@ TEST_F(JobRunnerTest, RunsAJobToSuccessWithProgress) {
   EXPECT_NE(std::find(seen_states.begin(), seen_states.end(), "running"), seen_states.end());
 }
 
+// However long ago the last progress report was, a finished job's elapsed_s is its whole run time.
+TEST_F(JobRunnerTest, FinishedJobsKeepTheirRunTime) {
+  const auto failing = runner.submit("count", {{"steps", 4}, {"step_ms", 100}, {"fail_at", 3}});
+  EXPECT_EQ(wait_for_state(failing, {"succeeded", "failed"}), "failed");
+  const auto failed = *store.job(failing);
+  EXPECT_GE(failed.progress["elapsed_s"].get<double>(), 0.3);  // three steps of 100 ms before the failure
+  EXPECT_FALSE(failed.progress.contains("eta_s"));
+  const auto succeeding = runner.submit("count", {{"steps", 2}, {"step_ms", 100}});
+  EXPECT_EQ(wait_for_state(succeeding, {"succeeded", "failed"}), "succeeded");
+  EXPECT_GE(store.job(succeeding)->progress["elapsed_s"].get<double>(), 0.2);
+  EXPECT_EQ(store.job(succeeding)->progress["stage"], "done");
+}
+
 TEST_F(JobRunnerTest, InvalidRequestsAreRefusedAndNothingIsStored) {
   EXPECT_THROW(runner.submit("count", {{"steps", "many"}}), InvalidJob);
   EXPECT_THROW(runner.submit("count", {{"steps", 1}, {"unsafe", true}}), UnsafeMotion);
