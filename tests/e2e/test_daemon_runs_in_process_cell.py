@@ -16,19 +16,11 @@ import unittest
 
 BUILD, SOURCE = sys.argv[1], sys.argv[2]
 sys.path.insert(0, os.path.join(SOURCE, "api"))
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import scancell_client  # noqa: E402
+from simulated_cell import wait_text  # noqa: E402
 
 TIME_SCALE = 10.0
-
-
-def wait_text(path, timeout_s=20):
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if os.path.exists(path) and os.path.getsize(path) > 0:
-            with open(path) as file:
-                return file.read()
-        time.sleep(0.05)
-    raise AssertionError(f"{path} did not appear")
 
 
 class DaemonRunsTheInProcessCell(unittest.TestCase):

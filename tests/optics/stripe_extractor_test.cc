@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <limits>
 #include <string>
 
 #include "synthetic_stripe.h"
@@ -24,6 +25,14 @@ ImageView view_of(const std::vector<Pixel>& image, const StripeSpec& spec) {
   view.stride_bytes = spec.width_px * static_cast<std::ptrdiff_t>(sizeof(Pixel));
   view.format = sizeof(Pixel) == 1 ? PixelFormat::kMono8 : PixelFormat::kMono16;
   return view;
+}
+
+// A second stripe (a reflection) added to `image`, clipped to the pixel format.
+template <typename Pixel>
+void add_stripe(std::vector<Pixel>& image, const StripeSpec& stripe, std::mt19937& random) {
+  const auto second = render_stripe<Pixel>(stripe, random);
+  constexpr int kMax = std::numeric_limits<Pixel>::max();
+  for (size_t i = 0; i < image.size(); ++i) image[i] = static_cast<Pixel>(std::min(kMax, image[i] + second[i]));
 }
 
 struct ErrorStatistics {
@@ -198,17 +207,12 @@ TEST_P(StripeExtractorTest, DoublePeakIsFoundInEveryChunkPosition) {
       reflection.noise_sigma = 0.0;
       std::vector<StripePoint> points;
       StripeExtractor extractor(base_options());
-      if (scale == 1.0) {
-        auto image = render_stripe<std::uint8_t>(stripe, random);
-        const auto second = render_stripe<std::uint8_t>(reflection, random);
-        for (size_t i = 0; i < image.size(); ++i) image[i] = static_cast<std::uint8_t>(std::min(255, image[i] + second[i]));
+      const auto extract = [&](auto pixel_type) {
+        auto image = render_stripe<decltype(pixel_type)>(stripe, random);
+        add_stripe(image, reflection, random);
         extractor.extract(view_of(image, stripe), points);
-      } else {
-        auto image = render_stripe<std::uint16_t>(stripe, random);
-        const auto second = render_stripe<std::uint16_t>(reflection, random);
-        for (size_t i = 0; i < image.size(); ++i) image[i] = static_cast<std::uint16_t>(std::min(65535, image[i] + second[i]));
-        extractor.extract(view_of(image, stripe), points);
-      }
+      };
+      scale == 1.0 ? extract(std::uint8_t{}) : extract(std::uint16_t{});
       for (const auto& point : points) {
         EXPECT_EQ(point.rejection, StripeRejection::kDoublePeak)
             << "stripe " << c.stripe_px << ", reflection " << c.reflection_px << ", width " << c.width_px << ", scale " << scale;
@@ -380,27 +384,18 @@ TEST_P(StripeExtractorTest, GivesTheBaselineResult) {
           if (variant == 1) spec.peak = 400.0;  // clipped at 255 (x scale)
           const std::string what = "width " + std::to_string(width) + ", stripe at " + std::to_string(spec.centre_px) +
                                    (mono16 ? ", Mono16" : ", Mono8") + ", variant " + std::to_string(variant);
-          if (mono16) {
-            auto image = render_stripe<std::uint16_t>(spec, random);
+          const auto compare = [&](auto pixel_type) {
+            using Pixel = decltype(pixel_type);
+            auto image = render_stripe<Pixel>(spec, random);
             if (variant == 2) {
               StripeSpec reflection = spec;
               reflection.centre_px = std::fmod(spec.centre_px + 0.5 * width, width);
               reflection.peak = 150.0;
-              const auto second = render_stripe<std::uint16_t>(reflection, random);
-              for (size_t i = 0; i < image.size(); ++i) image[i] = static_cast<std::uint16_t>(std::min(65535, image[i] + second[i]));
+              add_stripe(image, reflection, random);
             }
             differences += count_differences(baseline, extractor, view_of(image, spec), what, 0.01f);
-          } else {
-            auto image = render_stripe<std::uint8_t>(spec, random);
-            if (variant == 2) {
-              StripeSpec reflection = spec;
-              reflection.centre_px = std::fmod(spec.centre_px + 0.5 * width, width);
-              reflection.peak = 150.0;
-              const auto second = render_stripe<std::uint8_t>(reflection, random);
-              for (size_t i = 0; i < image.size(); ++i) image[i] = static_cast<std::uint8_t>(std::min(255, image[i] + second[i]));
-            }
-            differences += count_differences(baseline, extractor, view_of(image, spec), what, 0.01f);
-          }
+          };
+          mono16 ? compare(std::uint16_t{}) : compare(std::uint8_t{});
           ++images;
         }
       }
