@@ -35,6 +35,17 @@ void add_stripe(std::vector<Pixel>& image, const StripeSpec& stripe, std::mt1993
   for (size_t i = 0; i < image.size(); ++i) image[i] = static_cast<Pixel>(std::min(kMax, image[i] + second[i]));
 }
 
+// A Mono8 stripe image rendered from `spec` and transposed (spec.height_px wide): a horizontal stripe,
+// one peak per column.
+std::vector<std::uint8_t> transposed_stripe(const StripeSpec& spec, std::mt19937& random) {
+  const auto image = render_stripe<std::uint8_t>(spec, random);
+  std::vector<std::uint8_t> transposed(image.size());
+  for (int y = 0; y < spec.height_px; ++y) {
+    for (int x = 0; x < spec.width_px; ++x) transposed[static_cast<size_t>(x) * spec.height_px + y] = image[y * spec.width_px + x];
+  }
+  return transposed;
+}
+
 struct ErrorStatistics {
   int valid = 0, lines = 0;
   double rms = 0.0, mean = 0.0;
@@ -289,12 +300,8 @@ TEST_P(StripeExtractorTest, PerColumnScanAndRoi) {
   spec.height_px = 300;
   spec.centre_px = 97.25;
   spec.tilt_deg = 5.0;
-  const auto image = render_stripe<std::uint8_t>(spec, random);
   // The same stripe, transposed: horizontal, one peak per column.
-  std::vector<std::uint8_t> transposed(image.size());
-  for (int y = 0; y < spec.height_px; ++y) {
-    for (int x = 0; x < spec.width_px; ++x) transposed[static_cast<size_t>(x) * spec.height_px + y] = image[y * spec.width_px + x];
-  }
+  const auto transposed = transposed_stripe(spec, random);
   ImageView view;
   view.data = transposed.data();
   view.width_px = spec.height_px;
@@ -407,11 +414,7 @@ TEST_P(StripeExtractorTest, GivesTheBaselineResult) {
   spec.height_px = 300;
   spec.centre_px = 120.4;
   spec.tilt_deg = 8.0;
-  const auto image = render_stripe<std::uint8_t>(spec, random);
-  std::vector<std::uint8_t> transposed(image.size());
-  for (int y = 0; y < spec.height_px; ++y) {
-    for (int x = 0; x < spec.width_px; ++x) transposed[static_cast<size_t>(x) * spec.height_px + y] = image[y * spec.width_px + x];
-  }
+  const auto transposed = transposed_stripe(spec, random);
   const ImageView view{transposed.data(), spec.height_px, spec.width_px, spec.height_px, PixelFormat::kMono8};
   options.scan = baseline_options.scan = StripeScan::kPerColumn;
   options.roi = baseline_options.roi = {30, 20, 250, 170};
