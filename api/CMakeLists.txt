@@ -1,5 +1,4 @@
 scancell_add_library(NAME api INCLUDE_ROOT "${PROJECT_SOURCE_DIR}"
   SOURCES json_rpc.cc json_rpc_server.cc line_framer.cc cell_methods.cc
   DEPENDS base jobs store
-  LIBS nlohmann_json::nlohmann_json scancell_asio spdlog::spdlog
-  PRIVATE_LIBS ZLIB::ZLIB)
+  LIBS nlohmann_json::nlohmann_json scancell_asio spdlog::spdlog)

@@ -1,12 +1,12 @@
 #include "api/cell_methods.h"
 
-#include <zlib.h>
 
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <set>
 
+#include "base/crc32.h"
 #include "jobs/job_runner.h"
 #include "store/cell_store.h"
 
@@ -105,13 +105,6 @@ Json translate_errors(Function&& function) {
   }
 }
 
-std::string crc32_hex(const char* data, std::size_t size) {
-  const uLong crc = ::crc32(::crc32(0L, Z_NULL, 0), reinterpret_cast<const Bytef*>(data), static_cast<uInt>(size));
-  char text[9];
-  std::snprintf(text, sizeof text, "%08lx", static_cast<unsigned long>(crc));
-  return text;
-}
-
 // One chunk of a file as base64 with its CRC-32, for cloud.read and picture.read: {offset, length,
 // file_bytes, eof, crc32, data}. `what` names the file in errors ("cloud 3", "picture report of job 12").
 Json read_file_chunk(const fs::path& path, std::int64_t offset, std::int64_t length, const std::string& what) {
@@ -130,7 +123,7 @@ Json read_file_chunk(const fs::path& path, std::int64_t offset, std::int64_t len
               {"length", chunk.size()},
               {"file_bytes", size},
               {"eof", offset + static_cast<std::int64_t>(chunk.size()) >= size},
-              {"crc32", crc32_hex(chunk.data(), chunk.size())},
+              {"crc32", base::crc32_hex(chunk)},
               {"data", base64_encode(chunk)}};
 }
 

@@ -47,7 +47,7 @@ double World::stage_position_mm(double world_s) {
 }
 
 Isometry3 World::base_from_table(double world_s) {
-  return scene_.turntable.base_from_table * geometry::rotation_about_z(table_angle_rad(world_s));
+  return geometry::base_from_turned_table(scene_.turntable.base_from_table, table_angle_rad(world_s));
 }
 
 Isometry3 World::base_from_carriage(double world_s) {

@@ -1,3 +1,4 @@
 scancell_add_library(NAME base
-  SOURCES bounded_json.cc
-  LIBS nlohmann_json::nlohmann_json)
+  SOURCES bounded_json.cc crc32.cc
+  LIBS nlohmann_json::nlohmann_json
+  PRIVATE_LIBS ZLIB::ZLIB)

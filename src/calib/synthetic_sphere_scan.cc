@@ -144,7 +144,7 @@ std::vector<TurntableObservation> simulate_turntable_scan(const SyntheticScanner
   for (std::size_t k = 0; k < scene.commanded_angles_rad.size(); ++k) {
     const double actual = scene.commanded_angles_rad[k] + (scene.angle_errors_rad.empty() ? 0.0 : scene.angle_errors_rad[k]);
     for (std::size_t j = 0; j < scene.sphere_centers_table_mm.size(); ++j) {
-      const Vector3 centre_base = scene.base_from_table * (geometry::rotation_about_z(actual) * scene.sphere_centers_table_mm[j]);
+      const Vector3 centre_base = geometry::base_from_turned_table(scene.base_from_table, actual) * scene.sphere_centers_table_mm[j];
       const auto poses = plan_sphere_sweep(centre_base, scene.sphere_radius_mm, flange_from_scanner, scanner,
                                            profiles_per_sphere);
       for (auto& observation : simulate_sphere_scan(scanner, flange_from_scanner, centre_base, scene.sphere_radius_mm,

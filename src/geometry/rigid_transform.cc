@@ -20,6 +20,10 @@ Isometry3 rotation_about_z(double angle_rad) {
   return make_isometry(Matrix3(Eigen::AngleAxisd(angle_rad, Vector3::UnitZ())), Vector3::Zero());
 }
 
+Isometry3 base_from_turned_table(const Isometry3& base_from_table, double table_angle_rad) {
+  return base_from_table * rotation_about_z(table_angle_rad);
+}
+
 Isometry3 rotation_about_line(const Vector3& point_mm, const Vector3& axis, double angle_rad) {
   const Matrix3 rotation(Eigen::AngleAxisd(angle_rad, axis.normalized()));
   // p' = point + R (p - point)

@@ -24,6 +24,13 @@ Isometry3 make_isometry(const Quaternion& rotation, const Vector3& translation_m
 // Rotation by angle_rad counter-clockwise about +z (the turntable's turn, DESIGN.md §1).
 Isometry3 rotation_about_z(double angle_rad);
 
+// The turntable convention, owned here and used everywhere (DESIGN.md §1): the table frame's +z is the axis,
+// and turning the table by +angle_rad (counter-clockwise seen from above) carries a point fixed on the table
+// to base_from_turned_table(base_from_table, angle_rad) · p_table = base_from_table · Rz(angle_rad) · p_table.
+// Its inverse, Rz(−θ) · table_from_base, is the paper's equation (15), which writes Rz(θ) under the
+// opposite angle sign (scan/cell_chain.h); the turntable calibration fixes the sign from the data.
+Isometry3 base_from_turned_table(const Isometry3& base_from_table, double table_angle_rad);
+
 // Rotation by angle_rad about the line through `point_mm` with direction `axis` (normalised here).
 Isometry3 rotation_about_line(const Vector3& point_mm, const Vector3& axis, double angle_rad);
 

@@ -2,6 +2,5 @@
 scancell_add_library(NAME jobs
   SOURCES job_runner.cc job_limits.cc safety_limits.cc cell_devices.cc device_supervisor.cc cell_setup.cc cell_operations.cc
           calibration_jobs.cc scan_jobs.cc job_pictures.cc
-  DEPENDS store drivers geometry optics calib scan report
-  LIBS nlohmann_json::nlohmann_json spdlog::spdlog Threads::Threads
-  PRIVATE_LIBS ZLIB::ZLIB)
+  DEPENDS base store drivers geometry optics calib scan report
+  LIBS nlohmann_json::nlohmann_json spdlog::spdlog Threads::Threads)

@@ -489,8 +489,8 @@ class CalibrateTurntableJob final : public JobKind {
   }
   // Where a table sphere is expected at a table angle (the nominal table pose).
   Vector3 expected_center_base(std::size_t sphere, double angle_deg) const {
-    return cell_.setup.nominal_base_from_table * (geometry::rotation_about_z(geometry::radians_from_degrees(angle_deg)) *
-                                                  cell_.setup.table_spheres_table_mm[sphere]);
+    return geometry::base_from_turned_table(cell_.setup.nominal_base_from_table, geometry::radians_from_degrees(angle_deg)) *
+           cell_.setup.table_spheres_table_mm[sphere];
   }
   std::vector<Isometry3> sweep(const CalibrationsInUse& in_use, const calib::SyntheticScannerModel& scanner,
                                std::size_t sphere, double angle_deg) const {

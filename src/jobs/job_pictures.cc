@@ -5,8 +5,8 @@
 #include <map>
 
 #include <spdlog/spdlog.h>
-#include <zlib.h>
 
+#include "base/crc32.h"
 #include "jobs/cell_operations.h"
 #include "report/calibration_report_picture.h"
 #include "report/scan_preview_picture.h"
@@ -34,10 +34,8 @@ Json save(const store::CellStore& store, std::int64_t job_id, const std::string&
     std::filesystem::create_directories(store.state_directory() / "reports");
     const report::Picture picture = render();
     report::write_picture(store.state_directory() / relative, picture);
-    const uLong crc = ::crc32(::crc32(0L, Z_NULL, 0), picture.png.data(), static_cast<uInt>(picture.png.size()));
-    char crc_hex[9];
-    std::snprintf(crc_hex, sizeof crc_hex, "%08lx", static_cast<unsigned long>(crc));
-    return {{"name", name}, {"path", relative}, {"bytes", picture.png.size()}, {"crc32", crc_hex},
+    const std::string_view png(reinterpret_cast<const char*>(picture.png.data()), picture.png.size());
+    return {{"name", name}, {"path", relative}, {"bytes", picture.png.size()}, {"crc32", base::crc32_hex(png)},
             {"width_px", picture.width_px}, {"height_px", picture.height_px}};
   } catch (const std::exception& error) {
     spdlog::warn("job {}: the {} picture was not made: {}", job_id, name, error.what());

@@ -1,6 +1,5 @@
 #include "jobs/scan_jobs.h"
 
-#include <zlib.h>
 
 #include <cstdio>
 #include <fstream>
@@ -8,6 +7,7 @@
 
 #include <spdlog/spdlog.h>
 
+#include "base/crc32.h"
 #include "calib/dataset_json.h"
 #include "calib/sphere_pose_planner.h"
 #include "drivers/device_error.h"
@@ -34,19 +34,6 @@ constexpr std::size_t kWriterFlushPoints = 65536;
 constexpr std::uint64_t kProfilesPerSync = 200;
 
 Json vector_json(const Vector3& v) { return Json::array({v.x(), v.y(), v.z()}); }
-
-std::string crc32_of_file(const std::filesystem::path& path) {
-  std::ifstream file(path, std::ios::binary);
-  std::vector<char> buffer(1 << 20);
-  uLong crc = ::crc32(0L, Z_NULL, 0);
-  while (file) {
-    file.read(buffer.data(), static_cast<std::streamsize>(buffer.size()));
-    crc = ::crc32(crc, reinterpret_cast<const Bytef*>(buffer.data()), static_cast<uInt>(file.gcount()));
-  }
-  char text[9];
-  std::snprintf(text, sizeof text, "%08lx", static_cast<unsigned long>(crc));
-  return text;
-}
 
 scan::CellCalibration cell_calibration(const CalibrationsInUse& in_use) {
   scan::CellCalibration calibration;
@@ -102,7 +89,7 @@ class CloudFile {
   std::string finish() {
     const std::int64_t size = writer_->finish();
     finished_ = true;
-    const std::string crc = crc32_of_file(store_.state_directory() / relative_path_);
+    const std::string crc = base::crc32_hex_of_file(store_.state_directory() / relative_path_);
     store_.update_cloud(cloud_id_, writer_->point_count(), size, true, crc);
     return crc;
   }
@@ -189,7 +176,7 @@ CandidatePasses candidate_passes(const scan::ScanPlanOptions& options, const sca
   CandidatePasses total;
   for (const double angle_deg : options.table_angles_deg) {
     const Isometry3 base_from_turned_table =
-        base_from_table * geometry::rotation_about_z(geometry::radians_from_degrees(angle_deg));
+        geometry::base_from_turned_table(base_from_table, geometry::radians_from_degrees(angle_deg));
     std::vector<Vector3> corners;
     for (int corner = 0; corner < 8; ++corner) {
       corners.push_back(base_from_turned_table *
@@ -365,7 +352,8 @@ class ScanJob final : public JobKind {
     Json footprint = Json::array();
     for (const auto& pass : plan.passes) {
       const Isometry3 table_from_base =
-          (*in_use.base_from_table * geometry::rotation_about_z(geometry::radians_from_degrees(pass.table_angle_deg))).inverse();
+          geometry::base_from_turned_table(*in_use.base_from_table, geometry::radians_from_degrees(pass.table_angle_deg))
+              .inverse();
       const Vector3 from = table_from_base * (pass.start_base_from_flange * *in_use.flange_from_scanner * options.field->center_mm);
       const Vector3 to = table_from_base * (pass.end_base_from_flange * *in_use.flange_from_scanner * options.field->center_mm);
       footprint.push_back({{"table_angle_deg", pass.table_angle_deg},
@@ -604,8 +592,8 @@ class ValidateJob final : public JobKind {
       job.report_progress(0.9 * double(step++) / steps, "sphere at table " + std::to_string(static_cast<int>(angle)) + "°");
       move_table(job, cell_, angle);
       const double angle_rad = geometry::radians_from_degrees(angle);
-      const Vector3 center = *in_use.base_from_table *
-                             (geometry::rotation_about_z(angle_rad) * cell_.setup.validation_sphere_table_mm);
+      const Vector3 center =
+          geometry::base_from_turned_table(*in_use.base_from_table, angle_rad) * cell_.setup.validation_sphere_table_mm;
       for (const auto& pose : calib::plan_sphere_sweep(center, cell_.setup.sphere_radius_mm, calibration.flange_from_scanner,
                                                        scanner, static_cast<std::size_t>(cell_.setup.sweep_profiles),
                                                        scanner_rotation_for_yaw(yaw))) {

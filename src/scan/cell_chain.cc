@@ -34,9 +34,9 @@ const char* to_string(OutputFrame frame) { return frame == OutputFrame::kTable ?
 Isometry3 output_from_scanner(const CellCalibration& calibration, const Isometry3& base_from_flange,
                               double table_angle_rad, OutputFrame frame) {
   // Equation (15): table_at_zero_from_scanner = Rz(−θ) · table_from_base · base_from_flange · X.
-  const Isometry3 table_from_scanner = geometry::rotation_about_z(-table_angle_rad) *
-                                       calibration.base_from_table.inverse() * base_from_flange *
-                                       calibration.flange_from_scanner;
+  const Isometry3 table_from_scanner =
+      geometry::base_from_turned_table(calibration.base_from_table, table_angle_rad).inverse() * base_from_flange *
+      calibration.flange_from_scanner;
   return frame == OutputFrame::kTable ? table_from_scanner : calibration.base_from_table * table_from_scanner;
 }
 

@@ -185,7 +185,7 @@ AnglePlan plan_at_angle(const ScanPlanOptions& options, const MeasuringField& fi
   const double step_z = field.depth_of_field_mm * (1.0 - options.overlap);
   // The box's corners where the table has turned them to, in the scan frame.
   const Isometry3 base_from_turned_table =
-      base_from_table * geometry::rotation_about_z(geometry::radians_from_degrees(angle_deg));
+      geometry::base_from_turned_table(base_from_table, geometry::radians_from_degrees(angle_deg));
   Vector3 lo = Vector3::Constant(1e300), hi = Vector3::Constant(-1e300);
   for (int corner = 0; corner < 8; ++corner) {
     const Vector3 p((corner & 1) ? options.box_max_table_mm.x() : options.box_min_table_mm.x(),
@@ -262,7 +262,7 @@ AnglePlan plan_at_angle(const ScanPlanOptions& options, const MeasuringField& fi
 double yaw_across_longer_side(const ScanPlanOptions& options, const Isometry3& base_from_table, double angle_deg) {
   const Vector3 size = options.box_max_table_mm - options.box_min_table_mm;
   const Isometry3 base_from_turned_table =
-      base_from_table * geometry::rotation_about_z(geometry::radians_from_degrees(angle_deg));
+      geometry::base_from_turned_table(base_from_table, geometry::radians_from_degrees(angle_deg));
   // The longer side's direction in base (projected onto the horizontal).
   const Vector3 long_side = base_from_turned_table.linear() * (size.x() >= size.y() ? Vector3::UnitX() : Vector3::UnitY());
   // The line across it: 90° on.
