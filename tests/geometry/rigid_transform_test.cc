@@ -21,6 +21,20 @@ TEST(RigidTransform, RotationAboutZIsCounterClockwise) {
   EXPECT_NEAR(turned.y(), 1.0, 1e-12);
 }
 
+// The turntable convention: a point fixed on the table turns counter-clockwise about the table's z axis, which
+// stands where base_from_table puts it.
+TEST(RigidTransform, ATurnedTableCarriesItsPointsCounterClockwiseAboutItsAxis) {
+  const Isometry3 base_from_table =
+      make_isometry(Matrix3(Eigen::AngleAxisd(0.4, Vector3(0.1, -0.2, 1.0).normalized())), Vector3(1400, 800, 400));
+  const Vector3 on_table(120, 0, 30);
+  const Vector3 turned = base_from_turned_table(base_from_table, radians_from_degrees(90)) * on_table;
+  EXPECT_TRUE((base_from_table.inverse() * turned).isApprox(Vector3(0, 120, 30), 1e-9));
+  // The axis itself does not move, and a full turn comes back.
+  const Vector3 on_axis = base_from_table * Vector3(0, 0, 77);
+  EXPECT_TRUE((base_from_turned_table(base_from_table, 1.3) * Vector3(0, 0, 77)).isApprox(on_axis, 1e-12));
+  EXPECT_TRUE((base_from_turned_table(base_from_table, 2 * kPi) * on_table).isApprox(base_from_table * on_table, 1e-9));
+}
+
 TEST(RigidTransform, RotationAboutLineKeepsPointsOnTheLine) {
   const Vector3 point(10, -20, 5);
   const Vector3 axis(0.1, 0.2, 1.0);
