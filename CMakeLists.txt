@@ -53,6 +53,5 @@ endif()
 if(SCANCELL_BUILD_BENCHMARKS)
   add_subdirectory(bench)
 endif()
-if(SCANCELL_FUZZ)
-  add_subdirectory(fuzz)
-endif()
+# The fuzzer under SCANCELL_FUZZ, else the replay of its saved inputs (fuzz/CMakeLists.txt).
+add_subdirectory(fuzz)

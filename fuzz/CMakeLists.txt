@@ -1,4 +1,20 @@
-# libFuzzer targets (SCANCELL_FUZZ=ON, clang). fuzz/README.md: how to run them and the recorded runs.
+# libFuzzer targets (SCANCELL_FUZZ=ON, clang), and in every other build the replay of saved inputs through the
+# same harness. fuzz/README.md: how to run them and the recorded runs.
+if(NOT SCANCELL_FUZZ)
+  scancell_add_executable(NAME request_path_replay LAYER daemon
+    SOURCES request_path_fuzzer.cc replay_main.cc
+    DEPENDS daemon api jobs store drivers simulators
+    LIBS spdlog::spdlog)
+  target_compile_definitions(request_path_replay PRIVATE SCANCELL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  if(SCANCELL_BUILD_TESTS)
+    # Every seed and every input a fuzz run found slow, at the daemon's own speed: no line over 100 ms of CPU.
+    add_test(NAME fuzz.replay_saved_inputs
+             COMMAND request_path_replay ${CMAKE_CURRENT_SOURCE_DIR}/corpus ${CMAKE_CURRENT_SOURCE_DIR}/crashes)
+    set_tests_properties(fuzz.replay_saved_inputs PROPERTIES TIMEOUT 600 LABELS "cpp_unit")
+  endif()
+  return()
+endif()
+
 scancell_add_executable(NAME request_path_fuzzer LAYER daemon
   SOURCES request_path_fuzzer.cc
   DEPENDS daemon api jobs store drivers simulators

@@ -295,6 +295,10 @@ void report_slowest_and_clean_up() {
 
 }  // namespace
 
+// For fuzz/replay_main.cc, which fails the suite on a slow line.
+std::size_t request_path_slow_lines() { return request_path ? request_path->slow_lines() : 0; }
+double request_path_slowest_line_s() { return request_path ? request_path->slowest_s() : 0.0; }
+
 extern "C" int LLVMFuzzerInitialize(int*, char***) {
   // Kept for the whole process: libFuzzer runs inputs until it exits.
   request_path = new RequestPath();
