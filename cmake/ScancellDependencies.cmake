@@ -29,6 +29,8 @@ scancell_find_package(nlohmann_json nlohmann-json3-dev 3.2)
 scancell_find_package(spdlog libspdlog-dev)
 scancell_find_package(SQLite3 libsqlite3-dev)
 scancell_find_package(ZLIB zlib1g-dev)
+# Command lines of scancelld, scancell-tool and scancell-sim (header-only; included by their main files only).
+scancell_find_package(CLI11 libcli11-dev)
 scancell_find_package(Threads libc6-dev)
 # aravis-0.8.pc lists libusb-1.0 as a requirement: without libusb-1.0-0-dev pkg-config fails.
 scancell_find_pkg_config(ARAVIS aravis-0.8 "libaravis-dev libusb-1.0-0-dev")

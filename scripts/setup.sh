@@ -11,7 +11,7 @@ packages=(
   libaravis-dev libusb-1.0-0-dev libmodbus-dev
   libboost-dev nlohmann-json3-dev libspdlog-dev
   libgtest-dev libgmock-dev libbenchmark-dev
-  libsqlite3-dev libsystemd-dev zlib1g-dev
+  libsqlite3-dev libsystemd-dev zlib1g-dev libcli11-dev
   # third-party peers used by the tests and the demo (Debian 12 ships arv-fake-gv-camera-0.8 in
   # aravis-tools, not in aravis-tools-cli)
   aravis-tools-cli aravis-tools mbpoll python3 python3-pymodbus python3-serial python3-serial-asyncio iproute2 util-linux procps

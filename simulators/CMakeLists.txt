@@ -17,6 +17,6 @@ scancell_add_library(NAME simulators INCLUDE_ROOT "${PROJECT_SOURCE_DIR}"
 
 # The simulator program. A plain add_executable: the layer table lists what a layer may use, not itself.
 add_executable(scancell-sim scancell_sim_main.cc)
-target_link_libraries(scancell-sim PRIVATE scancell::simulators)
+target_link_libraries(scancell-sim PRIVATE scancell::simulators CLI11::CLI11)
 scancell_set_warnings(scancell-sim)
 install(TARGETS scancell-sim RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

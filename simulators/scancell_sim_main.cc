@@ -9,8 +9,11 @@
 #include <cstdio>
 #include <fstream>
 #include <iostream>
+#include <optional>
 #include <string>
 #include <vector>
+
+#include <CLI/CLI.hpp>
 
 #include "simulators/simulated_cell.h"
 
@@ -19,86 +22,80 @@ namespace {
 volatile std::sig_atomic_t stop_requested = 0;
 void on_signal(int) { stop_requested = 1; }
 
-const char* const kUsage = R"(usage: scancell-sim [options]
-  --scene FILE             scene JSON (default: the built-in default scene = config/simulated-scene.json)
-  --time-scale S           world seconds per wall second (overrides the scene; default 1.0)
-  --seed N                 random seed (overrides the scene)
-  --address A              address of the ABB, Modbus and control servers (default 127.0.0.1)
-  --abb-command-port N     ABB link command port (default 5000; 0 = any free port)
-  --abb-stream-port N      ABB link stream port (default 5001)
-  --turntable-port N       Modbus TCP port of the turntable drive (default 1502)
-  --stage-port N           Modbus TCP port of the calibration stage drive (default 1503)
-  --control-port N         fault/ground-truth control endpoint (default 1504)
-  --camera-interface A     interface or address of the GigE Vision camera (default 127.0.0.1)
-  --camera-serial S        camera serial (default SIM01; the device id is Aravis-Fake-<serial>)
-  --no-camera              run without the camera
-  --ports-file FILE        write the bound ports as JSON once everything listens
-  --ground-truth DIR       write ground_truth.json (and the surfaces as PLY) at start
-  --fault AT:DEVICE:KIND[:k=v,...]  schedule a fault (world seconds), e.g. 5:robot:drop_link, repeatable
-)";
-
-std::uint16_t parse_port(const std::string& text, const std::string& option) {
-  try {
-    const long value = std::stol(text);
-    if (value >= 0 && value <= 65535) return static_cast<std::uint16_t>(value);
-  } catch (const std::exception&) {
-  }
-  throw std::invalid_argument(option + ": '" + text + "' is not a port (0..65535)");
-}
-
 }  // namespace
 
 int main(int argc, char** argv) {
   using namespace scancell::simulators;
-  std::vector<std::string> args(argv + 1, argv + argc);
   CellOptions options;
   std::string ports_file, ground_truth_dir, scene_file;
-  double time_scale = 0.0;
-  long long seed = -1;
+  std::optional<double> time_scale;
+  std::optional<std::uint64_t> seed;
   std::vector<std::string> faults;
+  // The command line (CLI11): --help prints it; a bad value or unknown option exits 2 naming it.
+  CLI::App app{"scancell-sim: the simulated cell on loopback (ABB link, Modbus drives, GigE Vision camera)", "scancell-sim"};
+  app.add_option("--scene", scene_file, "scene JSON (default: the built-in scene = config/simulated-scene.json)")
+      ->option_text("FILE");
+  app.add_option("--time-scale", time_scale, "world seconds per wall second (overrides the scene; default 1.0)")
+      ->option_text("S")
+      ->check(CLI::PositiveNumber);
+  app.add_option("--seed", seed, "random seed (overrides the scene)")->option_text("N");
+  app.add_option("--address", options.address, "address of the ABB, Modbus and control servers (default 127.0.0.1)")
+      ->option_text("A");
+  const CLI::Range port_range(0, 65535);
+  auto* abb_command_port = app.add_option("--abb-command-port", options.abb_command_port,
+                                          "ABB link command port (default 5000; 0 = any free port)")
+                               ->option_text("N")
+                               ->check(port_range);
+  auto* abb_stream_port =
+      app.add_option("--abb-stream-port", options.abb_stream_port, "ABB link stream port (default 5001)")
+          ->option_text("N")
+          ->check(port_range);
+  auto* turntable_port = app.add_option("--turntable-port", options.turntable_port,
+                                        "Modbus TCP port of the turntable drive (default 1502)")
+                             ->option_text("N")
+                             ->check(port_range);
+  auto* stage_port = app.add_option("--stage-port", options.stage_port,
+                                    "Modbus TCP port of the calibration stage drive (default 1503)")
+                         ->option_text("N")
+                         ->check(port_range);
+  app.add_option("--control-port", options.control_port, "fault/ground-truth control endpoint (default 1504)")
+      ->option_text("N")
+      ->check(port_range);
+  auto* camera_interface = app.add_option("--camera-interface", options.camera_options.interface,
+                                          "interface or address of the GigE Vision camera (default 127.0.0.1)")
+                               ->option_text("A");
+  auto* camera_serial = app.add_option("--camera-serial", options.camera_options.serial,
+                                       "camera serial (default SIM01; the device id is Aravis-Fake-<serial>)")
+                            ->option_text("S");
+  bool no_camera = false;
+  app.add_flag("--no-camera", no_camera, "run without the camera");
+  app.add_option("--ports-file", ports_file, "write the bound ports as JSON once everything listens")->option_text("FILE");
+  app.add_option("--ground-truth", ground_truth_dir, "write ground_truth.json (and the surfaces as PLY) at start")
+      ->option_text("DIR");
+  app.add_option("--fault", faults, "schedule a fault (world seconds), e.g. 5:robot:drop_link; repeatable")
+      ->option_text("AT:DEVICE:KIND[:k=v,...]");
   try {
-    for (std::size_t i = 0; i < args.size(); ++i) {
-      const std::string& option = args[i];
-      auto value = [&]() -> std::string {
-        if (i + 1 >= args.size()) throw std::invalid_argument(option + " needs a value");
-        return args[++i];
-      };
-      if (option == "--help" || option == "-h") {
-        std::cout << kUsage;
-        return 0;
-      } else if (option == "--scene") scene_file = value();
-      else if (option == "--time-scale") time_scale = std::stod(value());
-      else if (option == "--seed") seed = std::stoll(value());
-      else if (option == "--address") options.address = value();
-      else if (option == "--abb-command-port") options.abb_command_port = parse_port(value(), option);
-      else if (option == "--abb-stream-port") options.abb_stream_port = parse_port(value(), option);
-      else if (option == "--turntable-port") options.turntable_port = parse_port(value(), option);
-      else if (option == "--stage-port") options.stage_port = parse_port(value(), option);
-      else if (option == "--control-port") options.control_port = parse_port(value(), option);
-      else if (option == "--camera-interface") options.camera_options.interface = value();
-      else if (option == "--camera-serial") options.camera_options.serial = value();
-      else if (option == "--no-camera") options.camera = false;
-      else if (option == "--ports-file") ports_file = value();
-      else if (option == "--ground-truth") ground_truth_dir = value();
-      else if (option == "--fault") faults.push_back(value());
-      else throw std::invalid_argument("unknown option '" + option + "' (see --help)");
-    }
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& error) {
+    return app.exit(error) == 0 ? 0 : 2;
+  }
+  try {
+    if (no_camera) options.camera = false;
     options.scene = scene_file.empty() ? SceneConfig() : SceneConfig::load(scene_file);
-    if (time_scale != 0.0) options.scene.time_scale = time_scale;
-    if (seed >= 0) {
-      options.scene.seed = static_cast<std::uint64_t>(seed);
+    if (time_scale) options.scene.time_scale = *time_scale;
+    if (seed) {
+      options.scene.seed = *seed;
       options.scene.robot.seed = options.scene.seed;
       options.scene.stripe.seed = options.scene.seed + 1;
     }
     if (!scene_file.empty()) {
       // The scene's ports apply unless the command line names others.
-      auto given = [&](const char* name) { return std::find(args.begin(), args.end(), name) != args.end(); };
-      if (!given("--abb-command-port")) options.abb_command_port = options.scene.abb_command_port;
-      if (!given("--abb-stream-port")) options.abb_stream_port = options.scene.abb_stream_port;
-      if (!given("--turntable-port")) options.turntable_port = options.scene.turntable.port;
-      if (!given("--stage-port")) options.stage_port = options.scene.stage.port;
-      if (!given("--camera-interface")) options.camera_options.interface = options.scene.camera.interface_address;
-      if (!given("--camera-serial")) options.camera_options.serial = options.scene.camera.serial;
+      if (abb_command_port->count() == 0) options.abb_command_port = options.scene.abb_command_port;
+      if (abb_stream_port->count() == 0) options.abb_stream_port = options.scene.abb_stream_port;
+      if (turntable_port->count() == 0) options.turntable_port = options.scene.turntable.port;
+      if (stage_port->count() == 0) options.stage_port = options.scene.stage.port;
+      if (camera_interface->count() == 0) options.camera_options.interface = options.scene.camera.interface_address;
+      if (camera_serial->count() == 0) options.camera_options.serial = options.scene.camera.serial;
     }
     for (const std::string& fault : faults) options.faults.push_back(parse_fault(fault));
   } catch (const std::exception& error) {

@@ -6,6 +6,6 @@ scancell_add_library(NAME daemon
 scancell_add_executable(NAME scancelld LAYER daemon
   SOURCES scancelld_main.cc
   DEPENDS daemon api jobs store drivers simulators
-  LIBS spdlog::spdlog PkgConfig::SYSTEMD scancell_asio)
+  LIBS spdlog::spdlog PkgConfig::SYSTEMD scancell_asio CLI11::CLI11)
 
 install(TARGETS scancelld RUNTIME DESTINATION ${CMAKE_INSTALL_SBINDIR})

@@ -18,6 +18,7 @@
 #include <optional>
 #include <string>
 
+#include <CLI/CLI.hpp>
 #include <boost/asio/io_context.hpp>
 #include <boost/asio/signal_set.hpp>
 #include <spdlog/sinks/stdout_color_sinks.h>
@@ -56,67 +57,28 @@ struct CommandLine {
   std::optional<std::string> log_level;
 };
 
-void print_usage(std::ostream& out) {
-  out << "usage: scancelld [--config FILE] [--port N] [--port-file FILE] [--state-dir DIR] [--log-level LEVEL]\n"
-         "  --config FILE     JSON config (default " << kDefaultConfigPath << "; built-in defaults when absent)\n"
-         "  --port N          override api.port (0 = any free port)\n"
-         "  --port-file FILE  write the bound port to FILE once listening\n"
-         "  --state-dir DIR   override state_directory\n"
-         "  --log-level L     override log_level (trace, debug, info, warn, error)\n"
-         "  --version         print the version\n";
-}
-
-// A hand-written parser: five options do not justify linking Boost.ProgramOptions.
+// The command line (CLI11): --help and --version print and exit 0; a bad or unknown argument prints why with
+// the usage and exits 2, before anything is started.
 std::optional<CommandLine> parse_command_line(int argc, char** argv, int& exit_code) {
   CommandLine command_line;
-  for (int i = 1; i < argc; ++i) {
-    const std::string argument = argv[i];
-    auto value = [&](const char* name) -> std::optional<std::string> {
-      if (i + 1 >= argc) {
-        std::cerr << "scancelld: " << name << " needs a value\n";
-        return std::nullopt;
-      }
-      return std::string(argv[++i]);
-    };
-    std::optional<std::string> text;
-    if (argument == "--help" || argument == "-h") {
-      print_usage(std::cout);
-      exit_code = 0;
-      return std::nullopt;
-    } else if (argument == "--version") {
-      std::cout << "scancelld " << kVersion << "\n";
-      exit_code = 0;
-      return std::nullopt;
-    } else if (argument == "--config" && (text = value("--config"))) {
-      command_line.config_path = *text;
-    } else if (argument == "--port" && (text = value("--port"))) {
-      try {
-        std::size_t used = 0;
-        const unsigned long port = std::stoul(*text, &used);
-        if (used != text->size() || port > 65535) throw std::out_of_range("port");
-        command_line.port = static_cast<unsigned>(port);
-      } catch (const std::exception&) {
-        std::cerr << "scancelld: --port takes a number from 0 to 65535, not '" << *text << "'\n";
-        exit_code = 2;
-        return std::nullopt;
-      }
-    } else if (argument == "--port-file" && (text = value("--port-file"))) {
-      command_line.port_file = *text;
-    } else if (argument == "--state-dir" && (text = value("--state-dir"))) {
-      command_line.state_directory = *text;
-    } else if (argument == "--log-level" && (text = value("--log-level"))) {
-      command_line.log_level = *text;
-    } else {
-      if (!text && (argument == "--config" || argument == "--port" || argument == "--port-file" ||
-                    argument == "--state-dir" || argument == "--log-level")) {
-        exit_code = 2;
-        return std::nullopt;
-      }
-      std::cerr << "scancelld: unknown argument '" << argument << "'\n";
-      print_usage(std::cerr);
-      exit_code = 2;
-      return std::nullopt;
-    }
+  CLI::App app{"scancelld: the scanning-cell daemon (JSON-RPC over TCP; api/PROTOCOL.md)", "scancelld"};
+  app.set_version_flag("--version", std::string("scancelld ") + kVersion);
+  app.add_option("--config", command_line.config_path,
+                 std::string("JSON config (default ") + kDefaultConfigPath + "; built-in defaults when absent)")
+      ->option_text("FILE");
+  app.add_option("--port", command_line.port, "override api.port (0 = any free port)")
+      ->option_text("N")
+      ->check(CLI::Range(0u, 65535u));
+  app.add_option("--port-file", command_line.port_file, "write the bound port to FILE once listening")->option_text("FILE");
+  app.add_option("--state-dir", command_line.state_directory, "override state_directory")->option_text("DIR");
+  app.add_option("--log-level", command_line.log_level, "override log_level")
+      ->option_text("LEVEL")
+      ->check(CLI::IsMember({"trace", "debug", "info", "warn", "error", "critical", "off"}));
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& error) {
+    exit_code = app.exit(error) == 0 ? 0 : 2;
+    return std::nullopt;
   }
   return command_line;
 }

@@ -6,5 +6,5 @@ scancell_add_executable(NAME scancell-tool LAYER tool
           image_file.cc output_file.cc stripe_command.cc calibrate_scanner_command.cc triangulate_command.cc
           preview_command.cc
   DEPENDS geometry optics calib scan report
-  LIBS nlohmann_json::nlohmann_json opencv_core opencv_imgcodecs)
+  LIBS nlohmann_json::nlohmann_json opencv_core opencv_imgcodecs CLI11::CLI11)
 install(TARGETS scancell-tool RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

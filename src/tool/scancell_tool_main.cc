@@ -30,6 +30,10 @@ int main(int argc, char** argv) {
     const std::vector<std::string> arguments(argv + 2, argv + argc);
     try {
       return command.run(arguments);
+    } catch (const scancell::tool::HelpRequested& help) {
+      std::cout << "usage: scancell-tool " << name << " " << command.usage << "\n    " << command.summary << "\n\n"
+                << help.what();
+      return 0;
     } catch (const scancell::tool::UsageError& error) {
       std::cerr << "scancell-tool " << name << ": " << error.what() << "\nusage: scancell-tool " << name << " "
                 << command.usage << "\n";

@@ -1,23 +1,34 @@
 #include "tool/tool_arguments.h"
 
+#include <CLI/CLI.hpp>
+
 namespace scancell::tool {
 
 Arguments::Arguments(const std::vector<std::string>& arguments, const std::set<std::string>& value_options,
                      const std::set<std::string>& flag_options) {
-  for (std::size_t i = 0; i < arguments.size(); ++i) {
-    const std::string& argument = arguments[i];
-    if (argument.rfind("--", 0) == 0) {
-      if (value_options.count(argument)) {
-        if (i + 1 >= arguments.size()) throw UsageError(argument + " needs a value");
-        values_[argument] = arguments[++i];
-      } else if (flag_options.count(argument)) {
-        flags_.insert(argument);
-      } else {
-        throw UsageError("unknown option " + argument);
-      }
-    } else {
-      positional_.push_back(argument);
-    }
+  CLI::App app;
+  std::map<std::string, CLI::Option*> given_values;
+  std::map<std::string, std::string> parsed_values;
+  for (const std::string& name : value_options) {
+    given_values[name] = app.add_option(name, parsed_values[name])->option_text("VALUE");
+  }
+  std::map<std::string, CLI::Option*> given_flags;
+  for (const std::string& name : flag_options) given_flags[name] = app.add_flag(name);
+  app.add_option("arguments", positional_, "files and other positional arguments");
+  // CLI11 takes the arguments in reverse order.
+  std::vector<std::string> reversed(arguments.rbegin(), arguments.rend());
+  try {
+    app.parse(reversed);
+  } catch (const CLI::CallForHelp&) {
+    throw HelpRequested(app.help());
+  } catch (const CLI::ParseError& error) {
+    throw UsageError(error.what());
+  }
+  for (const auto& [name, option] : given_values) {
+    if (option->count() > 0) values_[name] = parsed_values[name];
+  }
+  for (const auto& [name, option] : given_flags) {
+    if (option->count() > 0) flags_.insert(name);
   }
 }
 

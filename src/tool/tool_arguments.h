@@ -1,6 +1,7 @@
 #pragma once
-// Command-line handling shared by scancell-tool's subcommands: `--name value` options and positional
-// arguments, with a usage error (exit code 2) for anything unknown or missing.
+// Command-line handling shared by scancell-tool's subcommands: `--name value` options, flags and positional
+// arguments, parsed by CLI11 (tool_arguments.cc), with a usage error (exit code 2) for anything unknown or
+// missing and `--help` on every subcommand. CLI11 stays out of this header: every command includes it.
 
 #include <map>
 #include <optional>
@@ -13,6 +14,12 @@ namespace scancell::tool {
 
 // Thrown for a usage error; main prints it with the subcommand's usage and exits 2.
 class UsageError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+// Thrown for `--help` / `-h`: what() is the options' help text; main prints it with the usage and exits 0.
+class HelpRequested : public std::runtime_error {
  public:
   using std::runtime_error::runtime_error;
 };
