@@ -16,6 +16,7 @@
 #include "drivers/device_error.h"
 #include "jobs/job_limits.h"
 #include "jobs/job_pictures.h"
+#include "jobs/job_timeouts.h"
 #include "scan/scan_planner.h"
 
 namespace scancell::jobs {
@@ -120,15 +121,15 @@ class CalibrateScannerJob final : public JobKind {
     drivers::Camera& camera = *cell_.devices.camera;
     drivers::CameraSettings settings = cell_.setup.camera;
     settings.trigger_mode = drivers::TriggerMode::software;
-    camera.configure(settings, drivers::deadline_in(3s));
-    camera.start_stream(drivers::deadline_in(3s));
+    camera.configure(settings, drivers::deadline_in(kDeviceRequest));
+    camera.start_stream(drivers::deadline_in(kDeviceRequest));
     struct StreamGuard {
       drivers::Camera& camera;
       ~StreamGuard() {
         try {
-          camera.set_output(drivers::CameraOutput::laser, false, drivers::deadline_in(3s));
-          camera.set_output(drivers::CameraOutput::light, false, drivers::deadline_in(3s));
-          camera.stop_stream(drivers::deadline_in(3s));
+          camera.set_output(drivers::CameraOutput::laser, false, drivers::deadline_in(kDeviceRequest));
+          camera.set_output(drivers::CameraOutput::light, false, drivers::deadline_in(kDeviceRequest));
+          camera.stop_stream(drivers::deadline_in(kDeviceRequest));
         } catch (...) {
         }
       }
@@ -144,8 +145,8 @@ class CalibrateScannerJob final : public JobKind {
       const std::string where = "stage " + std::to_string(positions[i]) + " mm";
       job.report_progress(0.05 + 0.8 * double(i) / positions.size(), where + ": moving");
       move_stage(job, cell_, positions[i]);
-      camera.set_output(drivers::CameraOutput::laser, false, drivers::deadline_in(3s));
-      camera.set_output(drivers::CameraOutput::light, true, drivers::deadline_in(3s));
+      camera.set_output(drivers::CameraOutput::laser, false, drivers::deadline_in(kDeviceRequest));
+      camera.set_output(drivers::CameraOutput::light, true, drivers::deadline_in(kDeviceRequest));
       const drivers::Frame target = trigger_frame_retrying(camera);
       image_size = {target.width, target.height};
       const optics::HoleGridDetection holes = optics::detect_hole_grid(image_view(target), cell_.setup.hole_grid);
@@ -158,8 +159,8 @@ class CalibrateScannerJob final : public JobKind {
                                  " holes found on the block (is the light on and the block in view?)");
       }
       targets.push_back(std::move(view));
-      camera.set_output(drivers::CameraOutput::light, false, drivers::deadline_in(3s));
-      camera.set_output(drivers::CameraOutput::laser, true, drivers::deadline_in(3s));
+      camera.set_output(drivers::CameraOutput::light, false, drivers::deadline_in(kDeviceRequest));
+      camera.set_output(drivers::CameraOutput::laser, true, drivers::deadline_in(kDeviceRequest));
       const drivers::Frame laser = trigger_frame_retrying(camera);
       laser_frames.offer(laser);
       extractor.extract(image_view(laser), stripe);
@@ -654,14 +655,14 @@ class CalibrateTimeOffsetJob final : public JobKind {
     std::vector<Profile> profiles;
     std::vector<optics::StripePoint> stripe;
     const double started_s = drivers::host_monotonic_s();
-    cell_.safety.check_linear_move(robot.get_pose(drivers::deadline_in(3s)).base_from_flange.translation(), to.translation(),
+    cell_.safety.check_linear_move(robot.get_pose(drivers::deadline_in(kDeviceRequest)).base_from_flange.translation(), to.translation(),
                                    speed_mm_s, "time-offset pass");
     continuous_pass(job, robot, camera, to, speed_mm_s, [&](drivers::Frame& frame) {
       extractor.extract(image_view(frame), stripe);
       to_sensor_pixels(stripe, frame);
       profiles.push_back({frame.mid_exposure_time_s, ProfileCamera::triangulate_stripe(*in_use.scanner, stripe)});
     });
-    robot.wait_for_sample_after(drivers::host_monotonic_s(), drivers::deadline_in(1s));
+    robot.wait_for_sample_after(drivers::host_monotonic_s(), drivers::deadline_in(kFreshPoseSample));
     const auto samples = drivers::timed_poses(robot.pose_samples(started_s - 1.0, drivers::host_monotonic_s()));
     calib::TimeOffsetPass seen;
     const double search_mm = cell_.setup.sphere_radius_mm + cell_.setup.sphere_search_margin_mm;

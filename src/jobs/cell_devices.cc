@@ -1,12 +1,10 @@
 #include "jobs/cell_devices.h"
 
 #include "drivers/device_error.h"
+#include "jobs/job_timeouts.h"
 
 namespace scancell::jobs {
 namespace {
-
-// Each stop gets this long: a stop that takes longer is not going to happen over that link.
-constexpr auto kStopBudget = std::chrono::milliseconds(1500);
 
 const drivers::Device* device_by_name(const CellDevices& devices, const std::string& name) {
   if (name == "camera") return devices.camera.get();
@@ -28,13 +26,13 @@ std::string CellDevices::stop_motion() noexcept {
     }
   };
   if (robot && robot->state() != drivers::DeviceState::disconnected) {
-    attempt("robot", [&] { robot->stop(drivers::deadline_in(kStopBudget)); });
+    attempt("robot", [&] { robot->stop(drivers::deadline_in(kDeviceStop)); });
   }
   if (turntable && turntable->state() != drivers::DeviceState::disconnected) {
-    attempt("turntable", [&] { turntable->stop(drivers::deadline_in(kStopBudget)); });
+    attempt("turntable", [&] { turntable->stop(drivers::deadline_in(kDeviceStop)); });
   }
   if (stage && stage->state() != drivers::DeviceState::disconnected) {
-    attempt("stage", [&] { stage->stop(drivers::deadline_in(kStopBudget)); });
+    attempt("stage", [&] { stage->stop(drivers::deadline_in(kDeviceStop)); });
   }
   return problems;
 }

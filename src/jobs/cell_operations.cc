@@ -10,6 +10,7 @@
 #include "drivers/device_error.h"
 #include "geometry/irb4400_kinematics.h"
 #include "jobs/job_pictures.h"
+#include "jobs/job_timeouts.h"
 #include "optics/laser_plane.h"
 
 namespace scancell::jobs {
@@ -17,10 +18,6 @@ namespace {
 
 using Json = nlohmann::json;
 using namespace std::chrono_literals;
-
-// Device deadlines: a request answers within this, a move within its own time plus this margin.
-constexpr auto kRequestBudget = 3s;
-constexpr double kMoveMarginS = 10.0;
 
 std::optional<std::int64_t> requested_id(const Json& request, const char* kind) {
   if (!request.contains("calibrations")) return std::nullopt;
@@ -145,7 +142,7 @@ void move_joints_checked(JobContext& job, const CellContext& cell, const drivers
     cell.safety.check_flange_position(irb4400().forward(joints).translation(), "robot joint move (swept path)");
   }
   drivers::Robot& robot = *cell.devices.robot;
-  const drivers::MoveId move = robot.move_joints(to, speed_percent, drivers::deadline_in(kRequestBudget));
+  const drivers::MoveId move = robot.move_joints(to, speed_percent, drivers::deadline_in(kDeviceRequest));
   wait_for_move(job, robot, move, largest_deg / (kSlowestJointSpeedDegS * speed_percent / 100.0));
 }
 
@@ -155,7 +152,7 @@ drivers::RobotSample move_robot_and_settle(JobContext& job, const CellContext& c
                                            double speed_mm_s) {
   job.check_cancelled();
   drivers::Robot& robot = *cell.devices.robot;
-  const drivers::RobotSample here = robot.get_pose(drivers::deadline_in(kRequestBudget));
+  const drivers::RobotSample here = robot.get_pose(drivers::deadline_in(kDeviceRequest));
   cell.safety.check_linear_move(here.base_from_flange.translation(), base_from_flange.translation(), speed_mm_s,
                                 "robot move");
   bool straight = true;
@@ -177,24 +174,24 @@ drivers::RobotSample move_robot_and_settle(JobContext& job, const CellContext& c
   }
   if (straight) {
     const double distance_mm = (base_from_flange.translation() - here.base_from_flange.translation()).norm();
-    const drivers::MoveId move = robot.move_linear(base_from_flange, speed_mm_s, drivers::deadline_in(kRequestBudget));
+    const drivers::MoveId move = robot.move_linear(base_from_flange, speed_mm_s, drivers::deadline_in(kDeviceRequest));
     wait_for_move(job, robot, move, distance_mm / speed_mm_s);
   }
   if (cell.setup.settle_s > 0) std::this_thread::sleep_for(seconds_to_ms(cell.setup.settle_s));
-  return robot.get_pose(drivers::deadline_in(kRequestBudget));
+  return robot.get_pose(drivers::deadline_in(kDeviceRequest));
 }
 
 drivers::RobotSample move_robot_to_joints_and_settle(JobContext& job, const CellContext& cell,
                                                      const drivers::JointsDeg& joints_deg) {
   job.check_cancelled();
   drivers::Robot& robot = *cell.devices.robot;
-  const drivers::RobotSample here = robot.get_pose(drivers::deadline_in(kRequestBudget));
+  const drivers::RobotSample here = robot.get_pose(drivers::deadline_in(kDeviceRequest));
   double largest_deg = 0.0;
   for (int i = 0; i < 6; ++i) largest_deg = std::max(largest_deg, std::abs(joints_deg[i] - here.joints_deg[i]));
   if (largest_deg < 1e-3) return here;
   move_joints_checked(job, cell, here.joints_deg, joints_deg);
   if (cell.setup.settle_s > 0) std::this_thread::sleep_for(seconds_to_ms(cell.setup.settle_s));
-  return robot.get_pose(drivers::deadline_in(kRequestBudget));
+  return robot.get_pose(drivers::deadline_in(kDeviceRequest));
 }
 
 const geometry::Irb4400Model* robot_kinematics(const CellSetup& setup) {
@@ -204,7 +201,7 @@ const geometry::Irb4400Model* robot_kinematics(const CellSetup& setup) {
 std::optional<drivers::RobotSample> move_robot_or_skip(JobContext& job, const CellContext& cell,
                                                        const Isometry3& base_from_flange, double speed_mm_s) {
   // Where the robot stood before: the way back there is the way it came, so it can always be driven.
-  const Isometry3 before = cell.devices.robot->get_pose(drivers::deadline_in(kRequestBudget)).base_from_flange;
+  const Isometry3 before = cell.devices.robot->get_pose(drivers::deadline_in(kDeviceRequest)).base_from_flange;
   try {
     return move_robot_and_settle(job, cell, base_from_flange, speed_mm_s);
   } catch (const UnreachableTarget& error) {
@@ -240,7 +237,7 @@ namespace {
 // One absolute axis move (table in degrees, stage in mm) with a deadline from the distance and speed.
 void move_axis(JobContext& job, drivers::Axis& axis, const char* name, double target, double speed) {
   job.check_cancelled();
-  const double from = axis.status(drivers::deadline_in(kRequestBudget)).position;
+  const double from = axis.status(drivers::deadline_in(kDeviceRequest)).position;
   const double time_s = std::abs(target - from) / speed;
   const auto result = axis.move_to(target, speed, drivers::deadline_in(seconds_to_ms(2.0 * time_s + kMoveMarginS)));
   if (!result.reached) {
@@ -266,27 +263,27 @@ geometry::Matrix3 scanner_rotation_for_yaw(double yaw_deg) {
 }
 
 LaserSession::LaserSession(drivers::Camera& camera, const drivers::CameraSettings& settings) : camera_(camera) {
-  camera_.configure(settings, drivers::deadline_in(kRequestBudget));
-  camera_.set_output(drivers::CameraOutput::light, false, drivers::deadline_in(kRequestBudget));
-  camera_.set_output(drivers::CameraOutput::laser, true, drivers::deadline_in(kRequestBudget));
+  camera_.configure(settings, drivers::deadline_in(kDeviceRequest));
+  camera_.set_output(drivers::CameraOutput::light, false, drivers::deadline_in(kDeviceRequest));
+  camera_.set_output(drivers::CameraOutput::laser, true, drivers::deadline_in(kDeviceRequest));
 }
 
 LaserSession::~LaserSession() {
   try {
-    if (camera_.streaming()) camera_.stop_stream(drivers::deadline_in(kRequestBudget));
-    camera_.set_output(drivers::CameraOutput::laser, false, drivers::deadline_in(kRequestBudget));
+    if (camera_.streaming()) camera_.stop_stream(drivers::deadline_in(kDeviceRequest));
+    camera_.set_output(drivers::CameraOutput::laser, false, drivers::deadline_in(kDeviceRequest));
   } catch (...) {
     // The camera is gone or the link is down: its own fault is what the job reports.
   }
 }
 
 PoseStreamSession::PoseStreamSession(drivers::Robot& robot, int period_ms) : robot_(robot) {
-  robot_.start_pose_stream(period_ms, drivers::deadline_in(kRequestBudget));
+  robot_.start_pose_stream(period_ms, drivers::deadline_in(kDeviceRequest));
 }
 
 PoseStreamSession::~PoseStreamSession() {
   try {
-    robot_.stop_pose_stream(drivers::deadline_in(kRequestBudget));
+    robot_.stop_pose_stream(drivers::deadline_in(kDeviceRequest));
   } catch (...) {
     // The link is down: the stream went with it.
   }
@@ -295,20 +292,20 @@ PoseStreamSession::~PoseStreamSession() {
 void continuous_pass(JobContext& job, drivers::Robot& robot, drivers::Camera& camera, const Isometry3& to,
                      double speed_mm_s, const std::function<void(drivers::Frame&)>& each_frame) {
   const double length_mm =
-      (to.translation() - robot.get_pose(drivers::deadline_in(kRequestBudget)).base_from_flange.translation()).norm();
-  camera.start_stream(drivers::deadline_in(kRequestBudget));
-  const drivers::MoveId move = robot.move_linear(to, speed_mm_s, drivers::deadline_in(kRequestBudget));
+      (to.translation() - robot.get_pose(drivers::deadline_in(kDeviceRequest)).base_from_flange.translation()).norm();
+  camera.start_stream(drivers::deadline_in(kDeviceRequest));
+  const drivers::MoveId move = robot.move_linear(to, speed_mm_s, drivers::deadline_in(kDeviceRequest));
   const auto budget = seconds_to_ms(2.0 * length_mm / speed_mm_s + kMoveMarginS);
   // The move is waited for on its own thread while this one takes the frames.
   auto done = std::async(std::launch::async, [&robot, move, budget] { return robot.wait_move(move, drivers::deadline_in(budget)); });
   try {
     while (done.wait_for(std::chrono::milliseconds(0)) != std::future_status::ready) {
-      if (job.cancel_requested()) robot.stop(drivers::deadline_in(kRequestBudget));
-      if (auto frame = camera.wait_frame(drivers::deadline_in(std::chrono::milliseconds(100)))) each_frame(*frame);
+      if (job.cancel_requested()) robot.stop(drivers::deadline_in(kDeviceRequest));
+      if (auto frame = camera.wait_frame(drivers::deadline_in(kFramePoll))) each_frame(*frame);
     }
   } catch (...) {
     try {
-      robot.stop(drivers::deadline_in(kRequestBudget));
+      robot.stop(drivers::deadline_in(kDeviceRequest));
     } catch (...) {
       // The robot's link is down too: the controller stops a move whose link drops.
     }
@@ -316,7 +313,7 @@ void continuous_pass(JobContext& job, drivers::Robot& robot, drivers::Camera& ca
     throw;
   }
   const drivers::RobotMoveResult result = done.get();  // rethrows a link loss or a failure
-  camera.stop_stream(drivers::deadline_in(kRequestBudget));
+  camera.stop_stream(drivers::deadline_in(kDeviceRequest));
   while (auto frame = camera.wait_frame(drivers::deadline_in(std::chrono::milliseconds(0)))) each_frame(*frame);
   if (!result.reached) {
     job.check_cancelled();
@@ -389,10 +386,10 @@ ProfileCamera::ProfileCamera(drivers::Camera& camera, const calib::ScannerCalibr
 void ProfileCamera::start(const drivers::CameraSettings& settings) {
   drivers::CameraSettings triggered = settings;
   triggered.trigger_mode = drivers::TriggerMode::software;
-  camera_.configure(triggered, drivers::deadline_in(kRequestBudget));
-  camera_.set_output(drivers::CameraOutput::light, false, drivers::deadline_in(kRequestBudget));
-  camera_.set_output(drivers::CameraOutput::laser, true, drivers::deadline_in(kRequestBudget));
-  camera_.start_stream(drivers::deadline_in(kRequestBudget));
+  camera_.configure(triggered, drivers::deadline_in(kDeviceRequest));
+  camera_.set_output(drivers::CameraOutput::light, false, drivers::deadline_in(kDeviceRequest));
+  camera_.set_output(drivers::CameraOutput::laser, true, drivers::deadline_in(kDeviceRequest));
+  camera_.start_stream(drivers::deadline_in(kDeviceRequest));
   started_ = true;
 }
 
@@ -411,11 +408,11 @@ void ProfileCamera::stop() noexcept {
   if (!started_) return;
   started_ = false;
   try {
-    camera_.set_output(drivers::CameraOutput::laser, false, drivers::deadline_in(kRequestBudget));
+    camera_.set_output(drivers::CameraOutput::laser, false, drivers::deadline_in(kDeviceRequest));
   } catch (...) {
   }
   try {
-    camera_.stop_stream(drivers::deadline_in(kRequestBudget));
+    camera_.stop_stream(drivers::deadline_in(kDeviceRequest));
   } catch (...) {
   }
 }

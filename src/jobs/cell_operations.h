@@ -19,6 +19,7 @@
 #include "jobs/cell_devices.h"
 #include "jobs/cell_setup.h"
 #include "jobs/job_runner.h"
+#include "jobs/job_timeouts.h"
 #include "jobs/safety_limits.h"
 #include "optics/stripe_extractor.h"
 #include "scan/scan_planner.h"
@@ -94,7 +95,7 @@ void move_stage(JobContext& job, const CellContext& cell, double position_mm);
 // packets never arrives whole): up to `attempts` triggers, each waited for `per_attempt`. Other faults, and
 // the last timeout, throw as the camera does.
 drivers::Frame trigger_frame_retrying(drivers::Camera& camera, int attempts = 3,
-                                      std::chrono::milliseconds per_attempt = std::chrono::milliseconds(1500));
+                                      std::chrono::milliseconds per_attempt = kTriggeredFrame);
 
 // The camera configured and the laser on (light off) for as long as this lives; on the way out the stream
 // is stopped and the laser switched off, whatever happened (best effort, never throws).

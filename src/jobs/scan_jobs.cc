@@ -14,6 +14,7 @@
 #include "jobs/calibration_jobs.h"
 #include "jobs/job_limits.h"
 #include "jobs/job_pictures.h"
+#include "jobs/job_timeouts.h"
 #include "scan/profile_pipeline.h"
 #include "scan/scan_planner.h"
 #include "scan/streaming_ply_writer.h"
@@ -294,7 +295,7 @@ class ScanJob final : public JobKind {
         *in_use.scanner->camera, in_use.scanner->laser_plane, cell_calibration(in_use), options,
         [&robot](double robot_time_s) -> std::optional<Isometry3> {
           // The stream's sample after this time may still be on its way: wait for it, briefly.
-          if (!robot.wait_for_sample_after(robot_time_s, drivers::deadline_in(500ms))) return std::nullopt;
+          if (!robot.wait_for_sample_after(robot_time_s, drivers::deadline_in(kPoseSampleForFrame))) return std::nullopt;
           const auto samples = drivers::timed_poses(robot.pose_samples(robot_time_s - 0.05, robot_time_s + 0.05));
           return geometry::interpolate_pose_at(samples, robot_time_s, 0.05);
         },
@@ -389,7 +390,7 @@ class ScanJob final : public JobKind {
   void scan_stop_and_go(JobContext& job, const Json& request, const scan::ScanPass& pass, double angle_rad,
                         scan::ProfilePipeline& pipeline) {
     drivers::Camera& camera = *cell_.devices.camera;
-    camera.start_stream(drivers::deadline_in(3s));
+    camera.start_stream(drivers::deadline_in(kDeviceRequest));
     const double step_mm = this->step_mm(request);
     const Vector3 from = pass.start_base_from_flange.translation(), to = pass.end_base_from_flange.translation();
     const int steps = std::max(1, static_cast<int>(std::ceil((to - from).norm() / step_mm)));
@@ -406,7 +407,7 @@ class ScanJob final : public JobKind {
         std::this_thread::sleep_for(5ms);
       }
     }
-    camera.stop_stream(drivers::deadline_in(3s));
+    camera.stop_stream(drivers::deadline_in(kDeviceRequest));
   }
 
   scan::PipelineFrame to_pipeline_frame(drivers::Frame& frame, double angle_rad) {
