@@ -1,6 +1,7 @@
 #include "jobs/scan_jobs.h"
 
 
+#include <algorithm>
 #include <cstdio>
 #include <fstream>
 #include <thread>
@@ -17,6 +18,7 @@
 #include "jobs/job_timeouts.h"
 #include "scan/profile_pipeline.h"
 #include "scan/scan_planner.h"
+#include "scan/scan_recording.h"
 #include "scan/streaming_ply_writer.h"
 #include "scan/validation.h"
 
@@ -107,27 +109,22 @@ class CloudFile {
   bool finished_ = false;
 };
 
-// A cloud being written for a scan: its CloudFile and its recording.
+// A cloud being written for a scan: its CloudFile and its recording (scan::ScanRecordingWriter).
 class CloudOutput {
  public:
-  CloudOutput(store::CellStore& store, std::int64_t job_id, scan::OutputFrame frame, const Json& recording_header)
-      : cloud_(store, job_id, "clouds/job-" + std::to_string(job_id) + ".ply", scan::to_string(frame)) {
-    const std::string name = "job-" + std::to_string(job_id);
-    recording_path_ = "recordings/" + name + "-profiles.jsonl";
-    recording_.open(store.state_directory() / recording_path_);
-    if (!recording_) throw std::runtime_error("cannot write " + (store.state_directory() / recording_path_).string());
-    recording_ << recording_header.dump() << '\n';
-  }
+  // measured_poses: the profiles' flange poses were read at their frames (stop-and-go) and are recorded
+  // with them; otherwise they came from the pose stream, whose samples are recorded instead.
+  CloudOutput(store::CellStore& store, std::int64_t job_id, scan::OutputFrame frame, bool measured_poses,
+              const Json& recording_header)
+      : cloud_(store, job_id, "clouds/job-" + std::to_string(job_id) + ".ply", scan::to_string(frame)),
+        recording_path_("recordings/job-" + std::to_string(job_id) + "-profiles.jsonl"),
+        recording_(store.state_directory() / recording_path_, recording_header),
+        measured_poses_(measured_poses) {}
 
   void add(const scan::ProcessedProfile& profile) {
     cloud_.add(profile.points_out_mm);
-    Json stripe = Json::array();
-    for (const auto& pixel : profile.stripe_pixels) stripe.push_back({pixel.x(), pixel.y()});
-    Json line = {{"time_s", profile.mid_exposure_time_s},
-                 {"table_angle_deg", geometry::degrees_from_radians(profile.table_angle_rad)},
-                 {"stripe", std::move(stripe)}};
-    if (profile.base_from_flange) line["base_from_flange"] = calib::pose_to_json(*profile.base_from_flange);
-    recording_ << Json{{"profile", line}}.dump() << '\n';
+    recording_.add_profile(profile.mid_exposure_time_s, profile.table_angle_rad, profile.stripe_pixels,
+                           measured_poses_ ? profile.base_from_flange : std::nullopt);
     // Keep the record's count close to the file's, so an interrupted job shows what it has.
     if (++profiles_ % kProfilesPerSync == 0) {
       recording_.flush();
@@ -135,12 +132,8 @@ class CloudOutput {
     }
   }
 
-  void add_pose_samples(const std::vector<drivers::RobotSample>& samples) {
-    for (const auto& sample : samples) {
-      Json pose = calib::pose_to_json(sample.base_from_flange);
-      pose["time_s"] = sample.time_s;
-      recording_ << Json{{"pose", pose}}.dump() << '\n';
-    }
+  void add_pose_samples(const std::vector<geometry::TimedPose>& samples) {
+    for (const auto& sample : samples) recording_.add_pose(sample);
     recording_.flush();
   }
 
@@ -156,7 +149,8 @@ class CloudOutput {
  private:
   CloudFile cloud_;
   std::string recording_path_;
-  std::ofstream recording_;
+  scan::ScanRecordingWriter recording_;
+  bool measured_poses_;
   std::uint64_t profiles_ = 0;
 };
 
@@ -264,13 +258,11 @@ class ScanJob final : public JobKind {
     frames_.clear();
     const bool continuous = request.value("mode", "continuous") == "continuous";
     const scan::OutputFrame frame = scan::output_frame_from_string(request.value("frame", "base"));
-    const Json header = {{"format", kRecordingFormat},
-                         {"version", 1},
-                         {"job_id", job.job_id()},
+    const Json header = {{"job_id", job.job_id()},
                          {"mode", continuous ? "continuous" : "stop_and_go"},
                          {"calibrations", in_use.ids()},
                          {"camera_to_robot_time_offset_s", in_use.camera_to_robot_time_offset_s}};
-    CloudOutput output(store_, job.job_id(), frame, header);
+    CloudOutput output(store_, job.job_id(), frame, !continuous, header);
     scan::ProfilePipelineOptions options;
     options.stripe = cell_.setup.stripe;
     options.frame = frame;
@@ -381,10 +373,10 @@ class ScanJob final : public JobKind {
       continuous_pass(job, robot, *cell_.devices.camera, pass.end_base_from_flange, pass.speed_mm_s,
                       [&](drivers::Frame& frame) { pipeline.push(to_pipeline_frame(frame, angle_rad)); });
     } catch (...) {
-      output.add_pose_samples(robot.pose_samples(started_s - 1.0, drivers::host_monotonic_s()));
+      output.add_pose_samples(drivers::timed_poses(robot.pose_samples(started_s - 1.0, drivers::host_monotonic_s())));
       throw;
     }
-    output.add_pose_samples(robot.pose_samples(started_s - 1.0, drivers::host_monotonic_s()));
+    output.add_pose_samples(drivers::timed_poses(robot.pose_samples(started_s - 1.0, drivers::host_monotonic_s())));
   }
 
   void scan_stop_and_go(JobContext& job, const Json& request, const scan::ScanPass& pass, double angle_rad,
@@ -699,65 +691,47 @@ class ReprocessJob final : public JobKind {
     const CalibrationsInUse in_use = load_calibrations(store_, request, kNeedScanner | kNeedTcp | kNeedTurntable);
     const std::int64_t source = request["scan_job_id"].get<std::int64_t>();
     const scan::OutputFrame frame = scan::output_frame_from_string(request.value("frame", "base"));
-    const std::filesystem::path path = recording_path(source);
-    // The pose stream first (its samples follow the profiles of each pass in the file).
-    std::vector<geometry::TimedPose> stream;
-    std::int64_t lines = 0;
-    {
-      std::ifstream file(path);
-      std::string line;
-      while (std::getline(file, line)) {
-        ++lines;
-        if (line.find("\"pose\"") == std::string::npos) continue;
-        const Json pose = Json::parse(line)["pose"];
-        stream.push_back({pose.at("time_s").get<double>(), calib::pose_from_json(pose, "pose")});
-      }
-    }
-    std::sort(stream.begin(), stream.end(), [](const auto& a, const auto& b) { return a.time_s < b.time_s; });
+    // The recording's one reader (scan/scan_recording.h), its stripe pixels triangulated through the
+    // scanner calibration in use, then each profile through the chain with this job's calibrations.
+    job.report_progress(0.0, "reading the recording");
+    scan::ScanRecording recording = scan::read_scan_recording(recording_path(source).string());
+    job.check_cancelled();
+    const std::size_t pixels_missing_the_plane = scan::triangulate_recording(*in_use.scanner, &recording);
     const scan::CellCalibration calibration = cell_calibration(in_use);
-    CloudOutput output(store_, job.job_id(), frame,
-                       {{"format", kRecordingFormat}, {"version", 1}, {"job_id", job.job_id()},
-                        {"reprocessed_from_job", source}, {"calibrations", in_use.ids()}});
-    std::ifstream file(path);
-    std::string line;
-    std::int64_t done = 0;
+    calibration.Check();
+    const bool measured_poses = std::any_of(recording.profiles.begin(), recording.profiles.end(),
+                                            [](const scan::RecordedProfile& profile) { return profile.base_from_flange.has_value(); });
+    CloudOutput output(store_, job.job_id(), frame, measured_poses,
+                       {{"job_id", job.job_id()}, {"reprocessed_from_job", source}, {"calibrations", in_use.ids()},
+                        {"camera_to_robot_time_offset_s", in_use.camera_to_robot_time_offset_s}});
+    // The stream goes into the new recording too, so a reprocessed scan can be reprocessed again.
+    output.add_pose_samples(recording.pose_stream);
+    const scan::ReconstructionOptions chain_options;  // the live scan's pose-gap limit
     std::uint64_t skipped = 0;
-    while (std::getline(file, line)) {
-      ++done;
-      if (done % 500 == 0) job.report_progress(double(done) / lines, "profile " + std::to_string(done));
-      if (line.find("\"profile\"") == std::string::npos) continue;
-      job.check_cancelled();
-      const Json profile = Json::parse(line)["profile"];
+    for (std::size_t i = 0; i < recording.profiles.size(); ++i) {
+      if (i % 500 == 0) {
+        job.check_cancelled();
+        job.report_progress(double(i) / double(recording.profiles.size()), "profile " + std::to_string(i));
+      }
+      const scan::RecordedProfile& profile = recording.profiles[i];
       scan::ProcessedProfile out;
-      out.mid_exposure_time_s = profile.at("time_s").get<double>();
-      out.table_angle_rad = geometry::radians_from_degrees(profile.at("table_angle_deg").get<double>());
-      if (profile.contains("base_from_flange")) {
-        out.base_from_flange = calib::pose_from_json(profile["base_from_flange"], "base_from_flange");
-      }
-      // A continuous scan's pose comes from the stream, with this calibration's time offset.
-      if (!out.base_from_flange || !stream.empty()) {
-        const auto looked_up = geometry::interpolate_pose_at(
-            stream, out.mid_exposure_time_s - calibration.camera_to_robot_time_offset_s, 0.05);
-        if (looked_up) out.base_from_flange = looked_up;
-      }
+      out.mid_exposure_time_s = profile.mid_exposure_time_s;
+      out.table_angle_rad = profile.table_angle_rad;
+      out.base_from_flange = scan::flange_pose_of(profile, recording.pose_stream, calibration, chain_options.max_pose_gap_s);
+      for (const auto& pixel : profile.stripe_pixels) out.stripe_pixels.emplace_back(pixel.cast<float>());
       if (!out.base_from_flange) {
         ++skipped;
         continue;
       }
       const Isometry3 output_from_scanner =
           scan::output_from_scanner(calibration, *out.base_from_flange, out.table_angle_rad, frame);
-      for (const Json& pixel : profile.at("stripe")) {
-        const Eigen::Vector2d uv(pixel[0].get<double>(), pixel[1].get<double>());
-        out.stripe_pixels.emplace_back(static_cast<float>(uv.x()), static_cast<float>(uv.y()));
-        if (const auto p = optics::triangulate(*in_use.scanner->camera, in_use.scanner->laser_plane, uv)) {
-          out.points_out_mm.push_back(output_from_scanner * *p);
-        }
-      }
+      for (const auto& p : profile.points_scanner_mm) out.points_out_mm.push_back(output_from_scanner * p);
       output.add(out);
     }
     Json result = output.finish();
     result["source_job_id"] = source;
     result["profiles_without_pose"] = skipped;
+    result["stripe_points_missing_the_laser_plane"] = pixels_missing_the_plane;
     result["pictures"] = scan_pictures(store_, job.job_id(), "Reprocessed scan, job " + std::to_string(job.job_id()),
                                        result["path"], scan::to_string(frame), nullptr, optics::StripeExtractorOptions{});
     return result;

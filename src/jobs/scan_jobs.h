@@ -17,7 +17,6 @@ std::unique_ptr<JobKind> make_scan_job(CellContext cell, store::CellStore& store
 std::unique_ptr<JobKind> make_validate_job(CellContext cell, store::CellStore& store);
 std::unique_ptr<JobKind> make_reprocess_job(store::CellStore& store);
 
-// The recording of a scan: JSON lines, a header then one object per profile and per pose-stream sample.
-inline constexpr const char* kRecordingFormat = "scancell.scan_recording";
+// The recording of a scan: scan::ScanRecordingWriter / read_scan_recording (scan/scan_recording.h).
 
 }  // namespace scancell::jobs

@@ -44,6 +44,13 @@ void ReconstructionOptions::Check() const {
   if (!(max_pose_gap_s > 0.0)) throw std::invalid_argument("reconstruction: max_pose_gap_s must be > 0");
 }
 
+std::optional<Isometry3> flange_pose_of(const RecordedProfile& profile, const std::vector<geometry::TimedPose>& pose_stream,
+                                        const CellCalibration& calibration, double max_pose_gap_s) {
+  if (profile.base_from_flange) return profile.base_from_flange;
+  return geometry::interpolate_pose_at(pose_stream, profile.mid_exposure_time_s - calibration.camera_to_robot_time_offset_s,
+                                       max_pose_gap_s);
+}
+
 ReconstructionReport reconstruct(const std::vector<RecordedProfile>& profiles,
                                  const std::vector<geometry::TimedPose>& pose_stream,
                                  const CellCalibration& calibration, const ReconstructionOptions& options) {
@@ -55,11 +62,8 @@ ReconstructionReport reconstruct(const std::vector<RecordedProfile>& profiles,
     if (!std::isfinite(profile.mid_exposure_time_s) || !std::isfinite(profile.table_angle_rad)) {
       throw std::invalid_argument("reconstruction: profile " + std::to_string(i) + " has a non-finite time or angle");
     }
-    std::optional<Isometry3> base_from_flange = profile.base_from_flange;
-    if (!base_from_flange) {
-      base_from_flange = geometry::interpolate_pose_at(
-          pose_stream, profile.mid_exposure_time_s - calibration.camera_to_robot_time_offset_s, options.max_pose_gap_s);
-    }
+    const std::optional<Isometry3> base_from_flange =
+        flange_pose_of(profile, pose_stream, calibration, options.max_pose_gap_s);
     if (!base_from_flange) {
       report.skipped_profiles.push_back(i);
       continue;

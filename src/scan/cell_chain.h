@@ -64,6 +64,12 @@ struct ReconstructionReport {
   std::vector<std::size_t> skipped_profiles;
 };
 
+// The flange pose of one profile: its own (measured at the frame), else interpolated from the pose stream at
+// its mid-exposure time minus the calibration's time offset (§2.6); nothing outside the stream or across a
+// gap longer than max_pose_gap_s.
+std::optional<Isometry3> flange_pose_of(const RecordedProfile& profile, const std::vector<geometry::TimedPose>& pose_stream,
+                                        const CellCalibration& calibration, double max_pose_gap_s);
+
 // Maps every profile through the chain. `pose_stream` (sorted by time, host clock) serves the profiles that
 // carry no flange pose of their own. Throws std::invalid_argument for bad calibration or options.
 ReconstructionReport reconstruct(const std::vector<RecordedProfile>& profiles,

@@ -45,6 +45,7 @@ ScanRecording recording_from_lines(std::istream& in, const std::string& path) {
   ScanRecording recording;
   std::string line;
   std::size_t number = 0;
+  int version = kScanRecordingVersion;
   while (std::getline(in, line)) {
     ++number;
     if (line.find_first_not_of(" \t\r") == std::string::npos) continue;
@@ -55,12 +56,24 @@ ScanRecording recording_from_lines(std::istream& in, const std::string& path) {
     } catch (const nlohmann::json::parse_error& error) {
       throw std::runtime_error(where + ": not valid JSON (" + error.what() + ")");
     }
-    if (value.contains("profile")) {
+    if (value.contains("format")) {
+      if (value.at("format") != kScanRecordingFormat) throw std::runtime_error(where + ": not a scancell scan recording");
+      const auto& given = value.value("version", nlohmann::json(1));
+      if (!given.is_number_integer() || given.get<int>() < 1 || given.get<int>() > kScanRecordingVersion) {
+        throw std::runtime_error(where + ": recording version " + given.dump() + " is not one this build reads (1 to " +
+                                 std::to_string(kScanRecordingVersion) + ")");
+      }
+      version = given.get<int>();
+    } else if (value.contains("profile")) {
       recording.profiles.push_back(profile_from(value.at("profile"), where + ": profile"));
     } else if (value.contains("pose")) {
       recording.pose_stream.push_back({calib::number_from_json(value.at("pose"), "time_s", where + ": pose"),
                                        calib::pose_from_json(value.at("pose"), where + ": pose")});
     }
+  }
+  // Version 1 stored the pose looked up from the stream on continuous profiles too; the stream decides.
+  if (version == 1 && !recording.pose_stream.empty()) {
+    for (auto& profile : recording.profiles) profile.base_from_flange.reset();
   }
   // The daemon writes each pass's pose samples after its profiles: sort, and refuse repeated times.
   std::sort(recording.pose_stream.begin(), recording.pose_stream.end(),
@@ -101,6 +114,49 @@ ScanRecording recording_from(const nlohmann::json& root) {
 }
 
 }  // namespace
+
+ScanRecordingWriter::ScanRecordingWriter(const std::filesystem::path& path, const nlohmann::json& header)
+    : path_(path), file_(path) {
+  nlohmann::json first = header.is_object() ? header : nlohmann::json::object();
+  first["format"] = kScanRecordingFormat;
+  first["version"] = kScanRecordingVersion;
+  file_ << first.dump() << '\n';
+  check();
+}
+
+void ScanRecordingWriter::add_profile(double mid_exposure_time_s, double table_angle_rad,
+                                      const std::vector<Eigen::Vector2f>& stripe_pixels,
+                                      const std::optional<Isometry3>& measured_base_from_flange) {
+  nlohmann::json stripe = nlohmann::json::array();
+  for (const auto& pixel : stripe_pixels) stripe.push_back({pixel.x(), pixel.y()});
+  nlohmann::json line = {{"time_s", mid_exposure_time_s},
+                         {"table_angle_deg", geometry::degrees_from_radians(table_angle_rad)},
+                         {"stripe", std::move(stripe)}};
+  if (measured_base_from_flange) line["base_from_flange"] = calib::pose_to_json(*measured_base_from_flange);
+  file_ << nlohmann::json{{"profile", std::move(line)}}.dump() << '\n';
+}
+
+void ScanRecordingWriter::add_pose(const geometry::TimedPose& sample) {
+  nlohmann::json pose = calib::pose_to_json(sample.base_from_flange);
+  pose["time_s"] = sample.time_s;
+  file_ << nlohmann::json{{"pose", std::move(pose)}}.dump() << '\n';
+}
+
+void ScanRecordingWriter::flush() {
+  file_.flush();
+  check();
+}
+
+void ScanRecordingWriter::close() {
+  if (!file_.is_open()) return;
+  file_.flush();
+  check();
+  file_.close();
+}
+
+void ScanRecordingWriter::check() const {
+  if (!file_) throw std::runtime_error("cannot write the scan recording " + path_.string());
+}
 
 ScanRecording parse_scan_recording(const std::string& json_text) {
   try {

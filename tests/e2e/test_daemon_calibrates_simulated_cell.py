@@ -189,8 +189,12 @@ class DaemonCalibratesTheSimulatedCell(unittest.TestCase):
         # range within two layers of the depth of field, from three table angles.
         box = {"min_table_mm": [-250.0, -300.0, 100.0], "max_table_mm": [100.0, 0.0, 137.0]}
         work = self.cell.work
-        scan = self.run_job({"kind": "scan", "mode": "continuous", "frame": "base", "box": box,
-                             "table_angles_deg": [0, 120, 240], "speed_mm_s": 40, "profile_spacing_mm": 2.0}, 900)
+        scan_job_id = self.client.submit({"kind": "scan", "mode": "continuous", "frame": "base", "box": box,
+                                          "table_angles_deg": [0, 120, 240], "speed_mm_s": 40,
+                                          "profile_spacing_mm": 2.0})
+        record = self.client.wait(scan_job_id, 900)
+        self.assertEqual(record["state"], "succeeded", record.get("error"))
+        scan = record["result"]
         print("scan:", json.dumps({k: v for k, v in scan.items() if k not in ("plan_notes", "footprint")}))
         # The pipeline keeps up. The camera's GigE stream over loopback loses a few frames to the CPU the
         # renderer takes on two cores; those are reported, and bounded here.
@@ -202,6 +206,41 @@ class DaemonCalibratesTheSimulatedCell(unittest.TestCase):
         points = read_binary_ply(path)
         self.assertEqual(len(points), scan["points"])
 
+        rms_mm, counted, coverage = self.score_against_the_mould(points, box, scan["footprint"], "mould")
+        self.assertGreater(counted, 10000)
+        self.assertLess(rms_mm, 0.1)
+        self.assertGreater(coverage, 0.95)
+        type(self).mould_scan = {"job_id": scan_job_id, "result": scan, "box": box}
+        type(self).done.add("scan")
+
+    def test_6b_reprocess_after_recalibrating(self):
+        """Issue 17: the recorded mould scan through a new time-offset calibration (reprocess, no hardware):
+        the new cloud is scored against the true surface as the live one was."""
+        self.require("scan")
+        recalibrated = self.run_job({"kind": "calibrate_time_offset", "activate": True, "pairs": 2}, 300)
+        scan = type(self).mould_scan
+        job_id = self.client.submit({"kind": "reprocess", "scan_job_id": scan["job_id"]})
+        record = self.client.wait(job_id, 600)
+        self.assertEqual(record["state"], "succeeded", record.get("error"))
+        result = record["result"]
+        print("reprocess:", json.dumps({k: v for k, v in result.items() if k != "pictures"}))
+        self.assertEqual(record["calibrations"]["time_offset"], recalibrated["calibration_id"], record)
+        self.assertEqual(result["source_job_id"], scan["job_id"])
+        # The same profiles through nearly the same calibrations: nearly every point again.
+        self.assertGreater(result["points"], 0.98 * scan["result"]["points"])
+        path = os.path.join(self.cell.work, "mould-reprocessed.ply")
+        self.assertTrue(self.client.fetch_cloud(result["cloud_id"], path)["verified_whole_file"])
+        points = read_binary_ply(path)
+        self.assertEqual(len(points), result["points"])
+        rms_mm, counted, coverage = self.score_against_the_mould(points, scan["box"], scan["result"]["footprint"],
+                                                                 "reprocessed mould")
+        self.assertGreater(counted, 10000)
+        self.assertLess(rms_mm, 0.1)
+        self.assertGreater(coverage, 0.95)
+
+    def score_against_the_mould(self, points, box, footprint, what):
+        """RMS distance of a cloud (base at θ = 0) to the mould's true surface, the points counted, and the
+        coverage of the cells of the box the plan's footprint sees."""
         mould = next(o for o in self.truth["objects"] if o["name"] == "mould")
         surface = mould["surface"]
         # The true surface in base at θ = 0 (the cloud's frame): base_from_table · table_from_mould.
@@ -222,7 +261,7 @@ class DaemonCalibratesTheSimulatedCell(unittest.TestCase):
             for row in range(rows):
                 x = lo[0] + (column + 0.5) * cell_mm + offset[0]
                 y = lo[1] + (row + 0.5) * cell_mm + offset[1]
-                for foot in scan["footprint"]:
+                for foot in footprint:
                     (ax, ay, _), (bx, by, _) = foot["from_table_mm"], foot["to_table_mm"]
                     dx, dy = bx - ax, by - ay
                     t = max(0.0, min(1.0, ((x - ax) * dx + (y - ay) * dy) / (dx * dx + dy * dy)))
@@ -245,14 +284,11 @@ class DaemonCalibratesTheSimulatedCell(unittest.TestCase):
                 outliers += abs(distance) > 0.5
         rms_mm = math.sqrt(squares / max(1, counted))
         coverage = len(seen & visible) / float(max(1, len(visible)))
-        print(f"mould against truth: RMS {rms_mm:.4f} mm over {counted} points ({outliers} beyond 0.5 mm), "
+        print(f"{what} against truth: RMS {rms_mm:.4f} mm over {counted} points ({outliers} beyond 0.5 mm), "
               f"coverage {100 * coverage:.1f} % of the {len(visible)} cells ({cell_mm:g} mm) the plan sees, "
               f"which are {100 * len(visible) / (columns * rows):.1f} % of the patch; "
               f"{len(seen)} cells have points")
-        self.assertGreater(counted, 10000)
-        self.assertLess(rms_mm, 0.1)
-        self.assertGreater(coverage, 0.95)
-        type(self).done.add("scan")
+        return rms_mm, counted, coverage
 
     def test_7_daemon_killed_mid_scan(self):
         self.require("turntable")

@@ -65,6 +65,82 @@ TEST(ScanRecording, DaemonJsonLinesWithStripePixelsAreTriangulated) {
   EXPECT_LT((report.points_mm[0] - pose * expected[0]).norm(), 1e-9);
 }
 
+// The writer and the reader are one format: a continuous profile (no pose of its own) takes its pose from the
+// recorded stream under whatever time offset reads it; a stop-and-go profile keeps the pose measured at its frame.
+TEST(ScanRecording, WrittenRecordingsReadBackAndContinuousPosesFollowTheTimeOffset) {
+  testing::TempDirectory directory;
+  const auto path = directory.path() / "job-7-profiles.jsonl";
+  const Isometry3 measured = geometry::make_isometry(geometry::Quaternion::Identity(), Vector3(900.0, 10.0, 400.0));
+  {
+    ScanRecordingWriter writer(path, {{"job_id", 7}});
+    writer.add_profile(1.5, geometry::radians_from_degrees(120.0), {{620.0f, 100.25f}, {621.5f, 101.0f}}, std::nullopt);
+    writer.add_profile(3.0, 0.0, {{10.0f, 20.0f}}, measured);
+    // The stream: x grows 100 mm/s from t = 1 s.
+    for (int k = 0; k <= 20; ++k) {
+      const double t = 1.0 + 0.05 * k;
+      writer.add_pose({t, geometry::make_isometry(geometry::Quaternion::Identity(), Vector3(1000.0 + 100.0 * (t - 1.0), 0.0, 500.0))});
+    }
+    writer.close();
+  }
+  std::ifstream file(path);
+  std::string header;
+  std::getline(file, header);
+  EXPECT_EQ(nlohmann::json::parse(header)["version"], kScanRecordingVersion);
+  EXPECT_EQ(nlohmann::json::parse(header)["job_id"], 7);
+
+  const ScanRecording recording = read_scan_recording(path.string());
+  ASSERT_EQ(recording.profiles.size(), 2u);
+  ASSERT_EQ(recording.pose_stream.size(), 21u);
+  EXPECT_NEAR(geometry::degrees_from_radians(recording.profiles[0].table_angle_rad), 120.0, 1e-12);
+  ASSERT_EQ(recording.profiles[0].stripe_pixels.size(), 2u);
+  EXPECT_EQ(recording.profiles[0].stripe_pixels[0], Eigen::Vector2d(620.0, 100.25));
+  EXPECT_FALSE(recording.profiles[0].base_from_flange.has_value());
+  ASSERT_TRUE(recording.profiles[1].base_from_flange.has_value());
+  EXPECT_TRUE(recording.profiles[1].base_from_flange->isApprox(measured));
+
+  CellCalibration calibration;
+  calibration.camera_to_robot_time_offset_s = 0.0;
+  const auto at_zero = flange_pose_of(recording.profiles[0], recording.pose_stream, calibration, 0.1);
+  calibration.camera_to_robot_time_offset_s = 0.2;  // a recalibrated offset: the pose 0.2 s earlier
+  const auto at_offset = flange_pose_of(recording.profiles[0], recording.pose_stream, calibration, 0.1);
+  ASSERT_TRUE(at_zero && at_offset);
+  EXPECT_NEAR(at_zero->translation().x(), 1050.0, 1e-9);
+  EXPECT_NEAR(at_offset->translation().x(), 1030.0, 1e-9);
+  // The measured pose does not move with the offset.
+  EXPECT_TRUE(flange_pose_of(recording.profiles[1], recording.pose_stream, calibration, 0.1)->isApprox(measured));
+}
+
+// Version 1 files stored the looked-up pose on continuous profiles: with pose lines, the stream decides; an
+// unknown version or another format is refused naming the line.
+TEST(ScanRecording, VersionOneRecordingsTakeTheirPosesFromTheStreamAndUnknownVersionsAreRefused) {
+  testing::TempDirectory directory;
+  const Isometry3 stored = geometry::make_isometry(geometry::Quaternion::Identity(), Vector3(5.0, 5.0, 5.0));
+  const auto write = [&](const std::string& name, const nlohmann::json& header) {
+    std::ofstream out(directory.path() / name);
+    out << header.dump() << "\n";
+    out << nlohmann::json{{"profile", {{"time_s", 1.5}, {"table_angle_deg", 0.0}, {"stripe", {{1.0, 2.0}}},
+                                       {"base_from_flange", calib::pose_to_json(stored)}}}}.dump() << "\n";
+    nlohmann::json pose = calib::pose_to_json(stored);
+    pose["time_s"] = 1.0;
+    out << nlohmann::json{{"pose", pose}}.dump() << "\n";
+    return (directory.path() / name).string();
+  };
+  const auto version_1 = read_scan_recording(write("v1.jsonl", {{"format", "scancell.scan_recording"}, {"version", 1}}));
+  EXPECT_FALSE(version_1.profiles[0].base_from_flange.has_value());
+  const auto version_2 = read_scan_recording(write("v2.jsonl", {{"format", "scancell.scan_recording"}, {"version", 2}}));
+  EXPECT_TRUE(version_2.profiles[0].base_from_flange.has_value());
+  for (const auto& [name, header] : std::vector<std::pair<std::string, nlohmann::json>>{
+           {"v9.jsonl", {{"format", "scancell.scan_recording"}, {"version", 9}}},
+           {"other.jsonl", {{"format", "something.else"}, {"version", 1}}}}) {
+    try {
+      read_scan_recording(write(name, header));
+      ADD_FAILURE() << name << " was read";
+    } catch (const std::runtime_error& error) {
+      EXPECT_NE(std::string(error.what()).find(name + ":1"), std::string::npos) << error.what();
+    }
+  }
+}
+
 TEST(ScanRecording, JsonRoundTripAndCalibrationFiles) {
   testing::TempDirectory directory;
   ScanRecording recording;
