@@ -4,7 +4,9 @@
 
 #include <nlohmann/json.hpp>
 
+#include "drivers/modbus/modbus_axis.h"
 #include "drivers/settings_reader.h"
+#include "simulators/in_memory_register_bus.h"
 #include "simulators/in_process_link.h"
 
 namespace scancell::simulators {
@@ -166,14 +168,53 @@ std::unique_ptr<drivers::Robot> InProcessCell::make_robot(const std::string& nam
   return make_in_process_robot(name, shared_from_this(), *robot_link_, options);
 }
 
-std::unique_ptr<drivers::Axis> InProcessCell::make_turntable(const std::string& name, const InProcessAxisOptions& options) {
+namespace {
+
+// The driver's settings as config would give them for this drive: the scene's pulses per revolution, gear or
+// lead screw and sign, the default (Leadshine) profile the simulated drive implements, and the simulated
+// device's own keys.
+drivers::modbus::ModbusAxisOptions modbus_options(const SceneConfig& scene, bool turntable,
+                                                  const InProcessAxisOptions& options) {
+  drivers::modbus::ModbusAxisOptions modbus;
+  modbus.profile = drivers::modbus::leadshine_profile();
+  modbus.kind = turntable ? drivers::AxisKind::rotary : drivers::AxisKind::linear;
+  modbus.pulses_per_revolution = static_cast<int>(turntable ? scene.turntable.axis.pulses_per_revolution
+                                                            : scene.stage.axis.pulses_per_revolution);
+  if (turntable) {
+    modbus.gear_ratio = scene.turntable.gear_ratio;
+  } else {
+    modbus.lead_mm = scene.stage.lead_mm_per_rev;
+  }
+  modbus.direction = turntable ? scene.turntable.direction : scene.stage.direction;
+  modbus.zero_position_pulses = 0;
+  modbus.tolerance_pulses = options.tolerance_pulses;
+  modbus.poll_interval_ms = options.poll_interval_ms;
+  modbus.start_timeout_ms = options.start_timeout_ms;
+  modbus.acceleration_ms_per_1000_rpm = options.ramp_ms_per_1000_rpm;
+  modbus.deceleration_ms_per_1000_rpm = options.ramp_ms_per_1000_rpm;
+  modbus.max_speed = options.max_speed;
+  return modbus;
+}
+
+}  // namespace
+
+std::unique_ptr<drivers::Axis> InProcessCell::make_axis(const std::string& name, bool turntable,
+                                                       const InProcessAxisOptions& options) {
   options.Check();
-  return make_in_process_axis(name, shared_from_this(), *turntable_link_, true, options);
+  InProcessLink& link = turntable ? *turntable_link_ : *stage_link_;
+  // The real driver over the in-memory bus onto the world's drive; the bus keeps the cell alive.
+  auto bus = std::make_unique<InMemoryRegisterBus>(turntable ? world_->turntable() : world_->stage(), clock_, link,
+                                                   shared_from_this());
+  return std::make_unique<drivers::modbus::ModbusAxis>(name, modbus_options(world_->scene(), turntable, options),
+                                                       std::move(bus));
+}
+
+std::unique_ptr<drivers::Axis> InProcessCell::make_turntable(const std::string& name, const InProcessAxisOptions& options) {
+  return make_axis(name, true, options);
 }
 
 std::unique_ptr<drivers::Axis> InProcessCell::make_stage(const std::string& name, const InProcessAxisOptions& options) {
-  options.Check();
-  return make_in_process_axis(name, shared_from_this(), *stage_link_, false, options);
+  return make_axis(name, false, options);
 }
 
 std::unique_ptr<drivers::Camera> InProcessCell::make_camera(const std::string& name, const InProcessCameraOptions& options) {

@@ -1,15 +1,14 @@
 #pragma once
 // The simulated cell in-process, without sockets: the drivers' interfaces (drivers/camera.h, robot.h,
-// axis.h) implemented directly over a World on a running (scaled) clock, for unit tests and for a scancelld
-// that runs a whole simulated cell in one process (driver "simulated" in config, see config/README.md).
+// axis.h) over a World on a running (scaled) clock, for unit tests and for a scancelld that runs a whole
+// simulated cell in one process (driver "simulated" in config, see config/README.md).
 //
-// They keep the real drivers' semantics against scancell-sim, so a job cannot tell them apart:
+// The turntable and the stage are the real driver, drivers/modbus' ModbusAxis, over an in-memory register
+// bus onto the world's simulated drives (in_memory_register_bus.h). The others keep the real drivers'
+// semantics against scancell-sim, so a job cannot tell them apart:
 //  - robot (as drivers/abb): a move is answered at once (refusals with the controller's status as the code)
 //    and waited for; stop(); GET_POSE; the pose stream at the requested world period into a bounded
 //    history, stamped on the host's monotonic clock; status flags and the last move's status;
-//  - axes (as drivers/modbus with the default profile): the drive's registers written as the Modbus driver
-//    writes them (PR0 target, velocity, ramps, trigger), the done/running/fault bits polled, alarms with their
-//    meaning, homing lost after an alarm, quick stop;
 //  - camera (as drivers/aravis): configure with read-back and warnings, software trigger and free run into
 //    a bounded queue, frames rendered by the world at their mid-exposure time, the laser and light outputs,
 //    frame counters.
@@ -53,6 +52,7 @@ struct InProcessRobotOptions {
   void Check() const;           // throws std::invalid_argument naming the field
 };
 
+// The simulated axis' own keys, handed to ModbusAxisOptions (the rest comes from the scene).
 struct InProcessAxisOptions {
   int tolerance_pulses = 2;       // |feedback − target| for "done"
   int poll_interval_ms = 2;       // status polling while a move runs (host time)
@@ -98,6 +98,7 @@ class InProcessCell : public std::enable_shared_from_this<InProcessCell> {
 
  private:
   InProcessCell(const SceneConfig& scene, double time_scale);
+  std::unique_ptr<drivers::Axis> make_axis(const std::string& name, bool turntable, const InProcessAxisOptions& options);
 
   WorldClock clock_;
   std::unique_ptr<World> world_;

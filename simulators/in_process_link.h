@@ -1,7 +1,7 @@
 #pragma once
 // Internal to the in-process devices (in_process_devices.h): the link between a driver and its simulated
-// device, with the faults a cable, a switch or a busy controller would cause, and the factories of the four
-// device classes.
+// device, with the faults a cable, a switch or a busy controller would cause (the axes' in-memory register
+// bus carries its requests over one), and the factories of the device classes still implemented here.
 
 #include <condition_variable>
 #include <cstdint>
@@ -61,9 +61,6 @@ class InProcessLink {
 
 std::unique_ptr<drivers::Robot> make_in_process_robot(const std::string& name, std::shared_ptr<InProcessCell> cell,
                                                       InProcessLink& link, const InProcessRobotOptions& options);
-std::unique_ptr<drivers::Axis> make_in_process_axis(const std::string& name, std::shared_ptr<InProcessCell> cell,
-                                                    InProcessLink& link, bool turntable,
-                                                    const InProcessAxisOptions& options);
 std::unique_ptr<drivers::Camera> make_in_process_camera(const std::string& name, std::shared_ptr<InProcessCell> cell,
                                                         InProcessLink& link, const InProcessCameraOptions& options);
 

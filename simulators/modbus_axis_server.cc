@@ -80,13 +80,9 @@ int ModbusAxisServer::Impl::execute(const std::uint8_t* request, int length) {
     case 0x03:
     case 0x04: {
       const std::uint16_t count = be16(request + header + 3);
-      if (count == 0 || count > MODBUS_MAX_READ_REGISTERS || address + count > 0x10000) return kModbusIllegalDataValue;
-      for (int i = 0; i < count; ++i) {
-        const auto value = axis.read_register(static_cast<std::uint16_t>(address + i), now);
-        if (!value) return kModbusIllegalDataAddress;
-        (function == 0x03 ? mapping->tab_registers : mapping->tab_input_registers)[address + i] = *value;
-      }
-      return 0;
+      if (count > MODBUS_MAX_READ_REGISTERS) return kModbusIllegalDataValue;
+      return axis.read_registers(address, count,
+                                 (function == 0x03 ? mapping->tab_registers : mapping->tab_input_registers) + address, now);
     }
     case 0x06:
       return axis.write_register(address, be16(request + header + 3), now);
@@ -95,16 +91,9 @@ int ModbusAxisServer::Impl::execute(const std::uint8_t* request, int length) {
       if (count == 0 || count > MODBUS_MAX_WRITE_REGISTERS || length < header + 6 + 2 * count) {
         return kModbusIllegalDataValue;
       }
-      // All or nothing: every address must be writable before any is written.
-      for (int i = 0; i < count; ++i) {
-        if (const int problem = axis.check_write(static_cast<std::uint16_t>(address + i))) return problem;
-      }
-      for (int i = 0; i < count; ++i) {
-        const int problem =
-            axis.write_register(static_cast<std::uint16_t>(address + i), be16(request + header + 6 + 2 * i), now);
-        if (problem) return problem;
-      }
-      return 0;
+      std::vector<std::uint16_t> words(count);
+      for (int i = 0; i < count; ++i) words[i] = be16(request + header + 6 + 2 * i);
+      return axis.write_registers(address, count, words.data(), now);
     }
     default:
       return kModbusIllegalFunction;

@@ -201,6 +201,29 @@ int SimulatedAxis::write_register(std::uint16_t address, std::uint16_t value, do
   return 0;
 }
 
+int SimulatedAxis::read_registers(std::uint16_t address, int count, std::uint16_t* words, double world_s) {
+  // 125: the most one FC03 request may ask for (Modbus application protocol 6.3).
+  if (count < 1 || count > 125 || address + count > 0x10000) return kModbusIllegalDataValue;
+  for (int i = 0; i < count; ++i) {
+    const auto value = read_register(static_cast<std::uint16_t>(address + i), world_s);
+    if (!value) return kModbusIllegalDataAddress;
+    words[i] = *value;
+  }
+  return 0;
+}
+
+int SimulatedAxis::write_registers(std::uint16_t address, int count, const std::uint16_t* words, double world_s) {
+  // 123: the most one FC16 request may carry (Modbus application protocol 6.12).
+  if (count < 1 || count > 123 || address + count > 0x10000) return kModbusIllegalDataValue;
+  for (int i = 0; i < count; ++i) {
+    if (const int problem = check_write(static_cast<std::uint16_t>(address + i))) return problem;
+  }
+  for (int i = 0; i < count; ++i) {
+    if (const int problem = write_register(static_cast<std::uint16_t>(address + i), words[i], world_s)) return problem;
+  }
+  return 0;
+}
+
 double SimulatedAxis::motor_position_pulses(double world_s) {
   std::lock_guard lock(mutex_);
   advance_locked(world_s);

@@ -74,6 +74,12 @@ class SimulatedAxis {
   int check_write(std::uint16_t address) const;
   // Writes one register (0 or the exception code). A write to the command register acts at once.
   int write_register(std::uint16_t address, std::uint16_t value, double world_s);
+  // A Modbus request on the registers (0 or the exception code to answer with), the one place that says
+  // what FC03 and FC16 do on this drive, for every transport (the TCP server, the in-memory bus):
+  // FC03 reads `count` registers, every address must exist; FC16 writes all or nothing (every address must
+  // be writable before any is written).
+  int read_registers(std::uint16_t address, int count, std::uint16_t* words, double world_s);
+  int write_registers(std::uint16_t address, int count, const std::uint16_t* words, double world_s);
 
   // Ground truth: the motor's position in pulses from where the drive was powered on (homing and set-zero
   // do not change it), and the feedback the drive reports (pulses from the drive's zero).

@@ -1,7 +1,5 @@
 #include "drivers/modbus/modbus_axis.h"
 
-#include <modbus.h>
-
 #include <algorithm>
 #include <cerrno>
 #include <cmath>
@@ -12,6 +10,7 @@
 #include <nlohmann/json.hpp>
 
 #include "drivers/device_error.h"
+#include "drivers/modbus/libmodbus_bus.h"
 #include "drivers/settings_reader.h"
 
 namespace scancell::drivers::modbus {
@@ -49,10 +48,13 @@ std::string hex(long long value) {
 
 }  // namespace
 
+namespace {
+void require(bool condition, const std::string& message) {
+  if (!condition) throw std::invalid_argument(message);
+}
+}  // namespace
+
 void ModbusAxisOptions::Check() const {
-  auto require = [](bool condition, const std::string& message) {
-    if (!condition) throw std::invalid_argument(message);
-  };
   require(transport == "tcp" || transport == "rtu", "'transport' must be \"tcp\" or \"rtu\"");
   if (transport == "tcp") require(!host.empty(), "'host' is required for transport tcp");
   if (transport == "rtu") {
@@ -62,6 +64,10 @@ void ModbusAxisOptions::Check() const {
     require(stop_bits == 1 || stop_bits == 2, "'stop_bits' must be 1 or 2");
     require(baud > 0, "'baud' must be > 0");
   }
+  check_axis();
+}
+
+void ModbusAxisOptions::check_axis() const {
   require(pulses_per_revolution > 0, "'pulses_per_revolution' must be > 0");
   require(std::isfinite(gear_ratio) && gear_ratio > 0.0, "'gear_ratio' must be > 0");
   require(std::isfinite(lead_mm) && lead_mm > 0.0, "'lead_mm' must be > 0");
@@ -130,9 +136,21 @@ ModbusAxisOptions ModbusAxisOptions::from_json(const nlohmann::json& settings) {
   return options;
 }
 
+namespace {
+LibmodbusBusOptions link_of(const ModbusAxisOptions& options) {
+  options.Check();
+  return {options.transport, options.host, options.port, options.device,
+          options.baud, options.parity, options.data_bits, options.stop_bits};
+}
+}  // namespace
+
 ModbusAxis::ModbusAxis(std::string name, ModbusAxisOptions options)
-    : Axis(std::move(name)), options_(std::move(options)) {
-  options_.Check();
+    : ModbusAxis(std::move(name), options, std::make_unique<LibmodbusBus>(link_of(options))) {}
+
+ModbusAxis::ModbusAxis(std::string name, ModbusAxisOptions options, std::unique_ptr<RegisterBus> bus)
+    : Axis(std::move(name)), options_(std::move(options)), bus_(std::move(bus)) {
+  options_.check_axis();
+  if (!bus_) throw std::invalid_argument("ModbusAxis '" + this->name() + "': no register bus");
 }
 
 ModbusAxis::~ModbusAxis() { disconnect(); }
@@ -176,39 +194,8 @@ double ModbusAxis::trapezoid_time_s(std::int64_t pulses, double rpm) const {
 // --- the link --------------------------------------------------------------------------------------------
 
 void ModbusAxis::open_link(Deadline deadline) {
-  // Called with link_mutex_ held.
-  close_link();
-  modbus_t* context = options_.transport == "tcp"
-                          ? modbus_new_tcp_pi(options_.host.c_str(), std::to_string(options_.port).c_str())
-                          : modbus_new_rtu(options_.device.c_str(), options_.baud, options_.parity,
-                                           options_.data_bits, options_.stop_bits);
-  if (!context) {
-    throw DeviceError(name(), DeviceErrorKind::link_lost, std::string("cannot create the Modbus context: ") + modbus_strerror(errno));
-  }
-  modbus_set_error_recovery(context, MODBUS_ERROR_RECOVERY_NONE);
-  modbus_set_slave(context, options_.profile.unit_id);
-  // libmodbus' TCP connect waits up to the response timeout: give it what is left of the deadline.
-  const double left_s = std::clamp(seconds_until(deadline), 0.001, 10.0);
-  modbus_set_response_timeout(context, static_cast<std::uint32_t>(left_s),
-                              static_cast<std::uint32_t>((left_s - std::floor(left_s)) * 1e6));
-  if (modbus_connect(context) != 0) {
-    const std::string why = modbus_strerror(errno);
-    modbus_free(context);
-    throw DeviceError(name(), DeviceErrorKind::link_lost,
-                      "cannot open " + (options_.transport == "tcp" ? options_.host + ":" + std::to_string(options_.port) : options_.device) + ": " + why);
-  }
-  context_ = context;
-  link_open_ = true;
-}
-
-void ModbusAxis::close_link() {
-  // Called with link_mutex_ held.
-  if (context_) {
-    modbus_close(context_);
-    modbus_free(context_);
-  }
-  context_ = nullptr;
-  link_open_ = false;
+  const BusResult opened = bus_->open(options_.profile.unit_id, deadline);
+  if (!opened.ok()) throw DeviceError(name(), DeviceErrorKind::link_lost, opened.message);
 }
 
 template <typename Call>
@@ -218,58 +205,62 @@ int ModbusAxis::request(const char* what, Deadline deadline, Call&& call) {
   int busy_attempts = 0;
   std::string last_failure = "no attempt before the deadline";
   DeviceErrorKind last_kind = DeviceErrorKind::timeout;
+  // A failure on a lost link is remembered (state() shows fault) until a request gets through.
+  auto fail = [&](DeviceErrorKind kind, const std::string& message, int code = 0) -> DeviceError {
+    std::lock_guard state_lock(state_mutex_);
+    if (kind == DeviceErrorKind::link_lost) link_failure_ = message;
+    return DeviceError(name(), kind, message, code);
+  };
   for (;;) {
     if (HostClock::now() >= deadline) {
-      throw DeviceError(name(), last_kind == DeviceErrorKind::link_lost ? last_kind : DeviceErrorKind::timeout,
-                        std::string(what) + ": deadline passed (" + last_failure + ")");
+      throw fail(last_kind == DeviceErrorKind::link_lost ? last_kind : DeviceErrorKind::timeout,
+                 std::string(what) + ": deadline passed (" + last_failure + ")");
     }
-    if (!link_open_) {
-      try {
-        open_link(std::min(deadline, deadline_in(std::chrono::milliseconds(options_.response_timeout_ms * 5))));
-      } catch (const DeviceError& error) {
-        last_failure = error.what();
+    if (!bus_->is_open()) {
+      const BusResult opened = bus_->open(
+          options_.profile.unit_id, std::min(deadline, deadline_in(std::chrono::milliseconds(options_.response_timeout_ms * 5))));
+      if (!opened.ok()) {
+        last_failure = opened.message;
         last_kind = DeviceErrorKind::link_lost;
-        if (++link_attempts > options_.retries) throw DeviceError(name(), DeviceErrorKind::link_lost, std::string(what) + ": " + last_failure);
+        if (++link_attempts > options_.retries) throw fail(DeviceErrorKind::link_lost, std::string(what) + ": " + last_failure);
         std::this_thread::sleep_for(std::min<std::chrono::nanoseconds>(std::chrono::milliseconds(options_.response_timeout_ms),
                                                                        std::max<std::chrono::nanoseconds>(deadline - HostClock::now(), 0ns)));
         continue;
       }
     }
-    const double timeout_s = std::clamp(std::min(options_.response_timeout_ms / 1000.0, seconds_until(deadline)), 0.001, 60.0);
-    modbus_set_response_timeout(context_, static_cast<std::uint32_t>(timeout_s),
-                                static_cast<std::uint32_t>((timeout_s - std::floor(timeout_s)) * 1e6));
-    const int result = call(context_);
-    if (result >= 0) return result;
-    const int error = errno;
-    if (error > MODBUS_ENOBASE && error <= MODBUS_ENOBASE + 11) {
-      const int code = error - MODBUS_ENOBASE;
+    const auto timeout = std::max<std::chrono::nanoseconds>(
+        std::min<std::chrono::nanoseconds>(std::chrono::milliseconds(options_.response_timeout_ms), deadline - HostClock::now()), 1ms);
+    const BusResult result = call(*bus_, timeout);
+    if (result.ok()) {
+      std::lock_guard state_lock(state_mutex_);
+      link_failure_.clear();
+      return 0;
+    }
+    if (result.outcome == BusOutcome::exception) {
+      const int code = result.exception_code;
       if (code == 6 && busy_attempts++ < options_.busy_retries) {
         std::this_thread::sleep_for(std::chrono::milliseconds(options_.busy_retry_delay_ms));
         continue;
       }
-      throw DeviceError(name(), DeviceErrorKind::refused,
-                        std::string(what) + ": Modbus exception " + hex(code) + " (" + exception_name(code) + ")", code);
+      throw fail(DeviceErrorKind::refused, std::string(what) + ": Modbus exception " + hex(code) + " (" + exception_name(code) + ")", code);
     }
-    last_failure = modbus_strerror(error);
-    if (error == ETIMEDOUT) {
-      last_kind = DeviceErrorKind::timeout;
-      // A late reply must not be taken for the next request's: on TCP a fresh connection cannot carry one
-      // (a flush now would not catch a reply still on its way); on RTU flush what has come.
-      if (options_.transport == "tcp") {
-        close_link();
-      } else {
-        modbus_flush(context_);
-      }
-    } else if (error == EMBBADCRC || error == EMBBADDATA || error == EMBBADSLAVE || error == EMBBADEXC) {
-      last_kind = DeviceErrorKind::protocol;
-      modbus_flush(context_);
-    } else {
-      last_kind = DeviceErrorKind::link_lost;
-      close_link();  // reopened on the next attempt
+    last_failure = result.message;
+    switch (result.outcome) {
+      case BusOutcome::timeout:
+        last_kind = DeviceErrorKind::timeout;
+        bus_->discard_late_replies();  // a late reply must not be taken for the next request's
+        break;
+      case BusOutcome::corrupt:
+        last_kind = DeviceErrorKind::protocol;
+        bus_->flush();
+        break;
+      default:
+        last_kind = DeviceErrorKind::link_lost;
+        bus_->close();  // reopened on the next attempt
+        break;
     }
     if (++link_attempts > options_.retries) {
-      throw DeviceError(name(), last_kind, std::string(what) + ": " + last_failure + " (after " +
-                                               std::to_string(options_.retries) + " retries)");
+      throw fail(last_kind, std::string(what) + ": " + last_failure + " (after " + std::to_string(options_.retries) + " retries)");
     }
   }
 }
@@ -277,7 +268,9 @@ int ModbusAxis::request(const char* what, Deadline deadline, Call&& call) {
 std::uint32_t ModbusAxis::read_value(const RegisterField& field, const char* what, Deadline deadline) {
   std::uint16_t words[2] = {0, 0};
   // One FC03 for both words of a 32-bit value, so the two halves belong together.
-  request(what, deadline, [&](modbus_t* context) { return modbus_read_registers(context, field.address, field.words, words); });
+  request(what, deadline, [&](RegisterBus& bus, std::chrono::nanoseconds timeout) {
+    return bus.read_registers(field.address, field.words, words, timeout);
+  });
   return field.words == 2 ? join_words(words[0], words[1], options_.profile.word_order) : words[0];
 }
 
@@ -285,7 +278,9 @@ void ModbusAxis::write_value(const RegisterField& field, std::int64_t value, con
   if (field.words == 1) {
     if (value < -32768 || value > 0xFFFF) throw DeviceError(name(), DeviceErrorKind::refused, std::string(what) + ": value " + std::to_string(value) + " does not fit 16 bits");
     const auto word = static_cast<std::uint16_t>(value);
-    request(what, deadline, [&](modbus_t* context) { return modbus_write_register(context, field.address, word); });
+    request(what, deadline, [&](RegisterBus& bus, std::chrono::nanoseconds timeout) {
+      return bus.write_register(field.address, word, timeout);
+    });
     return;
   }
   if (value < std::numeric_limits<std::int32_t>::min() || value > std::numeric_limits<std::uint32_t>::max()) {
@@ -294,7 +289,9 @@ void ModbusAxis::write_value(const RegisterField& field, std::int64_t value, con
   std::uint16_t words[2];
   split_words(static_cast<std::uint32_t>(value), options_.profile.word_order, words[0], words[1]);
   // One FC16 from the first word, never two FC06 for one value (modbus-axis.md).
-  request(what, deadline, [&](modbus_t* context) { return modbus_write_registers(context, field.address, 2, words); });
+  request(what, deadline, [&](RegisterBus& bus, std::chrono::nanoseconds timeout) {
+    return bus.write_registers(field.address, 2, words, timeout);
+  });
 }
 
 void ModbusAxis::run_command(const std::vector<RegisterWrite>& writes, const char* what, Deadline deadline) {
@@ -364,6 +361,8 @@ void ModbusAxis::connect(Deadline deadline) {
     std::lock_guard lock(link_mutex_);
     open_link(deadline);
   }
+  // A move abandoned on a lost link is stopped as soon as the link is back, before anything else.
+  stop_abandoned_move(deadline);
   std::string mismatch;
   if (options_.profile.pulses_per_revolution.present()) {
     const std::uint32_t drive_ppr = read_value(options_.profile.pulses_per_revolution, "read pulses per revolution", deadline);
@@ -376,7 +375,8 @@ void ModbusAxis::connect(Deadline deadline) {
   std::lock_guard lock(state_mutex_);
   connected_ = true;
   configuration_error_ = mismatch;
-  detail_ = mismatch.empty() ? options_.profile.name + " drive at " + (options_.transport == "tcp" ? options_.host : options_.device) : mismatch;
+  link_failure_.clear();
+  detail_ = mismatch.empty() ? options_.profile.name + " drive at " + bus_->where() : mismatch;
   alarm_active_ = bit(drive.status_bits, options_.profile.fault_bit);
   if (alarm_active_) detail_ = "drive in alarm at connect";
 }
@@ -391,20 +391,20 @@ void ModbusAxis::disconnect() {
   // A move nobody will wait for any more is stopped (best effort, bounded by kQuickStopBudget).
   if (moving) try_quick_stop();
   std::lock_guard lock(link_mutex_);
-  close_link();
+  bus_->close();
 }
 
 DeviceState ModbusAxis::state() const {
   std::lock_guard lock(state_mutex_);
   if (!connected_) return DeviceState::disconnected;
-  if (!configuration_error_.empty() || alarm_active_) return DeviceState::fault;
+  if (!configuration_error_.empty() || alarm_active_ || !link_failure_.empty()) return DeviceState::fault;
   if (move_ && !move_->finished) return DeviceState::busy;
   return DeviceState::ready;
 }
 
 std::string ModbusAxis::state_detail() const {
   std::lock_guard lock(state_mutex_);
-  return detail_;
+  return link_failure_.empty() ? detail_ : link_failure_;
 }
 
 // --- Axis ------------------------------------------------------------------------------------------------
@@ -454,7 +454,10 @@ MoveId ModbusAxis::start_move(double position, double speed, Deadline deadline) 
     run_command(profile.start_move, "trigger the move", deadline);
     move.triggered_at_all = true;
     move.triggered = HostClock::now();
-    const double allowed_s = kMoveDeadlineFactor * trapezoid_time_s(target - drive.feedback, std::round(rpm)) + kMoveDeadlineSlack_s;
+    // The ramp time is the drive's; a simulated drive on a scaled world clock takes it in fewer host seconds.
+    const double allowed_s =
+        kMoveDeadlineFactor * trapezoid_time_s(target - drive.feedback, std::round(rpm)) / bus_->drive_time_scale() +
+        kMoveDeadlineSlack_s;
     move.own_deadline = move.triggered + std::chrono::duration_cast<HostClock::duration>(std::chrono::duration<double>(allowed_s));
   } else {
     move.finished = true;  // already there: nothing is triggered (modbus-axis.md)

@@ -1,15 +1,18 @@
 #pragma once
-// A stepper axis (turntable or calibration stage) behind a Modbus drive, through libmodbus, TCP or RTU
-// (modbus-axis.md). The register map is a profile (axis_profile.h). libmodbus is kept out of this header.
+// A stepper axis (turntable or calibration stage) behind a Modbus drive (modbus-axis.md), over a register
+// bus (register_bus.h): libmodbus, TCP or RTU, for a drive on the wire, or the simulators' in-memory bus onto
+// a simulated drive (driver "simulated"), so both run this one driver. The register map is a profile
+// (axis_profile.h). libmodbus is kept out of this header.
 //
 // Request policy: every request has a response timeout (`response_timeout_ms`, capped by the caller's
 // deadline) and is retried `retries` times after a timeout or a broken link (the link is reopened first);
 // exception 0x06 (busy) is retried `busy_retries` times `busy_retry_delay_ms` apart; any other exception is
-// reported with its code. libmodbus' own error recovery stays off: with MODBUS_ERROR_RECOVERY_LINK it
-// spends twice the response timeout on a timeout and flushes late replies on its own schedule.
+// reported with its code. While the link is lost (a request failed on it and none got through since) the
+// axis shows `fault`.
 
 #include <atomic>
 #include <cstdint>
+#include <memory>
 #include <mutex>
 #include <optional>
 #include <string>
@@ -18,12 +21,12 @@
 
 #include "drivers/axis.h"
 #include "drivers/modbus/axis_profile.h"
-
-struct _modbus;  // libmodbus' modbus_t
+#include "drivers/modbus/register_bus.h"
 
 namespace scancell::drivers::modbus {
 
 struct ModbusAxisOptions {
+  // The link (LibmodbusBus); not used by an axis made over another bus.
   std::string transport = "tcp";  // "tcp" or "rtu"
   std::string host;               // tcp: the drive's (or gateway's) address
   std::uint16_t port = 502;       // tcp
@@ -55,6 +58,8 @@ struct ModbusAxisOptions {
   std::optional<double> max_position;
 
   void Check() const;  // throws std::invalid_argument naming the field
+  // Check() without the link's fields (transport … stop_bits): what an axis over another bus needs.
+  void check_axis() const;
   // The keys of devices.turntable / devices.stage when driver = "modbus" (config/README.md); "profile" is
   // a built-in name or a profile object; unknown keys are refused.
   static ModbusAxisOptions from_json(const nlohmann::json& settings);
@@ -62,7 +67,10 @@ struct ModbusAxisOptions {
 
 class ModbusAxis final : public Axis {
  public:
+  // Over libmodbus, with the link of `options`.
   ModbusAxis(std::string name, ModbusAxisOptions options);
+  // Over `bus` (the link fields of `options` are not used).
+  ModbusAxis(std::string name, ModbusAxisOptions options, std::unique_ptr<RegisterBus> bus);
   ~ModbusAxis() override;
 
   // Opens the link, reads pulses per revolution (compared with config: a mismatch leaves the axis
@@ -106,11 +114,10 @@ class ModbusAxis final : public Axis {
     std::int64_t feedback = 0;
   };
 
-  // Runs one request with the policy above; `call` returns libmodbus' result (-1 on error).
+  // Runs one request with the policy above; `call(bus, timeout)` returns the bus' result.
   template <typename Call>
   int request(const char* what, Deadline deadline, Call&& call);
-  void open_link(Deadline deadline);
-  void close_link();
+  void open_link(Deadline deadline);  // with link_mutex_ held; throws DeviceError(link_lost)
   std::uint32_t read_value(const RegisterField& field, const char* what, Deadline deadline);
   void write_value(const RegisterField& field, std::int64_t value, const char* what, Deadline deadline);
   void run_command(const std::vector<RegisterWrite>& writes, const char* what, Deadline deadline);
@@ -125,9 +132,8 @@ class ModbusAxis final : public Axis {
   void check_connection_and_config() const;
 
   ModbusAxisOptions options_;
-  mutable std::mutex link_mutex_;     // the libmodbus context: one request at a time
-  _modbus* context_ = nullptr;
-  bool link_open_ = false;
+  mutable std::mutex link_mutex_;     // the bus: one request at a time
+  std::unique_ptr<RegisterBus> bus_;
 
   mutable std::mutex state_mutex_;
   bool connected_ = false;
@@ -135,6 +141,7 @@ class ModbusAxis final : public Axis {
   bool homing_required_ = false;      // set when an alarm clear lost "homed"
   bool abandoned_move_ = false;       // a failed move whose quick stop did not get through
   bool alarm_active_ = false;         // the drive was last seen in alarm
+  std::string link_failure_;          // why the last request failed on a lost link; empty once one got through
   std::string detail_;
   std::optional<Move> move_;
   std::atomic<std::uint64_t> stop_generation_{0};
