@@ -7,11 +7,11 @@ configure_file(camera_genicam_xml.cc.in "${CMAKE_CURRENT_BINARY_DIR}/camera_geni
 
 scancell_add_library(NAME simulators INCLUDE_ROOT "${PROJECT_SOURCE_DIR}"
   SOURCES world_clock.cc motion_profile.cc simulated_robot.cc
-          abb_link_protocol.cc abb_link_server.cc
+          abb_link_server.cc in_process_scanlink_transport.cc
           simulated_axis.cc modbus_axis_server.cc
           scene_shapes.cc triangle_mesh.cc stripe_renderer.cc scene_config.cc world.cc
           gige_camera.cc "${CMAKE_CURRENT_BINARY_DIR}/camera_genicam_xml.cc" simulated_cell.cc
-          in_process_devices.cc in_memory_register_bus.cc in_process_robot.cc in_process_camera.cc
+          in_process_devices.cc in_memory_register_bus.cc in_process_camera.cc
   DEPENDS geometry optics drivers
   LIBS Eigen3::Eigen scancell_asio nlohmann_json::nlohmann_json PkgConfig::MODBUS PkgConfig::ARAVIS)
 

@@ -1,6 +1,10 @@
 #include "simulators/abb_link_server.h"
 
+#include <unistd.h>
+
 #include <array>
+#include <cerrno>
+#include <cstring>
 #include <atomic>
 #include <cmath>
 #include <deque>
@@ -9,6 +13,9 @@
 #include <thread>
 #include <vector>
 
+#include <sys/socket.h>
+
+#include <boost/asio/generic/stream_protocol.hpp>
 #include <boost/asio/io_context.hpp>
 #include <boost/asio/ip/tcp.hpp>
 #include <boost/asio/post.hpp>
@@ -16,12 +23,18 @@
 #include <boost/asio/steady_timer.hpp>
 #include <boost/asio/write.hpp>
 
-#include "simulators/abb_link_protocol.h"
+#include "drivers/abb/scanlink_protocol.h"
+#include "drivers/robot.h"
 
 namespace scancell::simulators {
 
 using boost::asio::ip::tcp;
-namespace link = abb_link;
+namespace link = drivers::abb;
+namespace abb_status = drivers::abb::status;
+using drivers::abb::MessageType;
+using drivers::abb::ScanlinkPort;
+// One socket type for a TCP connection and for an in-process pipe (an AF_UNIX socket pair).
+using StreamSocket = boost::asio::generic::stream_protocol::socket;
 
 namespace {
 
@@ -30,39 +43,39 @@ namespace {
 constexpr std::chrono::milliseconds kMotionPollPeriod(1);
 // A stream client that does not read: samples are skipped (not queued) past this many waiting bytes.
 constexpr std::size_t kMaxQueuedBytes = 256 * 1024;
-// A stream more than this far behind its schedule (world seconds) restarts the schedule instead of catching up.
-constexpr double kMaxStreamLagS = 0.1;
+// A stream more than this far behind its schedule (wall seconds: the process was stopped, or the machine is
+// that loaded) restarts the schedule instead of catching up. Wall, not world, time: at a time scale of 20 a
+// period of 4 ms is 0.2 ms of wall time, and a busy io thread is often a few milliseconds late.
+constexpr double kMaxStreamLagWallS = 0.1;
 
-enum class Port { kCommand, kStream };
-
-bool served_on(std::uint16_t type, Port port) {
-  switch (type) {
-    case link::kPing:
-    case link::kStop:
+bool served_on(std::uint16_t type, ScanlinkPort port) {
+  switch (static_cast<MessageType>(type)) {
+    case MessageType::ping:
+    case MessageType::stop:
       return true;
-    case link::kInfo:
-    case link::kGetPose:
-    case link::kMoveL:
-    case link::kMoveJ:
-    case link::kStatus:
-    case link::kClock:
-      return port == Port::kCommand;
-    case link::kStreamStart:
-    case link::kStreamStop:
-      return port == Port::kStream;
+    case MessageType::info:
+    case MessageType::get_pose:
+    case MessageType::move_l:
+    case MessageType::move_j:
+    case MessageType::status:
+    case MessageType::clock:
+      return port == ScanlinkPort::command;
+    case MessageType::stream_start:
+    case MessageType::stream_stop:
+      return port == ScanlinkPort::stream;
     default:
       return false;
   }
 }
 
 std::size_t request_payload_bytes(std::uint16_t type) {
-  switch (type) {
-    case link::kMoveL:
-      return 32;
-    case link::kMoveJ:
-      return 28;
-    case link::kStreamStart:
-      return 4;
+  switch (static_cast<MessageType>(type)) {
+    case MessageType::move_l:
+      return link::kMoveLRequestBytes;
+    case MessageType::move_j:
+      return link::kMoveJRequestBytes;
+    case MessageType::stream_start:
+      return link::kStreamStartRequestBytes;
     default:
       return 0;
   }
@@ -72,7 +85,7 @@ std::size_t request_payload_bytes(std::uint16_t type) {
 
 void AbbLinkServerOptions::Check() const {
   if (address.empty()) throw std::invalid_argument("abb link: address is empty");
-  if (command_port != 0 && command_port == stream_port) {
+  if (listen && command_port != 0 && command_port == stream_port) {
     throw std::invalid_argument("abb link: command_port and stream_port must differ");
   }
 }
@@ -85,7 +98,9 @@ struct AbbLinkServer::Impl : std::enable_shared_from_this<AbbLinkServer::Impl> {
         stream_acceptor(io), poll_timer(io) {}
 
   void open(tcp::acceptor& acceptor, std::uint16_t port, const char* name);
-  void accept(tcp::acceptor& acceptor, Port port);
+  void accept(tcp::acceptor& acceptor, ScanlinkPort port);
+  // Serves `socket` as the client's connection on `port` (on the io thread).
+  void serve(StreamSocket socket, ScanlinkPort port);
   void poll_motion();
   void connection_closed(Connection* connection);
   void close_all();
@@ -108,10 +123,8 @@ struct AbbLinkServer::Impl : std::enable_shared_from_this<AbbLinkServer::Impl> {
 
 class Connection : public std::enable_shared_from_this<Connection> {
  public:
-  Connection(AbbLinkServer::Impl& server, tcp::socket socket, Port port)
-      : server_(server), socket_(std::move(socket)), port_(port), stream_timer_(server.io) {
-    socket_.set_option(tcp::no_delay(true));
-  }
+  Connection(AbbLinkServer::Impl& server, StreamSocket socket, ScanlinkPort port)
+      : server_(server), socket_(std::move(socket)), port_(port), stream_timer_(server.io) {}
 
   void start() { read_header(); }
 
@@ -142,10 +155,10 @@ class Connection : public std::enable_shared_from_this<Connection> {
   }
 
   void on_header() {
-    const link::Header header = link::decode_header(header_bytes_.data());
-    if (header.length < link::kMinLength || header.length > link::kMaxLength) {
+    const link::FrameHeader header = link::decode_header(header_bytes_.data());
+    if (!link::length_allowed(header.length)) {
       // Cannot be resynchronised: answer −1 with what the header said, then close (abb-link.md).
-      reply(header, kAbbBadMessage, {}, true);
+      reply(header, abb_status::bad_message, {}, true);
       return;
     }
     payload_.resize(header.length - link::kMinLength);
@@ -158,96 +171,96 @@ class Connection : public std::enable_shared_from_this<Connection> {
                             });
   }
 
-  void on_frame(const link::Header& header) {
+  void on_frame(const link::FrameHeader& header) {
     // Checks in the order of abb-link.md: length (done), version, type and port, request status, payload
     // size, values, state, limits and reachability.
-    if (header.version != link::kVersion) return reply(header, kAbbBadMessage, {}, true);
-    if (!served_on(header.type, port_)) return finish(header, kAbbUnknownType);
-    if (header.status != 0) return finish(header, kAbbBadMessage);
-    if (payload_.size() != request_payload_bytes(header.type)) return finish(header, kAbbBadMessage);
+    if (header.version != link::kProtocolVersion) return reply(header, abb_status::bad_message, {}, true);
+    if (!served_on(header.type, port_)) return finish(header, abb_status::unknown_type);
+    if (header.status != 0) return finish(header, abb_status::bad_message);
+    if (payload_.size() != request_payload_bytes(header.type)) return finish(header, abb_status::bad_message);
     handle(header);
     read_header();
   }
 
-  void finish(const link::Header& header, std::int32_t status) {
+  void finish(const link::FrameHeader& header, std::int32_t status) {
     reply(header, status);
     read_header();
   }
 
-  void handle(const link::Header& header) {
+  void handle(const link::FrameHeader& header) {
     SimulatedRobot& robot = server_.robot;
     const double now = server_.clock.now_s();
     link::PayloadReader reader(payload_.data(), payload_.size());
-    switch (header.type) {
-      case link::kPing:
-        return reply(header, kAbbOk);
-      case link::kInfo: {
-        if (robot.moving(now)) return reply(header, kAbbBusy);
+    switch (static_cast<MessageType>(header.type)) {
+      case MessageType::ping:
+        return reply(header, abb_status::ok);
+      case MessageType::info: {
+        if (robot.moving(now)) return reply(header, abb_status::busy);
         link::PayloadWriter payload;
         const RobotOptions& options = robot.options();
         std::string text = "robot_type=" + options.robot_type + ";serial=" + options.serial +
                            ";robotware=" + options.robotware + ";module=" + server_.options.module;
-        if (text.size() > 256) text.resize(256);
-        payload.bytes(text);
-        return reply(header, kAbbOk, payload.data());
+        if (text.size() > link::kMaxInfoTextBytes) text.resize(link::kMaxInfoTextBytes);
+        payload.text(text);
+        return reply(header, abb_status::ok, payload.bytes());
       }
-      case link::kGetPose: {
+      case MessageType::get_pose: {
         const RobotSample sample = robot.sample(now);
         link::PayloadWriter payload;
         payload.time(sample.controller_time_s);
         payload.pose(sample.pose);
         payload.joints(sample.joints_deg);
-        return reply(header, kAbbOk, payload.data());
+        return reply(header, abb_status::ok, payload.bytes());
       }
-      case link::kMoveL: {
+      case MessageType::move_l: {
         const geometry::AbbPose pose = reader.pose();
         const double speed_mm_s = reader.f32();
         if (!geometry::check_abb_pose(pose).empty() || !std::isfinite(speed_mm_s) || speed_mm_s <= 0.0) {
-          return reply(header, kAbbBadMessage);
+          return reply(header, abb_status::bad_message);
         }
         return reply(header, robot.start_linear(geometry::isometry_from_abb_pose(pose), speed_mm_s,
                                                 header.sequence, now));
       }
-      case link::kMoveJ: {
+      case MessageType::move_j: {
         const JointsDeg joints = reader.joints();
         const double speed_percent = reader.f32();
         for (double joint : joints) {
-          if (!std::isfinite(joint)) return reply(header, kAbbBadMessage);
+          if (!std::isfinite(joint)) return reply(header, abb_status::bad_message);
         }
         if (!std::isfinite(speed_percent) || speed_percent <= 0.0 || speed_percent > 100.0) {
-          return reply(header, kAbbBadMessage);
+          return reply(header, abb_status::bad_message);
         }
         return reply(header, robot.start_joint(joints, speed_percent, header.sequence, now));
       }
-      case link::kStop:
+      case MessageType::stop:
         // Answered first; the move's MOTION_DONE −7 follows from the motion poll.
-        reply(header, kAbbOk);
+        reply(header, abb_status::ok);
         robot.stop(now);
         return;
-      case link::kStatus: {
+      case MessageType::status: {
         link::PayloadWriter payload;
         payload.u32(robot.flags(now));
         payload.i32(robot.last_move_status());
-        return reply(header, kAbbOk, payload.data());
+        return reply(header, abb_status::ok, payload.bytes());
       }
-      case link::kClock: {
+      case MessageType::clock: {
         link::PayloadWriter payload;
         payload.time(robot.controller_time_s(now));
-        return reply(header, kAbbOk, payload.data());
+        return reply(header, abb_status::ok, payload.bytes());
       }
-      case link::kStreamStart: {
+      case MessageType::stream_start: {
         const std::uint32_t period_ms = reader.u32();
-        if (period_ms < 4) return reply(header, kAbbBadMessage);
-        reply(header, kAbbOk);
+        if (period_ms < 4) return reply(header, abb_status::bad_message);
+        reply(header, abb_status::ok);
         start_stream(period_ms * 1e-3);
         return;
       }
-      case link::kStreamStop:
+      case MessageType::stream_stop:
         streaming_ = false;
         stream_timer_.cancel();
-        return reply(header, kAbbOk);
+        return reply(header, abb_status::ok);
       default:
-        return reply(header, kAbbUnknownType);
+        return reply(header, abb_status::unknown_type);
     }
   }
 
@@ -278,18 +291,20 @@ class Connection : public std::enable_shared_from_this<Connection> {
         payload.pose(sample.pose);
         payload.joints(sample.joints_deg);
         payload.u32(sample.flags);
-        enqueue(link::encode_frame(link::kPoseSample, sample_count_, kAbbOk, payload.data()));
+        enqueue(link::encode_frame(MessageType::pose_sample, sample_count_, abb_status::ok, payload.bytes()));
       }
       ++sample_count_;
       // Keep the nominal schedule so the rate holds on a loaded machine (late ticks catch up); only after a
       // long stall (the process was stopped) does the schedule restart instead of bursting.
       next_sample_world_s_ += stream_period_s_;
-      if (next_sample_world_s_ < now - kMaxStreamLagS) next_sample_world_s_ = now + stream_period_s_;
+      if (next_sample_world_s_ < now - kMaxStreamLagWallS * server_.clock.time_scale()) {
+        next_sample_world_s_ = now + stream_period_s_;
+      }
       schedule_sample();
     });
   }
 
-  void reply(const link::Header& request, std::int32_t status, const std::vector<std::uint8_t>& payload = {},
+  void reply(const link::FrameHeader& request, std::int32_t status, const std::vector<std::uint8_t>& payload = {},
              bool close_after = false) {
     auto frame = link::encode_frame(request.type, request.sequence, status, payload);
     if (close_after) {
@@ -335,8 +350,8 @@ class Connection : public std::enable_shared_from_this<Connection> {
   }
 
   AbbLinkServer::Impl& server_;
-  tcp::socket socket_;
-  Port port_;
+  StreamSocket socket_;
+  ScanlinkPort port_;
   std::array<std::uint8_t, link::kHeaderBytes> header_bytes_{};
   std::vector<std::uint8_t> payload_;
   std::deque<std::vector<std::uint8_t>> queue_;
@@ -366,25 +381,31 @@ void AbbLinkServer::Impl::open(tcp::acceptor& acceptor, std::uint16_t port, cons
   }
 }
 
-void AbbLinkServer::Impl::accept(tcp::acceptor& acceptor, Port port) {
+void AbbLinkServer::Impl::accept(tcp::acceptor& acceptor, ScanlinkPort port) {
   auto self = shared_from_this();
   acceptor.async_accept([this, self, &acceptor, port](const boost::system::error_code& error, tcp::socket socket) {
     if (error) {
       if (error == boost::asio::error::operation_aborted || stopped) return;
       return accept(acceptor, port);
     }
-    if (link_down.load()) {
-      boost::system::error_code ignored;
-      socket.close(ignored);
-      return accept(acceptor, port);
-    }
-    auto& slot = port == Port::kCommand ? command_connection : stream_connection;
-    // A second connection on a port replaces the first, which counts as a drop.
-    if (slot) slot->close();
-    slot = std::make_shared<Connection>(*this, std::move(socket), port);
-    slot->start();
+    boost::system::error_code ignored;
+    socket.set_option(tcp::no_delay(true), ignored);
+    serve(StreamSocket(std::move(socket)), port);
     accept(acceptor, port);
   });
+}
+
+void AbbLinkServer::Impl::serve(StreamSocket socket, ScanlinkPort port) {
+  if (link_down.load() || stopped) {
+    boost::system::error_code ignored;
+    socket.close(ignored);
+    return;
+  }
+  auto& slot = port == ScanlinkPort::command ? command_connection : stream_connection;
+  // A second connection on a port replaces the first, which counts as a drop.
+  if (slot) slot->close();
+  slot = std::make_shared<Connection>(*this, std::move(socket), port);
+  slot->start();
 }
 
 void AbbLinkServer::Impl::connection_closed(Connection* connection) {
@@ -405,9 +426,9 @@ void AbbLinkServer::Impl::poll_motion() {
         link::PayloadWriter payload;
         payload.time(done->controller_time_s);
         payload.pose(done->pose);
-        if (done->status == kAbbControllerError) payload.i32(done->rapid_error);
+        if (done->status == abb_status::controller_error) payload.i32(done->rapid_error);
         command_connection->send_unsolicited(
-            link::encode_frame(link::kMotionDone, done->sequence, done->status, payload.data()));
+            link::encode_frame(MessageType::motion_done, done->sequence, done->status, payload.bytes()));
       }
     }
     poll_motion();
@@ -423,18 +444,44 @@ AbbLinkServer::AbbLinkServer(SimulatedRobot& robot, const WorldClock& clock, con
   options.Check();
   if (clock.is_manual()) throw std::invalid_argument("abb link: the server needs a running world clock");
   impl_ = std::make_shared<Impl>(robot, clock, options);
-  impl_->open(impl_->command_acceptor, options.command_port, "command");
-  impl_->open(impl_->stream_acceptor, options.stream_port, "stream");
-  impl_->accept(impl_->command_acceptor, Port::kCommand);
-  impl_->accept(impl_->stream_acceptor, Port::kStream);
+  if (options.listen) {
+    impl_->open(impl_->command_acceptor, options.command_port, "command");
+    impl_->open(impl_->stream_acceptor, options.stream_port, "stream");
+    impl_->accept(impl_->command_acceptor, ScanlinkPort::command);
+    impl_->accept(impl_->stream_acceptor, ScanlinkPort::stream);
+  }
   impl_->poll_motion();
   impl_->thread = std::thread([impl = impl_] { impl->io.run(); });
 }
 
 AbbLinkServer::~AbbLinkServer() { stop(); }
 
-std::uint16_t AbbLinkServer::command_port() const { return impl_->command_acceptor.local_endpoint().port(); }
-std::uint16_t AbbLinkServer::stream_port() const { return impl_->stream_acceptor.local_endpoint().port(); }
+std::uint16_t AbbLinkServer::command_port() const {
+  return impl_->options.listen ? impl_->command_acceptor.local_endpoint().port() : 0;
+}
+std::uint16_t AbbLinkServer::stream_port() const {
+  return impl_->options.listen ? impl_->stream_acceptor.local_endpoint().port() : 0;
+}
+
+int AbbLinkServer::open_pipe(ScanlinkPort port) {
+  int ends[2];
+  if (::socketpair(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0, ends) != 0) {
+    throw std::runtime_error(std::string("abb link: cannot make a socket pair: ") + std::strerror(errno));
+  }
+  // The controller's end is served on the io thread, as an accepted connection is; the client may write at
+  // once (the bytes wait in the pair's buffer).
+  boost::asio::post(impl_->io, [impl = impl_, fd = ends[0], port] {
+    boost::system::error_code error;
+    StreamSocket socket(impl->io);
+    socket.assign(boost::asio::generic::stream_protocol(AF_UNIX, 0), fd, error);
+    if (error) {
+      ::close(fd);
+      return;
+    }
+    impl->serve(std::move(socket), port);
+  });
+  return ends[1];
+}
 
 void AbbLinkServer::stop() {
   if (!impl_ || !impl_->thread.joinable()) return;

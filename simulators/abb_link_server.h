@@ -1,19 +1,23 @@
 #pragma once
 // The simulated IRC5 controller's side of the ABB link (abb-link.md): the command port (motion task) and the
 // stream port (background task) on loopback, served by one io_context thread, with the SimulatedRobot behind
-// them. Faults: dropped links, a link that refuses service, delayed and missing replies; robot-side faults
+// them. The same sessions serve in-process pipes (open_pipe()): the "simulated" robot is drivers/abb's
+// AbbRobot over such a pipe, so both transports meet one simulated controller. Faults: dropped links, a link that refuses service, delayed and missing replies; robot-side faults
 // (unreachable targets, motors off, controller errors) are set on the robot.
 
 #include <cstdint>
 #include <memory>
 #include <string>
 
+#include "drivers/abb/scanlink_transport.h"
 #include "simulators/simulated_robot.h"
 #include "simulators/world_clock.h"
 
 namespace scancell::simulators {
 
 struct AbbLinkServerOptions {
+  // Whether to listen on the TCP ports at all (false: in-process pipes only, open_pipe()).
+  bool listen = true;
   // Address to listen on; loopback unless told otherwise.
   std::string address = "127.0.0.1";
   // Command port (abb-link.md: 5000) and stream port (5001); 0 = any free port.
@@ -27,15 +31,21 @@ struct AbbLinkServerOptions {
 
 class AbbLinkServer {
  public:
-  // Binds both ports and starts serving on its own thread. Throws std::runtime_error naming the port when
+  // Binds both ports (when `listen`) and starts serving on its own thread. Throws std::runtime_error naming the port when
   // a bind fails, std::invalid_argument for a manual clock (the stream needs a clock that runs).
   AbbLinkServer(SimulatedRobot& robot, const WorldClock& clock, const AbbLinkServerOptions& options);
   ~AbbLinkServer();
   AbbLinkServer(const AbbLinkServer&) = delete;
   AbbLinkServer& operator=(const AbbLinkServer&) = delete;
 
+  // The bound TCP ports (0 when not listening).
   std::uint16_t command_port() const;
   std::uint16_t stream_port() const;
+  // A new client connection on `port` without TCP: one end of an AF_UNIX socket pair, returned (the caller
+  // owns the descriptor), whose other end this controller serves as it serves an accepted connection (the
+  // reply faults and drop_links() included; while the link is down it is closed at once, as an accepted one
+  // is). Throws std::runtime_error when no socket pair can be made.
+  int open_pipe(drivers::abb::ScanlinkPort port);
   // Closes both connections and stops the thread (also done by the destructor).
   void stop();
 

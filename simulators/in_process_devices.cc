@@ -1,12 +1,17 @@
 #include "simulators/in_process_devices.h"
 
+#include <algorithm>
+#include <cmath>
 #include <stdexcept>
 
 #include <nlohmann/json.hpp>
 
+#include "drivers/abb/abb_robot.h"
 #include "drivers/modbus/modbus_axis.h"
 #include "drivers/settings_reader.h"
+#include "simulators/abb_link_server.h"
 #include "simulators/in_memory_register_bus.h"
+#include "simulators/in_process_scanlink_transport.h"
 #include "simulators/in_process_link.h"
 
 namespace scancell::simulators {
@@ -143,10 +148,13 @@ void InProcessCameraOptions::Check() const {
 InProcessCell::InProcessCell(const SceneConfig& scene, double time_scale)
     : clock_(time_scale),
       world_(std::make_unique<World>(scene, clock_)),
-      robot_link_(std::make_unique<InProcessLink>("robot")),
       turntable_link_(std::make_unique<InProcessLink>("turntable")),
       stage_link_(std::make_unique<InProcessLink>("stage")),
-      camera_link_(std::make_unique<InProcessLink>("camera")) {}
+      camera_link_(std::make_unique<InProcessLink>("camera")) {
+  AbbLinkServerOptions controller;
+  controller.listen = false;
+  controller_ = std::make_unique<AbbLinkServer>(world_->robot(), clock_, controller);
+}
 
 InProcessCell::~InProcessCell() = default;
 
@@ -165,7 +173,17 @@ double InProcessCell::world_time_s(double host_s) const {
 
 std::unique_ptr<drivers::Robot> InProcessCell::make_robot(const std::string& name, const InProcessRobotOptions& options) {
   options.Check();
-  return make_in_process_robot(name, shared_from_this(), *robot_link_, options);
+  drivers::abb::AbbRobotOptions abb;
+  abb.max_speed_mm_s = options.max_speed_mm_s;
+  abb.history_samples = options.history_samples;
+  // The controller's clock runs on the world clock: against the host it drifts by 1/time_scale − 1 (−90 % at
+  // a time scale of 10). The mapper must accept that drift (as clock_max_drift_ppm does for scancell-sim in
+  // config/simulated-cell.json), or every stamp falls back to its receive time.
+  const double drift_ppm = std::abs(1.0 / clock_.time_scale() - 1.0) * 1e6;
+  abb.clock.max_drift_ppm = std::clamp(drift_ppm * 1.05 + 1000.0, abb.clock.max_drift_ppm, 999999.0);
+  // The real driver over in-process pipes to the simulated controller; the transport keeps the cell alive.
+  return std::make_unique<drivers::abb::AbbRobot>(
+      name, abb, std::make_unique<InProcessScanlinkTransport>(*controller_, shared_from_this()));
 }
 
 namespace {
@@ -232,20 +250,35 @@ double parameter(const nlohmann::json& parameters, const char* key, double fallb
 
 }  // namespace
 
+std::string InProcessCell::apply_robot_fault(const std::string& kind, const nlohmann::json& parameters) {
+  // The link faults are the simulated controller's own (its sessions serve the driver's pipes as they serve
+  // TCP): a dropped link stops a running move without MOTION_DONE (abb-link.md).
+  if (kind == "drop_link") controller_->drop_links();
+  else if (kind == "link_down") controller_->set_link_down(true);
+  else if (kind == "link_up") controller_->set_link_down(false);
+  else if (kind == "reply_delay") controller_->set_reply_delay_ms(parameter(parameters, "ms", 500));
+  else if (kind == "drop_replies") controller_->drop_next_replies(static_cast<int>(parameter(parameters, "count", 1)));
+  else if (kind == "unreachable_target") world_->robot().refuse_next_move_unreachable();
+  else if (kind == "motors_off") world_->robot().set_motors_on(false);
+  else if (kind == "motors_on") world_->robot().set_motors_on(true);
+  else if (kind == "controller_error") world_->robot().fail_next_move(static_cast<int>(parameter(parameters, "rapid_error", 50024)));
+  else return "robot fault '" + kind + "' unknown (drop_link, link_down, link_up, reply_delay, drop_replies, "
+              "unreachable_target, motors_off, motors_on, controller_error)";
+  return "";
+}
+
 std::string InProcessCell::apply_fault(const std::string& device, const std::string& kind, const nlohmann::json& parameters) {
   try {
     const double now = clock_.now_s();
-    InProcessLink* link = device == "robot"       ? robot_link_.get()
-                          : device == "turntable" ? turntable_link_.get()
+    if (device == "robot") return apply_robot_fault(kind, parameters);
+    InProcessLink* link = device == "turntable" ? turntable_link_.get()
                           : device == "stage"     ? stage_link_.get()
                           : device == "camera"    ? camera_link_.get()
                                                   : nullptr;
     if (!link) return "unknown device '" + device + "' (robot, turntable, stage, camera)";
     // The faults every link can have.
     if (kind == "drop_link" || kind == "link_down" || kind == "disappear") {
-      // The controller stops a move whose link dropped, without MOTION_DONE (abb-link.md); a Modbus drive
-      // does not notice a dropped TCP link and keeps going.
-      if (device == "robot" && world_->robot().moving(now)) world_->robot().drop(now);
+      // A Modbus drive does not notice a dropped TCP link and keeps going.
       if (kind == "drop_link") {
         link->drop();
       } else {
@@ -263,16 +296,6 @@ std::string InProcessCell::apply_fault(const std::string& device, const std::str
     }
     if (kind == "drop_replies") {
       link->drop_next_replies(static_cast<int>(parameter(parameters, "count", 1)));
-      return "";
-    }
-    if (device == "robot") {
-      SimulatedRobot& robot = world_->robot();
-      if (kind == "unreachable_target") robot.refuse_next_move_unreachable();
-      else if (kind == "motors_off") robot.set_motors_on(false);
-      else if (kind == "motors_on") robot.set_motors_on(true);
-      else if (kind == "controller_error") robot.fail_next_move(static_cast<int>(parameter(parameters, "rapid_error", 50024)));
-      else return "robot fault '" + kind + "' unknown (drop_link, link_down, link_up, reply_delay, drop_replies, "
-                  "unreachable_target, motors_off, motors_on, controller_error)";
       return "";
     }
     if (device == "turntable" || device == "stage") {

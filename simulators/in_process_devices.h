@@ -3,17 +3,17 @@
 // axis.h) over a World on a running (scaled) clock, for unit tests and for a scancelld that runs a whole
 // simulated cell in one process (driver "simulated" in config, see config/README.md).
 //
-// The turntable and the stage are the real driver, drivers/modbus' ModbusAxis, over an in-memory register
-// bus onto the world's simulated drives (in_memory_register_bus.h). The others keep the real drivers'
-// semantics against scancell-sim, so a job cannot tell them apart:
-//  - robot (as drivers/abb): a move is answered at once (refusals with the controller's status as the code)
-//    and waited for; stop(); GET_POSE; the pose stream at the requested world period into a bounded
-//    history, stamped on the host's monotonic clock; status flags and the last move's status;
+// The robot, the turntable and the stage are the real drivers over in-memory transports: drivers/abb's
+// AbbRobot over in-process pipes to the simulated controller (an AbbLinkServer that does not listen on TCP,
+// in_process_scanlink_transport.h), drivers/modbus' ModbusAxis over an in-memory register bus onto the
+// world's simulated drives (in_memory_register_bus.h). The camera keeps the real driver's semantics against
+// scancell-sim, so a job cannot tell them apart:
 //  - camera (as drivers/aravis): configure with read-back and warnings, software trigger and free run into
 //    a bounded queue, frames rendered by the world at their mid-exposure time, the laser and light outputs,
 //    frame counters.
 // Host times: a world time t is host time host_time_s(t) = the steady-clock instant the world clock reaches
-// t. Controller and camera clocks keep their own offset and drift (the world's), as on the real links.
+// t. Controller and camera clocks keep their own offset and drift (the world's), as on the real links; the
+// robot's driver maps the controller's clock with its ClockMapper, as over TCP.
 //
 // Faults (InProcessCell::apply_fault, the vocabulary of scancell-sim where it applies, simulators/README.md):
 //  robot, turntable, stage, camera: drop_link, link_down / link_up, reply_delay (ms), drop_replies (count);
@@ -22,9 +22,10 @@
 //  camera: disappear / reappear (the same as link_down + drop / link_up), packet_loss (ratio per packet).
 // A dropped link ends what waits on it at once with DeviceError(link_lost) (a running robot move is stopped
 // by the controller, without MOTION_DONE, as abb-link.md says; an axis drive keeps going, as a Modbus drive
-// does, until the driver's quick stop gets through). Robot and camera then stay in `fault` until connect()
-// (the daemon's supervisor reconnects); an axis reopens its link at the next request, as the Modbus driver
-// does, and quick-stops a move it abandoned before anything else.
+// does, until the driver's quick stop gets through). The robot then reconnects in the background (as
+// drivers/abb does), the camera stays in `fault` until connect() (the daemon's supervisor reconnects); an
+// axis reopens its link at the next request, as the Modbus driver does, and quick-stops a move it abandoned
+// before anything else.
 
 #include <cstdint>
 #include <memory>
@@ -44,7 +45,9 @@
 namespace scancell::simulators {
 
 class InProcessLink;
+class AbbLinkServer;
 
+// The simulated robot's own keys, handed to AbbRobotOptions (the rest are the abb driver's defaults).
 struct InProcessRobotOptions {
   // The driver's own limits, checked before the controller sees a move (as drivers/abb).
   double max_speed_mm_s = 500.0;
@@ -99,10 +102,13 @@ class InProcessCell : public std::enable_shared_from_this<InProcessCell> {
  private:
   InProcessCell(const SceneConfig& scene, double time_scale);
   std::unique_ptr<drivers::Axis> make_axis(const std::string& name, bool turntable, const InProcessAxisOptions& options);
+  // Within apply_fault()'s try (it may throw std::invalid_argument for a bad parameter).
+  std::string apply_robot_fault(const std::string& kind, const nlohmann::json& parameters);
 
   WorldClock clock_;
   std::unique_ptr<World> world_;
-  std::unique_ptr<InProcessLink> robot_link_, turntable_link_, stage_link_, camera_link_;
+  std::unique_ptr<InProcessLink> turntable_link_, stage_link_, camera_link_;
+  std::unique_ptr<AbbLinkServer> controller_;  // the robot's controller, pipes only; destroyed before the world
 };
 
 // Adds the driver "simulated" for the camera, the robot and both axes. All devices made through one

@@ -59,8 +59,6 @@ class InProcessLink {
   std::uint64_t packet_loss_seed_ = 1;
 };
 
-std::unique_ptr<drivers::Robot> make_in_process_robot(const std::string& name, std::shared_ptr<InProcessCell> cell,
-                                                      InProcessLink& link, const InProcessRobotOptions& options);
 std::unique_ptr<drivers::Camera> make_in_process_camera(const std::string& name, std::shared_ptr<InProcessCell> cell,
                                                         InProcessLink& link, const InProcessCameraOptions& options);
 

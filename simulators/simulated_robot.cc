@@ -124,7 +124,7 @@ std::int32_t SimulatedRobot::end_status_locked(const Motion& motion) const {
   if (motion.total > 0.0 && motion.fail_fraction <= motion.profile.end_position() / motion.total) {
     return motion.fail_status;
   }
-  return motion.profile.stopped() ? kAbbStopped : kAbbOk;
+  return motion.profile.stopped() ? abb_status::stopped : abb_status::ok;
 }
 
 void SimulatedRobot::advance_locked(double world_s) {
@@ -136,9 +136,9 @@ void SimulatedRobot::advance_locked(double world_s) {
     rest_joints_ = joints_at_locked(motion, fraction);
     rest_error_ = motion.error_from + fraction * (motion.error_to - motion.error_from);
     const std::int32_t status = end_status_locked(motion);
-    in_position_ = status == kAbbOk;
-    error_flag_ = status == kAbbControllerError;
-    if (status != kAbbOk) last_move_status_ = status;
+    in_position_ = status == abb_status::ok;
+    error_flag_ = status == abb_status::controller_error;
+    if (status != abb_status::ok) last_move_status_ = status;
   }
   while (history_.size() > 1 && history_.front().ended && end_time_locked(history_.front()) < world_s - kHistoryS) {
     history_.pop_front();
@@ -186,48 +186,47 @@ Isometry3 SimulatedRobot::true_base_from_flange(double world_s) {
 }
 
 std::uint32_t SimulatedRobot::flags_locked(double world_s) {
-  std::uint32_t flags = 0;
-  if (motors_on_) flags |= kFlagMotorsOn;
-  if (automatic_) flags |= kFlagAutomatic;
-  const bool is_moving = !history_.empty() && !history_.back().ended && end_time_locked(history_.back()) > world_s;
-  if (is_moving) flags |= kFlagMoving;
-  if (!is_moving && in_position_) flags |= kFlagInPosition;
-  if (error_flag_) flags |= kFlagError;
-  return flags;
+  drivers::RobotFlags flags;
+  flags.motors_on = motors_on_;
+  flags.automatic = automatic_;
+  flags.moving = !history_.empty() && !history_.back().ended && end_time_locked(history_.back()) > world_s;
+  flags.in_position = !flags.moving && in_position_;
+  flags.error = error_flag_;
+  return flags.bits();
 }
 
 std::int32_t SimulatedRobot::accept_locked(Motion motion) {
   // An injected controller error stops the move halfway (unless it fails earlier on its own).
   if (fail_next_rapid_error_ != 0 && motion.fail_fraction > 0.5) {
     motion.fail_fraction = 0.5;
-    motion.fail_status = kAbbControllerError;
+    motion.fail_status = abb_status::controller_error;
     motion.fail_rapid_error = fail_next_rapid_error_;
     fail_next_rapid_error_ = 0;
   }
   motion.error_from = rest_error_;
   motion.error_to = draw_error_locked();
   // An accepted move resets the last move status and the error flag (abb-link.md).
-  last_move_status_ = kAbbOk;
+  last_move_status_ = abb_status::ok;
   error_flag_ = false;
   in_position_ = false;
   history_.push_back(std::move(motion));
-  return kAbbOk;
+  return abb_status::ok;
 }
 
 std::int32_t SimulatedRobot::start_linear(const Isometry3& target, double speed_mm_s, std::uint32_t sequence,
                                           double world_s) {
   std::lock_guard lock(mutex_);
   advance_locked(world_s);
-  if (!history_.empty() && !history_.back().ended) return kAbbBusy;
-  if (!motors_on_ || !automatic_) return kAbbMotorsOff;
-  if (speed_mm_s > options_.max_speed_mm_s) return kAbbOutsideLimits;
+  if (!history_.empty() && !history_.back().ended) return abb_status::busy;
+  if (!motors_on_ || !automatic_) return abb_status::motors_off;
+  if (speed_mm_s > options_.max_speed_mm_s) return abb_status::outside_limits;
   if (refuse_next_unreachable_) {
     refuse_next_unreachable_ = false;
-    return kAbbUnreachable;
+    return abb_status::unreachable;
   }
   const auto target_ik = nominal_.inverse_nearest(target, rest_joints_);
-  if (target_ik.status == geometry::Irb4400Model::IkStatus::kUnreachable) return kAbbUnreachable;
-  if (target_ik.status == geometry::Irb4400Model::IkStatus::kOutsideLimits) return kAbbOutsideLimits;
+  if (target_ik.status == geometry::Irb4400Model::IkStatus::kUnreachable) return abb_status::unreachable;
+  if (target_ik.status == geometry::Irb4400Model::IkStatus::kOutsideLimits) return abb_status::outside_limits;
 
   Motion motion;
   motion.linear = true;
@@ -260,7 +259,7 @@ std::int32_t SimulatedRobot::start_linear(const Isometry3& target, double speed_
   motion.path_joints = std::move(plan.path_joints_deg);
   if (!plan.feasible) {
     motion.fail_fraction = plan.feasible_fraction;
-    motion.fail_status = kAbbUnreachable;
+    motion.fail_status = abb_status::unreachable;
   }
   // Pad an interrupted plan so the lookup by fraction stays in range (the move ends before it matters).
   while (static_cast<int>(motion.path_joints.size()) < count) motion.path_joints.push_back(motion.path_joints.back());
@@ -272,12 +271,12 @@ std::int32_t SimulatedRobot::start_joint(const JointsDeg& target_deg, double spe
                                          double world_s) {
   std::lock_guard lock(mutex_);
   advance_locked(world_s);
-  if (!history_.empty() && !history_.back().ended) return kAbbBusy;
-  if (!motors_on_ || !automatic_) return kAbbMotorsOff;
-  if (!nominal_.check_limits(target_deg).empty()) return kAbbOutsideLimits;
+  if (!history_.empty() && !history_.back().ended) return abb_status::busy;
+  if (!motors_on_ || !automatic_) return abb_status::motors_off;
+  if (!nominal_.check_limits(target_deg).empty()) return abb_status::outside_limits;
   if (refuse_next_unreachable_) {
     refuse_next_unreachable_ = false;
-    return kAbbUnreachable;
+    return abb_status::unreachable;
   }
   Motion motion;
   motion.linear = false;
@@ -334,7 +333,7 @@ std::optional<MotionDone> SimulatedRobot::take_motion_done(double world_s) {
   MotionDone done;
   done.sequence = motion.sequence;
   done.status = end_status_locked(motion);
-  done.rapid_error = done.status == kAbbControllerError ? motion.fail_rapid_error : 0;
+  done.rapid_error = done.status == abb_status::controller_error ? motion.fail_rapid_error : 0;
   done.controller_time_s = controller_time_s(end_time_locked(motion));
   done.pose = geometry::abb_pose_from_isometry(nominal_.forward(rest_joints_));
   return done;
@@ -347,7 +346,7 @@ std::optional<double> SimulatedRobot::motion_end_s(double world_s) {
   return end_time_locked(history_.back());
 }
 
-bool SimulatedRobot::moving(double world_s) { return (flags(world_s) & kFlagMoving) != 0; }
+bool SimulatedRobot::moving(double world_s) { return drivers::RobotFlags::from_bits(flags(world_s)).moving; }
 
 std::uint32_t SimulatedRobot::flags(double world_s) {
   std::lock_guard lock(mutex_);

@@ -14,6 +14,8 @@
 #include <random>
 #include <string>
 
+#include "drivers/abb/scanlink_protocol.h"
+#include "drivers/robot.h"
 #include "geometry/abb_pose.h"
 #include "geometry/rigid_transform.h"
 #include "geometry/irb4400_kinematics.h"
@@ -23,27 +25,9 @@ namespace scancell::simulators {
 
 using geometry::JointsDeg;
 
-// abb-link.md status codes.
-enum AbbStatus : std::int32_t {
-  kAbbOk = 0,
-  kAbbBadMessage = -1,
-  kAbbUnknownType = -2,
-  kAbbBusy = -3,
-  kAbbUnreachable = -4,
-  kAbbOutsideLimits = -5,
-  kAbbMotorsOff = -6,
-  kAbbStopped = -7,
-  kAbbControllerError = -8,
-};
-
-// abb-link.md flags of STATUS and POSE_SAMPLE.
-enum AbbFlag : std::uint32_t {
-  kFlagMotorsOn = 1u << 0,
-  kFlagAutomatic = 1u << 1,
-  kFlagMoving = 1u << 2,
-  kFlagInPosition = 1u << 3,
-  kFlagError = 1u << 4,
-};
+// The controller's status codes are the codec's (drivers/abb/scanlink_protocol.h), its flags
+// drivers::RobotFlags::bits().
+namespace abb_status = drivers::abb::status;
 
 struct RobotOptions {
   std::string robot_type = "IRB 4400/60";
@@ -87,13 +71,13 @@ struct RobotSample {
   double controller_time_s = 0.0;
   geometry::AbbPose pose;
   JointsDeg joints_deg{};
-  std::uint32_t flags = 0;
+  std::uint32_t flags = 0;  // drivers::RobotFlags::bits()
 };
 
 // A move that has ended (MOTION_DONE).
 struct MotionDone {
   std::uint32_t sequence = 0;
-  std::int32_t status = kAbbOk;
+  std::int32_t status = abb_status::ok;
   std::int32_t rapid_error = 0;  // with status −8
   double controller_time_s = 0.0;
   geometry::AbbPose pose;
@@ -157,7 +141,7 @@ class SimulatedRobot {
     std::vector<JointsDeg> path_joints;
     // Fraction at which the move fails (unreachable path part, or an injected error), or > 1.
     double fail_fraction = 2.0;
-    std::int32_t fail_status = kAbbOk;
+    std::int32_t fail_status = abb_status::ok;
     std::int32_t fail_rapid_error = 0;
     // Repeatability error (a small rigid offset of the true flange, as a 6-vector: rotation vector rad,
     // translation mm) at the start and at the end of the move; interpolated in between.
@@ -189,7 +173,7 @@ class SimulatedRobot {
   std::deque<Motion> history_;  // the last moves, the newest at the back
   bool motors_on_ = true;
   bool automatic_ = true;
-  std::int32_t last_move_status_ = kAbbOk;
+  std::int32_t last_move_status_ = abb_status::ok;
   bool in_position_ = true;
   bool error_flag_ = false;
   bool refuse_next_unreachable_ = false;

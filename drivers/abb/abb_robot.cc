@@ -20,28 +20,8 @@ constexpr std::size_t kUnclaimedMotionDoneLimit = 8;
 // How often the status is read while waiting for the robot to come to rest after a (re)connect.
 constexpr std::chrono::milliseconds kStillPollInterval{20};
 
-double read_controller_time(PayloadReader& reader) {
-  const double seconds = reader.u32();
-  const double microseconds = reader.u32();
-  return seconds + microseconds * 1e-6;
-}
-
 geometry::Isometry3 read_pose(PayloadReader& reader) {
-  geometry::AbbPose pose;
-  pose.x_mm = reader.f32();
-  pose.y_mm = reader.f32();
-  pose.z_mm = reader.f32();
-  pose.q1 = reader.f32();
-  pose.q2 = reader.f32();
-  pose.q3 = reader.f32();
-  pose.q4 = reader.f32();
-  return geometry::isometry_from_abb_pose(pose);  // throws std::invalid_argument on a bad quaternion
-}
-
-JointsDeg read_joints(PayloadReader& reader) {
-  JointsDeg joints{};
-  for (double& joint : joints) joint = reader.f32();
-  return joints;
+  return geometry::isometry_from_abb_pose(reader.pose());  // throws std::invalid_argument on a bad quaternion
 }
 
 }  // namespace
@@ -49,6 +29,10 @@ JointsDeg read_joints(PayloadReader& reader) {
 void AbbRobotOptions::Check() const {
   if (host.empty()) throw std::invalid_argument("'host' (the controller's address) is required");
   if (command_port == stream_port) throw std::invalid_argument("'command_port' and 'stream_port' must differ");
+  check_robot();
+}
+
+void AbbRobotOptions::check_robot() const {
   if (connect_timeout_ms < 1) throw std::invalid_argument("'connect_timeout_ms' must be >= 1");
   if (reconnect_initial_ms < 1 || reconnect_max_ms < reconnect_initial_ms) {
     throw std::invalid_argument("need 1 <= 'reconnect_initial_ms' <= 'reconnect_max_ms'");
@@ -90,14 +74,20 @@ AbbRobotOptions AbbRobotOptions::from_json(const nlohmann::json& settings) {
 }
 
 AbbRobot::AbbRobot(std::string name, AbbRobotOptions options)
+    : AbbRobot(std::move(name), options,
+               std::make_unique<TcpScanlinkTransport>((options.Check(), options.host), options.command_port,
+                                                      options.stream_port)) {}
+
+AbbRobot::AbbRobot(std::string name, AbbRobotOptions options, std::unique_ptr<ScanlinkTransport> transport)
     : Robot(std::move(name)),
-      options_((options.Check(), std::move(options))),
+      options_((options.check_robot(), std::move(options))),
+      transport_(transport ? std::move(transport) : throw std::invalid_argument("AbbRobot: no transport")),
       command_link_(
-          this->name(), "command port " + std::to_string(options_.command_port),
+          this->name(), *transport_, ScanlinkPort::command,
           [this](const Frame& frame, double receive_s) { on_frame(frame, receive_s); },
           [this](const std::string& why) { on_lost(why); }),
       stream_link_(
-          this->name(), "stream port " + std::to_string(options_.stream_port),
+          this->name(), *transport_, ScanlinkPort::stream,
           [this](const Frame& frame, double receive_s) { on_frame(frame, receive_s); },
           [this](const std::string& why) { on_lost(why); }),
       clock_(options_.clock) {
@@ -116,8 +106,8 @@ AbbRobot::~AbbRobot() {
 
 void AbbRobot::open_links(Deadline deadline) {
   // Called with connect_mutex_ held and mutex_ not held.
-  command_link_.open(options_.host, options_.command_port, deadline);
-  stream_link_.open(options_.host, options_.stream_port, deadline);
+  command_link_.open(deadline);
+  stream_link_.open(deadline);
   // After every (re)connect: PING first, then the state, before anything may move (abb-link.md).
   require_ok(command_link_.request(MessageType::ping, {}, deadline), "PING (command port)");
   require_ok(stream_link_.request(MessageType::ping, {}, deadline), "PING (stream port)");
@@ -127,7 +117,7 @@ void AbbRobot::open_links(Deadline deadline) {
   for (;;) {
     status_reply = command_link_.request(MessageType::status, {}, deadline);
     require_ok(status_reply, "STATUS");
-    if (status_reply.payload.size() != 8) {
+    if (status_reply.payload.size() != kStatusReplyBytes) {
       throw DeviceError(name(), DeviceErrorKind::protocol, "STATUS reply of " + std::to_string(status_reply.payload.size()) + " bytes");
     }
     PayloadReader reader(status_reply.payload);
@@ -140,7 +130,7 @@ void AbbRobot::open_links(Deadline deadline) {
   const Reply clock_reply = command_link_.request(MessageType::clock, {}, deadline);
   require_ok(clock_reply, "CLOCK");
   PayloadReader clock_reader(clock_reply.payload);
-  const double controller_time_s = read_controller_time(clock_reader);
+  const double controller_time_s = clock_reader.time();
   std::string info;
   {
     const Reply info_reply = command_link_.request(MessageType::info, {}, deadline);
@@ -318,9 +308,9 @@ void AbbRobot::on_frame(const Frame& frame, double receive_s) {
     if (type == MessageType::pose_sample) {
       if (frame.payload.size() != kPoseSampleBytes) return;
       RobotSample sample;
-      sample.controller_time_s = read_controller_time(reader);
+      sample.controller_time_s = reader.time();
       sample.base_from_flange = read_pose(reader);
-      sample.joints_deg = read_joints(reader);
+      sample.joints_deg = reader.joints();
       sample.flags = RobotFlags::from_bits(reader.u32());
       sample.sequence = frame.header.sequence;
       std::lock_guard lock(mutex_);
@@ -333,7 +323,7 @@ void AbbRobot::on_frame(const Frame& frame, double receive_s) {
       done.sequence = frame.header.sequence;
       done.end_status = frame.header.status;
       if (frame.payload.size() >= kMotionDoneBytes) {
-        done.end.controller_time_s = read_controller_time(reader);
+        done.end.controller_time_s = reader.time();
         done.end.base_from_flange = read_pose(reader);
         if (done.end_status == status::controller_error && reader.remaining() >= 4) done.rapid_error = reader.i32();
       }
@@ -372,7 +362,7 @@ std::string AbbRobot::info(Deadline deadline) {
 RobotStatus AbbRobot::status(Deadline deadline) {
   const Reply reply = command(MessageType::status, {}, deadline);
   require_ok(reply, "STATUS");
-  if (reply.payload.size() != 8) {
+  if (reply.payload.size() != kStatusReplyBytes) {
     throw DeviceError(name(), DeviceErrorKind::protocol, "STATUS reply of " + std::to_string(reply.payload.size()) + " bytes");
   }
   PayloadReader reader(reply.payload);
@@ -391,13 +381,13 @@ RobotSample AbbRobot::get_pose(Deadline deadline) {
   }
   PayloadReader reader(reply.payload);
   RobotSample sample;
-  sample.controller_time_s = read_controller_time(reader);
+  sample.controller_time_s = reader.time();
   try {
     sample.base_from_flange = read_pose(reader);
   } catch (const std::invalid_argument& error) {
     throw DeviceError(name(), DeviceErrorKind::protocol, std::string("GET_POSE: ") + error.what());
   }
-  sample.joints_deg = read_joints(reader);
+  sample.joints_deg = reader.joints();
   std::lock_guard lock(mutex_);
   sample.time_s = map_controller_time(sample.controller_time_s, reply.receive_s);
   return sample;
@@ -468,8 +458,7 @@ MoveId AbbRobot::move_linear(const geometry::Isometry3& base_from_flange, double
     }
   }
   PayloadWriter payload;
-  payload.f32(pose.x_mm).f32(pose.y_mm).f32(pose.z_mm).f32(pose.q1).f32(pose.q2).f32(pose.q3).f32(pose.q4);
-  payload.f32(speed_mm_s);
+  payload.pose(pose).f32(speed_mm_s);
   return start_move(MessageType::move_l, payload.bytes(), deadline);
 }
 

@@ -1,5 +1,7 @@
 #pragma once
-// The ABB robot through scanlink (abb-link.md): the client side of the RAPID modules in rapid/.
+// The ABB robot through scanlink (abb-link.md): the client side of the RAPID modules in rapid/, over a
+// transport (scanlink_transport.h): TCP to the controller, or the simulated controller's in-process pipe
+// (driver "simulated"), so both run this one driver.
 // Command port: INFO, STATUS, GET_POSE, CLOCK, moves (answered at once, completed by MOTION_DONE).
 // Stream port: STOP (so a stop gets through while the command port is busy) and the pose stream, whose
 // controller times are mapped to the host's monotonic clock by a ClockMapper.
@@ -20,6 +22,7 @@
 #include <nlohmann/json_fwd.hpp>
 
 #include "drivers/abb/scanlink_connection.h"
+#include "drivers/abb/scanlink_transport.h"
 #include "drivers/clock_mapper.h"
 #include "drivers/robot.h"
 
@@ -27,6 +30,7 @@ namespace scancell::drivers::abb {
 
 // The driver's settings: the keys of devices.robot when driver = "abb" (config/README.md).
 struct AbbRobotOptions {
+  // The link (TcpScanlinkTransport); not used by a robot made over another transport.
   std::string host;                       // controller address (required)
   std::uint16_t command_port = 5000;
   std::uint16_t stream_port = 5001;
@@ -42,13 +46,18 @@ struct AbbRobotOptions {
   ClockMapperOptions clock;
 
   void Check() const;  // throws std::invalid_argument naming the field
+  // Check() without the link's fields (host, ports): what a robot over another transport needs.
+  void check_robot() const;
   // Reads the keys above (snake case, "workspace_min_mm": [x, y, z]); unknown keys are refused.
   static AbbRobotOptions from_json(const nlohmann::json& settings);
 };
 
 class AbbRobot final : public Robot {
  public:
+  // Over TCP, to the host and ports of `options`.
   AbbRobot(std::string name, AbbRobotOptions options);
+  // Over `transport` (the link fields of `options` are not used).
+  AbbRobot(std::string name, AbbRobotOptions options, std::unique_ptr<ScanlinkTransport> transport);
   ~AbbRobot() override;
 
   void connect(Deadline deadline) override;
@@ -97,6 +106,7 @@ class AbbRobot final : public Robot {
   double stamp_locked(const RobotSample& sample) const;  // with mutex_ held
 
   AbbRobotOptions options_;
+  std::unique_ptr<ScanlinkTransport> transport_;  // before the links, which use it
   ScanlinkConnection command_link_;
   ScanlinkConnection stream_link_;
 

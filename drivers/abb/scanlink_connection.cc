@@ -1,12 +1,7 @@
 #include "drivers/abb/scanlink_connection.h"
 
-#include <arpa/inet.h>
-#include <fcntl.h>
-#include <netdb.h>
-#include <netinet/in.h>
-#include <netinet/tcp.h>
-#include <poll.h>
 #include <sys/socket.h>
+#include <sys/time.h>
 #include <unistd.h>
 
 #include <cerrno>
@@ -35,73 +30,18 @@ bool read_exactly(int fd, std::uint8_t* data, std::size_t size) {
   return true;
 }
 
-int milliseconds_until(Deadline deadline) {
-  const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - HostClock::now()).count();
-  return left <= 0 ? 0 : static_cast<int>(std::min<long long>(left, 1 << 30));
-}
-
 }  // namespace
 
-ScanlinkConnection::ScanlinkConnection(std::string device, std::string label, UnsolicitedHandler on_frame,
-                                       LostHandler on_lost)
-    : device_(std::move(device)), label_(std::move(label)), on_frame_(std::move(on_frame)),
-      on_lost_(std::move(on_lost)) {}
+ScanlinkConnection::ScanlinkConnection(std::string device, ScanlinkTransport& transport, ScanlinkPort port,
+                                       UnsolicitedHandler on_frame, LostHandler on_lost)
+    : device_(std::move(device)), transport_(transport), port_(port), label_(transport.label(port)),
+      on_frame_(std::move(on_frame)), on_lost_(std::move(on_lost)) {}
 
 ScanlinkConnection::~ScanlinkConnection() { close(); }
 
-void ScanlinkConnection::open(const std::string& host, std::uint16_t port, Deadline deadline) {
+void ScanlinkConnection::open(Deadline deadline) {
   close();
-  addrinfo hints{};
-  hints.ai_family = AF_UNSPEC;
-  hints.ai_socktype = SOCK_STREAM;
-  addrinfo* addresses = nullptr;
-  const std::string service = std::to_string(port);
-  if (const int rc = ::getaddrinfo(host.c_str(), service.c_str(), &hints, &addresses); rc != 0) {
-    throw DeviceError(device_, DeviceErrorKind::link_lost,
-                      label_ + ": cannot resolve '" + host + "': " + ::gai_strerror(rc));
-  }
-  std::string failure = "no address";
-  int fd = -1;
-  bool timed_out = false;
-  for (addrinfo* address = addresses; address && fd < 0; address = address->ai_next) {
-    fd = ::socket(address->ai_family, address->ai_socktype | SOCK_CLOEXEC | SOCK_NONBLOCK, address->ai_protocol);
-    if (fd < 0) {
-      failure = std::strerror(errno);
-      continue;
-    }
-    int rc = ::connect(fd, address->ai_addr, address->ai_addrlen);
-    if (rc != 0 && errno == EINPROGRESS) {
-      pollfd waiting{fd, POLLOUT, 0};
-      rc = ::poll(&waiting, 1, milliseconds_until(deadline));
-      if (rc == 0) {
-        timed_out = true;
-        failure = "no answer";
-        rc = -1;
-      } else if (rc > 0) {
-        int error = 0;
-        socklen_t length = sizeof error;
-        ::getsockopt(fd, SOL_SOCKET, SO_ERROR, &error, &length);
-        rc = error == 0 ? 0 : -1;
-        if (error != 0) failure = std::strerror(error);
-      } else {
-        failure = std::strerror(errno);
-      }
-    } else if (rc != 0) {
-      failure = std::strerror(errno);
-    }
-    if (rc != 0) {
-      ::close(fd);
-      fd = -1;
-    }
-  }
-  ::freeaddrinfo(addresses);
-  if (fd < 0) {
-    throw DeviceError(device_, timed_out ? DeviceErrorKind::timeout : DeviceErrorKind::link_lost,
-                      label_ + ": cannot connect to " + host + ":" + service + ": " + failure);
-  }
-  ::fcntl(fd, F_SETFL, ::fcntl(fd, F_GETFL) & ~O_NONBLOCK);
-  const int one = 1;
-  ::setsockopt(fd, IPPROTO_TCP, TCP_NODELAY, &one, sizeof one);
+  const int fd = transport_.open(port_, device_, deadline);
   // A send that cannot go out within this is a dead link (frames are tiny; the kernel buffer takes them).
   timeval send_timeout{2, 0};
   ::setsockopt(fd, SOL_SOCKET, SO_SNDTIMEO, &send_timeout, sizeof send_timeout);
@@ -160,7 +100,7 @@ void ScanlinkConnection::read_loop(int fd) {
     }
     Frame frame;
     frame.header = decode_header(header_bytes);
-    if (frame.header.length < kMinLength || frame.header.length > kMaxLength) {
+    if (!length_allowed(frame.header.length)) {
       why = "frame length " + std::to_string(frame.header.length) + " outside 12..1020";
       break;
     }

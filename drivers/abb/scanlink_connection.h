@@ -1,5 +1,6 @@
 #pragma once
-// One scanlink TCP connection (abb-link.md): requests matched to replies by sequence number with a
+// One scanlink connection (abb-link.md) over a stream its transport opened (scanlink_transport.h: TCP, or
+// the simulated controller's in-process pipe): requests matched to replies by sequence number with a
 // deadline each, and the frames the controller sends on its own (POSE_SAMPLE, MOTION_DONE) handed to a
 // callback with their receive time. A reader thread per connection; plain POSIX sockets rather than Asio
 // because every caller is a device or job thread that blocks on a deadline anyway, and a reader thread
@@ -15,6 +16,7 @@
 #include <vector>
 
 #include "drivers/abb/scanlink_protocol.h"
+#include "drivers/abb/scanlink_transport.h"
 #include "drivers/host_clock.h"
 
 namespace scancell::drivers::abb {
@@ -33,15 +35,16 @@ class ScanlinkConnection {
   // breaks the protocol); not called for close().
   using LostHandler = std::function<void(const std::string& why)>;
 
-  // `device` names the device in errors, `label` the port ("command port 5000").
-  ScanlinkConnection(std::string device, std::string label, UnsolicitedHandler on_frame, LostHandler on_lost);
+  // `device` names the device in errors; `transport` (which must outlive the connection) opens `port`.
+  ScanlinkConnection(std::string device, ScanlinkTransport& transport, ScanlinkPort port, UnsolicitedHandler on_frame,
+                     LostHandler on_lost);
   ~ScanlinkConnection();
   ScanlinkConnection(const ScanlinkConnection&) = delete;
   ScanlinkConnection& operator=(const ScanlinkConnection&) = delete;
 
   // Connects within the deadline; throws DeviceError(link_lost) when refused or unreachable,
   // (timeout) when the deadline passes. Closes a previous connection first.
-  void open(const std::string& host, std::uint16_t port, Deadline deadline);
+  void open(Deadline deadline);
   void close();
   bool is_open() const;
 
@@ -61,6 +64,8 @@ class ScanlinkConnection {
   void fail_pending(const std::string& why);
 
   std::string device_;
+  ScanlinkTransport& transport_;
+  ScanlinkPort port_;
   std::string label_;
   UnsolicitedHandler on_frame_;
   LostHandler on_lost_;

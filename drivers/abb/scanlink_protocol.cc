@@ -1,7 +1,7 @@
 #include "drivers/abb/scanlink_protocol.h"
 
 #include <bit>
-#include <cstring>
+#include <cmath>
 #include <stdexcept>
 
 namespace scancell::drivers::abb {
@@ -72,13 +72,63 @@ PayloadWriter& PayloadWriter::u32(std::uint32_t value) {
 }
 PayloadWriter& PayloadWriter::i32(std::int32_t value) { return u32(static_cast<std::uint32_t>(value)); }
 
+PayloadWriter& PayloadWriter::text(const std::string& value) {
+  bytes_.insert(bytes_.end(), value.begin(), value.end());
+  return *this;
+}
+
+PayloadWriter& PayloadWriter::time(double seconds) {
+  double whole = std::floor(seconds);
+  double micro = std::round((seconds - whole) * 1e6);
+  if (micro >= 1e6) {
+    whole += 1.0;
+    micro -= 1e6;
+  }
+  u32(static_cast<std::uint32_t>(whole));
+  return u32(static_cast<std::uint32_t>(micro));
+}
+
+PayloadWriter& PayloadWriter::pose(const geometry::AbbPose& pose) {
+  for (double value : {pose.x_mm, pose.y_mm, pose.z_mm, pose.q1, pose.q2, pose.q3, pose.q4}) f32(value);
+  return *this;
+}
+
+PayloadWriter& PayloadWriter::joints(const std::array<double, 6>& joints_deg) {
+  for (double value : joints_deg) f32(value);
+  return *this;
+}
+
 double PayloadReader::f32() { return std::bit_cast<float>(u32()); }
 std::uint32_t PayloadReader::u32() {
   if (remaining() < 4) throw std::out_of_range("scanlink payload too short");
-  const std::uint32_t value = get_u32(bytes_.data() + offset_);
+  const std::uint32_t value = get_u32(data_ + offset_);
   offset_ += 4;
   return value;
 }
 std::int32_t PayloadReader::i32() { return static_cast<std::int32_t>(u32()); }
+
+double PayloadReader::time() {
+  const double seconds = u32();
+  const double microseconds = u32();
+  return seconds + microseconds * 1e-6;
+}
+
+geometry::AbbPose PayloadReader::pose() {
+  geometry::AbbPose pose;
+  pose.x_mm = f32();
+  pose.y_mm = f32();
+  pose.z_mm = f32();
+  pose.q1 = f32();
+  pose.q2 = f32();
+  pose.q3 = f32();
+  pose.q4 = f32();
+  return pose;
+}
+
+std::array<double, 6> PayloadReader::joints() {
+  std::array<double, 6> joints{};
+  for (double& joint : joints) joint = f32();
+  return joints;
+}
 
 }  // namespace scancell::drivers::abb

@@ -224,7 +224,7 @@ TEST_F(SimulatedCellJobs, CancelStopsTheRobotAtOnce) {
   // The controller's deceleration from 150 mm/s at 2000 mm/s² takes 75 ms of world time, 7.5 ms here.
   EXPECT_LT(stop_ms, 100.0);
   EXPECT_EQ(wait_finished(id).state, "cancelled");
-  EXPECT_EQ(cell->world().robot().last_move_status(), simulators::kAbbStopped);
+  EXPECT_EQ(cell->world().robot().last_move_status(), simulators::abb_status::stopped);
 }
 
 TEST_F(SimulatedCellJobs, CancelStopsTheTableAtOnce) {
@@ -294,7 +294,9 @@ TEST_P(DeviceDropDuringAJob, FailsNamingTheDeviceStopsTheRobotAndTheNextJobWorks
     EXPECT_TRUE(wait_for([&] { return !stage_running(); }, 1s));
   }
   const std::string state_after = devices.status()[device]["state"];
-  EXPECT_TRUE(state_after == "fault" || state_after == "disconnected") << devices.status().dump();
+  // The robot's driver (drivers/abb) reconnects in the background: it shows "connecting" meanwhile.
+  EXPECT_TRUE(state_after == "fault" || state_after == "disconnected" || (device == "robot" && state_after == "connecting"))
+      << devices.status().dump();
 
   // The device comes back; the supervisor reconnects it; the next job works.
   ASSERT_EQ(cell->apply_fault(device, drop.kind == std::string("disappear") ? "reappear" : "link_up"), "");

@@ -5,12 +5,13 @@
 #include <thread>
 
 #include "abb_link_test_client.h"
-#include "simulators/abb_link_protocol.h"
+#include "drivers/abb/scanlink_protocol.h"
+#include "drivers/robot.h"
 
 namespace scancell::simulators {
 namespace {
 
-namespace link = abb_link;
+namespace link = drivers::abb;
 using testing::AbbLinkTestClient;
 using testing::Frame;
 
@@ -37,11 +38,11 @@ std::vector<std::uint8_t> move_l_payload(const geometry::AbbPose& pose, double s
   link::PayloadWriter payload;
   payload.pose(pose);
   payload.f32(speed_mm_s);
-  return payload.data();
+  return payload.bytes();
 }
 
 geometry::AbbPose current_pose(AbbLinkTestClient& client) {
-  const auto reply = client.request(link::kGetPose, 99);
+  const auto reply = client.request(link::MessageType::get_pose, 99);
   EXPECT_TRUE(reply.has_value());
   EXPECT_EQ(reply->payload.size(), 60u);
   link::PayloadReader reader(reply->payload.data(), reply->payload.size());
@@ -52,15 +53,15 @@ geometry::AbbPose current_pose(AbbLinkTestClient& client) {
 TEST(AbbLinkServer, AnswersPingInfoPoseStatusAndClock) {
   Cell cell;
   AbbLinkTestClient client(cell.server.command_port());
-  const auto ping = client.request(link::kPing, 1);
+  const auto ping = client.request(link::MessageType::ping, 1);
   ASSERT_TRUE(ping.has_value());
   EXPECT_EQ(ping->header.status, 0);
   EXPECT_EQ(ping->header.length, 12u);
-  const auto info = client.request(link::kInfo, 2);
+  const auto info = client.request(link::MessageType::info, 2);
   ASSERT_TRUE(info.has_value());
   const std::string text(info->payload.begin(), info->payload.end());
   EXPECT_EQ(text.rfind("robot_type=IRB 4400/60;serial=", 0), 0u) << text;
-  const auto pose = client.request(link::kGetPose, 3);
+  const auto pose = client.request(link::MessageType::get_pose, 3);
   ASSERT_TRUE(pose.has_value());
   link::PayloadReader reader(pose->payload.data(), pose->payload.size());
   const double time = reader.time();
@@ -71,12 +72,15 @@ TEST(AbbLinkServer, AnswersPingInfoPoseStatusAndClock) {
   EXPECT_NEAR(flange.z_mm, expected.z_mm, 1e-3);
   const auto joints = reader.joints();
   EXPECT_NEAR(joints[4], 30.0, 1e-5);
-  const auto status = client.request(link::kStatus, 4);
+  const auto status = client.request(link::MessageType::status, 4);
   ASSERT_TRUE(status.has_value());
   link::PayloadReader status_reader(status->payload.data(), status->payload.size());
-  EXPECT_EQ(status_reader.u32(), kFlagMotorsOn | kFlagAutomatic | kFlagInPosition);
+  {
+    const drivers::RobotFlags flags = drivers::RobotFlags::from_bits(status_reader.u32());
+    EXPECT_TRUE(flags.motors_on && flags.automatic && flags.in_position && !flags.moving && !flags.error);
+  }
   EXPECT_EQ(status_reader.i32(), 0);
-  const auto clock = client.request(link::kClock, 5);
+  const auto clock = client.request(link::MessageType::clock, 5);
   ASSERT_TRUE(clock.has_value());
   EXPECT_EQ(clock->payload.size(), 8u);
 }
@@ -87,25 +91,25 @@ TEST(AbbLinkServer, MoveWithPoseStreamAt250HzAndMonotonicControllerTime) {
   AbbLinkTestClient stream(cell.server.stream_port());
   link::PayloadWriter period;
   period.u32(4);
-  const auto started = stream.request(link::kStreamStart, 1, period.data());
+  const auto started = stream.request(link::MessageType::stream_start, 1, period.bytes());
   ASSERT_TRUE(started.has_value());
   EXPECT_EQ(started->header.status, 0);
 
   geometry::AbbPose target = current_pose(command);
   target.y_mm += 60.0;
-  const auto accepted = command.request(link::kMoveL, 42, move_l_payload(target, 200.0));
+  const auto accepted = command.request(link::MessageType::move_l, 42, move_l_payload(target, 200.0));
   ASSERT_TRUE(accepted.has_value());
   EXPECT_EQ(accepted->header.status, 0);
   EXPECT_EQ(accepted->payload.size(), 0u);
-  const auto busy = command.request(link::kMoveL, 43, move_l_payload(target, 200.0));
+  const auto busy = command.request(link::MessageType::move_l, 43, move_l_payload(target, 200.0));
   ASSERT_TRUE(busy.has_value());
-  EXPECT_EQ(busy->header.status, kAbbBusy);
-  const auto info_busy = command.request(link::kInfo, 44);
-  EXPECT_EQ(info_busy->header.status, kAbbBusy);
+  EXPECT_EQ(busy->header.status, abb_status::busy);
+  const auto info_busy = command.request(link::MessageType::info, 44);
+  EXPECT_EQ(info_busy->header.status, abb_status::busy);
 
   const auto done = command.read(std::chrono::seconds(3));
   ASSERT_TRUE(done.has_value());
-  EXPECT_EQ(done->header.type, link::kMotionDone);
+  EXPECT_EQ(done->header.type, link::type_code(link::MessageType::motion_done));
   EXPECT_EQ(done->header.sequence, 42u);
   EXPECT_EQ(done->header.status, 0);
   ASSERT_EQ(done->payload.size(), 36u);
@@ -121,21 +125,21 @@ TEST(AbbLinkServer, MoveWithPoseStreamAt250HzAndMonotonicControllerTime) {
   while (times.empty() || times.back() < done_time + 0.05) {
     const auto sample = stream.read(std::chrono::seconds(1));
     ASSERT_TRUE(sample.has_value());
-    ASSERT_EQ(sample->header.type, link::kPoseSample);
+    ASSERT_EQ(sample->header.type, link::type_code(link::MessageType::pose_sample));
     ASSERT_EQ(sample->payload.size(), 64u);
     EXPECT_EQ(sample->header.sequence, expected_sequence++);
     link::PayloadReader reader(sample->payload.data(), sample->payload.size());
     times.push_back(reader.time());
     reader.pose();
     reader.joints();
-    saw_moving = saw_moving || (reader.u32() & kFlagMoving) != 0;
+    saw_moving = saw_moving || drivers::RobotFlags::from_bits(reader.u32()).moving;
   }
   EXPECT_TRUE(saw_moving);
   ASSERT_GT(times.size(), 50u);
   for (std::size_t i = 1; i < times.size(); ++i) EXPECT_GT(times[i], times[i - 1]);
   const double mean_period = (times.back() - times.front()) / static_cast<double>(times.size() - 1);
   EXPECT_NEAR(mean_period, 0.004, 0.0004) << "250 Hz";
-  stream.request(link::kStreamStop, 2);
+  stream.request(link::MessageType::stream_stop, 2);
 }
 
 TEST(AbbLinkServer, StopOnTheStreamPortEndsTheMoveWithMinusSeven) {
@@ -144,75 +148,75 @@ TEST(AbbLinkServer, StopOnTheStreamPortEndsTheMoveWithMinusSeven) {
   AbbLinkTestClient stream(cell.server.stream_port());
   geometry::AbbPose target = current_pose(command);
   target.y_mm += 300.0;
-  ASSERT_EQ(command.request(link::kMoveL, 7, move_l_payload(target, 100.0))->header.status, 0);
+  ASSERT_EQ(command.request(link::MessageType::move_l, 7, move_l_payload(target, 100.0))->header.status, 0);
   std::this_thread::sleep_for(std::chrono::milliseconds(100));
-  const auto stopped = stream.request(link::kStop, 8);
+  const auto stopped = stream.request(link::MessageType::stop, 8);
   ASSERT_TRUE(stopped.has_value());
   EXPECT_EQ(stopped->header.status, 0);
   const auto done = command.read(std::chrono::seconds(2));
   ASSERT_TRUE(done.has_value());
-  EXPECT_EQ(done->header.type, link::kMotionDone);
+  EXPECT_EQ(done->header.type, link::type_code(link::MessageType::motion_done));
   EXPECT_EQ(done->header.sequence, 7u);
-  EXPECT_EQ(done->header.status, kAbbStopped);
+  EXPECT_EQ(done->header.status, abb_status::stopped);
 }
 
 TEST(AbbLinkServer, RefusesBadRequestsWithTheDocumentedStatus) {
   Cell cell;
   AbbLinkTestClient command(cell.server.command_port());
   // Unknown type, and a type not served on this port: −2.
-  EXPECT_EQ(command.request(77, 1)->header.status, kAbbUnknownType);
-  EXPECT_EQ(command.request(link::kStreamStart, 2, std::vector<std::uint8_t>(4, 0))->header.status, kAbbUnknownType);
+  EXPECT_EQ(command.request(static_cast<link::MessageType>(77), 1)->header.status, abb_status::unknown_type);
+  EXPECT_EQ(command.request(link::MessageType::stream_start, 2, std::vector<std::uint8_t>(4, 0))->header.status, abb_status::unknown_type);
   // Wrong payload size: −1.
-  EXPECT_EQ(command.request(link::kMoveL, 3, std::vector<std::uint8_t>(8, 0))->header.status, kAbbBadMessage);
+  EXPECT_EQ(command.request(link::MessageType::move_l, 3, std::vector<std::uint8_t>(8, 0))->header.status, abb_status::bad_message);
   // A non-normalised quaternion, and a zero speed: −1.
   geometry::AbbPose pose = current_pose(command);
   geometry::AbbPose bad = pose;
   bad.q1 *= 1.1;
-  EXPECT_EQ(command.request(link::kMoveL, 4, move_l_payload(bad, 100.0))->header.status, kAbbBadMessage);
-  EXPECT_EQ(command.request(link::kMoveL, 5, move_l_payload(pose, 0.0))->header.status, kAbbBadMessage);
+  EXPECT_EQ(command.request(link::MessageType::move_l, 4, move_l_payload(bad, 100.0))->header.status, abb_status::bad_message);
+  EXPECT_EQ(command.request(link::MessageType::move_l, 5, move_l_payload(pose, 0.0))->header.status, abb_status::bad_message);
   // Unreachable: −4; above the maximum speed: −5.
   geometry::AbbPose far = pose;
   far.x_mm = 4000.0;
-  EXPECT_EQ(command.request(link::kMoveL, 6, move_l_payload(far, 100.0))->header.status, kAbbUnreachable);
-  EXPECT_EQ(command.request(link::kMoveL, 7, move_l_payload(pose, 1e6))->header.status, kAbbOutsideLimits);
+  EXPECT_EQ(command.request(link::MessageType::move_l, 6, move_l_payload(far, 100.0))->header.status, abb_status::unreachable);
+  EXPECT_EQ(command.request(link::MessageType::move_l, 7, move_l_payload(pose, 1e6))->header.status, abb_status::outside_limits);
   // MOVE_J outside limits: −5; speed percent over 100: −1.
   link::PayloadWriter joints;
   joints.joints({0, 0, 80, 0, 0, 0});
   joints.f32(50.0);
-  EXPECT_EQ(command.request(link::kMoveJ, 8, joints.data())->header.status, kAbbOutsideLimits);
+  EXPECT_EQ(command.request(link::MessageType::move_j, 8, joints.bytes())->header.status, abb_status::outside_limits);
   link::PayloadWriter fast;
   fast.joints({0, 0, 0, 0, 30, 0});
   fast.f32(101.0);
-  EXPECT_EQ(command.request(link::kMoveJ, 9, fast.data())->header.status, kAbbBadMessage);
+  EXPECT_EQ(command.request(link::MessageType::move_j, 9, fast.bytes())->header.status, abb_status::bad_message);
   // A non-zero status in a request: −1.
-  command.send_bytes(link::encode_frame(link::kPing, 10, 5));
-  EXPECT_EQ(command.read()->header.status, kAbbBadMessage);
+  command.send_bytes(link::encode_frame(link::MessageType::ping, 10, 5));
+  EXPECT_EQ(command.read()->header.status, abb_status::bad_message);
   // Injected unreachable target.
   cell.robot.refuse_next_move_unreachable();
-  EXPECT_EQ(command.request(link::kMoveL, 11, move_l_payload(pose, 100.0))->header.status, kAbbUnreachable);
+  EXPECT_EQ(command.request(link::MessageType::move_l, 11, move_l_payload(pose, 100.0))->header.status, abb_status::unreachable);
   // Motors off: −6.
   cell.robot.set_motors_on(false);
-  EXPECT_EQ(command.request(link::kMoveL, 12, move_l_payload(pose, 100.0))->header.status, kAbbMotorsOff);
+  EXPECT_EQ(command.request(link::MessageType::move_l, 12, move_l_payload(pose, 100.0))->header.status, abb_status::motors_off);
 }
 
 TEST(AbbLinkServer, BadLengthIsAnsweredAndTheConnectionClosed) {
   Cell cell;
   AbbLinkTestClient command(cell.server.command_port());
-  auto frame = link::encode_frame(link::kPing, 5, 0);
+  auto frame = link::encode_frame(link::MessageType::ping, 5, 0);
   frame[0] = 0xFF;
   frame[1] = 0x0F;  // length 4095 > 1020
   command.send_bytes(frame);
   const auto reply = command.read();
   ASSERT_TRUE(reply.has_value());
-  EXPECT_EQ(reply->header.status, kAbbBadMessage);
+  EXPECT_EQ(reply->header.status, abb_status::bad_message);
   EXPECT_EQ(reply->header.sequence, 5u);
   EXPECT_TRUE(command.closed_by_peer(std::chrono::seconds(2)));
   // Bad version: the same.
   AbbLinkTestClient again(cell.server.command_port());
-  auto versioned = link::encode_frame(link::kPing, 6, 0);
+  auto versioned = link::encode_frame(link::MessageType::ping, 6, 0);
   versioned[6] = 2;
   again.send_bytes(versioned);
-  EXPECT_EQ(again.read()->header.status, kAbbBadMessage);
+  EXPECT_EQ(again.read()->header.status, abb_status::bad_message);
   EXPECT_TRUE(again.closed_by_peer(std::chrono::seconds(2)));
 }
 
@@ -223,18 +227,18 @@ TEST(AbbLinkServer, DroppedLinkStopsTheMoveWithoutMotionDone) {
     AbbLinkTestClient command(cell.server.command_port());
     target = current_pose(command);
     target.y_mm += 300.0;
-    ASSERT_EQ(command.request(link::kMoveL, 7, move_l_payload(target, 100.0))->header.status, 0);
+    ASSERT_EQ(command.request(link::MessageType::move_l, 7, move_l_payload(target, 100.0))->header.status, 0);
     std::this_thread::sleep_for(std::chrono::milliseconds(100));
     cell.server.drop_links();
     EXPECT_TRUE(command.closed_by_peer(std::chrono::seconds(2)));
   }
   std::this_thread::sleep_for(std::chrono::milliseconds(200));
   AbbLinkTestClient command(cell.server.command_port());
-  EXPECT_EQ(command.request(link::kPing, 1)->header.status, 0);
-  const auto status = command.request(link::kStatus, 2);
+  EXPECT_EQ(command.request(link::MessageType::ping, 1)->header.status, 0);
+  const auto status = command.request(link::MessageType::status, 2);
   link::PayloadReader reader(status->payload.data(), status->payload.size());
-  EXPECT_FALSE(reader.u32() & kFlagMoving);
-  EXPECT_EQ(reader.i32(), kAbbStopped);
+  EXPECT_FALSE(drivers::RobotFlags::from_bits(reader.u32()).moving);
+  EXPECT_EQ(reader.i32(), abb_status::stopped);
   EXPECT_FALSE(command.read(std::chrono::milliseconds(200)).has_value()) << "no MOTION_DONE after a drop";
 }
 
@@ -243,30 +247,30 @@ TEST(AbbLinkServer, DelayedAndMissingRepliesAndALinkThatIsDown) {
   AbbLinkTestClient command(cell.server.command_port());
   cell.server.set_reply_delay_ms(300);
   const auto start = std::chrono::steady_clock::now();
-  EXPECT_FALSE(command.request(link::kPing, 1, {}, std::chrono::milliseconds(100)).has_value());
+  EXPECT_FALSE(command.request(link::MessageType::ping, 1, {}, std::chrono::milliseconds(100)).has_value());
   const auto late = command.read(std::chrono::seconds(2));
   ASSERT_TRUE(late.has_value());
   EXPECT_EQ(late->header.sequence, 1u);
   EXPECT_GE(std::chrono::steady_clock::now() - start, std::chrono::milliseconds(290));
   cell.server.set_reply_delay_ms(0);
   cell.server.drop_next_replies(1);
-  EXPECT_FALSE(command.request(link::kPing, 2, {}, std::chrono::milliseconds(300)).has_value());
-  EXPECT_TRUE(command.request(link::kPing, 3).has_value());
+  EXPECT_FALSE(command.request(link::MessageType::ping, 2, {}, std::chrono::milliseconds(300)).has_value());
+  EXPECT_TRUE(command.request(link::MessageType::ping, 3).has_value());
   cell.server.set_link_down(true);
   EXPECT_TRUE(command.closed_by_peer(std::chrono::seconds(2)));
   AbbLinkTestClient refused(cell.server.command_port());
   EXPECT_TRUE(refused.closed_by_peer(std::chrono::seconds(2)));
   cell.server.set_link_down(false);
   AbbLinkTestClient back(cell.server.command_port());
-  EXPECT_TRUE(back.request(link::kPing, 4).has_value());
+  EXPECT_TRUE(back.request(link::MessageType::ping, 4).has_value());
 }
 
 TEST(AbbLinkServer, ASecondConnectionReplacesTheFirst) {
   Cell cell;
   AbbLinkTestClient first(cell.server.command_port());
-  EXPECT_TRUE(first.request(link::kPing, 1).has_value());
+  EXPECT_TRUE(first.request(link::MessageType::ping, 1).has_value());
   AbbLinkTestClient second(cell.server.command_port());
-  EXPECT_TRUE(second.request(link::kPing, 2).has_value());
+  EXPECT_TRUE(second.request(link::MessageType::ping, 2).has_value());
   EXPECT_TRUE(first.closed_by_peer(std::chrono::seconds(2)));
 }
 

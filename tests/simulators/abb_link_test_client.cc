@@ -38,8 +38,8 @@ void AbbLinkTestClient::send_bytes(const std::vector<std::uint8_t>& bytes) {
   }
 }
 
-void AbbLinkTestClient::send(std::uint16_t type, std::uint32_t sequence, const std::vector<std::uint8_t>& payload) {
-  send_bytes(abb_link::encode_frame(type, sequence, 0, payload));
+void AbbLinkTestClient::send(drivers::abb::MessageType type, std::uint32_t sequence, const std::vector<std::uint8_t>& payload) {
+  send_bytes(drivers::abb::encode_frame(type, sequence, 0, payload));
 }
 
 bool AbbLinkTestClient::read_exact(std::uint8_t* data, std::size_t size, std::chrono::steady_clock::time_point deadline) {
@@ -63,17 +63,17 @@ std::optional<Frame> AbbLinkTestClient::read(std::chrono::milliseconds timeout) 
     return frame;
   }
   const auto deadline = std::chrono::steady_clock::now() + timeout;
-  std::uint8_t header_bytes[abb_link::kHeaderBytes];
+  std::uint8_t header_bytes[drivers::abb::kHeaderBytes];
   if (!read_exact(header_bytes, sizeof header_bytes, deadline)) return std::nullopt;
   Frame frame;
-  frame.header = abb_link::decode_header(header_bytes);
-  if (frame.header.length < abb_link::kMinLength || frame.header.length > abb_link::kMaxLength) return std::nullopt;
-  frame.payload.resize(frame.header.length - abb_link::kMinLength);
+  frame.header = drivers::abb::decode_header(header_bytes);
+  if (!drivers::abb::length_allowed(frame.header.length)) return std::nullopt;
+  frame.payload.resize(frame.header.length - drivers::abb::kMinLength);
   if (!frame.payload.empty() && !read_exact(frame.payload.data(), frame.payload.size(), deadline)) return std::nullopt;
   return frame;
 }
 
-std::optional<Frame> AbbLinkTestClient::request(std::uint16_t type, std::uint32_t sequence,
+std::optional<Frame> AbbLinkTestClient::request(drivers::abb::MessageType type, std::uint32_t sequence,
                                                 const std::vector<std::uint8_t>& payload,
                                                 std::chrono::milliseconds timeout) {
   send(type, sequence, payload);
@@ -92,7 +92,7 @@ std::optional<Frame> AbbLinkTestClient::request(std::uint16_t type, std::uint32_
       pending_ = std::move(saved);
     }
     if (!frame) break;
-    if (frame->header.type == type && frame->header.sequence == sequence) {
+    if (frame->header.type == drivers::abb::type_code(type) && frame->header.sequence == sequence) {
       found = frame;
     } else {
       others.push_back(*frame);

@@ -6,12 +6,12 @@
 #include <string>
 #include <vector>
 
-#include "simulators/abb_link_protocol.h"
+#include "drivers/abb/scanlink_protocol.h"
 
 namespace scancell::simulators::testing {
 
 struct Frame {
-  abb_link::Header header;
+  drivers::abb::FrameHeader header;
   std::vector<std::uint8_t> payload;
 };
 
@@ -23,11 +23,11 @@ class AbbLinkTestClient {
   AbbLinkTestClient& operator=(const AbbLinkTestClient&) = delete;
 
   void send_bytes(const std::vector<std::uint8_t>& bytes);
-  void send(std::uint16_t type, std::uint32_t sequence, const std::vector<std::uint8_t>& payload = {});
+  void send(drivers::abb::MessageType type, std::uint32_t sequence, const std::vector<std::uint8_t>& payload = {});
   // The next frame, or nothing on timeout or when the peer closed.
   std::optional<Frame> read(std::chrono::milliseconds timeout = std::chrono::seconds(3));
   // Sends and returns the frame with the same type and sequence (other frames are kept for read()).
-  std::optional<Frame> request(std::uint16_t type, std::uint32_t sequence, const std::vector<std::uint8_t>& payload = {},
+  std::optional<Frame> request(drivers::abb::MessageType type, std::uint32_t sequence, const std::vector<std::uint8_t>& payload = {},
                                std::chrono::milliseconds timeout = std::chrono::seconds(3));
   bool closed_by_peer(std::chrono::milliseconds timeout);
 

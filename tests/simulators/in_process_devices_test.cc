@@ -1,7 +1,7 @@
 // The in-process devices (simulators/in_process_devices.h) against the drivers' interfaces: the same calls a
-// job makes, with the real drivers' semantics (checked side by side with drivers/abb and drivers/modbus
-// against scancell-sim's servers), frames rendered by the world, and the faults seen as the real drivers
-// show them, in bounded time.
+// job makes — the robot and the axes are drivers/abb and drivers/modbus over in-memory transports, checked
+// side by side with the same drivers against scancell-sim's servers — frames rendered by the world, and the
+// faults seen as the real drivers show them, in bounded time.
 #include <future>
 #include <thread>
 
@@ -78,17 +78,21 @@ TEST_F(InProcessCellTest, RobotMoveIsAnsweredAtOnceThenWaitedForAndEndsAtTheTarg
   EXPECT_LT((cell->world().robot().true_base_from_flange(cell->clock().now_s()).translation() - target.translation()).norm(), 1e-6);
 }
 
-TEST_F(InProcessCellTest, RobotStopEndsTheMoveUnreachedAndTheStreamHasMonotonicSamplesAt250Hz) {
+TEST(InProcessCell, RobotStopEndsTheMoveUnreachedAndTheStreamHasMonotonicSamplesAt250Hz) {
+  // At the socket e2e tests' time scale: the simulated controller stamps a sample when it reads the pose, and
+  // at 20× its 4 ms period would be 0.2 ms of wall time, which a loaded machine's io thread does not keep.
+  constexpr double kStreamTimeScale = 4.0;
+  auto cell = InProcessCell::create(testing::quiet_scene(), kStreamTimeScale);
   auto robot = cell->make_robot("robot");
   robot->connect(soon());
   robot->start_pose_stream(4, soon());
   const drivers::RobotSample start = robot->get_pose(soon());
   const drivers::MoveId move = robot->move_linear(shifted(start.base_from_flange, 300.0, 0.0), 100.0, soon());
-  std::this_thread::sleep_for(50ms);  // 1 s of world time
+  std::this_thread::sleep_for(250ms);  // 1 s of world time
   robot->stop(soon());
   const drivers::RobotMoveResult result = robot->wait_move(move, soon());
   EXPECT_FALSE(result.reached);
-  EXPECT_EQ(robot->status(soon()).last_move_status, kAbbStopped);
+  EXPECT_EQ(robot->status(soon()).last_move_status, abb_status::stopped);
   const double travelled = (result.end.base_from_flange.translation() - start.base_from_flange.translation()).norm();
   EXPECT_GT(travelled, 20.0);
   EXPECT_LT(travelled, 250.0);
@@ -99,7 +103,9 @@ TEST_F(InProcessCellTest, RobotStopEndsTheMoveUnreachedAndTheStreamHasMonotonicS
     ASSERT_GT(samples[i].controller_time_s, samples[i - 1].controller_time_s);
     ASSERT_EQ(samples[i].sequence, samples[i - 1].sequence + 1);
   }
-  const double world_span_s = (samples.back().time_s - samples.front().time_s) * kTimeScale;
+  // The rate in the controller's time (the world's, 25 ppm off): the host stamps are the driver's clock
+  // mapping, which in the first second of a link has not yet estimated the world clock's rate.
+  const double world_span_s = samples.back().controller_time_s - samples.front().controller_time_s;
   EXPECT_NEAR((samples.size() - 1) / world_span_s, 250.0, 10.0);
   robot->stop_pose_stream(soon());
 }
@@ -111,16 +117,16 @@ TEST_F(InProcessCellTest, RobotRefusalsCarryTheControllersStatus) {
   ASSERT_EQ(cell->apply_fault("robot", "unreachable_target"), "");
   auto [seconds, error] = time_to_throw([&] { robot->move_linear(shifted(here, 10.0, 0.0), 100.0, soon()); });
   EXPECT_EQ(error.kind(), DeviceErrorKind::refused);
-  EXPECT_EQ(error.code(), kAbbUnreachable);
+  EXPECT_EQ(error.code(), abb_status::unreachable);
   ASSERT_EQ(cell->apply_fault("robot", "motors_off"), "");
-  EXPECT_EQ(time_to_throw([&] { robot->move_linear(shifted(here, 10.0, 0.0), 100.0, soon()); }).second.code(), kAbbMotorsOff);
+  EXPECT_EQ(time_to_throw([&] { robot->move_linear(shifted(here, 10.0, 0.0), 100.0, soon()); }).second.code(), abb_status::motors_off);
   ASSERT_EQ(cell->apply_fault("robot", "motors_on"), "");
   EXPECT_EQ(time_to_throw([&] { robot->move_linear(here, 5000.0, soon()); }).second.kind(), DeviceErrorKind::refused);
   ASSERT_EQ(cell->apply_fault("robot", "controller_error", {{"rapid_error", 50024}}), "");
   const drivers::MoveId move = robot->move_linear(shifted(here, 50.0, 0.0), 100.0, soon());
   auto failed = time_to_throw([&] { robot->wait_move(move, soon()); }).second;
   EXPECT_EQ(failed.kind(), DeviceErrorKind::motion_failed);
-  EXPECT_EQ(failed.code(), kAbbControllerError);
+  EXPECT_EQ(failed.code(), abb_status::controller_error);
   EXPECT_NE(std::string(failed.what()).find("RAPID error 50024"), std::string::npos);
 }
 
@@ -138,7 +144,8 @@ TEST_F(InProcessCellTest, DroppedRobotLinkEndsTheMoveWithLinkLostAtOnceStopsTheR
   EXPECT_EQ(error.kind(), DeviceErrorKind::link_lost);
   EXPECT_EQ(error.device(), "robot");
   EXPECT_LT(seconds, 0.03 + 0.1);  // bounded: the drop is seen within the wait's 20 ms slices
-  EXPECT_EQ(robot->state(), DeviceState::fault);
+  // drivers/abb reconnects in the background after a dropped link (AbbRobotOptions::reconnect).
+  EXPECT_EQ(robot->state(), DeviceState::connecting);
   // The controller stops a move whose link dropped.
   std::this_thread::sleep_for(100ms);
   EXPECT_FALSE(cell->world().robot().moving(cell->clock().now_s()));
@@ -146,7 +153,7 @@ TEST_F(InProcessCellTest, DroppedRobotLinkEndsTheMoveWithLinkLostAtOnceStopsTheR
   ASSERT_EQ(cell->apply_fault("robot", "link_up"), "");
   robot->connect(soon());
   EXPECT_EQ(robot->state(), DeviceState::ready);
-  EXPECT_EQ(robot->status(soon()).last_move_status, kAbbStopped);
+  EXPECT_EQ(robot->status(soon()).last_move_status, abb_status::stopped);
   const geometry::Isometry3 stopped_at = robot->get_pose(soon()).base_from_flange;
   EXPECT_TRUE(robot->wait_move(robot->move_linear(shifted(stopped_at, -20.0, 0.0), 100.0, soon()), soon()).reached);
 }
@@ -428,8 +435,8 @@ TEST(InProcessDrivers, BehaveAsTheSocketDriversDoAgainstTheSimulatedCell) {
   // The link carries poses as 32-bit floats.
   EXPECT_LT((over_sockets.end_mm - in_process.end_mm).norm(), 0.01);
   EXPECT_LT((in_process.end_mm - Eigen::Vector3d(80.0, 0.0, -40.0)).norm(), 1e-6);
-  EXPECT_EQ(over_sockets.refusal_code, kAbbUnreachable);
-  EXPECT_EQ(in_process.refusal_code, kAbbUnreachable);
+  EXPECT_EQ(over_sockets.refusal_code, abb_status::unreachable);
+  EXPECT_EQ(in_process.refusal_code, abb_status::unreachable);
   EXPECT_TRUE(over_sockets.stopped_unreached);
   EXPECT_TRUE(in_process.stopped_unreached);
   EXPECT_NEAR(over_sockets.table_deg, 45.0, 1e-3);

@@ -24,7 +24,7 @@ namespace scancell::simulators {
 namespace {
 
 using nlohmann::json;
-namespace link = abb_link;
+namespace link = drivers::abb;
 
 const std::string kSimulator = std::string(SCANCELL_BINARY_DIR) + "/simulators/scancell-sim";
 
@@ -85,7 +85,7 @@ TEST(ScancellSim, ServesTheAbbLinkAndModbusOnFreePortsAndWritesThemDown) {
     EXPECT_GT(simulator.ports[key].get<int>(), 0) << key;
   }
   testing::AbbLinkTestClient command(simulator.ports["abb_command"].get<std::uint16_t>());
-  const auto info = command.request(link::kInfo, 1);
+  const auto info = command.request(link::MessageType::info, 1);
   ASSERT_TRUE(info.has_value());
   EXPECT_EQ(std::string(info->payload.begin(), info->payload.end()).rfind("robot_type=IRB 4400/60", 0), 0u);
   modbus_t* context = modbus_new_tcp("127.0.0.1", simulator.ports["stage_modbus"].get<int>());
@@ -119,14 +119,14 @@ TEST(ScancellSim, FaultsThroughTheControlEndpointAreSeenByClients) {
   // An unreachable robot target and a dropped link.
   testing::AbbLinkTestClient command(simulator.ports["abb_command"].get<std::uint16_t>());
   EXPECT_TRUE(control(control_port, {{"device", "robot"}, {"kind", "unreachable_target"}}).value("ok", false));
-  const auto pose_reply = command.request(link::kGetPose, 1);
+  const auto pose_reply = command.request(link::MessageType::get_pose, 1);
   ASSERT_TRUE(pose_reply.has_value());
   link::PayloadReader reader(pose_reply->payload.data(), pose_reply->payload.size());
   reader.time();
   link::PayloadWriter move;
   move.pose(reader.pose());
   move.f32(100.0);
-  EXPECT_EQ(command.request(link::kMoveL, 2, move.data())->header.status, -4);
+  EXPECT_EQ(command.request(link::MessageType::move_l, 2, move.bytes())->header.status, -4);
   EXPECT_TRUE(control(control_port, {{"device", "robot"}, {"kind", "drop_link"}}).value("ok", false));
   EXPECT_TRUE(command.closed_by_peer(std::chrono::seconds(2)));
   // Unknown faults are refused with a reason.
@@ -143,7 +143,7 @@ TEST(ScancellSim, ScheduledFaultFromTheCommandLine) {
   const auto control_port = simulator.ports["control"].get<std::uint16_t>();
   {
     testing::AbbLinkTestClient before(port);
-    EXPECT_TRUE(before.request(link::kPing, 1).has_value());
+    EXPECT_TRUE(before.request(link::MessageType::ping, 1).has_value());
     EXPECT_LT(control(control_port, {{"command", "time"}}).value("world_time_s", 99.0), 1.5) << "connected in time";
     EXPECT_TRUE(before.closed_by_peer(std::chrono::seconds(5))) << "the link goes down at 1.5 s";
   }
@@ -152,7 +152,7 @@ TEST(ScancellSim, ScheduledFaultFromTheCommandLine) {
   for (int attempt = 0; attempt < 50 && !back; ++attempt) {
     std::this_thread::sleep_for(std::chrono::milliseconds(100));
     testing::AbbLinkTestClient after(port);
-    back = after.request(link::kPing, 2, {}, std::chrono::milliseconds(300)).has_value();
+    back = after.request(link::MessageType::ping, 2, {}, std::chrono::milliseconds(300)).has_value();
   }
   EXPECT_TRUE(back);
   EXPECT_GE(control(control_port, {{"command", "time"}}).value("world_time_s", 0.0), 2.5);

@@ -25,8 +25,8 @@ TEST(SimulatedRobot, LinearMoveRunsAtTheCommandedSpeedWithRamps) {
   Isometry3 target = geometry::isometry_from_abb_pose(start.pose);
   target.translation() += Vector3(0, 200, -100);
   const double length = std::hypot(200.0, 100.0);
-  ASSERT_EQ(robot.start_linear(target, 100.0, 7, 0.0), kAbbOk);
-  EXPECT_EQ(robot.start_linear(target, 100.0, 8, 0.1), kAbbBusy);
+  ASSERT_EQ(robot.start_linear(target, 100.0, 7, 0.0), abb_status::ok);
+  EXPECT_EQ(robot.start_linear(target, 100.0, 8, 0.1), abb_status::busy);
   const double accel_s = 100.0 / robot.options().acceleration_mm_s2;
   const double expected_s = length / 100.0 + accel_s;
   ASSERT_TRUE(robot.motion_end_s(0.0).has_value());
@@ -34,82 +34,82 @@ TEST(SimulatedRobot, LinearMoveRunsAtTheCommandedSpeedWithRamps) {
   // Mid-cruise speed from two samples 10 ms apart.
   const Vector3 a = position(robot.sample(1.0).pose), b = position(robot.sample(1.01).pose);
   EXPECT_NEAR((b - a).norm() / 0.01, 100.0, 1e-3);
-  EXPECT_TRUE(robot.flags(1.0) & kFlagMoving);
+  EXPECT_TRUE(drivers::RobotFlags::from_bits(robot.flags(1.0)).moving);
   EXPECT_FALSE(robot.take_motion_done(1.0).has_value());
   const auto done = robot.take_motion_done(expected_s + 0.001);
   ASSERT_TRUE(done.has_value());
   EXPECT_EQ(done->sequence, 7u);
-  EXPECT_EQ(done->status, kAbbOk);
+  EXPECT_EQ(done->status, abb_status::ok);
   EXPECT_NEAR(done->controller_time_s, 100.0 + expected_s, 1e-9);
   EXPECT_LT((position(done->pose) - target.translation()).norm(), 1e-6);
   EXPECT_FALSE(robot.take_motion_done(expected_s + 0.002).has_value()) << "delivered once";
   const std::uint32_t flags = robot.flags(expected_s + 0.01);
-  EXPECT_TRUE(flags & kFlagInPosition);
-  EXPECT_FALSE(flags & kFlagMoving);
+  EXPECT_TRUE(drivers::RobotFlags::from_bits(flags).in_position);
+  EXPECT_FALSE(drivers::RobotFlags::from_bits(flags).moving);
 }
 
 TEST(SimulatedRobot, StopEndsTheMoveWithMinusSeven) {
   SimulatedRobot robot(quiet_options());
   Isometry3 target = geometry::isometry_from_abb_pose(robot.sample(0).pose);
   target.translation() += Vector3(0, 300, 0);
-  ASSERT_EQ(robot.start_linear(target, 100.0, 1, 0.0), kAbbOk);
+  ASSERT_EQ(robot.start_linear(target, 100.0, 1, 0.0), abb_status::ok);
   EXPECT_TRUE(robot.stop(1.0));
   const auto done = robot.take_motion_done(2.0);
   ASSERT_TRUE(done.has_value());
-  EXPECT_EQ(done->status, kAbbStopped);
-  EXPECT_EQ(robot.last_move_status(), kAbbStopped);
-  EXPECT_FALSE(robot.flags(2.0) & kFlagInPosition);
+  EXPECT_EQ(done->status, abb_status::stopped);
+  EXPECT_EQ(robot.last_move_status(), abb_status::stopped);
+  EXPECT_FALSE(drivers::RobotFlags::from_bits(robot.flags(2.0)).in_position);
 }
 
 TEST(SimulatedRobot, RefusesAnUnreachableTargetAndTooHighASpeed) {
   SimulatedRobot robot(quiet_options());
   Isometry3 target = geometry::isometry_from_abb_pose(robot.sample(0).pose);
   target.translation() = Vector3(2900, 0, 800);
-  EXPECT_EQ(robot.start_linear(target, 100.0, 1, 0.0), kAbbUnreachable);
+  EXPECT_EQ(robot.start_linear(target, 100.0, 1, 0.0), abb_status::unreachable);
   target.translation() = Vector3(1200, 0, 1000);
-  EXPECT_EQ(robot.start_linear(target, 1e5, 1, 0.0), kAbbOutsideLimits);
+  EXPECT_EQ(robot.start_linear(target, 1e5, 1, 0.0), abb_status::outside_limits);
   robot.refuse_next_move_unreachable();
-  EXPECT_EQ(robot.start_linear(target, 100.0, 1, 0.0), kAbbUnreachable);
-  EXPECT_EQ(robot.start_linear(target, 100.0, 1, 0.0), kAbbOk);
+  EXPECT_EQ(robot.start_linear(target, 100.0, 1, 0.0), abb_status::unreachable);
+  EXPECT_EQ(robot.start_linear(target, 100.0, 1, 0.0), abb_status::ok);
 }
 
 TEST(SimulatedRobot, StraightPathBehindTheRobotEndsUnreachable) {
   SimulatedRobot robot(quiet_options());
   // Both ends are reachable (J1 = ±155°), but the straight line between them passes behind the robot
   // where J1 would need 180° (limit ±165°): accepted, then ends with −4 part way (abb-link.md).
-  ASSERT_EQ(robot.start_joint({155, 0, 0, 0, 30, 0}, 100, 1, 0.0), kAbbOk);
+  ASSERT_EQ(robot.start_joint({155, 0, 0, 0, 30, 0}, 100, 1, 0.0), abb_status::ok);
   ASSERT_TRUE(robot.take_motion_done(10.0).has_value());
   const Isometry3 target = robot.nominal_model().forward({-155, 0, 0, 0, 30, 0});
-  ASSERT_EQ(robot.start_linear(target, 500.0, 3, 10.0), kAbbOk);
+  ASSERT_EQ(robot.start_linear(target, 500.0, 3, 10.0), abb_status::ok);
   const auto done = robot.take_motion_done(100.0);
   ASSERT_TRUE(done.has_value());
-  EXPECT_EQ(done->status, kAbbUnreachable);
+  EXPECT_EQ(done->status, abb_status::unreachable);
   EXPECT_GT(done->pose.y_mm, 0.0) << "stopped on the +y side, before J1 ran out";
-  EXPECT_EQ(robot.last_move_status(), kAbbUnreachable);
+  EXPECT_EQ(robot.last_move_status(), abb_status::unreachable);
 }
 
 TEST(SimulatedRobot, MotorsOffRefusesMoves) {
   SimulatedRobot robot(quiet_options());
   robot.set_motors_on(false);
-  EXPECT_EQ(robot.start_joint({0, 0, 0, 0, 0, 0}, 50, 1, 0.0), kAbbMotorsOff);
-  EXPECT_FALSE(robot.flags(0) & kFlagMotorsOn);
+  EXPECT_EQ(robot.start_joint({0, 0, 0, 0, 0, 0}, 50, 1, 0.0), abb_status::motors_off);
+  EXPECT_FALSE(drivers::RobotFlags::from_bits(robot.flags(0)).motors_on);
 }
 
 TEST(SimulatedRobot, JointMoveAndInjectedControllerError) {
   SimulatedRobot robot(quiet_options());
-  EXPECT_EQ(robot.start_joint({10, 0, 0, 0, 30, 0}, 200, 1, 0.0), kAbbOk) << "the server checks ≤ 100";
+  EXPECT_EQ(robot.start_joint({10, 0, 0, 0, 30, 0}, 200, 1, 0.0), abb_status::ok) << "the server checks ≤ 100";
   ASSERT_TRUE(robot.take_motion_done(10.0).has_value());
-  EXPECT_EQ(robot.start_joint({0, 0, 0, 0, 100, 0}, 50, 2, 10.0), kAbbOk);
+  EXPECT_EQ(robot.start_joint({0, 0, 0, 0, 100, 0}, 50, 2, 10.0), abb_status::ok);
   // J5 leads: 70° at 180°/s with 600°/s² ramps.
   EXPECT_NEAR(*robot.motion_end_s(10.0) - 10.0, 70.0 / 180.0 + 180.0 / 600.0, 1e-9);
   ASSERT_TRUE(robot.take_motion_done(20.0).has_value());
   robot.fail_next_move(50050);
-  EXPECT_EQ(robot.start_joint({0, 0, 0, 0, 30, 0}, 50, 3, 20.0), kAbbOk);
+  EXPECT_EQ(robot.start_joint({0, 0, 0, 0, 30, 0}, 50, 3, 20.0), abb_status::ok);
   const auto failed = robot.take_motion_done(30.0);
   ASSERT_TRUE(failed.has_value());
-  EXPECT_EQ(failed->status, kAbbControllerError);
+  EXPECT_EQ(failed->status, abb_status::controller_error);
   EXPECT_EQ(failed->rapid_error, 50050);
-  EXPECT_TRUE(robot.flags(30.0) & kFlagError);
+  EXPECT_TRUE(drivers::RobotFlags::from_bits(robot.flags(30.0)).error);
   EXPECT_NEAR(failed->pose.z_mm, robot.nominal_model().forward({0, 0, 0, 0, 65, 0}).translation().z(), 1e-6);
 }
 
@@ -124,7 +124,7 @@ TEST(SimulatedRobot, ReportedAndTruePoseDifferByTheRepeatability) {
   Isometry3 target = geometry::isometry_from_abb_pose(robot.sample(0).pose);
   for (int i = 0; i < 200; ++i) {
     target.translation().y() += (i % 2 == 0 ? 20.0 : -20.0);
-    ASSERT_EQ(robot.start_linear(target, 500, i, t), kAbbOk);
+    ASSERT_EQ(robot.start_linear(target, 500, i, t), abb_status::ok);
     t = *robot.motion_end_s(t) + 0.01;
     const auto reported = geometry::isometry_from_abb_pose(robot.sample(t).pose);
     const Vector3 error = robot.true_base_from_flange(t).translation() - reported.translation();

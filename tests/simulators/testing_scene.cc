@@ -27,7 +27,7 @@ bool move_scanner_to_look_at(World& world, WorldClock& clock, const Eigen::Vecto
   const auto joints = world.joints_to_look_at(point, offset_mm, -8.0, clock.now_s());
   if (!joints) return false;
   SimulatedRobot& robot = world.robot();
-  if (robot.start_joint(*joints, 100.0, 1, clock.now_s()) != kAbbOk) return false;
+  if (robot.start_joint(*joints, 100.0, 1, clock.now_s()) != abb_status::ok) return false;
   clock.advance(*robot.motion_end_s(clock.now_s()) - clock.now_s() + 0.01);
   return robot.take_motion_done(clock.now_s()).has_value();
 }
