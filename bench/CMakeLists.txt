@@ -24,7 +24,7 @@ add_executable(scan_pipeline_peak_memory scan_pipeline_peak_memory.cc)
 target_link_libraries(scan_pipeline_peak_memory PRIVATE scancell_bench_mould_frames)
 scancell_set_warnings(scan_pipeline_peak_memory)
 scancell_add_benchmark(NAME continuous_scan_camera_bench SOURCES continuous_scan_camera_bench.cc
-                       LIBS scancell_bench_mould_frames scancell::drivers)
+                       LIBS scancell_bench_mould_frames scancell::aravis)
 
 # Issue 14: what validating the most expensive accepted request of each job kind costs (src/jobs/job_limits.h),
 # against the simulated cell's config and its scene's true calibrations.

@@ -8,13 +8,18 @@ set(SCANCELL_ALLOWED_optics base geometry)
 set(SCANCELL_ALLOWED_calib base geometry optics)
 set(SCANCELL_ALLOWED_scan base geometry optics calib)
 set(SCANCELL_ALLOWED_report base geometry optics calib scan)
+# drivers: the device interfaces; abb, modbus, aravis: the hardware drivers below them (drivers/<name>/).
 set(SCANCELL_ALLOWED_drivers base geometry)
-set(SCANCELL_ALLOWED_simulators base geometry optics drivers)
+set(SCANCELL_ALLOWED_abb base geometry drivers)
+set(SCANCELL_ALLOWED_modbus base geometry drivers)
+set(SCANCELL_ALLOWED_aravis base geometry drivers)
+# The simulators put the real robot and axis drivers onto the simulated devices (in-memory transports).
+set(SCANCELL_ALLOWED_simulators base geometry optics drivers abb modbus)
 set(SCANCELL_ALLOWED_store base geometry optics calib scan drivers)
 set(SCANCELL_ALLOWED_jobs base geometry optics calib scan report drivers store)
 set(SCANCELL_ALLOWED_api base jobs geometry optics calib scan report store)
 set(SCANCELL_ALLOWED_tool base geometry optics calib scan report)
-set(SCANCELL_ALLOWED_daemon base geometry optics calib scan report drivers simulators store jobs api daemon)
+set(SCANCELL_ALLOWED_daemon base geometry optics calib scan report drivers abb modbus aravis simulators store jobs api daemon)
 
 # Warnings for our own code only; third-party headers come in through imported targets, which CMake
 # treats as system includes, so -Werror does not trip on OpenCV's or Boost's warnings.

@@ -1,8 +1,8 @@
 #pragma once
 // Picks a device implementation by the config string `devices.<device>.driver` ("simulated", "aravis",
 // "abb", "modbus"), in the manner of ros2_control's hardware interfaces: the daemon owns one registry,
-// register_hardware_drivers() adds the real drivers, the simulators add "simulated" (drivers/ cannot
-// depend on simulators/), and make_*() passes the rest of the device's JSON object to the factory, which
+// daemon::register_hardware_drivers() (src/daemon/hardware_drivers.h) adds the real drivers, the simulators
+// add "simulated" (the interfaces know neither), and make_*() passes the rest of the device's JSON object to the factory, which
 // checks it and throws std::invalid_argument naming the key on a bad value.
 
 #include <functional>
@@ -51,8 +51,5 @@ class DriverRegistry {
   std::map<std::string, RobotFactory> robots_;
   std::map<std::string, AxisFactory> axes_;
 };
-
-// Adds "aravis" (camera), "abb" (robot) and "modbus" (axis).
-void register_hardware_drivers(DriverRegistry& registry);
 
 }  // namespace scancell::drivers

@@ -1,5 +1,6 @@
 # simulators/: the simulated cell (issue 5) — world clock, robot, axes, renderer, the device servers and the
-# in-process devices (the drivers' interfaces over the world, driver "simulated").
+# in-process devices (driver "simulated": the real robot and axis drivers over in-memory transports onto the
+# world's devices, and the camera over the drivers' interface).
 # The camera's GenICam description is compiled in (and written to a temporary file for Aravis at start).
 file(READ "${CMAKE_CURRENT_SOURCE_DIR}/scancell-sim-camera.xml" SCANCELL_CAMERA_XML)
 set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS scancell-sim-camera.xml)
@@ -12,7 +13,7 @@ scancell_add_library(NAME simulators INCLUDE_ROOT "${PROJECT_SOURCE_DIR}"
           scene_shapes.cc triangle_mesh.cc stripe_renderer.cc scene_config.cc world.cc
           gige_camera.cc "${CMAKE_CURRENT_BINARY_DIR}/camera_genicam_xml.cc" simulated_cell.cc
           in_process_devices.cc in_memory_register_bus.cc in_process_camera.cc
-  DEPENDS geometry optics drivers
+  DEPENDS geometry optics drivers abb modbus
   LIBS Eigen3::Eigen scancell_asio nlohmann_json::nlohmann_json PkgConfig::MODBUS PkgConfig::ARAVIS)
 
 # The simulator program. A plain add_executable: the layer table lists what a layer may use, not itself.

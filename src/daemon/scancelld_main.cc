@@ -30,6 +30,7 @@
 #include "api/json_rpc.h"
 #include "api/json_rpc_server.h"
 #include "daemon/daemon_config.h"
+#include "daemon/hardware_drivers.h"
 #include "drivers/driver_registry.h"
 #include "jobs/calibration_jobs.h"
 #include "jobs/cell_devices.h"
@@ -177,7 +178,7 @@ Json device_json(const scancell::daemon::DeviceConfig& device) {
 // std::invalid_argument naming the device and the bad setting.
 scancell::jobs::CellDevices make_devices(const scancell::daemon::DaemonConfig& config) {
   scancell::drivers::DriverRegistry registry;
-  scancell::drivers::register_hardware_drivers(registry);
+  scancell::daemon::register_hardware_drivers(registry);
   // "simulated": the whole cell in this process (one world shared by the devices that name it).
   scancell::simulators::register_simulated_drivers(registry);
   scancell::jobs::CellDevices devices;

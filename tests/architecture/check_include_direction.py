@@ -15,15 +15,22 @@ allowed = {m.group(1): set(m.group(2).replace('"', "").split())
 
 src_layers = {"base", "geometry", "optics", "calib", "scan", "report", "jobs", "store", "daemon", "tool"}
 top_layers = {"drivers", "simulators", "api"}
+# drivers/ holds the device interfaces (layer "drivers"); each hardware driver below it is a layer of its own.
+hardware_layers = {"abb", "modbus", "aravis"}
 
 
-def layer_of(path: pathlib.Path):
-    parts = path.relative_to(root).parts
+def layer_of_parts(parts):
     if parts[0] == "src" and len(parts) > 2 and parts[1] in src_layers:
+        return parts[1]
+    if parts[0] == "drivers" and len(parts) > 2 and parts[1] in hardware_layers:
         return parts[1]
     if parts[0] in top_layers:
         return parts[0]
     return None
+
+
+def layer_of(path: pathlib.Path):
+    return layer_of_parts(path.relative_to(root).parts)
 
 
 include_re = re.compile(r'^\s*#\s*include\s+"([^"]+)"', re.M)
@@ -37,10 +44,10 @@ for path in sorted(root.rglob("*")):
         continue
     checked += 1
     for included in include_re.findall(path.read_text(errors="replace")):
-        first = included.split("/")[0]
-        if first == "src" and "/" in included:
-            first = included.split("/")[1]
-        target = first if first in src_layers | top_layers else None
+        parts = included.split("/")
+        if parts[0] in src_layers and len(parts) > 1:
+            parts = ["src"] + parts  # "geometry/x.h" is src/geometry/x.h
+        target = layer_of_parts(parts) if len(parts) > 1 else None
         if target is None or target == layer:
             continue
         if target not in allowed.get(layer, set()):

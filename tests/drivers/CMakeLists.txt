@@ -4,22 +4,22 @@ scancell_add_test(NAME drivers_tests
 
 scancell_add_test(NAME abb_robot_tests
   SOURCES abb_robot_test.cc scripted_abb_controller.cc
-  LIBS scancell::drivers TIMEOUT 60)
+  LIBS scancell::abb TIMEOUT 60)
 
 scancell_add_test(NAME modbus_axis_tests
   SOURCES modbus_axis_test.cc
-  LIBS scancell::drivers scancell_test_support PkgConfig::MODBUS TIMEOUT 60)
+  LIBS scancell::modbus scancell_test_support PkgConfig::MODBUS TIMEOUT 60)
 target_link_libraries(modbus_axis_tests PRIVATE util)  # openpty
 
 # Each case enters its own network namespace (root), so the fake cameras do not share port 3956.
 scancell_add_test(NAME aravis_camera_tests
   SOURCES aravis_camera_test.cc
-  LIBS scancell::drivers scancell_test_support TIMEOUT 60)
+  LIBS scancell::aravis scancell_test_support TIMEOUT 60)
 
 # Against the simulated cell's device servers (issue 5): tests may link both layers.
 scancell_add_test(NAME drivers_simulator_tests
   SOURCES abb_robot_simulator_test.cc modbus_axis_simulator_test.cc aravis_camera_simulator_test.cc
-  LIBS scancell::drivers scancell::simulators TIMEOUT 60)
+  LIBS scancell::abb scancell::modbus scancell::aravis scancell::simulators TIMEOUT 60)
 
 # The RAPID modules cannot run here (no controller): a static check of what the RAPID reference makes
 # checkable — string limits, rawbytes by reference, socket ERROR handlers, every abb-link.md message handled
