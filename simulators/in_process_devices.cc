@@ -1,10 +1,17 @@
 #include "simulators/in_process_devices.h"
 
+#include <algorithm>
+#include <cmath>
 #include <stdexcept>
 
 #include <nlohmann/json.hpp>
 
+#include "drivers/abb/abb_robot.h"
+#include "drivers/modbus/modbus_axis.h"
 #include "drivers/settings_reader.h"
+#include "simulators/abb_link_server.h"
+#include "simulators/in_memory_register_bus.h"
+#include "simulators/in_process_scanlink_transport.h"
 #include "simulators/in_process_link.h"
 
 namespace scancell::simulators {
@@ -141,10 +148,13 @@ void InProcessCameraOptions::Check() const {
 InProcessCell::InProcessCell(const SceneConfig& scene, double time_scale)
     : clock_(time_scale),
       world_(std::make_unique<World>(scene, clock_)),
-      robot_link_(std::make_unique<InProcessLink>("robot")),
       turntable_link_(std::make_unique<InProcessLink>("turntable")),
       stage_link_(std::make_unique<InProcessLink>("stage")),
-      camera_link_(std::make_unique<InProcessLink>("camera")) {}
+      camera_link_(std::make_unique<InProcessLink>("camera")) {
+  AbbLinkServerOptions controller;
+  controller.listen = false;
+  controller_ = std::make_unique<AbbLinkServer>(world_->robot(), clock_, controller);
+}
 
 InProcessCell::~InProcessCell() = default;
 
@@ -163,17 +173,66 @@ double InProcessCell::world_time_s(double host_s) const {
 
 std::unique_ptr<drivers::Robot> InProcessCell::make_robot(const std::string& name, const InProcessRobotOptions& options) {
   options.Check();
-  return make_in_process_robot(name, shared_from_this(), *robot_link_, options);
+  drivers::abb::AbbRobotOptions abb;
+  abb.max_speed_mm_s = options.max_speed_mm_s;
+  abb.history_samples = options.history_samples;
+  // The controller's clock runs on the world clock: against the host it drifts by 1/time_scale − 1 (−90 % at
+  // a time scale of 10). The mapper must accept that drift (as clock_max_drift_ppm does for scancell-sim in
+  // config/simulated-cell.json), or every stamp falls back to its receive time.
+  const double drift_ppm = std::abs(1.0 / clock_.time_scale() - 1.0) * 1e6;
+  abb.clock.max_drift_ppm = std::clamp(drift_ppm * 1.05 + 1000.0, abb.clock.max_drift_ppm, 999999.0);
+  // The real driver over in-process pipes to the simulated controller; the transport keeps the cell alive.
+  return std::make_unique<drivers::abb::AbbRobot>(
+      name, abb, std::make_unique<InProcessScanlinkTransport>(*controller_, shared_from_this()));
+}
+
+namespace {
+
+// The driver's settings as config would give them for this drive: the scene's pulses per revolution, gear or
+// lead screw and sign, the default (Leadshine) profile the simulated drive implements, and the simulated
+// device's own keys.
+drivers::modbus::ModbusAxisOptions modbus_options(const SceneConfig& scene, bool turntable,
+                                                  const InProcessAxisOptions& options) {
+  drivers::modbus::ModbusAxisOptions modbus;
+  modbus.profile = drivers::modbus::leadshine_profile();
+  modbus.kind = turntable ? drivers::AxisKind::rotary : drivers::AxisKind::linear;
+  modbus.pulses_per_revolution = static_cast<int>(turntable ? scene.turntable.axis.pulses_per_revolution
+                                                            : scene.stage.axis.pulses_per_revolution);
+  if (turntable) {
+    modbus.gear_ratio = scene.turntable.gear_ratio;
+  } else {
+    modbus.lead_mm = scene.stage.lead_mm_per_rev;
+  }
+  modbus.direction = turntable ? scene.turntable.direction : scene.stage.direction;
+  modbus.zero_position_pulses = 0;
+  modbus.tolerance_pulses = options.tolerance_pulses;
+  modbus.poll_interval_ms = options.poll_interval_ms;
+  modbus.start_timeout_ms = options.start_timeout_ms;
+  modbus.acceleration_ms_per_1000_rpm = options.ramp_ms_per_1000_rpm;
+  modbus.deceleration_ms_per_1000_rpm = options.ramp_ms_per_1000_rpm;
+  modbus.max_speed = options.max_speed;
+  return modbus;
+}
+
+}  // namespace
+
+std::unique_ptr<drivers::Axis> InProcessCell::make_axis(const std::string& name, bool turntable,
+                                                       const InProcessAxisOptions& options) {
+  options.Check();
+  InProcessLink& link = turntable ? *turntable_link_ : *stage_link_;
+  // The real driver over the in-memory bus onto the world's drive; the bus keeps the cell alive.
+  auto bus = std::make_unique<InMemoryRegisterBus>(turntable ? world_->turntable() : world_->stage(), clock_, link,
+                                                   shared_from_this());
+  return std::make_unique<drivers::modbus::ModbusAxis>(name, modbus_options(world_->scene(), turntable, options),
+                                                       std::move(bus));
 }
 
 std::unique_ptr<drivers::Axis> InProcessCell::make_turntable(const std::string& name, const InProcessAxisOptions& options) {
-  options.Check();
-  return make_in_process_axis(name, shared_from_this(), *turntable_link_, true, options);
+  return make_axis(name, true, options);
 }
 
 std::unique_ptr<drivers::Axis> InProcessCell::make_stage(const std::string& name, const InProcessAxisOptions& options) {
-  options.Check();
-  return make_in_process_axis(name, shared_from_this(), *stage_link_, false, options);
+  return make_axis(name, false, options);
 }
 
 std::unique_ptr<drivers::Camera> InProcessCell::make_camera(const std::string& name, const InProcessCameraOptions& options) {
@@ -191,20 +250,35 @@ double parameter(const nlohmann::json& parameters, const char* key, double fallb
 
 }  // namespace
 
+std::string InProcessCell::apply_robot_fault(const std::string& kind, const nlohmann::json& parameters) {
+  // The link faults are the simulated controller's own (its sessions serve the driver's pipes as they serve
+  // TCP): a dropped link stops a running move without MOTION_DONE (abb-link.md).
+  if (kind == "drop_link") controller_->drop_links();
+  else if (kind == "link_down") controller_->set_link_down(true);
+  else if (kind == "link_up") controller_->set_link_down(false);
+  else if (kind == "reply_delay") controller_->set_reply_delay_ms(parameter(parameters, "ms", 500));
+  else if (kind == "drop_replies") controller_->drop_next_replies(static_cast<int>(parameter(parameters, "count", 1)));
+  else if (kind == "unreachable_target") world_->robot().refuse_next_move_unreachable();
+  else if (kind == "motors_off") world_->robot().set_motors_on(false);
+  else if (kind == "motors_on") world_->robot().set_motors_on(true);
+  else if (kind == "controller_error") world_->robot().fail_next_move(static_cast<int>(parameter(parameters, "rapid_error", 50024)));
+  else return "robot fault '" + kind + "' unknown (drop_link, link_down, link_up, reply_delay, drop_replies, "
+              "unreachable_target, motors_off, motors_on, controller_error)";
+  return "";
+}
+
 std::string InProcessCell::apply_fault(const std::string& device, const std::string& kind, const nlohmann::json& parameters) {
   try {
     const double now = clock_.now_s();
-    InProcessLink* link = device == "robot"       ? robot_link_.get()
-                          : device == "turntable" ? turntable_link_.get()
+    if (device == "robot") return apply_robot_fault(kind, parameters);
+    InProcessLink* link = device == "turntable" ? turntable_link_.get()
                           : device == "stage"     ? stage_link_.get()
                           : device == "camera"    ? camera_link_.get()
                                                   : nullptr;
     if (!link) return "unknown device '" + device + "' (robot, turntable, stage, camera)";
     // The faults every link can have.
     if (kind == "drop_link" || kind == "link_down" || kind == "disappear") {
-      // The controller stops a move whose link dropped, without MOTION_DONE (abb-link.md); a Modbus drive
-      // does not notice a dropped TCP link and keeps going.
-      if (device == "robot" && world_->robot().moving(now)) world_->robot().drop(now);
+      // A Modbus drive does not notice a dropped TCP link and keeps going.
       if (kind == "drop_link") {
         link->drop();
       } else {
@@ -222,16 +296,6 @@ std::string InProcessCell::apply_fault(const std::string& device, const std::str
     }
     if (kind == "drop_replies") {
       link->drop_next_replies(static_cast<int>(parameter(parameters, "count", 1)));
-      return "";
-    }
-    if (device == "robot") {
-      SimulatedRobot& robot = world_->robot();
-      if (kind == "unreachable_target") robot.refuse_next_move_unreachable();
-      else if (kind == "motors_off") robot.set_motors_on(false);
-      else if (kind == "motors_on") robot.set_motors_on(true);
-      else if (kind == "controller_error") robot.fail_next_move(static_cast<int>(parameter(parameters, "rapid_error", 50024)));
-      else return "robot fault '" + kind + "' unknown (drop_link, link_down, link_up, reply_delay, drop_replies, "
-                  "unreachable_target, motors_off, motors_on, controller_error)";
       return "";
     }
     if (device == "turntable" || device == "stage") {
