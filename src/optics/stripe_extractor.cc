@@ -4,6 +4,7 @@
 #include <array>
 #include <cmath>
 #include <cstring>
+#include <limits>
 #include <stdexcept>
 #include <string>
 #include <type_traits>
@@ -40,6 +41,17 @@ constexpr double kRoughResidual = 6.0;
 // The adaptive fit's window reaches this many σ of the stripe (and at most kMaxRefineWindow px).
 constexpr double kRefineSigmas = 3.0;
 constexpr int kMaxRefineWindow = 40;
+// The continuity pass along the stripe under speckle (continuity_pass): a line's neighbourhood reaches
+// kContinuityReach lines either way, its robust local line takes points within kContinuityGate σ, the new
+// centre is that line's least-squares fit to the inliers within kSmoothingReach lines. It needs
+// kMinContinuityLines speckled lines in the frame (to measure σ) and kMinContinuityPoints in a neighbourhood;
+// a line off the local line while all but kMaxOutliers of its neighbourhood agree is an outlier.
+constexpr int kContinuityReach = 3;
+constexpr int kSmoothingReach = 2;
+constexpr double kContinuityGate = 4.0;
+constexpr int kMinContinuityLines = 8;
+constexpr int kMinContinuityPoints = 4;
+constexpr int kMaxOutliers = 2;
 
 // Mean of line[first, last] clipped to [0, n); returns false when the range is empty.
 template <typename Pixel>
@@ -211,10 +223,11 @@ inline float difference_variance(const Pixel* line, int first, int end) {
 // bright pixels, whose noise grows with them, count less (the I² weights of the log fit count them most).
 // The window and the local background follow the measured width (kRefineSigmas σ), the contrast c² the
 // fit's residuals, over a few rounds. Scalar double code outside the vector kernels, so both instruction
-// sets run the very same code on it (noinline: flatten would compile a copy per target). Returns false
-// when the fit diverges, leaving the outputs unspecified.
+// sets run the very same code on it (noinline: flatten would compile a copy per target). contrast_squared
+// goes in as the first estimate (0: no speckle, kept 0) and comes out as the last. Returns false when the
+// fit diverges, leaving the outputs unspecified.
 template <typename Pixel>
-[[gnu::noinline]] bool refine_line(const Pixel* line, int n, const LineParameters& p, double contrast_squared,
+[[gnu::noinline]] bool refine_line(const Pixel* line, int n, const LineParameters& p, double& contrast_squared,
                                    double& position, double& amplitude, double& sigma, float& background) {
   constexpr int kRounds = 3, kIterations = 4;
   constexpr double kMaxSigma = kMaxRefineWindow / kRefineSigmas;
@@ -310,7 +323,124 @@ struct LineBatch {
   float* noise_sigma;          // out: the measured sensor noise
   int* refined_lines;          // out: how many lines refine_line located
   detail::StripeRefineStart* refine_list;  // `lines` of them: scratch, the lines for refine_line
+  float* continuity;           // 2 * `lines` of them: scratch for smooth_along_stripe
+  int* smoothed_lines;         // out: how many lines smooth_along_stripe moved
 };
+
+// The continuity of the stripe across lines, for the lines located under speckle (issue 16). Speckle is a
+// gain per pixel, so a line's own pixels bound its centre: in tests/optics an oracle that knows everything
+// but the centre gets 0.120 px at 25 % contrast, σ 2 px, against the 0.10 px asked for. But the stripe moves
+// smoothly from one line to the next, while the speckle does not (correlated by ~0.24 between neighbouring
+// lines at a 1 px grain). So each speckled line gets a local line through its neighbourhood,
+// l − kContinuityReach .. l + kContinuityReach, fitted robustly: of the lines through two of its points,
+// the one with the most points within kContinuityGate σ (σ: a line's spread along the stripe, over the
+// frame, from the median |second difference| of the speckled lines), refitted by least squares to those
+// inliers. Then
+//  - the line's centre becomes that fit's value at it, on the inliers within kSmoothingReach lines (the
+//    mean of 5 on a straight or gently curved stripe, at any tilt: a curve of radius R bends it by 2/R px);
+//  - a step in the stripe (an edge of the part) splits the neighbourhood, and only the points on the line's
+//    own side are inliers, so the step stays sharp; a gap leaves fewer points (none moved with under
+//    kMinContinuityPoints);
+//  - a line that is no inlier while the rest of its neighbourhood (all but kMaxOutliers) agrees on a line
+//    is an outlier of the speckle (a line off by ~1 px in a few hundred at 40 % contrast) and is rejected
+//    (StripeRejection::kOffStripe).
+// It changes only speckled lines (clean stripes are left at their per-line bound) and trades resolution
+// along the stripe for accuracy: a feature shorter than ~5 lines, or a step under ~kContinuityGate σ, is
+// smoothed. `count` lines of batch.refine_list are the speckled ones. Returns how many lines moved.
+[[gnu::noinline]] int continuity_pass(const LineBatch& batch, int count) {
+  constexpr float kNan = std::numeric_limits<float>::quiet_NaN();
+  float* const along = batch.continuity;  // the lines' positions before this pass (NaN: no point)
+  float* const result = batch.continuity + batch.lines;  // each speckled line's new position (NaN: rejected)
+  for (int l = 0; l < batch.lines; ++l) {
+    const StripePoint& point = batch.points[l];
+    along[l] = point.valid ? (batch.per_row ? point.u_px : point.v_px) : kNan;
+  }
+  // σ along the stripe: |Δ²| of independent errors has the spread √6 σ, its median 0.6745 of that.
+  int measured = 0;
+  for (int k = 0; k < count; ++k) {
+    const int l = batch.refine_list[k].line;
+    const float d = l > 0 && l + 1 < batch.lines ? std::abs(along[l - 1] - 2.0f * along[l] + along[l + 1]) : kNan;
+    if (d >= 0.0f) result[measured++] = d;  // NaN (a neighbour without a point) fails the compare
+  }
+  if (measured < kMinContinuityLines) return 0;
+  std::nth_element(result, result + measured / 2, result + measured);
+  const float sigma = result[measured / 2] / static_cast<float>(0.6745 * std::sqrt(6.0));
+  const float gate = static_cast<float>(kContinuityGate) * sigma;
+  for (int k = 0; k < count; ++k) {
+    const int l = batch.refine_list[k].line;
+    result[l] = along[l];  // unchanged unless below
+    float x[2 * kContinuityReach + 1], u[2 * kContinuityReach + 1];
+    int n = 0, self = -1;
+    for (int j = std::max(0, l - kContinuityReach); j <= std::min(batch.lines - 1, l + kContinuityReach); ++j) {
+      if (!(along[j] == along[j])) continue;  // no point
+      if (j == l) self = n;
+      x[n] = static_cast<float>(j - l);
+      u[n++] = along[j];
+    }
+    if (n < kMinContinuityPoints) continue;
+    // The line through two points with the most inliers (ties: the first).
+    int best = -1;
+    float best_offset = 0.0f, best_slope = 0.0f;
+    for (int a = 0; a < n; ++a) {
+      for (int b = a + 1; b < n; ++b) {
+        const float slope = (u[b] - u[a]) / (x[b] - x[a]), offset = u[a] - slope * x[a];
+        int inliers = 0;
+        for (int i = 0; i < n; ++i) inliers += std::abs(u[i] - offset - slope * x[i]) <= gate;
+        if (inliers > best) {
+          best = inliers;
+          best_offset = offset;
+          best_slope = slope;
+        }
+      }
+    }
+    // Its inliers, refitted by least squares (once), then the inliers of that fit.
+    bool inlier[2 * kContinuityReach + 1];
+    const auto fit_inliers = [&](int reach, float& offset, float& slope) {
+      double s0 = 0, s1 = 0, s2 = 0, t0 = 0, t1 = 0;
+      for (int i = 0; i < n; ++i) {
+        if (!inlier[i] || std::abs(x[i]) > reach) continue;
+        s0 += 1;
+        s1 += x[i];
+        s2 += x[i] * x[i];
+        t0 += u[i];
+        t1 += x[i] * u[i];
+      }
+      const double d = s0 * s2 - s1 * s1;
+      if (s0 < 2 || !(d > 0.0)) return false;
+      slope = static_cast<float>((s0 * t1 - s1 * t0) / d);
+      offset = static_cast<float>((t0 - slope * s1) / s0);
+      return true;
+    };
+    for (int i = 0; i < n; ++i) inlier[i] = std::abs(u[i] - best_offset - best_slope * x[i]) <= gate;
+    float offset = best_offset, slope = best_slope;
+    fit_inliers(kContinuityReach, offset, slope);
+    int inliers = 0;
+    for (int i = 0; i < n; ++i) inliers += inlier[i] = std::abs(u[i] - offset - slope * x[i]) <= gate;
+    if (!inlier[self]) {
+      if (inliers >= std::max(kMinContinuityPoints, n - kMaxOutliers)) result[l] = kNan;
+      continue;
+    }
+    // At least three points (on one side only at a step, a gap or the frame's edge).
+    int near = 0;
+    for (int i = 0; i < n; ++i) near += inlier[i] && std::abs(x[i]) <= kSmoothingReach;
+    if (near >= 3 && fit_inliers(kSmoothingReach, offset, slope)) result[l] = offset;
+  }
+  int moved = 0;
+  for (int k = 0; k < count; ++k) {
+    const int l = batch.refine_list[k].line;
+    StripePoint& point = batch.points[l];
+    if (!(result[l] == result[l])) {
+      point.valid = false;
+      point.rejection = StripeRejection::kOffStripe;
+      continue;
+    }
+    if (result[l] == along[l]) continue;
+    (batch.per_row ? point.u_px : point.v_px) = result[l];
+    point.smoothed = true;
+    ++moved;
+  }
+  return moved;
+}
 
 // The per-line work, written with GCC vector extensions kBytes wide: portable C++ that GCC lowers to the
 // target's instructions. It is compiled for 16 bytes (SSE2, in every x86-64; NEON elsewhere) and for 32
@@ -649,6 +779,7 @@ struct LineKernel {
     point.valid = false;
     point.saturated = false;
     point.refined = false;
+    point.smoothed = false;
     point.peak_height = 0.0f;
     point.width_px = 0.0f;
     point.background = 0.0f;
@@ -800,7 +931,7 @@ struct LineKernel {
     }
     // The adaptive fit for the lines that need it, apart: a call in the loop above would make every line
     // pay for it (the registers it clobbers).
-    int refined = 0;
+    int refined = 0, speckled = 0;
     for (int k = 0; k < to_refine; ++k) {
       const detail::StripeRefineStart& start = batch.refine_list[k];
       const int l = start.line;
@@ -812,7 +943,7 @@ struct LineKernel {
       // where the residual shows it; elsewhere none (the measured σn may be low, on a background clipped at
       // 0, and a contrast made up from that would down-weight the bright pixels that carry the position).
       const double noise_variance = static_cast<double>(p.noise_sigma) * p.noise_sigma;
-      const double contrast_squared =
+      double contrast_squared =
           start.residual > 0.0f ? std::max(0.0, (start.residual - fit.used * noise_variance / (double(fit.height) * fit.height)) /
                                                     std::max(1e-30f, fit.moments[0]))
                                 : 0.0;
@@ -820,9 +951,13 @@ struct LineKernel {
       refined += solved;
       point.refined = solved;
       place(l, accept(batch.length, p, solved, position, amplitude, sigma, point));
+      // Kept for the continuity pass: the lines located under speckle (entry `speckled` <= k, already read).
+      if (point.valid && contrast_squared > 0.0) batch.refine_list[speckled++].line = l;
     }
     *batch.refined_lines = refined;
+    *batch.smoothed_lines = speckled >= kMinContinuityLines ? continuity_pass(batch, speckled) : 0;
   }
+
 };
 
 // One entry point per instruction set; flatten inlines the whole kernel into each, so all of it is
@@ -867,6 +1002,7 @@ const char* to_string(StripeRejection rejection) {
     case StripeRejection::kDoublePeak: return "double_peak";
     case StripeRejection::kBadWidth: return "bad_width";
     case StripeRejection::kFitFailed: return "fit_failed";
+    case StripeRejection::kOffStripe: return "off_stripe";
   }
   return "unknown";
 }
@@ -1009,6 +1145,9 @@ void StripeExtractor::extract(const ImageView& image, std::vector<StripePoint>& 
   batch.refined_lines = &refined_lines_;
   refine_list_.resize(static_cast<size_t>(lines));
   batch.refine_list = refine_list_.data();
+  continuity_.resize(2 * static_cast<size_t>(lines));
+  batch.continuity = continuity_.data();
+  batch.smoothed_lines = &smoothed_lines_;
   if (per_row) {
     batch.origin = image.data + roi.y_px * image.stride_bytes + roi.x_px * bytes;
     batch.stride_bytes = image.stride_bytes;

@@ -21,6 +21,15 @@
 // default, no setting to pick; tests/optics/stripe_extractor_test.cc holds each case to its Cramér–Rao
 // bound.
 //
+// Under speckle that is still not enough: speckle is a gain per pixel, and even an estimator that knew
+// everything but the centre would be 0.12 px off at 25 % contrast (σ 2 px, tests/optics
+// PerLineBoundUnderSpeckle), not the 0.10 px issue 16 asks. What one line cannot know, its neighbours can:
+// the stripe runs on smoothly, the speckle does not. So the lines located under speckle then go through a
+// continuity pass (stripe_extractor.cc, continuity_pass): a robust local line through the centres of each
+// line's ±3 neighbours, which becomes its centre fitted over ±2 lines (StripePoint::smoothed), and which
+// rejects a line far off it (kOffStripe) while the rest agree; steps, gaps and curves stay as they are.
+// Clean stripes never go through it.
+//
 // DESIGN.md §2.2 places the fit's window with a centre of gravity first. An earlier version did, and the
 // accuracy was the same without it (0.0161 px RMS either way, StripeExtractorTest's SubPixelAccuracy test):
 // the fit's weights fall to nothing well inside the window, so a window off by a pixel changes nothing, and
@@ -51,6 +60,7 @@ enum class StripeRejection : std::uint8_t {
   kDoublePeak,   // a second peak elsewhere on the line is at least double_peak_ratio of the main one
   kBadWidth,     // the fitted width (FWHM) outside [min_width_px, max_width_px]
   kFitFailed,    // the Gaussian fit found no maximum (not concave), moved off the window or off the line
+  kOffStripe,    // under speckle: off the line its neighbouring lines agree on (an outlier of the speckle)
 };
 const char* to_string(StripeRejection rejection);
 
@@ -63,6 +73,7 @@ struct StripePoint {
   bool valid = false;
   bool saturated = false;    // the peak reached saturation_level and was located from its flanks
   bool refined = false;      // located by the adaptive fit (the first fit looked poor: wide, dim or rough)
+  bool smoothed = false;     // under speckle: fitted with its neighbouring lines' centres (continuity)
   StripeRejection rejection = StripeRejection::kTooDim;
 };
 
@@ -163,6 +174,8 @@ class StripeExtractor {
   float noise_sigma() const { return noise_sigma_; }
   // How many lines of the last extract() were refined by the adaptive fit.
   int refined_lines() const { return refined_lines_; }
+  // How many lines of the last extract() were smoothed along the stripe (StripePoint::smoothed).
+  int smoothed_lines() const { return smoothed_lines_; }
 
  private:
   StripeExtractorOptions options_;
@@ -172,9 +185,11 @@ class StripeExtractor {
   std::vector<std::uint8_t> transposed_;  // per-column scan: the ROI transposed, reused across frames
   std::vector<float> noise_samples_;      // one per sampled line, reused across frames
   std::vector<detail::StripeRefineStart> refine_list_;  // the lines for the adaptive fit, reused across frames
+  std::vector<float> continuity_;  // the continuity pass's scratch, reused across frames
   Mono16Depth mono16_depth_;
   float noise_sigma_ = 0.0f;
   int refined_lines_ = 0;
+  int smoothed_lines_ = 0;
 };
 
 }  // namespace scancell::optics

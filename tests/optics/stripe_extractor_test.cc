@@ -508,12 +508,17 @@ std::array<double, kLags> speckle_correlation(const StripeSpec& spec) {
   return correlation;
 }
 
-// The Cramér–Rao bound of the centre, RMS over the image's rows: per row, the Fisher information JᵀΣ⁻¹J of
-// the per-pixel means (stripe_mean, the generator's own model: the area-integrated Gaussian) in the centre,
-// with the peak, the width and the background as nuisance parameters, under the generator's noise model:
-// Σ = diag(σn² + 1/12 (rounding to whole DN)) + the speckle's covariance (contrast² μᵢ μⱼ times its
-// correlation at |i − j|, speckle_correlation). Over ±(6σ + 12) px around the centre, derivatives by
-// central differences, every 8th row (the bound varies with the sub-pixel phase).
+// The Cramér–Rao bound of the centre, RMS over the image's rows, for an estimator that uses one row's pixels
+// only. Per row, the Fisher information of the pixels (Gaussian: the speckle field is a smoothed Gaussian
+// field) in the centre, with the peak, the width and the background as nuisance parameters, under the
+// generator's noise model: mean μ(θ) = stripe_mean (the area-integrated Gaussian), covariance
+// Σ(θ) = diag(σn² + 1/12 (rounding to whole DN)) + the speckle's, contrast² sᵢ sⱼ times the field's
+// correlation at |i − j| (speckle_correlation; s the stripe part of μ). Both depend on θ, so the
+// information is the Slepian–Bangs form Fᵢⱼ = ∂ᵢμᵀ Σ⁻¹ ∂ⱼμ + ½ tr(Σ⁻¹ ∂ᵢΣ Σ⁻¹ ∂ⱼΣ) (Kay, Fundamentals of
+// Statistical Signal Processing I, eq. 3.31): under speckle the pixels' variance, too, tells where the
+// stripe is. Over ±(6σ + 12) px around the centre, derivatives by central differences, every 8th row (the
+// bound varies with the sub-pixel phase). Clipping at 255 is left out, so it is a bound for the clipped
+// image too (clipping only loses information).
 double cramer_rao_rms(const StripeSpec& spec) {
   constexpr int kParameters = 4;
   const auto correlation = speckle_correlation(spec);
@@ -527,29 +532,44 @@ double cramer_rao_rms(const StripeSpec& spec) {
   };
   const double steps[kParameters] = {1e-3, 1e-3 * spec.peak, 1e-3 * spec.sigma_px, 1e-2};
   const int reach = static_cast<int>(std::ceil(6.0 * spec.sigma_px)) + 12;
+  const double contrast_squared = spec.speckle_contrast * spec.speckle_contrast;
   double sum_variance = 0.0;
   int rows = 0;
   for (int y = 0; y < spec.height_px; y += 8) {
+    if (spec.in_gap(y)) continue;  // no stripe
     const int centre = static_cast<int>(std::lround(spec.centre_at(y)));
     const int first = std::max(0, centre - reach), last = std::min(spec.width_px - 1, centre + reach);
     const int count = last - first + 1;
-    Eigen::MatrixXd jacobian(count, kParameters), covariance = Eigen::MatrixXd::Zero(count, count);
-    Eigen::VectorXd stripe(count);
-    for (int i = 0; i < count; ++i) {
-      const int x = first + i;
-      for (int k = 0; k < kParameters; ++k) {
-        jacobian(i, k) = (stripe_mean(with(k, steps[k]), x, y) - stripe_mean(with(k, -steps[k]), x, y)) / (2 * steps[k]);
+    const auto covariance_of = [&](const StripeSpec& model) {
+      Eigen::VectorXd stripe(count);
+      for (int i = 0; i < count; ++i) stripe(i) = model.peak * testing::stripe_profile(model, first + i, y);
+      Eigen::MatrixXd covariance = Eigen::MatrixXd::Zero(count, count);
+      for (int i = 0; i < count; ++i) {
+        covariance(i, i) = model.noise_sigma * model.noise_sigma + 1.0 / 12.0;
+        for (int j = std::max(0, i - kLags + 1); j < std::min(count, i + kLags); ++j) {
+          covariance(i, j) += contrast_squared * stripe(i) * stripe(j) * correlation[static_cast<size_t>(std::abs(i - j))];
+        }
       }
-      stripe(i) = spec.peak * testing::stripe_profile(spec, x, y);
+      return covariance;
+    };
+    Eigen::MatrixXd jacobian(count, kParameters);
+    std::array<Eigen::MatrixXd, kParameters> covariance_derivative;
+    for (int k = 0; k < kParameters; ++k) {
+      const StripeSpec plus = with(k, steps[k]), minus = with(k, -steps[k]);
+      for (int i = 0; i < count; ++i) jacobian(i, k) = (stripe_mean(plus, first + i, y) - stripe_mean(minus, first + i, y)) / (2 * steps[k]);
+      covariance_derivative[static_cast<size_t>(k)] = (covariance_of(plus) - covariance_of(minus)) / (2 * steps[k]);
     }
-    const double contrast_squared = spec.speckle_contrast * spec.speckle_contrast;
-    for (int i = 0; i < count; ++i) {
-      covariance(i, i) = spec.noise_sigma * spec.noise_sigma + 1.0 / 12.0;
-      for (int j = std::max(0, i - kLags + 1); j < std::min(count, i + kLags); ++j) {
-        covariance(i, j) += contrast_squared * stripe(i) * stripe(j) * correlation[static_cast<size_t>(std::abs(i - j))];
+    const Eigen::LDLT<Eigen::MatrixXd> covariance(covariance_of(spec));
+    Eigen::MatrixXd fisher = jacobian.transpose() * covariance.solve(jacobian);
+    if (contrast_squared > 0.0) {
+      std::array<Eigen::MatrixXd, kParameters> whitened;  // Σ⁻¹ ∂ₖΣ
+      for (int k = 0; k < kParameters; ++k) whitened[static_cast<size_t>(k)] = covariance.solve(covariance_derivative[static_cast<size_t>(k)]);
+      for (int i = 0; i < kParameters; ++i) {
+        for (int j = 0; j < kParameters; ++j) {
+          fisher(i, j) += 0.5 * (whitened[static_cast<size_t>(i)] * whitened[static_cast<size_t>(j)]).trace();
+        }
       }
     }
-    const Eigen::MatrixXd fisher = jacobian.transpose() * covariance.ldlt().solve(jacobian);
     sum_variance += fisher.inverse()(0, 0);
     ++rows;
   }
@@ -557,9 +577,12 @@ double cramer_rao_rms(const StripeSpec& spec) {
 }
 
 struct AccuracyFigures {
-  ErrorStatistics stats;
-  int gross = 0;  // valid rows more than 1 px off
-  int refined = 0;
+  ErrorStatistics stats;  // over the rows outside the spec's gaps
+  int gross = 0;          // valid rows more than 1 px off
+  int false_rows = 0;     // valid points on rows in a gap (no stripe there)
+  int off_stripe = 0;     // rows rejected as off the stripe (StripeRejection::kOffStripe)
+  int refined = 0, smoothed = 0;
+  double worst_near_step = 0.0;  // largest |error| within 2 rows of the spec's step
 };
 
 AccuracyFigures measure_with_gross(const StripeSpec& spec, std::mt19937& random, const StripeExtractorOptions& options) {
@@ -569,15 +592,24 @@ AccuracyFigures measure_with_gross(const StripeSpec& spec, std::mt19937& random,
   extractor.extract(view_of(image, spec), points);
   AccuracyFigures figures;
   figures.refined = extractor.refined_lines();
+  figures.smoothed = extractor.smoothed_lines();
   double sum = 0, sum_squares = 0;
   for (size_t y = 0; y < points.size(); ++y) {
+    if (spec.in_gap(static_cast<int>(y))) {
+      figures.false_rows += points[y].valid;
+      continue;
+    }
     ++figures.stats.lines;
+    figures.off_stripe += points[y].rejection == StripeRejection::kOffStripe;
     if (!points[y].valid) continue;
     const double error = points[y].u_px - spec.centre_at(static_cast<int>(y));
     sum += error;
     sum_squares += error * error;
     ++figures.stats.valid;
     figures.gross += std::abs(error) > 1.0;
+    if (spec.step_px != 0.0 && std::abs(static_cast<int>(y) - spec.step_row) <= 2) {
+      figures.worst_near_step = std::max(figures.worst_near_step, std::abs(error));
+    }
   }
   if (figures.stats.valid > 0) {
     figures.stats.mean = sum / figures.stats.valid;
@@ -586,12 +618,21 @@ AccuracyFigures measure_with_gross(const StripeSpec& spec, std::mt19937& random,
   return figures;
 }
 
+void print_figures(const char* name, const AccuracyFigures& figures, double bound) {
+  std::printf("%-28s RMS %.4f px, per-line bound %.4f px (%.2fx), mean %+.4f, %d of %d rows, %d > 1 px off, "
+              "%d refined, %d smoothed, %d off the stripe\n",
+              name, figures.stats.rms, bound, figures.stats.rms / bound, figures.stats.mean, figures.stats.valid,
+              figures.stats.lines, figures.gross, figures.refined, figures.smoothed, figures.off_stripe);
+}
+
 // Issue 16's cases, 1024 rows each (320 px wide, tilted 3° so the centre's sub-pixel phase runs through
 // ~54 px, black level 6 DN), seeded, against the generator's truth, all with the one default setting:
 // wide stripes, a dim one, speckle, and the clean and narrow stripes the first fit alone serves. Each is
-// held to its Cramér–Rao bound (cramer_rao_rms) or, for speckle with a grain (correlated pixels, which the
-// bound leaves out), to a fixed RMS; every row found, none more than 1 px off. "first fit" is the figure
-// of the extractor before the adaptive fit (fixed ±7 px window, I²-weighted log-parabola), for the record.
+// held to its per-line Cramér–Rao bound (cramer_rao_rms), every row found, none more than 1 px off; speckle
+// to the issue's 0.10 px, which is below its per-line bound (PerLineBoundUnderSpeckle): the continuity
+// pass along the stripe gets there, and may reject a few lines as off the stripe (at most 1 %). "first fit"
+// is the figure of the extractor before the adaptive fit (fixed ±7 px window, I²-weighted log-parabola),
+// "per line" the adaptive fit's before the continuity pass, for the record.
 TEST_P(StripeExtractorTest, AdaptsToWideDimAndSpeckledStripes) {
   struct Case {
     const char* name;
@@ -607,11 +648,11 @@ TEST_P(StripeExtractorTest, AdaptsToWideDimAndSpeckledStripes) {
       // first fit: 0.1732 px (1.51x)
       {"dim: peak 40, noise 3", 2.0, 40.0, 3.0, 0.0, 1.0, 1.3, 0.0},
       // Speckle of contrast 25 % per pixel with a 1 px grain (neighbours correlated by ~0.24). first fit:
-      // 0.2795 px, 1 row > 1 px off. Its bound is 0.122 px (0.107 px were the pixels independent): 0.10 px
-      // is out of reach of any unbiased estimator here.
-      {"speckle: 25 %, grain 1 px", 2.0, 200.0, 2.0, 0.25, 1.0, 1.2, 0.0},
-      // The same speckle with independent pixels (grain 0.1 px). first fit: 0.2373 px, 2 rows > 1 px off.
-      {"speckle: 25 %, white", 2.0, 200.0, 2.0, 0.25, 0.1, 1.2, 0.0},
+      // 0.2795 px, 1 row > 1 px off; per line 0.136 px (per-line bound 0.115 px).
+      {"speckle: 25 %, grain 1 px", 2.0, 200.0, 2.0, 0.25, 1.0, 0.0, 0.10},
+      // The same speckle with independent pixels (grain 0.1 px). first fit: 0.2373 px, 2 rows > 1 px off;
+      // per line 0.117 px.
+      {"speckle: 25 %, white", 2.0, 200.0, 2.0, 0.25, 0.1, 0.0, 0.10},
       {"clean: σ 2 px", 2.0, 200.0, 2.0, 0.0, 1.0, 1.1, 0.0},
       {"narrow: σ 1 px", 1.0, 200.0, 2.0, 0.0, 1.0, 1.15, 0.0},
   };
@@ -629,19 +670,163 @@ TEST_P(StripeExtractorTest, AdaptsToWideDimAndSpeckledStripes) {
     spec.speckle_contrast = c.contrast;
     spec.speckle_grain_px = c.grain_px;
     const auto figures = measure_with_gross(spec, random, base_options());
-    const double bound = cramer_rao_rms(spec);
-    std::printf("%-26s RMS %.4f px, bound %.4f px (%.2fx), mean %+.4f, %d of %d rows, %d > 1 px off, %d refined\n",
-                c.name, figures.stats.rms, bound, figures.stats.rms / bound, figures.stats.mean, figures.stats.valid,
-                figures.stats.lines, figures.gross, figures.refined);
-    EXPECT_EQ(figures.stats.valid, figures.stats.lines) << c.name;
+    print_figures(c.name, figures, cramer_rao_rms(spec));
     EXPECT_EQ(figures.gross, 0) << c.name;
+    if (c.contrast > 0.0) {
+      EXPECT_EQ(figures.stats.valid + figures.off_stripe, figures.stats.lines) << c.name;
+      EXPECT_LE(figures.off_stripe, figures.stats.lines / 100) << c.name;
+    } else {
+      EXPECT_EQ(figures.stats.valid, figures.stats.lines) << c.name;
+      EXPECT_EQ(figures.smoothed, 0) << c.name;  // the continuity pass leaves a stripe without speckle alone
+    }
     if (c.bound_factor > 0.0) {
-      EXPECT_LE(figures.stats.rms, c.bound_factor * bound) << c.name;
+      EXPECT_LE(figures.stats.rms, c.bound_factor * cramer_rao_rms(spec)) << c.name;
     }
     if (c.max_rms > 0.0) {
       EXPECT_LE(figures.stats.rms, c.max_rms) << c.name;
     }
   }
+}
+
+// The continuity pass on the shapes a stripe takes over a part, on 640 x 1024 frames: tilted 25°,
+// curved (radius 500 px where it is vertical; the stripe bends 260 px over the frame), shadowed rows (5 of
+// every 64) with a 3 px step (an edge in depth) at row 500, and a step of 0.5 px (4 σ of a line's error
+// under speckle: what the pass smooths). Under 25 % speckle (grain 1 px) each is held to the issue's
+// 0.10 px and the rows at the 3 px step must stay sharp; the same shapes without speckle must be left
+// alone by it (nothing smoothed, the figures of the per-line fit). Speckle harder than the issue's (grain
+// 2 px, or 40 % contrast: a line's error there has tails, several lines off together) is held to what it
+// gives, at most 1 row in 1000 more than 1 px off. The pass is scalar code, the same on every instruction
+// set: one run, on the widest.
+TEST(StripeExtractorContinuity, KeepsStepsCurvesAndGaps) {
+  struct Case {
+    const char* name;
+    double contrast, grain_px, tilt_deg, curvature_px, step_px;
+    int gap_period_rows;
+    double max_rms, max_near_step;
+    int max_gross = 0;
+  };
+  const Case cases[] = {
+      {"speckle, tilted 25°", 0.25, 1.0, 25.0, 0.0, 0.0, 0, 0.10, 0.0},
+      {"speckle, curved r 500 px", 0.25, 1.0, 0.0, 1.0 / 500, 0.0, 0, 0.10, 0.0},
+      {"speckle, gaps and 3 px step", 0.25, 1.0, 3.0, 0.0, 3.0, 64, 0.10, 0.35},
+      {"speckle, 0.5 px step", 0.25, 1.0, 3.0, 0.0, 0.5, 0, 0.10, 0.35},
+      {"speckle, grain 2 px", 0.25, 2.0, 3.0, 0.0, 0.0, 0, 0.12, 0.0, 1},
+      {"speckle, 40 %, grain 1.5 px", 0.40, 1.5, 3.0, 0.0, 0.0, 0, 0.16, 0.0, 1},
+      {"clean, tilted 25°", 0.0, 1.0, 25.0, 0.0, 0.0, 0, 0.02, 0.0},
+      {"clean, curved r 500 px", 0.0, 1.0, 0.0, 1.0 / 500, 0.0, 0, 0.02, 0.0},
+      {"clean, gaps and 3 px step", 0.0, 1.0, 3.0, 0.0, 3.0, 64, 0.02, 0.05},
+  };
+  std::mt19937 random(161);
+  for (const Case& c : cases) {
+    StripeSpec spec;
+    spec.width_px = 640;
+    spec.height_px = 1024;
+    spec.centre_px = c.curvature_px > 0.0 ? 180.3 : 320.3;
+    spec.tilt_deg = c.tilt_deg;
+    spec.curvature_px = c.curvature_px;
+    spec.step_px = c.step_px;
+    spec.step_row = 500;
+    spec.gap_period_rows = c.gap_period_rows;
+    spec.gap_rows = 5;
+    spec.background = 6.0;
+    spec.speckle_contrast = c.contrast;
+    spec.speckle_grain_px = c.grain_px;
+    const auto figures = measure_with_gross(spec, random, StripeExtractorOptions{});
+    StripeSpec straight = spec;  // the bound without the step (which it does not model)
+    straight.step_px = 0.0;
+    print_figures(c.name, figures, cramer_rao_rms(straight));
+    if (c.step_px != 0.0) std::printf("%-28s worst error within 2 rows of the step %.3f px\n", "", figures.worst_near_step);
+    EXPECT_LE(figures.gross, c.max_gross) << c.name;
+    EXPECT_EQ(figures.false_rows, 0) << c.name;
+    EXPECT_LE(figures.stats.rms, c.max_rms) << c.name;
+    if (c.max_near_step > 0.0) {
+      EXPECT_LE(figures.worst_near_step, c.max_near_step) << c.name;
+    }
+    if (c.contrast > 0.0) {
+      EXPECT_EQ(figures.stats.valid + figures.off_stripe, figures.stats.lines) << c.name;
+      EXPECT_LE(figures.off_stripe, 2 * figures.stats.lines / 100) << c.name;
+    } else {
+      EXPECT_EQ(figures.stats.valid, figures.stats.lines) << c.name;
+      EXPECT_EQ(figures.smoothed, 0) << c.name;
+      EXPECT_EQ(figures.off_stripe, 0) << c.name;
+    }
+  }
+}
+
+// What bounds a line's centre under speckle: a Monte-Carlo of the best estimator there can be from one
+// line's pixels, one that knows everything but the centre (peak, width, background, the speckle's
+// contrast and correlation) and maximises the exact likelihood of the generator's model (Gaussian pixels,
+// mean and covariance as in cramer_rao_rms, unclipped), by a grid of 0.05 px and a golden-section search.
+// It gets 0.12 px at the issue's 25 % contrast with a 1 px grain: no estimator from one line's pixels can
+// reach the issue's 0.10 px on these images (AdaptsToWideDimAndSpeckledStripes reaches it by the stripe's
+// continuity across lines). It also shows the Cramér–Rao bound (with the nuisance parameters unknown) is
+// the right yardstick per line: the oracle is within 15 % of it (9 % here, at finite signal).
+TEST(StripeExtractorBounds, PerLineBoundUnderSpeckle) {
+  StripeSpec spec;
+  spec.width_px = 320;
+  spec.height_px = 384;
+  spec.centre_px = 160.3;
+  spec.tilt_deg = 3.0;
+  spec.background = 6.0;
+  spec.speckle_contrast = 0.25;
+  spec.speckle_grain_px = 1.0;
+  spec.max_value = 4095.0;  // unclipped: clipping only loses information
+  std::mt19937 random(162);
+  const auto image = render_stripe<std::uint16_t>(spec, random);
+  const auto correlation = speckle_correlation(spec);
+  const double contrast_squared = spec.speckle_contrast * spec.speckle_contrast;
+  constexpr int kReach = 12;  // 6 σ
+  double sum_squares = 0.0;
+  for (int y = 0; y < spec.height_px; ++y) {
+    const int first = static_cast<int>(std::lround(spec.centre_at(y))) - kReach, count = 2 * kReach + 1;
+    Eigen::VectorXd data(count);
+    for (int i = 0; i < count; ++i) data(i) = image[static_cast<size_t>(y) * spec.width_px + first + i];
+    // −log likelihood of the centre shifted by `shift` from the truth (up to a constant).
+    const auto negative_log_likelihood = [&](double shift) {
+      StripeSpec model = spec;
+      model.centre_px += shift;
+      Eigen::VectorXd stripe(count), mean(count);
+      for (int i = 0; i < count; ++i) {
+        stripe(i) = model.peak * testing::stripe_profile(model, first + i, y);
+        mean(i) = stripe_mean(model, first + i, y);
+      }
+      Eigen::MatrixXd covariance = Eigen::MatrixXd::Zero(count, count);
+      for (int i = 0; i < count; ++i) {
+        covariance(i, i) = spec.noise_sigma * spec.noise_sigma + 1.0 / 12.0;
+        for (int j = std::max(0, i - kLags + 1); j < std::min(count, i + kLags); ++j) {
+          covariance(i, j) += contrast_squared * stripe(i) * stripe(j) * correlation[static_cast<size_t>(std::abs(i - j))];
+        }
+      }
+      const Eigen::LLT<Eigen::MatrixXd> cholesky(covariance);
+      const Eigen::VectorXd residual = data - mean;
+      double log_determinant = 0.0;
+      for (int i = 0; i < count; ++i) log_determinant += 2.0 * std::log(cholesky.matrixL()(i, i));
+      return 0.5 * residual.dot(cholesky.solve(residual)) + 0.5 * log_determinant;
+    };
+    double best = 0.0, best_value = std::numeric_limits<double>::infinity();
+    for (double shift = -1.5; shift <= 1.5; shift += 0.05) {
+      const double value = negative_log_likelihood(shift);
+      if (value < best_value) {
+        best_value = value;
+        best = shift;
+      }
+    }
+    double low = best - 0.05, high = best + 0.05;
+    for (int iteration = 0; iteration < 25; ++iteration) {
+      const double a = high - 0.618034 * (high - low), b = low + 0.618034 * (high - low);
+      if (negative_log_likelihood(a) < negative_log_likelihood(b)) {
+        high = b;
+      } else {
+        low = a;
+      }
+    }
+    const double error = 0.5 * (low + high);
+    sum_squares += error * error;
+  }
+  const double oracle = std::sqrt(sum_squares / spec.height_px), bound = cramer_rao_rms(spec);
+  std::printf("speckle 25 %%, grain 1 px, σ 2 px: the per-line oracle's RMS %.4f px, the per-line bound %.4f px\n", oracle, bound);
+  EXPECT_GT(oracle, 0.11);
+  EXPECT_NEAR(oracle, bound, 0.15 * bound);
 }
 
 TEST(StripeExtractorOptions, AnInstructionSetTheCpuLacksIsRefused) {

@@ -31,15 +31,33 @@ struct StripeSpec {
   double speckle_contrast = 0.0;
   double speckle_grain_px = 1.0;
 
-  // The true centre column of row y.
-  double centre_at(int y) const {
-    return centre_px + std::tan(tilt_deg * 3.14159265358979323846 / 180.0) * (y - 0.5 * (height_px - 1));
+  // A curved stripe: the centre bends by curvature_px/2 (y - middle)² (1 / curvature_px is the radius of
+  // curvature where the stripe is vertical, px). 0: straight.
+  double curvature_px = 0.0;
+  // A step in the stripe (an edge in depth): from row step_row on, the centre is step_px further right.
+  double step_px = 0.0;
+  int step_row = 0;
+  // Gaps (shadowed rows): no stripe on rows y with y % gap_period_rows < gap_rows. 0: none.
+  int gap_period_rows = 0;
+  int gap_rows = 0;
+
+  // The true centre column of row y (of any y, also fractional: for the profile's samples down a row).
+  double centre_at(double y) const {
+    const double dy = y - 0.5 * (height_px - 1);
+    return centre_px + std::tan(tilt_deg * 3.14159265358979323846 / 180.0) * dy + 0.5 * curvature_px * dy * dy +
+           (step_px != 0.0 && y >= step_row - 0.5 ? step_px : 0.0);
   }
+  // The stripe's slope dx/dy at row y.
+  double slope_at(double y) const {
+    return std::tan(tilt_deg * 3.14159265358979323846 / 180.0) + curvature_px * (y - 0.5 * (height_px - 1));
+  }
+  bool in_gap(int y) const { return gap_period_rows > 0 && y % gap_period_rows < gap_rows; }
 };
 
 // The stripe's unit-amplitude profile at pixel (x, y): the Gaussian's mean over the pixel's area.
 inline double stripe_profile(const StripeSpec& spec, int x, int y) {
-  const double tilt = spec.tilt_deg * 3.14159265358979323846 / 180.0;
+  if (spec.in_gap(y)) return 0.0;
+  const double tilt = std::atan(spec.slope_at(y));
   const double sigma_row = spec.sigma_px / std::cos(tilt);
   const double reach = 10.0 * sigma_row + 2.0;
   if (!(std::abs(x - spec.centre_at(y)) < reach)) return 0.0;
@@ -47,6 +65,8 @@ inline double stripe_profile(const StripeSpec& spec, int x, int y) {
   double stripe = 0.0;
   for (int s = 0; s < kSamples; ++s) {
     const double dy = (s + 0.5) / kSamples - 0.5;
+    // Straight within the row (a curve's bend over one row is below 1e-3 px for the curvatures tested);
+    // a step counts from the row it starts on.
     const double centre = spec.centre_at(y) + std::tan(tilt) * dy;
     const double k = 1.0 / (sigma_row * std::sqrt(2.0));
     // Mean of the Gaussian over [x - 0.5, x + 0.5] (the pixel's width), exactly.
