@@ -215,6 +215,16 @@ inline float difference_variance(const Pixel* line, int first, int end) {
   return lowest > 0 ? static_cast<float>(sum) / (2.0f * static_cast<float>(end - first - 1)) : -1.0f;
 }
 
+// The sensor noise variance on a line (difference_variance) at its end farther from the line's maximum
+// `peak`, the stripe's flanks left out. Called on every kNoiseSampleEvery-th line, outside search_line:
+// inlined there it cost every line 2 % (noinline: the same code for both instruction sets).
+template <typename Pixel>
+[[gnu::noinline]] float sample_noise(const Pixel* line, int n, const LineParameters& p, int peak) {
+  const int clear = p.window + p.background_samples + 4;
+  return 2 * peak >= n ? difference_variance(line, 0, std::min(kNoiseSamplePixels, peak - clear))
+                       : difference_variance(line, std::max(n - kNoiseSamplePixels, peak + clear + 1), n);
+}
+
 // The adaptive fit, for the lines whose first fit is not to be trusted (LineKernel::finish_line): the
 // maximum-likelihood Gaussian A exp(−(x − x0)² / 2s²) on the background-subtracted intensities, by
 // Gauss–Newton, with each pixel weighted by the inverse of its variance under additive and multiplicative
@@ -574,12 +584,19 @@ struct LineKernel {
   // Maximum of the line outside [zone_first, zone_end): the chunks clear of the zone from their vectors,
   // the (at most few) whole chunks it overlaps by masked vectors, a partial last chunk it overlaps pixel
   // by pixel.
-  static int max_outside(const Pixel* line, int n, const std::uint8_t* chunks, int zone_first, int zone_end) {
+  // `prefix` is the lane-wise maximum of the chunks [0, prefix_chunks) (find_maximum passed them on the
+  // way to the peak), so only the chunks from there to the zone are read again on its left.
+  static int max_outside(const Pixel* line, int n, const std::uint8_t* chunks, int zone_first, int zone_end, Vector prefix,
+                         int prefix_chunks) {
     const int full = n / kChunk;
     const int zone_first_chunk = std::min(full, zone_first / kChunk);
     const int zone_end_chunk = std::min(full, (zone_end + kChunk - 1) / kChunk);
-    Vector best{};
-    for (int c = 0; c < zone_first_chunk; ++c) best = max(best, chunk(chunks, c));
+    if (prefix_chunks > zone_first_chunk) {  // not from find_maximum's search for this zone: all of the left
+      prefix = Vector{};
+      prefix_chunks = 0;
+    }
+    Vector best = prefix;
+    for (int c = prefix_chunks; c < zone_first_chunk; ++c) best = max(best, chunk(chunks, c));
     for (int c = zone_end_chunk; c < full; ++c) best = max(best, chunk(chunks, c));
     for (int c = zone_first_chunk; c < zone_end_chunk; ++c) {
       for (int k = 0; k < kPerChunk; ++k) {
@@ -598,6 +615,32 @@ struct LineKernel {
       }
     }
     return std::max(reduce(best), tail);
+  }
+
+  // First position of the line's maximum `value`: the first chunk vector holding it (the chunk vectors are
+  // lane-wise maxima, so one compare for equality per chunk), then that chunk's pixels. Apart from
+  // find_in_chunks, whose clipping of every chunk to a range doubled the instructions per chunk, and the
+  // peak is ~10 chunks into a line.
+  // On the way it keeps the lane-wise maximum of the chunks before the one ahead of the peak's, `prefix` of
+  // `prefix_chunks` chunks, for max_outside: the competitor's search then reads only the chunks to the peak's
+  // right again (the stripe's zone reaches at most one chunk to the left of the peak's).
+  static int find_maximum(const Pixel* line, int n, const std::uint8_t* chunks, int value, Vector& prefix, int& prefix_chunks) {
+    const int entries = (n + kChunk - 1) / kChunk;  // the whole chunks and the partial one
+    const Vector target = splat(static_cast<Pixel>(value));
+    Vector before{}, previous{};  // chunks [0, c - 1), chunk c - 1
+    for (int c = 0; c < entries; ++c) {
+      const Vector v = chunk(chunks, c);
+      if (any(reinterpret_cast<Vector>(v == target))) {
+        prefix = before;
+        prefix_chunks = std::max(0, c - 1);
+        return find_value(line, c * kChunk, std::min(n, (c + 1) * kChunk), value);
+      }
+      before = max(before, previous);
+      previous = v;
+    }
+    prefix = Vector{};
+    prefix_chunks = 0;
+    return -1;
   }
 
   // First position of `value` in line[first, last), searching only chunks that reach it.
@@ -676,8 +719,7 @@ struct LineKernel {
     const int count = last - first + 1;
     const float inverse_height = 1.0f / height;
     const float saturation = static_cast<float>(p.saturation_level);
-    Floats s0{}, s1{}, s2{}, s3{}, s4{}, t0{}, t1{}, t2{}, t3{};
-    Ints used{};
+    Floats s0{}, s1{}, s2{}, s3{}, s4{}, t0{}, t1{}, t2{}, t3{}, used{};
     for (int i = 0; i < count; i += kFloatLanes) {  // i: index in the window
       const Floats raw = window_block(line, first + i, count - i, n);
       const Floats x = lane_offsets() + static_cast<float>(first + i - centre);
@@ -697,34 +739,31 @@ struct LineKernel {
       t1 += wl * x;
       t2 += wl * x2;
       t3 += wl * l;
-      used -= use;  // lanes in use are -1
+      used += reinterpret_cast<Floats>(use & reinterpret_cast<Ints>(Floats{} + 1.0f));
     }
-    int used_count = 0;
-    for (int k = 0; k < kFloatLanes; ++k) used_count += used[k];
+    float log_squares, used_count;
+    two_sums(t3, used, log_squares, used_count);
     fit.centre = centre;
-    fit.used = used_count;
-    fit.usable = used_count >= 3;
-    fit.log_squares = horizontal_sum(t3);
+    fit.used = static_cast<int>(used_count);
+    fit.usable = fit.used >= 3;
+    fit.log_squares = log_squares;
     const Floats sums[8] = {s0, s1, s2, s3, s4, t0, t1, t2};
     lane_sums(sums, fit.moments);
   }
 
-  // The sum of a vector's lanes by halves (a scalar loop is a chain of kFloatLanes dependent adds).
-  template <int Lanes, size_t... I>
-  static auto low_half(typename VectorOf<float, Lanes * 4>::type v, std::index_sequence<I...>) {
-    return __builtin_shufflevector(v, v, I...);
-  }
-  template <int Lanes, size_t... I>
-  static auto high_half(typename VectorOf<float, Lanes * 4>::type v, std::index_sequence<I...>) {
-    return __builtin_shufflevector(v, v, (I + Lanes / 2)...);
-  }
-  template <int Lanes = kFloatLanes>
-  static float horizontal_sum(typename VectorOf<float, Lanes * 4>::type v) {
-    if constexpr (Lanes == 1) {
-      return v[0];
+  // The lane sums of two vectors at once, by pairwise sums as in lane_sums (the residual's Σ w l² and the
+  // count of pixels in the fit: two reductions of their own, the count's lane by lane, cost 3 % per frame).
+  static void two_sums(Floats a, Floats b, float& sum_a, float& sum_b) {
+    if constexpr (kFloatLanes == 4) {
+      const Floats pairs = pair_sums(a, b, std::make_index_sequence<4>{});    // [a01, a23, b01, b23]
+      const Floats total = pair_sums(pairs, pairs, std::make_index_sequence<4>{});  // [Σa, Σb, Σa, Σb]
+      sum_a = total[0];
+      sum_b = total[1];
     } else {
-      return horizontal_sum<Lanes / 2>(low_half<Lanes>(v, std::make_index_sequence<Lanes / 2>{}) +
-                                       high_half<Lanes>(v, std::make_index_sequence<Lanes / 2>{}));
+      const Floats pairs = __builtin_shufflevector(a, b, 0, 2, 8, 10, 4, 6, 12, 14) + __builtin_shufflevector(a, b, 1, 3, 9, 11, 5, 7, 13, 15);
+      const Floats quads = __builtin_shufflevector(pairs, pairs, 0, 2, 0, 2, 4, 6, 4, 6) + __builtin_shufflevector(pairs, pairs, 1, 3, 1, 3, 5, 7, 5, 7);
+      sum_a = quads[0] + quads[4];  // [Σa low, Σb low, ., . | Σa high, Σb high, ., .]
+      sum_b = quads[1] + quads[5];
     }
   }
 
@@ -775,7 +814,7 @@ struct LineKernel {
   // A line's search: its maximum, local background, competitor check and the moments of the first
   // Gaussian fit, into `fit` (pending when a solve is still to come).
   static void search_line(const Pixel* line, int n, const LineParameters& p, std::uint8_t* maxima, StripePoint& point,
-                          StripeLineFit& fit, float* noise_sample) {
+                          StripeLineFit& fit) {
     point.valid = false;
     point.saturated = false;
     point.refined = false;
@@ -786,7 +825,9 @@ struct LineKernel {
     fit.pending = false;
 
     const int peak_value = chunk_maxima(line, n, maxima);
-    int peak = find_in_chunks(line, maxima, 0, n, peak_value);
+    Vector prefix;
+    int prefix_chunks;
+    int peak = find_maximum(line, n, maxima, peak_value, prefix, prefix_chunks);
     if (peak_value >= p.saturation_level) {
       // A clipped top: the plateau's middle is the starting point.
       int end = peak;
@@ -794,11 +835,7 @@ struct LineKernel {
       peak = (peak + end) / 2;
       point.saturated = true;
     }
-    if (noise_sample != nullptr) {
-      const int clear = p.window + p.background_samples + 4;  // the stripe's flanks stay out
-      *noise_sample = 2 * peak >= n ? difference_variance(line, 0, std::min(kNoiseSamplePixels, peak - clear))
-                                    : difference_variance(line, std::max(n - kNoiseSamplePixels, peak + clear + 1), n);
-    }
+    fit.peak = peak;  // also for sample_noise
     float bg_offset = 0.0f, bg_slope = 0.0f;
     local_background(line, n, peak, p, bg_offset, bg_slope);
     const float height = static_cast<float>(peak_value) - bg_offset;
@@ -811,7 +848,7 @@ struct LineKernel {
     // The strongest competitor outside the stripe's own window and background samples.
     const int exclusion = p.window + p.background_samples;
     const int left_end = std::max(0, peak - exclusion), right_begin = std::min(n, peak + exclusion + 1);
-    const int second_value = max_outside(line, n, maxima, left_end, right_begin);
+    const int second_value = max_outside(line, n, maxima, left_end, right_begin, prefix, prefix_chunks);
     if (static_cast<float>(second_value) - bg_offset >= std::max(p.min_peak_height, p.double_peak_ratio * height)) {
       int second = find_in_chunks(line, maxima, 0, left_end, second_value);
       if (second < 0) second = find_in_chunks(line, maxima, right_begin, n, second_value);
@@ -856,13 +893,15 @@ struct LineKernel {
     const bool noise_known = noise > 0.0;
     const bool rough = solved && noise_known &&
                        residual * height * height > kRoughResidual * noise * noise * std::max(1, fit.used - 3);
-    // Branch-free: every line writes its start for the adaptive fit, and only those that need it count
-    // (a branch here, and the division for the contrast, cost every line; extract_lines).
+    // The start for the adaptive fit only where it is needed: a branch taken by few lines of a clean frame
+    // and by nearly all of a speckled one, so predicted, and cheaper than 4 stores on every line.
     needs_refine = !solved || kWideSigmas * sigma > p.window || amplitude < kLowSnr * noise || rough;
-    refine.position = static_cast<float>(solved ? position : fit.peak);  // else from the maximum, ...
-    refine.amplitude = static_cast<float>(solved ? amplitude : height);
-    refine.sigma = static_cast<float>(solved ? sigma : p.window / kWideSigmas);  // ... as wide as the window allows
-    refine.residual = static_cast<float>(rough ? residual : 0.0);  // 0: no speckle seen
+    if (needs_refine) {
+      refine.position = static_cast<float>(solved ? position : fit.peak);  // else from the maximum, ...
+      refine.amplitude = static_cast<float>(solved ? amplitude : height);
+      refine.sigma = static_cast<float>(solved ? sigma : p.window / kWideSigmas);  // ... as wide as the window allows
+      refine.residual = static_cast<float>(rough ? residual : 0.0);  // 0: no speckle seen
+    }
     return accept(n, p, solved, position, amplitude, sigma, point);
   }
 
@@ -898,8 +937,8 @@ struct LineKernel {
     int samples = 0;
     for (int l = 0; l < batch.lines; ++l) {
       if (l + kPrefetchLines < batch.lines) prefetch_line(batch.origin + (l + kPrefetchLines) * batch.stride_bytes, line_bytes);
-      float* noise_sample = l % kNoiseSampleEvery == 0 ? &batch.noise_samples[samples++] : nullptr;
-      search_line(line_at(l), batch.length, p, batch.chunk_maxima, batch.points[l], batch.fits[l], noise_sample);
+      search_line(line_at(l), batch.length, p, batch.chunk_maxima, batch.points[l], batch.fits[l]);
+      if (l % kNoiseSampleEvery == 0) batch.noise_samples[samples++] = sample_noise(line_at(l), batch.length, p, batch.fits[l].peak);
     }
     // The noise: the median of the sampled lines' variances (a line whose background holds a reflection
     // or the stripe's tail does not move it).
@@ -1061,6 +1100,38 @@ void StripeExtractorOptions::Check() const {
   }
 }
 
+Mono16Depth detect_mono16_depth(const ImageView& image, StripeRoi roi, double mono16_scale) {
+  if (image.format == PixelFormat::kMono8) return Mono16Depth{8, false, 1.0};
+  if (roi.width_px == 0) roi.width_px = image.width_px - roi.x_px;
+  if (roi.height_px == 0) roi.height_px = image.height_px - roi.y_px;
+  // Every kDepthSampleEvery-th row of the ROI: the largest value and the OR of all values.
+  int largest = 0, all_bits = 0;
+  for (int y = 0; y < roi.height_px; y += kDepthSampleEvery) {
+    const std::uint16_t* row = image.row<std::uint16_t>(roi.y_px + y) + roi.x_px;
+    for (int x = 0; x < roi.width_px; ++x) {
+      largest = std::max<int>(largest, row[x]);
+      all_bits |= row[x];
+    }
+  }
+  int bits = 16;
+  bool high = false;
+  if (all_bits != 0) {
+    const int zero_low_bits = __builtin_ctz(static_cast<unsigned>(all_bits));
+    if (zero_low_bits >= 2) {  // data shifted up: 8, 10, 12 or 14 bits in the high bits
+      bits = 16 - std::min(8, zero_low_bits & ~1);
+      high = true;
+    } else {
+      for (const int depth : {10, 12, 14}) {
+        if (largest < (1 << depth)) {
+          bits = depth;
+          break;
+        }
+      }
+    }
+  }
+  return Mono16Depth{bits, high, high ? mono16_scale : std::ldexp(mono16_scale, bits - 16)};
+}
+
 StripeExtractor::StripeExtractor(const StripeExtractorOptions& options) : options_(options) {
   options_.Check();
   instructions_ = options_.instruction_set == StripeInstructionSet::kAuto ? widest_supported_instruction_set()
@@ -1081,34 +1152,10 @@ void StripeExtractor::extract(const ImageView& image, std::vector<StripePoint>& 
   int saturation_level = options_.saturation_level > 0 ? options_.saturation_level : (mono8 ? 255 : 65535);
   mono16_depth_ = Mono16Depth{mono8 ? 8 : 16, false, scale};
   if (!mono8 && options_.mono16_detect_depth) {
-    // Every kDepthSampleEvery-th row of the ROI: the largest value and the OR of all values.
-    int largest = 0, all_bits = 0;
-    for (int y = 0; y < roi.height_px; y += kDepthSampleEvery) {
-      const std::uint16_t* row = image.row<std::uint16_t>(roi.y_px + y) + roi.x_px;
-      for (int x = 0; x < roi.width_px; ++x) {
-        largest = std::max<int>(largest, row[x]);
-        all_bits |= row[x];
-      }
-    }
-    int bits = 16;
-    bool high = false;
-    if (all_bits != 0) {
-      const int zero_low_bits = __builtin_ctz(static_cast<unsigned>(all_bits));
-      if (zero_low_bits >= 2) {  // data shifted up: 8, 10, 12 or 14 bits in the high bits
-        bits = 16 - std::min(8, zero_low_bits & ~1);
-        high = true;
-      } else {
-        for (const int depth : {10, 12, 14}) {
-          if (largest < (1 << depth)) {
-            bits = depth;
-            break;
-          }
-        }
-      }
-    }
-    if (!high) scale = std::ldexp(scale, bits - 16);
-    if (options_.saturation_level == 0) saturation_level = high ? 65536 - (1 << (16 - bits)) : (1 << bits) - 1;
-    mono16_depth_ = Mono16Depth{bits, high, scale};
+    mono16_depth_ = detect_mono16_depth(image, roi, options_.mono16_scale);
+    scale = mono16_depth_.scale;
+    const int bits = mono16_depth_.bits;
+    if (options_.saturation_level == 0) saturation_level = mono16_depth_.high_aligned ? 65536 - (1 << (16 - bits)) : (1 << bits) - 1;
   }
   LineParameters p;
   p.window = options_.window_half_width_px;

@@ -129,6 +129,20 @@ struct StripeExtractorOptions {
   void Check() const;
 };
 
+// A Mono16 image's bit depth: the significant bits (16 when nothing was detected; 8 for Mono8), whether
+// they sit in the high bits (data x 2^(16 - bits)), and the DN scale of the data relative to 8 bits (what
+// the extractor's thresholds are multiplied by, and what a display divides by).
+struct Mono16Depth {
+  int bits = 16;
+  bool high_aligned = false;
+  double scale = 256.0;
+};
+// The bit depth of an image's data, found as StripeExtractor::extract() does (mono16_detect_depth) on
+// every 8th row of `roi` (0 sizes: to the image's edge; it must be inside the image): values that all fit
+// in 10, 12 or 14 bits are that depth in the low bits, values whose low 2, 4, 6 or 8 bits are all zero
+// that depth in the high bits. `mono16_scale` is the scale of full 16-bit data (256). Mono8: {8, false, 1}.
+Mono16Depth detect_mono16_depth(const ImageView& image, StripeRoi roi = {}, double mono16_scale = 256.0);
+
 namespace detail {
 // StripeExtractor's scratch, one per line: a line's state between its search and its solve.
 struct StripeLineFit {
@@ -160,14 +174,9 @@ class StripeExtractor {
   // The instruction set extract() runs on (kAuto resolved).
   StripeInstructionSet instruction_set() const { return instructions_; }
 
-  // What the last extract() found of a Mono16 image's bit depth (mono16_detect_depth): the significant
-  // bits (16 when nothing was detected or detection is off, and for Mono8: 8), whether they sit in the
-  // high bits (data x 2^(16 - bits)), and the DN scale the thresholds were multiplied by.
-  struct Mono16Depth {
-    int bits = 16;
-    bool high_aligned = false;
-    double scale = 256.0;
-  };
+  // What the last extract() found of a Mono16 image's bit depth (detect_mono16_depth; 16 bits when
+  // detection is off, and for Mono8: 8).
+  using Mono16Depth = optics::Mono16Depth;
   const Mono16Depth& mono16_depth() const { return mono16_depth_; }
   // The sensor noise the last extract() measured (median over sampled lines of the background's
   // pixel-to-pixel differences), in DN of the image; it decides which lines get the adaptive fit.

@@ -20,13 +20,16 @@ Picture render_stripe_overlay(const StripeOverlayData& data) {
   const int x0 = per_row ? kTickStrip : 0, y0 = kTitleBand + (per_row ? 0 : kTickStrip);
   cv::Mat canvas = blank_canvas(std::max(x0 + width, 640), y0 + height);
   // The frame, grey, 8 bits for display.
+  const double mono16_scale = data.image.format == optics::PixelFormat::kMono16 && data.detect_mono16_depth
+                                  ? optics::detect_mono16_depth(data.image).scale
+                                  : data.mono16_scale;
   cv::Mat frame = canvas(cv::Rect(x0, y0, width, height));
   for (int y = 0; y < height; ++y) {
     cv::Vec3b* out = frame.ptr<cv::Vec3b>(y);
     for (int x = 0; x < width; ++x) {
       double value = data.image.format == optics::PixelFormat::kMono8
                          ? data.image.row<std::uint8_t>(y)[x]
-                         : data.image.row<std::uint16_t>(y)[x] / std::max(1e-9, data.mono16_scale);
+                         : data.image.row<std::uint16_t>(y)[x] / std::max(1e-9, mono16_scale);
       const auto grey = static_cast<std::uint8_t>(std::clamp(value, 0.0, 255.0));
       out[x] = cv::Vec3b(grey, grey, grey);
     }

@@ -18,7 +18,11 @@ struct StripeOverlayData {
   optics::ImageView image;
   std::vector<optics::StripePoint> stripe;  // as StripeExtractor::extract gives it, one per line
   optics::StripeScan scan = optics::StripeScan::kPerRow;  // the extractor's: which way its lines run
-  double mono16_scale = 256.0;  // Mono16 to 8-bit display: value / scale
+  // Mono16 to 8-bit display: value / the scale of the data's bit depth as the extractor detects it
+  // (optics::detect_mono16_depth: 12-bit data in the low bits / 16, in the high bits / 256), so a frame of
+  // 12-bit data shows as it is and not nearly black; with detect_mono16_depth off, value / mono16_scale.
+  bool detect_mono16_depth = true;
+  double mono16_scale = 256.0;
 };
 
 // The frame (grey) under a title band of 60 px; panel "frame" is where the image is, 1:1 in pixels, panel

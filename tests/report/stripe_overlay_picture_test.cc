@@ -90,6 +90,16 @@ TEST(StripeOverlayPicture, Mono16IsScaledForDisplayAndABadViewIsRefused) {
   const Picture picture = render_stripe_overlay(data);
   const cv::Mat drawn = region(decode(picture), picture.panel("frame"));
   EXPECT_EQ(drawn.at<cv::Vec3b>(10, 10), cv::Vec3b(100, 100, 100));
+  // 12-bit data in the low bits (100 DN of 8 bits = 1600) shows as 100 too: the depth is detected, not
+  // taken as 16 bits (1600 / 256 = 6, nearly black), unless detection is off.
+  std::vector<std::uint16_t> twelve_bits(64 * 48, 100 * 16);
+  twelve_bits[5] = 4095;
+  data.image.data = reinterpret_cast<const std::uint8_t*>(twelve_bits.data());
+  const Picture low_bits = render_stripe_overlay(data);
+  EXPECT_EQ(region(decode(low_bits), low_bits.panel("frame")).at<cv::Vec3b>(10, 10), cv::Vec3b(100, 100, 100));
+  data.detect_mono16_depth = false;
+  const Picture as_given = render_stripe_overlay(data);
+  EXPECT_EQ(region(decode(as_given), as_given.panel("frame")).at<cv::Vec3b>(10, 10), cv::Vec3b(6, 6, 6));
   data.image.data = nullptr;
   EXPECT_THROW(render_stripe_overlay(data), std::invalid_argument);
 }
