@@ -80,6 +80,34 @@ BENCHMARK(BM_StripeExtractor)->DenseRange(0, 2);
 void BM_StripeExtractorOneFrameInCache(benchmark::State& state) { run_extractor(state, 1); }
 BENCHMARK(BM_StripeExtractorOneFrameInCache)->DenseRange(0, 2);
 
+// A frame under speckle (issue 16's case: 25 % contrast, 1 px grain, σ 2 px, peak 200), in cache: nearly
+// every line takes the adaptive fit and the continuity pass, so this is what a frame of rough metal costs.
+// Not part of the rate goal (which is for the common, clean frame), measured to know it.
+void BM_StripeExtractorSpeckleInCache(benchmark::State& state) {
+  static const auto frame = [] {
+    std::mt19937 random(8);
+    testing::StripeSpec spec;
+    spec.width_px = kWidth;
+    spec.height_px = kHeight;
+    spec.centre_px = 640.3;
+    spec.tilt_deg = 10.0;
+    spec.background = 6.0;
+    spec.speckle_contrast = 0.25;
+    spec.speckle_grain_px = 1.0;
+    return testing::render_stripe<std::uint8_t>(spec, random);
+  }();
+  StripeExtractor extractor(StripeExtractorOptions{});
+  std::vector<StripePoint> points;
+  for (auto _ : state) {
+    extractor.extract(view_of(frame), points);
+    benchmark::DoNotOptimize(points.data());
+  }
+  state.counters["refined_lines"] = extractor.refined_lines();
+  state.counters["smoothed_lines"] = extractor.smoothed_lines();
+  state.SetItemsProcessed(static_cast<int64_t>(state.iterations()));
+}
+BENCHMARK(BM_StripeExtractorSpeckleInCache);
+
 void BM_ReadPassSum(benchmark::State& state) {
   const auto& all = frames();
   size_t index = 0;
