@@ -339,7 +339,8 @@ struct LineBatch {
 
 // The continuity of the stripe across lines, for the lines located under speckle (issue 16). Speckle is a
 // gain per pixel, so a line's own pixels bound its centre: in tests/optics an oracle that knows everything
-// but the centre gets 0.120 px at 25 % contrast, σ 2 px, against the 0.10 px asked for. But the stripe moves
+// but the centre gets 0.12 px at 25 % contrast, σ 2 px (the per-line bound 0.115 px), against the 0.10 px
+// asked for. But the stripe moves
 // smoothly from one line to the next, while the speckle does not (correlated by ~0.24 between neighbouring
 // lines at a 1 px grain). So each speckled line gets a local line through its neighbourhood,
 // l − kContinuityReach .. l + kContinuityReach, fitted robustly: of the lines through two of its points,
@@ -347,7 +348,7 @@ struct LineBatch {
 // frame, from the median |second difference| of the speckled lines), refitted by least squares to those
 // inliers. Then
 //  - the line's centre becomes that fit's value at it, on the inliers within kSmoothingReach lines (the
-//    mean of 5 on a straight or gently curved stripe, at any tilt: a curve of radius R bends it by 2/R px);
+//    mean of 5 on a straight or gently curved stripe, at any tilt: a curve of radius R shifts it by 1/R px);
 //  - a step in the stripe (an edge of the part) splits the neighbourhood, and only the points on the line's
 //    own side are inliers, so the step stays sharp; a gap leaves fewer points (none moved with under
 //    kMinContinuityPoints);
