@@ -57,7 +57,8 @@ struct StripeSpec {
 // The stripe's unit-amplitude profile at pixel (x, y): the Gaussian's mean over the pixel's area.
 inline double stripe_profile(const StripeSpec& spec, int x, int y) {
   if (spec.in_gap(y)) return 0.0;
-  const double tilt = std::atan(spec.slope_at(y));
+  // The local tilt; a straight stripe's from tilt_deg as it is (the very same images as before curves).
+  const double tilt = spec.curvature_px != 0.0 ? std::atan(spec.slope_at(y)) : spec.tilt_deg * 3.14159265358979323846 / 180.0;
   const double sigma_row = spec.sigma_px / std::cos(tilt);
   const double reach = 10.0 * sigma_row + 2.0;
   if (!(std::abs(x - spec.centre_at(y)) < reach)) return 0.0;
