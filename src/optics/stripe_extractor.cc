@@ -4,6 +4,7 @@
 #include <array>
 #include <cmath>
 #include <cstring>
+#include <limits>
 #include <stdexcept>
 #include <string>
 #include <type_traits>
@@ -40,6 +41,17 @@ constexpr double kRoughResidual = 6.0;
 // The adaptive fit's window reaches this many σ of the stripe (and at most kMaxRefineWindow px).
 constexpr double kRefineSigmas = 3.0;
 constexpr int kMaxRefineWindow = 40;
+// The continuity pass along the stripe under speckle (continuity_pass): a line's neighbourhood reaches
+// kContinuityReach lines either way, its robust local line takes points within kContinuityGate σ, the new
+// centre is that line's least-squares fit to the inliers within kSmoothingReach lines. It needs
+// kMinContinuityLines speckled lines in the frame (to measure σ) and kMinContinuityPoints in a neighbourhood;
+// a line off the local line while all but kMaxOutliers of its neighbourhood agree is an outlier.
+constexpr int kContinuityReach = 3;
+constexpr int kSmoothingReach = 2;
+constexpr double kContinuityGate = 4.0;
+constexpr int kMinContinuityLines = 8;
+constexpr int kMinContinuityPoints = 4;
+constexpr int kMaxOutliers = 2;
 
 // Mean of line[first, last] clipped to [0, n); returns false when the range is empty.
 template <typename Pixel>
@@ -203,6 +215,16 @@ inline float difference_variance(const Pixel* line, int first, int end) {
   return lowest > 0 ? static_cast<float>(sum) / (2.0f * static_cast<float>(end - first - 1)) : -1.0f;
 }
 
+// The sensor noise variance on a line (difference_variance) at its end farther from the line's maximum
+// `peak`, the stripe's flanks left out. Called on every kNoiseSampleEvery-th line, outside search_line:
+// inlined there it cost every line 2 % (noinline: the same code for both instruction sets).
+template <typename Pixel>
+[[gnu::noinline]] float sample_noise(const Pixel* line, int n, const LineParameters& p, int peak) {
+  const int clear = p.window + p.background_samples + 4;
+  return 2 * peak >= n ? difference_variance(line, 0, std::min(kNoiseSamplePixels, peak - clear))
+                       : difference_variance(line, std::max(n - kNoiseSamplePixels, peak + clear + 1), n);
+}
+
 // The adaptive fit, for the lines whose first fit is not to be trusted (LineKernel::finish_line): the
 // maximum-likelihood Gaussian A exp(−(x − x0)² / 2s²) on the background-subtracted intensities, by
 // Gauss–Newton, with each pixel weighted by the inverse of its variance under additive and multiplicative
@@ -211,10 +233,11 @@ inline float difference_variance(const Pixel* line, int first, int end) {
 // bright pixels, whose noise grows with them, count less (the I² weights of the log fit count them most).
 // The window and the local background follow the measured width (kRefineSigmas σ), the contrast c² the
 // fit's residuals, over a few rounds. Scalar double code outside the vector kernels, so both instruction
-// sets run the very same code on it (noinline: flatten would compile a copy per target). Returns false
-// when the fit diverges, leaving the outputs unspecified.
+// sets run the very same code on it (noinline: flatten would compile a copy per target). contrast_squared
+// goes in as the first estimate (0: no speckle, kept 0) and comes out as the last. Returns false when the
+// fit diverges, leaving the outputs unspecified.
 template <typename Pixel>
-[[gnu::noinline]] bool refine_line(const Pixel* line, int n, const LineParameters& p, double contrast_squared,
+[[gnu::noinline]] bool refine_line(const Pixel* line, int n, const LineParameters& p, double& contrast_squared,
                                    double& position, double& amplitude, double& sigma, float& background) {
   constexpr int kRounds = 3, kIterations = 4;
   constexpr double kMaxSigma = kMaxRefineWindow / kRefineSigmas;
@@ -310,7 +333,125 @@ struct LineBatch {
   float* noise_sigma;          // out: the measured sensor noise
   int* refined_lines;          // out: how many lines refine_line located
   detail::StripeRefineStart* refine_list;  // `lines` of them: scratch, the lines for refine_line
+  float* continuity;           // 2 * `lines` of them: scratch for smooth_along_stripe
+  int* smoothed_lines;         // out: how many lines smooth_along_stripe moved
 };
+
+// The continuity of the stripe across lines, for the lines located under speckle (issue 16). Speckle is a
+// gain per pixel, so a line's own pixels bound its centre: in tests/optics an oracle that knows everything
+// but the centre gets 0.12 px at 25 % contrast, σ 2 px (the per-line bound 0.115 px), against the 0.10 px
+// asked for. But the stripe moves
+// smoothly from one line to the next, while the speckle does not (correlated by ~0.24 between neighbouring
+// lines at a 1 px grain). So each speckled line gets a local line through its neighbourhood,
+// l − kContinuityReach .. l + kContinuityReach, fitted robustly: of the lines through two of its points,
+// the one with the most points within kContinuityGate σ (σ: a line's spread along the stripe, over the
+// frame, from the median |second difference| of the speckled lines), refitted by least squares to those
+// inliers. Then
+//  - the line's centre becomes that fit's value at it, on the inliers within kSmoothingReach lines (the
+//    mean of 5 on a straight or gently curved stripe, at any tilt: a curve of radius R shifts it by 1/R px);
+//  - a step in the stripe (an edge of the part) splits the neighbourhood, and only the points on the line's
+//    own side are inliers, so the step stays sharp; a gap leaves fewer points (none moved with under
+//    kMinContinuityPoints);
+//  - a line that is no inlier while the rest of its neighbourhood (all but kMaxOutliers) agrees on a line
+//    is an outlier of the speckle (a line off by ~1 px in a few hundred at 40 % contrast) and is rejected
+//    (StripeRejection::kOffStripe).
+// It changes only speckled lines (clean stripes are left at their per-line bound) and trades resolution
+// along the stripe for accuracy: a feature shorter than ~5 lines, or a step under ~kContinuityGate σ, is
+// smoothed. `count` lines of batch.refine_list are the speckled ones. Returns how many lines moved.
+[[gnu::noinline]] int continuity_pass(const LineBatch& batch, int count) {
+  constexpr float kNan = std::numeric_limits<float>::quiet_NaN();
+  float* const along = batch.continuity;  // the lines' positions before this pass (NaN: no point)
+  float* const result = batch.continuity + batch.lines;  // each speckled line's new position (NaN: rejected)
+  for (int l = 0; l < batch.lines; ++l) {
+    const StripePoint& point = batch.points[l];
+    along[l] = point.valid ? (batch.per_row ? point.u_px : point.v_px) : kNan;
+  }
+  // σ along the stripe: |Δ²| of independent errors has the spread √6 σ, its median 0.6745 of that.
+  int measured = 0;
+  for (int k = 0; k < count; ++k) {
+    const int l = batch.refine_list[k].line;
+    const float d = l > 0 && l + 1 < batch.lines ? std::abs(along[l - 1] - 2.0f * along[l] + along[l + 1]) : kNan;
+    if (d >= 0.0f) result[measured++] = d;  // NaN (a neighbour without a point) fails the compare
+  }
+  if (measured < kMinContinuityLines) return 0;
+  std::nth_element(result, result + measured / 2, result + measured);
+  const float sigma = result[measured / 2] / static_cast<float>(0.6745 * std::sqrt(6.0));
+  const float gate = static_cast<float>(kContinuityGate) * sigma;
+  for (int k = 0; k < count; ++k) {
+    const int l = batch.refine_list[k].line;
+    result[l] = along[l];  // unchanged unless below
+    float x[2 * kContinuityReach + 1], u[2 * kContinuityReach + 1];
+    int n = 0, self = -1;
+    for (int j = std::max(0, l - kContinuityReach); j <= std::min(batch.lines - 1, l + kContinuityReach); ++j) {
+      if (!(along[j] == along[j])) continue;  // no point
+      if (j == l) self = n;
+      x[n] = static_cast<float>(j - l);
+      u[n++] = along[j];
+    }
+    if (n < kMinContinuityPoints) continue;
+    // The line through two points with the most inliers (ties: the first).
+    int best = -1;
+    float best_offset = 0.0f, best_slope = 0.0f;
+    for (int a = 0; a < n; ++a) {
+      for (int b = a + 1; b < n; ++b) {
+        const float slope = (u[b] - u[a]) / (x[b] - x[a]), offset = u[a] - slope * x[a];
+        int inliers = 0;
+        for (int i = 0; i < n; ++i) inliers += std::abs(u[i] - offset - slope * x[i]) <= gate;
+        if (inliers > best) {
+          best = inliers;
+          best_offset = offset;
+          best_slope = slope;
+        }
+      }
+    }
+    // Its inliers, refitted by least squares (once), then the inliers of that fit.
+    bool inlier[2 * kContinuityReach + 1];
+    const auto fit_inliers = [&](int reach, float& offset, float& slope) {
+      double s0 = 0, s1 = 0, s2 = 0, t0 = 0, t1 = 0;
+      for (int i = 0; i < n; ++i) {
+        if (!inlier[i] || std::abs(x[i]) > reach) continue;
+        s0 += 1;
+        s1 += x[i];
+        s2 += x[i] * x[i];
+        t0 += u[i];
+        t1 += x[i] * u[i];
+      }
+      const double d = s0 * s2 - s1 * s1;
+      if (s0 < 2 || !(d > 0.0)) return false;
+      slope = static_cast<float>((s0 * t1 - s1 * t0) / d);
+      offset = static_cast<float>((t0 - slope * s1) / s0);
+      return true;
+    };
+    for (int i = 0; i < n; ++i) inlier[i] = std::abs(u[i] - best_offset - best_slope * x[i]) <= gate;
+    float offset = best_offset, slope = best_slope;
+    fit_inliers(kContinuityReach, offset, slope);
+    int inliers = 0;
+    for (int i = 0; i < n; ++i) inliers += inlier[i] = std::abs(u[i] - offset - slope * x[i]) <= gate;
+    if (!inlier[self]) {
+      if (inliers >= std::max(kMinContinuityPoints, n - kMaxOutliers)) result[l] = kNan;
+      continue;
+    }
+    // At least three points (on one side only at a step, a gap or the frame's edge).
+    int near = 0;
+    for (int i = 0; i < n; ++i) near += inlier[i] && std::abs(x[i]) <= kSmoothingReach;
+    if (near >= 3 && fit_inliers(kSmoothingReach, offset, slope)) result[l] = offset;
+  }
+  int moved = 0;
+  for (int k = 0; k < count; ++k) {
+    const int l = batch.refine_list[k].line;
+    StripePoint& point = batch.points[l];
+    if (!(result[l] == result[l])) {
+      point.valid = false;
+      point.rejection = StripeRejection::kOffStripe;
+      continue;
+    }
+    if (result[l] == along[l]) continue;
+    (batch.per_row ? point.u_px : point.v_px) = result[l];
+    point.smoothed = true;
+    ++moved;
+  }
+  return moved;
+}
 
 // The per-line work, written with GCC vector extensions kBytes wide: portable C++ that GCC lowers to the
 // target's instructions. It is compiled for 16 bytes (SSE2, in every x86-64; NEON elsewhere) and for 32
@@ -444,12 +585,19 @@ struct LineKernel {
   // Maximum of the line outside [zone_first, zone_end): the chunks clear of the zone from their vectors,
   // the (at most few) whole chunks it overlaps by masked vectors, a partial last chunk it overlaps pixel
   // by pixel.
-  static int max_outside(const Pixel* line, int n, const std::uint8_t* chunks, int zone_first, int zone_end) {
+  // `prefix` is the lane-wise maximum of the chunks [0, prefix_chunks) (find_maximum passed them on the
+  // way to the peak), so only the chunks from there to the zone are read again on its left.
+  static int max_outside(const Pixel* line, int n, const std::uint8_t* chunks, int zone_first, int zone_end, Vector prefix,
+                         int prefix_chunks) {
     const int full = n / kChunk;
     const int zone_first_chunk = std::min(full, zone_first / kChunk);
     const int zone_end_chunk = std::min(full, (zone_end + kChunk - 1) / kChunk);
-    Vector best{};
-    for (int c = 0; c < zone_first_chunk; ++c) best = max(best, chunk(chunks, c));
+    if (prefix_chunks > zone_first_chunk) {  // not from find_maximum's search for this zone: all of the left
+      prefix = Vector{};
+      prefix_chunks = 0;
+    }
+    Vector best = prefix;
+    for (int c = prefix_chunks; c < zone_first_chunk; ++c) best = max(best, chunk(chunks, c));
     for (int c = zone_end_chunk; c < full; ++c) best = max(best, chunk(chunks, c));
     for (int c = zone_first_chunk; c < zone_end_chunk; ++c) {
       for (int k = 0; k < kPerChunk; ++k) {
@@ -468,6 +616,32 @@ struct LineKernel {
       }
     }
     return std::max(reduce(best), tail);
+  }
+
+  // First position of the line's maximum `value`: the first chunk vector holding it (the chunk vectors are
+  // lane-wise maxima, so one compare for equality per chunk), then that chunk's pixels. Apart from
+  // find_in_chunks, whose clipping of every chunk to a range doubled the instructions per chunk, and the
+  // peak is ~10 chunks into a line.
+  // On the way it keeps the lane-wise maximum of the chunks before the one ahead of the peak's, `prefix` of
+  // `prefix_chunks` chunks, for max_outside: the competitor's search then reads only the chunks to the peak's
+  // right again (the stripe's zone reaches at most one chunk to the left of the peak's).
+  static int find_maximum(const Pixel* line, int n, const std::uint8_t* chunks, int value, Vector& prefix, int& prefix_chunks) {
+    const int entries = (n + kChunk - 1) / kChunk;  // the whole chunks and the partial one
+    const Vector target = splat(static_cast<Pixel>(value));
+    Vector before{}, previous{};  // chunks [0, c - 1), chunk c - 1
+    for (int c = 0; c < entries; ++c) {
+      const Vector v = chunk(chunks, c);
+      if (any(reinterpret_cast<Vector>(v == target))) {
+        prefix = before;
+        prefix_chunks = std::max(0, c - 1);
+        return find_value(line, c * kChunk, std::min(n, (c + 1) * kChunk), value);
+      }
+      before = max(before, previous);
+      previous = v;
+    }
+    prefix = Vector{};
+    prefix_chunks = 0;
+    return -1;
   }
 
   // First position of `value` in line[first, last), searching only chunks that reach it.
@@ -546,8 +720,7 @@ struct LineKernel {
     const int count = last - first + 1;
     const float inverse_height = 1.0f / height;
     const float saturation = static_cast<float>(p.saturation_level);
-    Floats s0{}, s1{}, s2{}, s3{}, s4{}, t0{}, t1{}, t2{}, t3{};
-    Ints used{};
+    Floats s0{}, s1{}, s2{}, s3{}, s4{}, t0{}, t1{}, t2{}, t3{}, used{};
     for (int i = 0; i < count; i += kFloatLanes) {  // i: index in the window
       const Floats raw = window_block(line, first + i, count - i, n);
       const Floats x = lane_offsets() + static_cast<float>(first + i - centre);
@@ -567,34 +740,31 @@ struct LineKernel {
       t1 += wl * x;
       t2 += wl * x2;
       t3 += wl * l;
-      used -= use;  // lanes in use are -1
+      used += reinterpret_cast<Floats>(use & reinterpret_cast<Ints>(Floats{} + 1.0f));
     }
-    int used_count = 0;
-    for (int k = 0; k < kFloatLanes; ++k) used_count += used[k];
+    float log_squares, used_count;
+    two_sums(t3, used, log_squares, used_count);
     fit.centre = centre;
-    fit.used = used_count;
-    fit.usable = used_count >= 3;
-    fit.log_squares = horizontal_sum(t3);
+    fit.used = static_cast<int>(used_count);
+    fit.usable = fit.used >= 3;
+    fit.log_squares = log_squares;
     const Floats sums[8] = {s0, s1, s2, s3, s4, t0, t1, t2};
     lane_sums(sums, fit.moments);
   }
 
-  // The sum of a vector's lanes by halves (a scalar loop is a chain of kFloatLanes dependent adds).
-  template <int Lanes, size_t... I>
-  static auto low_half(typename VectorOf<float, Lanes * 4>::type v, std::index_sequence<I...>) {
-    return __builtin_shufflevector(v, v, I...);
-  }
-  template <int Lanes, size_t... I>
-  static auto high_half(typename VectorOf<float, Lanes * 4>::type v, std::index_sequence<I...>) {
-    return __builtin_shufflevector(v, v, (I + Lanes / 2)...);
-  }
-  template <int Lanes = kFloatLanes>
-  static float horizontal_sum(typename VectorOf<float, Lanes * 4>::type v) {
-    if constexpr (Lanes == 1) {
-      return v[0];
+  // The lane sums of two vectors at once, by pairwise sums as in lane_sums (the residual's Σ w l² and the
+  // count of pixels in the fit: two reductions of their own, the count's lane by lane, cost 3 % per frame).
+  static void two_sums(Floats a, Floats b, float& sum_a, float& sum_b) {
+    if constexpr (kFloatLanes == 4) {
+      const Floats pairs = pair_sums(a, b, std::make_index_sequence<4>{});    // [a01, a23, b01, b23]
+      const Floats total = pair_sums(pairs, pairs, std::make_index_sequence<4>{});  // [Σa, Σb, Σa, Σb]
+      sum_a = total[0];
+      sum_b = total[1];
     } else {
-      return horizontal_sum<Lanes / 2>(low_half<Lanes>(v, std::make_index_sequence<Lanes / 2>{}) +
-                                       high_half<Lanes>(v, std::make_index_sequence<Lanes / 2>{}));
+      const Floats pairs = __builtin_shufflevector(a, b, 0, 2, 8, 10, 4, 6, 12, 14) + __builtin_shufflevector(a, b, 1, 3, 9, 11, 5, 7, 13, 15);
+      const Floats quads = __builtin_shufflevector(pairs, pairs, 0, 2, 0, 2, 4, 6, 4, 6) + __builtin_shufflevector(pairs, pairs, 1, 3, 1, 3, 5, 7, 5, 7);
+      sum_a = quads[0] + quads[4];  // [Σa low, Σb low, ., . | Σa high, Σb high, ., .]
+      sum_b = quads[1] + quads[5];
     }
   }
 
@@ -645,17 +815,20 @@ struct LineKernel {
   // A line's search: its maximum, local background, competitor check and the moments of the first
   // Gaussian fit, into `fit` (pending when a solve is still to come).
   static void search_line(const Pixel* line, int n, const LineParameters& p, std::uint8_t* maxima, StripePoint& point,
-                          StripeLineFit& fit, float* noise_sample) {
+                          StripeLineFit& fit) {
     point.valid = false;
     point.saturated = false;
     point.refined = false;
+    point.smoothed = false;
     point.peak_height = 0.0f;
     point.width_px = 0.0f;
     point.background = 0.0f;
     fit.pending = false;
 
     const int peak_value = chunk_maxima(line, n, maxima);
-    int peak = find_in_chunks(line, maxima, 0, n, peak_value);
+    Vector prefix;
+    int prefix_chunks;
+    int peak = find_maximum(line, n, maxima, peak_value, prefix, prefix_chunks);
     if (peak_value >= p.saturation_level) {
       // A clipped top: the plateau's middle is the starting point.
       int end = peak;
@@ -663,11 +836,7 @@ struct LineKernel {
       peak = (peak + end) / 2;
       point.saturated = true;
     }
-    if (noise_sample != nullptr) {
-      const int clear = p.window + p.background_samples + 4;  // the stripe's flanks stay out
-      *noise_sample = 2 * peak >= n ? difference_variance(line, 0, std::min(kNoiseSamplePixels, peak - clear))
-                                    : difference_variance(line, std::max(n - kNoiseSamplePixels, peak + clear + 1), n);
-    }
+    fit.peak = peak;  // also for sample_noise
     float bg_offset = 0.0f, bg_slope = 0.0f;
     local_background(line, n, peak, p, bg_offset, bg_slope);
     const float height = static_cast<float>(peak_value) - bg_offset;
@@ -680,7 +849,7 @@ struct LineKernel {
     // The strongest competitor outside the stripe's own window and background samples.
     const int exclusion = p.window + p.background_samples;
     const int left_end = std::max(0, peak - exclusion), right_begin = std::min(n, peak + exclusion + 1);
-    const int second_value = max_outside(line, n, maxima, left_end, right_begin);
+    const int second_value = max_outside(line, n, maxima, left_end, right_begin, prefix, prefix_chunks);
     if (static_cast<float>(second_value) - bg_offset >= std::max(p.min_peak_height, p.double_peak_ratio * height)) {
       int second = find_in_chunks(line, maxima, 0, left_end, second_value);
       if (second < 0) second = find_in_chunks(line, maxima, right_begin, n, second_value);
@@ -725,13 +894,15 @@ struct LineKernel {
     const bool noise_known = noise > 0.0;
     const bool rough = solved && noise_known &&
                        residual * height * height > kRoughResidual * noise * noise * std::max(1, fit.used - 3);
-    // Branch-free: every line writes its start for the adaptive fit, and only those that need it count
-    // (a branch here, and the division for the contrast, cost every line; extract_lines).
+    // The start for the adaptive fit only where it is needed: a branch taken by few lines of a clean frame
+    // and by nearly all of a speckled one, so predicted, and cheaper than 4 stores on every line.
     needs_refine = !solved || kWideSigmas * sigma > p.window || amplitude < kLowSnr * noise || rough;
-    refine.position = static_cast<float>(solved ? position : fit.peak);  // else from the maximum, ...
-    refine.amplitude = static_cast<float>(solved ? amplitude : height);
-    refine.sigma = static_cast<float>(solved ? sigma : p.window / kWideSigmas);  // ... as wide as the window allows
-    refine.residual = static_cast<float>(rough ? residual : 0.0);  // 0: no speckle seen
+    if (needs_refine) {
+      refine.position = static_cast<float>(solved ? position : fit.peak);  // else from the maximum, ...
+      refine.amplitude = static_cast<float>(solved ? amplitude : height);
+      refine.sigma = static_cast<float>(solved ? sigma : p.window / kWideSigmas);  // ... as wide as the window allows
+      refine.residual = static_cast<float>(rough ? residual : 0.0);  // 0: no speckle seen
+    }
     return accept(n, p, solved, position, amplitude, sigma, point);
   }
 
@@ -767,8 +938,8 @@ struct LineKernel {
     int samples = 0;
     for (int l = 0; l < batch.lines; ++l) {
       if (l + kPrefetchLines < batch.lines) prefetch_line(batch.origin + (l + kPrefetchLines) * batch.stride_bytes, line_bytes);
-      float* noise_sample = l % kNoiseSampleEvery == 0 ? &batch.noise_samples[samples++] : nullptr;
-      search_line(line_at(l), batch.length, p, batch.chunk_maxima, batch.points[l], batch.fits[l], noise_sample);
+      search_line(line_at(l), batch.length, p, batch.chunk_maxima, batch.points[l], batch.fits[l]);
+      if (l % kNoiseSampleEvery == 0) batch.noise_samples[samples++] = sample_noise(line_at(l), batch.length, p, batch.fits[l].peak);
     }
     // The noise: the median of the sampled lines' variances (a line whose background holds a reflection
     // or the stripe's tail does not move it).
@@ -800,7 +971,7 @@ struct LineKernel {
     }
     // The adaptive fit for the lines that need it, apart: a call in the loop above would make every line
     // pay for it (the registers it clobbers).
-    int refined = 0;
+    int refined = 0, speckled = 0;
     for (int k = 0; k < to_refine; ++k) {
       const detail::StripeRefineStart& start = batch.refine_list[k];
       const int l = start.line;
@@ -812,7 +983,7 @@ struct LineKernel {
       // where the residual shows it; elsewhere none (the measured σn may be low, on a background clipped at
       // 0, and a contrast made up from that would down-weight the bright pixels that carry the position).
       const double noise_variance = static_cast<double>(p.noise_sigma) * p.noise_sigma;
-      const double contrast_squared =
+      double contrast_squared =
           start.residual > 0.0f ? std::max(0.0, (start.residual - fit.used * noise_variance / (double(fit.height) * fit.height)) /
                                                     std::max(1e-30f, fit.moments[0]))
                                 : 0.0;
@@ -820,9 +991,13 @@ struct LineKernel {
       refined += solved;
       point.refined = solved;
       place(l, accept(batch.length, p, solved, position, amplitude, sigma, point));
+      // Kept for the continuity pass: the lines located under speckle (entry `speckled` <= k, already read).
+      if (point.valid && contrast_squared > 0.0) batch.refine_list[speckled++].line = l;
     }
     *batch.refined_lines = refined;
+    *batch.smoothed_lines = speckled >= kMinContinuityLines ? continuity_pass(batch, speckled) : 0;
   }
+
 };
 
 // One entry point per instruction set; flatten inlines the whole kernel into each, so all of it is
@@ -867,6 +1042,7 @@ const char* to_string(StripeRejection rejection) {
     case StripeRejection::kDoublePeak: return "double_peak";
     case StripeRejection::kBadWidth: return "bad_width";
     case StripeRejection::kFitFailed: return "fit_failed";
+    case StripeRejection::kOffStripe: return "off_stripe";
   }
   return "unknown";
 }
@@ -925,6 +1101,38 @@ void StripeExtractorOptions::Check() const {
   }
 }
 
+Mono16Depth detect_mono16_depth(const ImageView& image, StripeRoi roi, double mono16_scale) {
+  if (image.format == PixelFormat::kMono8) return Mono16Depth{8, false, 1.0};
+  if (roi.width_px == 0) roi.width_px = image.width_px - roi.x_px;
+  if (roi.height_px == 0) roi.height_px = image.height_px - roi.y_px;
+  // Every kDepthSampleEvery-th row of the ROI: the largest value and the OR of all values.
+  int largest = 0, all_bits = 0;
+  for (int y = 0; y < roi.height_px; y += kDepthSampleEvery) {
+    const std::uint16_t* row = image.row<std::uint16_t>(roi.y_px + y) + roi.x_px;
+    for (int x = 0; x < roi.width_px; ++x) {
+      largest = std::max<int>(largest, row[x]);
+      all_bits |= row[x];
+    }
+  }
+  int bits = 16;
+  bool high = false;
+  if (all_bits != 0) {
+    const int zero_low_bits = __builtin_ctz(static_cast<unsigned>(all_bits));
+    if (zero_low_bits >= 2) {  // data shifted up: 8, 10, 12 or 14 bits in the high bits
+      bits = 16 - std::min(8, zero_low_bits & ~1);
+      high = true;
+    } else {
+      for (const int depth : {10, 12, 14}) {
+        if (largest < (1 << depth)) {
+          bits = depth;
+          break;
+        }
+      }
+    }
+  }
+  return Mono16Depth{bits, high, high ? mono16_scale : std::ldexp(mono16_scale, bits - 16)};
+}
+
 StripeExtractor::StripeExtractor(const StripeExtractorOptions& options) : options_(options) {
   options_.Check();
   instructions_ = options_.instruction_set == StripeInstructionSet::kAuto ? widest_supported_instruction_set()
@@ -945,34 +1153,10 @@ void StripeExtractor::extract(const ImageView& image, std::vector<StripePoint>& 
   int saturation_level = options_.saturation_level > 0 ? options_.saturation_level : (mono8 ? 255 : 65535);
   mono16_depth_ = Mono16Depth{mono8 ? 8 : 16, false, scale};
   if (!mono8 && options_.mono16_detect_depth) {
-    // Every kDepthSampleEvery-th row of the ROI: the largest value and the OR of all values.
-    int largest = 0, all_bits = 0;
-    for (int y = 0; y < roi.height_px; y += kDepthSampleEvery) {
-      const std::uint16_t* row = image.row<std::uint16_t>(roi.y_px + y) + roi.x_px;
-      for (int x = 0; x < roi.width_px; ++x) {
-        largest = std::max<int>(largest, row[x]);
-        all_bits |= row[x];
-      }
-    }
-    int bits = 16;
-    bool high = false;
-    if (all_bits != 0) {
-      const int zero_low_bits = __builtin_ctz(static_cast<unsigned>(all_bits));
-      if (zero_low_bits >= 2) {  // data shifted up: 8, 10, 12 or 14 bits in the high bits
-        bits = 16 - std::min(8, zero_low_bits & ~1);
-        high = true;
-      } else {
-        for (const int depth : {10, 12, 14}) {
-          if (largest < (1 << depth)) {
-            bits = depth;
-            break;
-          }
-        }
-      }
-    }
-    if (!high) scale = std::ldexp(scale, bits - 16);
-    if (options_.saturation_level == 0) saturation_level = high ? 65536 - (1 << (16 - bits)) : (1 << bits) - 1;
-    mono16_depth_ = Mono16Depth{bits, high, scale};
+    mono16_depth_ = detect_mono16_depth(image, roi, options_.mono16_scale);
+    scale = mono16_depth_.scale;
+    const int bits = mono16_depth_.bits;
+    if (options_.saturation_level == 0) saturation_level = mono16_depth_.high_aligned ? 65536 - (1 << (16 - bits)) : (1 << bits) - 1;
   }
   LineParameters p;
   p.window = options_.window_half_width_px;
@@ -1009,6 +1193,9 @@ void StripeExtractor::extract(const ImageView& image, std::vector<StripePoint>& 
   batch.refined_lines = &refined_lines_;
   refine_list_.resize(static_cast<size_t>(lines));
   batch.refine_list = refine_list_.data();
+  continuity_.resize(2 * static_cast<size_t>(lines));
+  batch.continuity = continuity_.data();
+  batch.smoothed_lines = &smoothed_lines_;
   if (per_row) {
     batch.origin = image.data + roi.y_px * image.stride_bytes + roi.x_px * bytes;
     batch.stride_bytes = image.stride_bytes;

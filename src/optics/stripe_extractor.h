@@ -21,6 +21,15 @@
 // default, no setting to pick; tests/optics/stripe_extractor_test.cc holds each case to its Cramér–Rao
 // bound.
 //
+// Under speckle that is still not enough: speckle is a gain per pixel, and even an estimator that knew
+// everything but the centre would be 0.12 px off at 25 % contrast (σ 2 px, tests/optics
+// PerLineBoundUnderSpeckle), not the 0.10 px issue 16 asks. What one line cannot know, its neighbours can:
+// the stripe runs on smoothly, the speckle does not. So the lines located under speckle then go through a
+// continuity pass (stripe_extractor.cc, continuity_pass): a robust local line through the centres of each
+// line's ±3 neighbours, which becomes its centre fitted over ±2 lines (StripePoint::smoothed), and which
+// rejects a line far off it (kOffStripe) while the rest agree; steps, gaps and curves stay as they are.
+// Clean stripes never go through it.
+//
 // DESIGN.md §2.2 places the fit's window with a centre of gravity first. An earlier version did, and the
 // accuracy was the same without it (0.0161 px RMS either way, StripeExtractorTest's SubPixelAccuracy test):
 // the fit's weights fall to nothing well inside the window, so a window off by a pixel changes nothing, and
@@ -51,6 +60,7 @@ enum class StripeRejection : std::uint8_t {
   kDoublePeak,   // a second peak elsewhere on the line is at least double_peak_ratio of the main one
   kBadWidth,     // the fitted width (FWHM) outside [min_width_px, max_width_px]
   kFitFailed,    // the Gaussian fit found no maximum (not concave), moved off the window or off the line
+  kOffStripe,    // under speckle: off the line its neighbouring lines agree on (an outlier of the speckle)
 };
 const char* to_string(StripeRejection rejection);
 
@@ -63,6 +73,7 @@ struct StripePoint {
   bool valid = false;
   bool saturated = false;    // the peak reached saturation_level and was located from its flanks
   bool refined = false;      // located by the adaptive fit (the first fit looked poor: wide, dim or rough)
+  bool smoothed = false;     // under speckle: fitted with its neighbouring lines' centres (continuity)
   StripeRejection rejection = StripeRejection::kTooDim;
 };
 
@@ -118,6 +129,20 @@ struct StripeExtractorOptions {
   void Check() const;
 };
 
+// A Mono16 image's bit depth: the significant bits (16 when nothing was detected; 8 for Mono8), whether
+// they sit in the high bits (data x 2^(16 - bits)), and the DN scale of the data relative to 8 bits (what
+// the extractor's thresholds are multiplied by, and what a display divides by).
+struct Mono16Depth {
+  int bits = 16;
+  bool high_aligned = false;
+  double scale = 256.0;
+};
+// The bit depth of an image's data, found as StripeExtractor::extract() does (mono16_detect_depth) on
+// every 8th row of `roi` (0 sizes: to the image's edge; it must be inside the image): values that all fit
+// in 10, 12 or 14 bits are that depth in the low bits, values whose low 2, 4, 6 or 8 bits are all zero
+// that depth in the high bits. `mono16_scale` is the scale of full 16-bit data (256). Mono8: {8, false, 1}.
+Mono16Depth detect_mono16_depth(const ImageView& image, StripeRoi roi = {}, double mono16_scale = 256.0);
+
 namespace detail {
 // StripeExtractor's scratch, one per line: a line's state between its search and its solve.
 struct StripeLineFit {
@@ -149,20 +174,17 @@ class StripeExtractor {
   // The instruction set extract() runs on (kAuto resolved).
   StripeInstructionSet instruction_set() const { return instructions_; }
 
-  // What the last extract() found of a Mono16 image's bit depth (mono16_detect_depth): the significant
-  // bits (16 when nothing was detected or detection is off, and for Mono8: 8), whether they sit in the
-  // high bits (data x 2^(16 - bits)), and the DN scale the thresholds were multiplied by.
-  struct Mono16Depth {
-    int bits = 16;
-    bool high_aligned = false;
-    double scale = 256.0;
-  };
+  // What the last extract() found of a Mono16 image's bit depth (detect_mono16_depth; 16 bits when
+  // detection is off, and for Mono8: 8).
+  using Mono16Depth = optics::Mono16Depth;
   const Mono16Depth& mono16_depth() const { return mono16_depth_; }
   // The sensor noise the last extract() measured (median over sampled lines of the background's
   // pixel-to-pixel differences), in DN of the image; it decides which lines get the adaptive fit.
   float noise_sigma() const { return noise_sigma_; }
   // How many lines of the last extract() were refined by the adaptive fit.
   int refined_lines() const { return refined_lines_; }
+  // How many lines of the last extract() were smoothed along the stripe (StripePoint::smoothed).
+  int smoothed_lines() const { return smoothed_lines_; }
 
  private:
   StripeExtractorOptions options_;
@@ -172,9 +194,11 @@ class StripeExtractor {
   std::vector<std::uint8_t> transposed_;  // per-column scan: the ROI transposed, reused across frames
   std::vector<float> noise_samples_;      // one per sampled line, reused across frames
   std::vector<detail::StripeRefineStart> refine_list_;  // the lines for the adaptive fit, reused across frames
+  std::vector<float> continuity_;  // the continuity pass's scratch, reused across frames
   Mono16Depth mono16_depth_;
   float noise_sigma_ = 0.0f;
   int refined_lines_ = 0;
+  int smoothed_lines_ = 0;
 };
 
 }  // namespace scancell::optics
