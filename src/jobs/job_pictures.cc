@@ -135,6 +135,7 @@ Json write_stripe_overlay(const store::CellStore& store, std::int64_t job_id, co
     data.stripe = best->stripe;
     data.scan = stripe.scan;
     data.mono16_scale = stripe.mono16_scale;
+    data.detect_mono16_depth = stripe.mono16_detect_depth;  // the picture shows the depth the extractor finds
     return report::render_stripe_overlay(data);
   });
 }
