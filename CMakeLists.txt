@@ -9,7 +9,9 @@ if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
 endif()
 
-option(SCANCELL_WERROR "Treat warnings in scancell's own code as errors" ON)
+# Off by default, so a newer compiler's new warning does not stop someone's build; CI turns it on
+# (scripts/test.sh exports SCANCELL_WERROR=ON for scripts/build.sh).
+option(SCANCELL_WERROR "Treat warnings in scancell's own code as errors" OFF)
 option(SCANCELL_BUILD_TESTS "Build the test suite" ON)
 option(SCANCELL_BUILD_BENCHMARKS "Build the benchmarks under bench/" ON)
 

@@ -55,7 +55,6 @@ class ClockMapper {
   // Current estimate: host = device + offset_s + drift × (device − reference_device_time_s).
   double offset_s() const { return offset_s_; }
   double drift() const { return drift_; }  // dimensionless (1e-6 = 1 ppm)
-  bool has_estimate() const { return observed_; }
   // True once the drift was estimated from a window that spanned min_drift_span_s (kept until reset()).
   bool drift_estimated() const { return drift_estimated_; }
   std::size_t observations() const { return observations_; }

@@ -77,8 +77,6 @@ std::unique_ptr<Axis> DriverRegistry::make_axis(const std::string& device_name,
   return make(axes_, device_name, device_config);
 }
 
-std::vector<std::string> DriverRegistry::camera_drivers() const { return names(cameras_); }
-std::vector<std::string> DriverRegistry::robot_drivers() const { return names(robots_); }
 std::vector<std::string> DriverRegistry::axis_drivers() const { return names(axes_); }
 
 }  // namespace scancell::drivers

@@ -42,8 +42,6 @@ class DriverRegistry {
   std::unique_ptr<Robot> make_robot(const std::string& device_name, const nlohmann::json& device_config) const;
   std::unique_ptr<Axis> make_axis(const std::string& device_name, const nlohmann::json& device_config) const;
 
-  std::vector<std::string> camera_drivers() const;
-  std::vector<std::string> robot_drivers() const;
   std::vector<std::string> axis_drivers() const;
 
  private:

@@ -5,7 +5,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh
-scripts/build.sh
+# CI holds the code to -Werror (GCC); a plain build does not.
+SCANCELL_WERROR=ON scripts/build.sh
 ctest --test-dir build -j "${SCANCELL_TEST_JOBS:-$(nproc)}" --output-on-failure --timeout 900
 if [ "${SCANCELL_SKIP_SANITIZERS:-0}" != 1 ]; then
   scripts/sanitize.sh address

@@ -59,8 +59,6 @@ class SimulatedCell {
   std::string apply_fault(const FaultEvent& fault);
   SimulatedGigeCamera* camera() { return camera_.get(); }
   AbbLinkServer& abb_link() { return *abb_; }
-  ModbusAxisServer& turntable_server() { return *turntable_server_; }
-  ModbusAxisServer& stage_server() { return *stage_server_; }
 
  private:
   void run_schedule();

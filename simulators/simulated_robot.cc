@@ -364,11 +364,6 @@ void SimulatedRobot::set_motors_on(bool on) {
   motors_on_ = on;
 }
 
-void SimulatedRobot::set_automatic(bool automatic) {
-  std::lock_guard lock(mutex_);
-  automatic_ = automatic;
-}
-
 void SimulatedRobot::refuse_next_move_unreachable() {
   std::lock_guard lock(mutex_);
   refuse_next_unreachable_ = true;

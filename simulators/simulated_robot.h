@@ -120,7 +120,6 @@ class SimulatedRobot {
 
   // Faults.
   void set_motors_on(bool on);
-  void set_automatic(bool automatic);
   // The next accepted move target is refused −4 as if unreachable.
   void refuse_next_move_unreachable();
   // The next accepted move fails halfway with −8 and this RAPID error number.

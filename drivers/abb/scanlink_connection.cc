@@ -78,11 +78,6 @@ bool ScanlinkConnection::is_open() const {
   return open_;
 }
 
-std::uint64_t ScanlinkConnection::late_replies() const {
-  std::lock_guard lock(mutex_);
-  return late_replies_;
-}
-
 void ScanlinkConnection::fail_pending(const std::string& why) {
   // Called with mutex_ held.
   open_ = false;
@@ -123,9 +118,8 @@ void ScanlinkConnection::read_loop(int fd) {
     if (waiting_.count(frame.header.sequence)) {
       replies_[frame.header.sequence] = Reply{frame.header, std::move(frame.payload), receive_s};
       replied_.notify_all();
-    } else {
-      ++late_replies_;
     }
+    // else: a reply to a request that already timed out (its caller has failed and moved on): dropped.
   }
   bool report = false;
   {

@@ -56,9 +56,6 @@ class ScanlinkConnection {
   Reply request(MessageType type, const std::vector<std::uint8_t>& payload, Deadline deadline,
                 std::uint32_t& sequence);
 
-  // Replies that came after their request had timed out (for diagnostics).
-  std::uint64_t late_replies() const;
-
  private:
   void read_loop(int socket_fd);
   void fail_pending(const std::string& why);
@@ -80,7 +77,6 @@ class ScanlinkConnection {
   // Sequence numbers waited for, and the replies that came for them.
   std::map<std::uint32_t, bool> waiting_;
   std::map<std::uint32_t, Reply> replies_;
-  std::uint64_t late_replies_ = 0;
   std::mutex write_mutex_;
   std::thread reader_;
 };

@@ -26,22 +26,12 @@ void DeviceSupervisor::stop() {
   if (thread_.joinable()) thread_.join();
 }
 
-void DeviceSupervisor::poke() {
-  {
-    std::lock_guard lock(mutex_);
-    poked_ = true;
-    for (auto& [name, backoff] : backoff_) backoff.next_attempt = {};
-  }
-  wake_.notify_all();
-}
-
 void DeviceSupervisor::loop() {
   while (true) {
     {
       std::unique_lock lock(mutex_);
-      wake_.wait_for(lock, kTick, [this] { return stopping_ || poked_; });
+      wake_.wait_for(lock, kTick, [this] { return stopping_; });
       if (stopping_) return;
-      poked_ = false;
     }
     // The camera last: its connect can block for seconds (after an unclean stop the camera keeps the dead
     // daemon's control channel until its GigE Vision heartbeat times out), and the others need not wait.

@@ -33,9 +33,6 @@ class DeviceSupervisor {
   void start();
   void stop();
 
-  // Wakes the supervisor now (e.g. after a job ended with a lost link).
-  void poke();
-
   // Connection budget per attempt.
   static constexpr std::chrono::milliseconds kConnectBudget{5000};
 
@@ -56,7 +53,6 @@ class DeviceSupervisor {
   std::mutex mutex_;
   std::condition_variable wake_;
   bool stopping_ = false;
-  bool poked_ = false;
   std::thread thread_;
 };
 

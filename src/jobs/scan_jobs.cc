@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cstdio>
 #include <fstream>
+#include <mutex>
 #include <thread>
 
 #include <spdlog/spdlog.h>
@@ -109,7 +110,9 @@ class CloudFile {
   bool finished_ = false;
 };
 
-// A cloud being written for a scan: its CloudFile and its recording (scan::ScanRecordingWriter).
+// A cloud being written for a scan: its CloudFile and its recording (scan::ScanRecordingWriter). Thread-safe:
+// the pipeline's sink adds profiles on a worker thread while the job's thread adds each pass's pose samples
+// (before this lock the two interleaved inside one line of the recording).
 class CloudOutput {
  public:
   // measured_poses: the profiles' flange poses were read at their frames (stop-and-go) and are recorded
@@ -122,6 +125,7 @@ class CloudOutput {
         measured_poses_(measured_poses) {}
 
   void add(const scan::ProcessedProfile& profile) {
+    std::lock_guard lock(mutex_);
     cloud_.add(profile.points_out_mm);
     recording_.add_profile(profile.mid_exposure_time_s, profile.table_angle_rad, profile.stripe_pixels,
                            measured_poses_ ? profile.base_from_flange : std::nullopt);
@@ -133,20 +137,26 @@ class CloudOutput {
   }
 
   void add_pose_samples(const std::vector<geometry::TimedPose>& samples) {
+    std::lock_guard lock(mutex_);
     for (const auto& sample : samples) recording_.add_pose(sample);
     recording_.flush();
   }
 
   Json finish() {
+    std::lock_guard lock(mutex_);
     recording_.close();
     const std::string crc = cloud_.finish();
     return {{"cloud_id", cloud_.cloud_id()}, {"points", cloud_.point_count()}, {"path", cloud_.path()},
             {"recording", recording_path_}, {"crc32", crc}};
   }
 
-  std::int64_t cloud_id() const { return cloud_.cloud_id(); }
+  std::int64_t cloud_id() const {
+    std::lock_guard lock(mutex_);
+    return cloud_.cloud_id();
+  }
 
  private:
+  mutable std::mutex mutex_;
   CloudFile cloud_;
   std::string recording_path_;
   scan::ScanRecordingWriter recording_;
@@ -732,6 +742,7 @@ class ReprocessJob final : public JobKind {
     result["source_job_id"] = source;
     result["profiles_without_pose"] = skipped;
     result["stripe_points_missing_the_laser_plane"] = pixels_missing_the_plane;
+    result["recording_cut_short"] = recording.cut_short;
     result["pictures"] = scan_pictures(store_, job.job_id(), "Reprocessed scan, job " + std::to_string(job.job_id()),
                                        result["path"], scan::to_string(frame), nullptr, optics::StripeExtractorOptions{});
     return result;

@@ -54,6 +54,12 @@ ScanRecording recording_from_lines(std::istream& in, const std::string& path) {
     try {
       value = nlohmann::json::parse(line);
     } catch (const nlohmann::json::parse_error& error) {
+      // A last line without its newline was cut short by an unclean stop (SIGKILL, power): what came before
+      // it is the recording.
+      if (in.eof()) {
+        recording.cut_short = true;
+        break;
+      }
       throw std::runtime_error(where + ": not valid JSON (" + error.what() + ")");
     }
     if (value.contains("format")) {
@@ -78,11 +84,20 @@ ScanRecording recording_from_lines(std::istream& in, const std::string& path) {
   // The daemon writes each pass's pose samples after its profiles: sort, and refuse repeated times.
   std::sort(recording.pose_stream.begin(), recording.pose_stream.end(),
             [](const auto& a, const auto& b) { return a.time_s < b.time_s; });
-  for (std::size_t i = 1; i < recording.pose_stream.size(); ++i) {
-    if (!(recording.pose_stream[i].time_s > recording.pose_stream[i - 1].time_s)) {
-      throw std::runtime_error(path + ": two pose samples at the same time");
+  // Version-1 files hold each pass's samples from a second before it began, so consecutive passes repeat
+  // samples: an identical repeat is one sample; two different poses at one time are an error.
+  std::vector<geometry::TimedPose> unique;
+  unique.reserve(recording.pose_stream.size());
+  for (const auto& sample : recording.pose_stream) {
+    if (!unique.empty() && sample.time_s == unique.back().time_s) {
+      if (!sample.base_from_flange.isApprox(unique.back().base_from_flange, 1e-12)) {
+        throw std::runtime_error(path + ": two different pose samples at the same time (" + std::to_string(sample.time_s) + " s)");
+      }
+      continue;
     }
+    unique.push_back(sample);
   }
+  recording.pose_stream = std::move(unique);
   return recording;
 }
 
@@ -137,6 +152,9 @@ void ScanRecordingWriter::add_profile(double mid_exposure_time_s, double table_a
 }
 
 void ScanRecordingWriter::add_pose(const geometry::TimedPose& sample) {
+  // Each pass hands over its samples from a little before it began: keep the stream strictly increasing.
+  if (last_pose_time_s_ && !(sample.time_s > *last_pose_time_s_)) return;
+  last_pose_time_s_ = sample.time_s;
   nlohmann::json pose = calib::pose_to_json(sample.base_from_flange);
   pose["time_s"] = sample.time_s;
   file_ << nlohmann::json{{"pose", std::move(pose)}}.dump() << '\n';

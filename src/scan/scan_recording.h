@@ -31,6 +31,8 @@ namespace scancell::scan {
 struct ScanRecording {
   std::vector<RecordedProfile> profiles;
   std::vector<geometry::TimedPose> pose_stream;  // sorted by time
+  // The daemon's recording ended in half a line (an unclean stop while it was written); that line is left out.
+  bool cut_short = false;
 };
 
 inline constexpr const char* kScanRecordingFormat = "scancell.scan_recording";
@@ -46,6 +48,7 @@ class ScanRecordingWriter {
   // comes from the pose stream (continuous).
   void add_profile(double mid_exposure_time_s, double table_angle_rad, const std::vector<Eigen::Vector2f>& stripe_pixels,
                    const std::optional<Isometry3>& measured_base_from_flange);
+  // Samples at or before the last one written are skipped (passes hand over overlapping windows).
   void add_pose(const geometry::TimedPose& sample);
   void flush();
   void close();
@@ -54,6 +57,7 @@ class ScanRecordingWriter {
   void check() const;
   std::filesystem::path path_;
   std::ofstream file_;
+  std::optional<double> last_pose_time_s_;
 };
 
 // Throws std::runtime_error naming the bad element. read_scan_recording reads either format.

@@ -67,10 +67,6 @@ std::string Statement::column_text(int index) const {
   return text ? std::string(reinterpret_cast<const char*>(text), sqlite3_column_bytes(statement_, index)) : "";
 }
 bool Statement::column_is_null(int index) const { return sqlite3_column_type(statement_, index) == SQLITE_NULL; }
-std::optional<std::string> Statement::column_optional_text(int index) const {
-  if (column_is_null(index)) return std::nullopt;
-  return column_text(index);
-}
 std::optional<double> Statement::column_optional_double(int index) const {
   if (column_is_null(index)) return std::nullopt;
   return column_double(index);

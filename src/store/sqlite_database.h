@@ -43,7 +43,6 @@ class Statement {
   double column_double(int index) const;
   std::string column_text(int index) const;
   bool column_is_null(int index) const;
-  std::optional<std::string> column_optional_text(int index) const;
   std::optional<double> column_optional_double(int index) const;
   std::optional<std::int64_t> column_optional_int(int index) const;
 

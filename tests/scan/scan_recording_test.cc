@@ -80,6 +80,8 @@ TEST(ScanRecording, WrittenRecordingsReadBackAndContinuousPosesFollowTheTimeOffs
       const double t = 1.0 + 0.05 * k;
       writer.add_pose({t, geometry::make_isometry(geometry::Quaternion::Identity(), Vector3(1000.0 + 100.0 * (t - 1.0), 0.0, 500.0))});
     }
+    // A next pass hands over its window from before it began: the overlap is not written twice.
+    for (int k = 15; k <= 20; ++k) writer.add_pose({1.0 + 0.05 * k, Isometry3::Identity()});
     writer.close();
   }
   std::ifstream file(path);
@@ -125,6 +127,14 @@ TEST(ScanRecording, VersionOneRecordingsTakeTheirPosesFromTheStreamAndUnknownVer
     out << nlohmann::json{{"pose", pose}}.dump() << "\n";
     return (directory.path() / name).string();
   };
+  // Cut short by an unclean stop: half a last line, no newline.
+  {
+    const auto path = write("cut.jsonl", {{"format", "scancell.scan_recording"}, {"version", 2}});
+    std::ofstream(path, std::ios::app) << R"({"profile": {"time_s": 2.0, "table_an)";
+    const auto cut = read_scan_recording(path);
+    EXPECT_TRUE(cut.cut_short);
+    EXPECT_EQ(cut.profiles.size(), 1u);
+  }
   const auto version_1 = read_scan_recording(write("v1.jsonl", {{"format", "scancell.scan_recording"}, {"version", 1}}));
   EXPECT_FALSE(version_1.profiles[0].base_from_flange.has_value());
   const auto version_2 = read_scan_recording(write("v2.jsonl", {{"format", "scancell.scan_recording"}, {"version", 2}}));
