@@ -492,22 +492,38 @@ struct LineKernel {
     return v;
   }
   static void store_chunk(std::uint8_t* chunks, int c, Vector v) { std::memcpy(chunks + c * sizeof(Vector), &v, sizeof v); }
-  static Vector splat(Pixel value) { return Vector{} + value; }
-  static Vector max(Vector a, Vector b) { return a > b ? a : b; }
-  // Horizontal maximum: fold the vector onto itself, half its lanes at a time.
-  template <int Shift, size_t... I>
-  static Vector rotate(Vector v, std::index_sequence<I...>) {
-    return __builtin_shufflevector(v, v, ((I + Shift) % kLanes)...);
+  // Every lane `value`: lane 0 set, then broadcast by a shuffle (one vpbroadcastb). GCC 12 builds
+  // `Vector{} + value` lane by lane, 32 vpinsrb for AVX2 bytes, on find_maximum's path on every line.
+  template <size_t... I>
+  static Vector broadcast(Vector v, std::index_sequence<I...>) {
+    return __builtin_shufflevector(v, v, (I * 0)...);
   }
-  template <int Shift>
-  static Vector fold(Vector v) {
-    if constexpr (Shift == 0) {
-      return v;
+  static Vector splat(Pixel value) {
+    Vector v{};
+    v[0] = value;
+    return broadcast(v, std::make_index_sequence<kLanes>{});
+  }
+  static Vector max(Vector a, Vector b) { return a > b ? a : b; }
+  // Horizontal maximum by halving: the vector's two halves compared as vectors half as wide, down to one
+  // lane. Only lane 0 is wanted, so no rotation is needed; the first halving is the one shuffle across
+  // the 16-byte halves of a 32-byte vector (rotating the whole vector instead took two cross-half shuffles
+  // per step, a ~25-cycle chain that the competitor check waits on, twice a line).
+  template <typename V>
+  static int reduce_halves(V v) {
+    constexpr int n = static_cast<int>(sizeof(V) / sizeof(Pixel));
+    if constexpr (n == 1) {
+      return v[0];
     } else {
-      return fold<Shift / 2>(max(v, rotate<Shift>(v, std::make_index_sequence<kLanes>{})));
+      return halve(v, std::make_index_sequence<n / 2>{});
     }
   }
-  static int reduce(Vector v) { return fold<kLanes / 2>(v)[0]; }
+  template <typename V, size_t... I>
+  static int halve(V v, std::index_sequence<I...>) {
+    const auto low = __builtin_shufflevector(v, v, I...);
+    const auto high = __builtin_shufflevector(v, v, (I + sizeof...(I))...);
+    return reduce_halves(low > high ? low : high);
+  }
+  static int reduce(Vector v) { return reduce_halves(v); }
   // One bit per byte of a compare result.
   static std::uint32_t byte_mask(Vector mask) {
 #if defined(__x86_64__)
