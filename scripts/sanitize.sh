@@ -71,7 +71,10 @@ if [ $# -eq 0 ]; then
   # 20 Dec), not on a finding. They
   # run in the normal build and the e2e tests; under a sanitizer they need the simulator's time scale
   # threaded through the drivers' deadlines first (left for issue 17's transports).
-  set -- -L 'cpp_unit|fuzz' -E 'UncertaintyMatchesTheSpreadOverSeeds|EveryNoiseRegime|MonteCarlo|RaisedSingleSphereAndAngleOffsets|SimulatedCellJobs|DeviceDropDuringAJob|AravisCameraSimulator'
+  # InProcessCell.RobotStop…At250Hz counts the simulated controller's pose samples per second of its clock
+  # (250 ± 10): under ASan the stream falls behind the wall clock and catches up in bursts stamped close
+  # together (265 Hz on 22 Dec); the normal build holds it.
+  set -- -L 'cpp_unit|fuzz' -E 'UncertaintyMatchesTheSpreadOverSeeds|EveryNoiseRegime|MonteCarlo|RaisedSingleSphereAndAngleOffsets|SimulatedCellJobs|DeviceDropDuringAJob|AravisCameraSimulator|StreamHasMonotonicSamplesAt250Hz'
 fi
 status=0
 ctest --test-dir "$build" -j "$test_jobs" --output-on-failure --timeout 1800 "$@" || status=$?
