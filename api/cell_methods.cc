@@ -7,6 +7,8 @@
 #include <set>
 
 #include "base/crc32.h"
+#include "base/settings_reader.h"
+#include "jobs/job_limits.h"
 #include "jobs/job_runner.h"
 #include "store/cell_store.h"
 
@@ -15,74 +17,66 @@ namespace {
 
 namespace fs = std::filesystem;
 
-// Reads a method's params: refuses unknown keys (a typo in a plan must not be ignored) and wrong types,
-// with messages that name the parameter.
+// Reads a method's params with the common settings reader (base/settings_reader.h): refuses unknown keys
+// (a typo in a plan must not be ignored), wrong types and ranges, with messages that name the parameter;
+// every refusal is an invalid-params error.
+template <typename Read>
+decltype(auto) checked(Read read) {
+  try {
+    return read();
+  } catch (const base::SettingsError& error) {
+    throw RpcError(error_code::kInvalidParams, error.what());
+  }
+}
+
 class Params {
  public:
-  Params(const Json& params, std::set<std::string> allowed) : params_(params) {
-    if (!params_.is_object()) throw RpcError(error_code::kInvalidParams, "params must be an object");
-    allowed.insert("token");
-    for (const auto& [key, value] : params_.items()) {
-      if (!allowed.count(key)) throw RpcError(error_code::kInvalidParams, "unknown parameter '" + key + "'");
-    }
-  }
+  Params(const Json& params, std::set<std::string> allowed) : reader_(checked([&] {
+      allowed.insert("token");
+      base::SettingsReader reader(params);
+      reader.allow_only(allowed);
+      return reader;
+    })) {}
 
   std::int64_t id(const char* key = "id") const {
-    const Json* value = find(key);
-    if (!value) throw RpcError(error_code::kInvalidParams, std::string("missing parameter '") + key + "'");
-    if (!value->is_number_integer() || value->get<std::int64_t>() < 1) {
-      throw RpcError(error_code::kInvalidParams, std::string("'") + key + "' must be a positive integer");
-    }
-    return value->get<std::int64_t>();
+    return checked([&] { return base::read_integer(reader_.required(key), key, jobs::limits::kId); });
   }
 
   std::optional<std::int64_t> optional_id(const char* key) const {
-    if (!find(key)) return std::nullopt;
+    if (!reader_.has(key)) return std::nullopt;
     return id(key);
   }
 
   std::int64_t integer(const char* key, std::int64_t default_value, std::int64_t min, std::int64_t max) const {
-    const Json* value = find(key);
-    if (!value) return default_value;
-    if (!value->is_number_integer()) {
-      throw RpcError(error_code::kInvalidParams, std::string("'") + key + "' must be an integer");
-    }
-    const auto number = value->get<std::int64_t>();
-    if (number < min || number > max) {
-      throw RpcError(error_code::kInvalidParams, std::string("'") + key + "' = " + std::to_string(number) +
-                                                     " is outside [" + std::to_string(min) + ", " +
-                                                     std::to_string(max) + "]");
-    }
-    return number;
+    std::int64_t value = default_value;
+    checked([&] { return (reader_.integer(key, value, {min, max}), 0); });
+    return value;
   }
 
   std::string string(const char* key, const std::string& default_value = {}) const {
-    const Json* value = find(key);
-    if (!value) return default_value;
-    if (!value->is_string()) throw RpcError(error_code::kInvalidParams, std::string("'") + key + "' must be a string");
-    return value->get<std::string>();
+    std::string value = default_value;
+    checked([&] { return (reader_.text(key, value), 0); });
+    return value;
   }
 
   bool boolean(const char* key, bool default_value) const {
-    const Json* value = find(key);
-    if (!value) return default_value;
-    if (!value->is_boolean()) throw RpcError(error_code::kInvalidParams, std::string("'") + key + "' must be true or false");
-    return value->get<bool>();
+    bool value = default_value;
+    checked([&] { return (reader_.flag(key, value), 0); });
+    return value;
   }
 
   const Json& object(const char* key) const {
-    const Json* value = find(key);
-    if (!value) throw RpcError(error_code::kInvalidParams, std::string("missing parameter '") + key + "'");
-    if (!value->is_object()) throw RpcError(error_code::kInvalidParams, std::string("'") + key + "' must be an object");
-    return *value;
+    return checked([&]() -> const Json& {
+      const Json& value = reader_.required(key);
+      if (!value.is_object()) reader_.fail(key, "is " + base::shown(value) + "; it must be a JSON object");
+      return value;
+    });
   }
 
  private:
-  const Json* find(const char* key) const {
-    const auto it = params_.find(key);
-    return it == params_.end() ? nullptr : &*it;
-  }
-  const Json& params_;
+  // The handlers read lazily through a const Params; the reader's record of the keys asked for is not
+  // used (allow_only checked them all up front).
+  mutable base::SettingsReader reader_;
 };
 
 const std::set<std::string> kJobStates = {"queued",    "running",   "waiting_for_operator", "succeeded",
@@ -114,7 +108,7 @@ Json read_file_chunk(const fs::path& path, std::int64_t offset, std::int64_t len
   const std::int64_t size = file.tellg();
   if (offset > size) {
     throw RpcError(error_code::kInvalidParams,
-                   "'offset' = " + std::to_string(offset) + " is past the end (" + std::to_string(size) + " bytes)");
+                   "offset: " + std::to_string(offset) + " is past the end (" + std::to_string(size) + " bytes)");
   }
   std::string chunk(static_cast<std::size_t>(std::min(length, size - offset)), '\0');
   file.seekg(offset);
@@ -221,7 +215,7 @@ void register_cell_methods(MethodTable& methods, jobs::JobRunner& runner, store:
     const Params reader(params, {"job"});
     const Json& job = reader.object("job");
     if (!job.contains("kind") || !job["kind"].is_string()) {
-      throw RpcError(error_code::kInvalidParams, "job.kind must be a string naming the job kind");
+      throw RpcError(error_code::kInvalidParams, "job.kind: must be a string naming the job kind");
     }
     Json request = job;
     request.erase("kind");
@@ -242,7 +236,7 @@ void register_cell_methods(MethodTable& methods, jobs::JobRunner& runner, store:
     const Params reader(params, {"state", "limit"});
     const std::string state = reader.string("state");
     if (!state.empty() && !kJobStates.count(state)) {
-      throw RpcError(error_code::kInvalidParams, "'state' = \"" + state + "\" is not a job state");
+      throw RpcError(error_code::kInvalidParams, "state: \"" + state + "\" is not a job state");
     }
     Json jobs = Json::array();
     for (const auto& job : store.jobs(state, static_cast<int>(reader.integer("limit", 100, 1, 10000)))) {
@@ -273,7 +267,7 @@ void register_cell_methods(MethodTable& methods, jobs::JobRunner& runner, store:
   methods.add("calibration.list", [&store](const Json& params, const CallContext&) {
     const std::string kind = Params(params, {"kind"}).string("kind");
     if (!kind.empty() && !kCalibrationKinds.count(kind)) {
-      throw RpcError(error_code::kInvalidParams, "'kind' = \"" + kind + "\" is not a calibration kind");
+      throw RpcError(error_code::kInvalidParams, "kind: \"" + kind + "\" is not a calibration kind");
     }
     Json list = Json::array();
     for (const auto& calibration : store.calibrations(kind)) list.push_back(store::to_json(calibration, false));
@@ -333,7 +327,7 @@ void register_cell_methods(MethodTable& methods, jobs::JobRunner& runner, store:
     const Params reader(params, {"job_id", "name", "offset", "length"});
     const std::int64_t job_id = reader.id("job_id");
     const std::string name = reader.string("name");
-    if (name.empty()) throw RpcError(error_code::kInvalidParams, "missing parameter 'name' (a picture of picture.list)");
+    if (name.empty()) throw RpcError(error_code::kInvalidParams, "name: is missing (a picture of picture.list)");
     const std::int64_t offset = reader.integer("offset", 0, 0, std::numeric_limits<std::int64_t>::max());
     const std::int64_t length = reader.integer("length", kMaxCloudChunkBytes, 1, kMaxCloudChunkBytes);
     const Json pictures = job_pictures(store, job_id);
@@ -361,13 +355,13 @@ void register_cell_methods(MethodTable& methods, jobs::JobRunner& runner, store:
     const store::CloudRecord cloud = find_cloud(store, reader.id());
     const fs::path target = reader.string("path");
     if (target.empty() || !target.is_absolute()) {
-      throw RpcError(error_code::kInvalidParams, "'path' must be an absolute path on the daemon's host");
+      throw RpcError(error_code::kInvalidParams, "path: must be an absolute path on the daemon's host");
     }
     if (!fs::is_directory(target.parent_path())) {
-      throw RpcError(error_code::kInvalidParams, "the folder " + target.parent_path().string() + " does not exist");
+      throw RpcError(error_code::kInvalidParams, "path: the folder " + target.parent_path().string() + " does not exist");
     }
     if (fs::exists(target) && !reader.boolean("overwrite", false)) {
-      throw RpcError(error_code::kInvalidParams, target.string() + " exists (pass overwrite: true to replace it)");
+      throw RpcError(error_code::kInvalidParams, "path: " + target.string() + " exists (pass overwrite: true to replace it)");
     }
     std::error_code error;
     fs::copy_file(store.state_directory() / cloud.path, target, fs::copy_options::overwrite_existing, error);

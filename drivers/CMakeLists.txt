@@ -5,8 +5,8 @@
 # and aravis/ (GigE Vision camera). Each talks through a transport interface (socket or in-memory).
 scancell_add_library(NAME drivers
   INCLUDE_ROOT "${PROJECT_SOURCE_DIR}"
-  SOURCES device_error.cc camera.cc robot.cc driver_registry.cc clock_mapper.cc settings_reader.cc
-  DEPENDS geometry
+  SOURCES device_error.cc camera.cc robot.cc driver_registry.cc clock_mapper.cc
+  DEPENDS base geometry
   LIBS nlohmann_json::nlohmann_json Threads::Threads)
 
 add_subdirectory(abb)

@@ -1,5 +1,7 @@
 #include "drivers/driver_registry.h"
 
+#include "base/settings_reader.h"
+
 #include <stdexcept>
 
 #include <nlohmann/json.hpp>
@@ -47,6 +49,8 @@ auto make(const std::map<std::string, Factory>& factories, const std::string& de
   settings.erase("driver");
   try {
     return factory->second(device_name, settings);
+  } catch (const base::SettingsError& error) {
+    throw error.nested_in("devices." + device_name);
   } catch (const std::invalid_argument& error) {
     throw std::invalid_argument("devices." + device_name + ": " + error.what());
   }

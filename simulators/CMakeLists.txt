@@ -13,7 +13,7 @@ scancell_add_library(NAME simulators INCLUDE_ROOT "${PROJECT_SOURCE_DIR}"
           scene_shapes.cc triangle_mesh.cc stripe_renderer.cc scene_config.cc world.cc
           gige_camera.cc "${CMAKE_CURRENT_BINARY_DIR}/camera_genicam_xml.cc" simulated_cell.cc
           in_process_devices.cc in_memory_register_bus.cc in_process_camera.cc
-  DEPENDS geometry optics drivers abb modbus
+  DEPENDS base geometry optics drivers abb modbus
   LIBS Eigen3::Eigen scancell_asio nlohmann_json::nlohmann_json PkgConfig::MODBUS PkgConfig::ARAVIS)
 
 # The simulator program. A plain add_executable: the layer table lists what a layer may use, not itself.

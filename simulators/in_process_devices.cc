@@ -8,7 +8,7 @@
 
 #include "drivers/abb/abb_robot.h"
 #include "drivers/modbus/modbus_axis.h"
-#include "drivers/settings_reader.h"
+#include "base/settings_reader.h"
 #include "simulators/abb_link_server.h"
 #include "simulators/in_memory_register_bus.h"
 #include "simulators/in_process_scanlink_transport.h"
@@ -333,7 +333,7 @@ struct SharedCell {
 struct WorldKeys {
   std::string scene;  // empty: the built-in scene
   double time_scale = 0.0;  // 0: the scene's
-  void read(drivers::SettingsReader& reader) {
+  void read(base::SettingsReader& reader) {
     reader.text("scene", scene);
     reader.number("time_scale", time_scale, 1e-3, 1000.0);
   }
@@ -362,7 +362,7 @@ std::shared_ptr<InProcessCell> cell_for(SharedCell& shared, const WorldKeys& key
 template <typename Options, typename ReadOptions, typename Make>
 auto make_simulated(SharedCell& shared, const std::shared_ptr<std::shared_ptr<InProcessCell>>& cell_out,
                     const nlohmann::json& settings, ReadOptions&& read_options, Make&& make) {
-  drivers::SettingsReader reader(settings);
+  base::SettingsReader reader(settings);
   WorldKeys keys;
   keys.read(reader);
   Options options;
@@ -380,7 +380,7 @@ void register_simulated_drivers(drivers::DriverRegistry& registry,
   registry.add_robot_driver("simulated", [shared, cell_out](const std::string& name, const nlohmann::json& settings) {
     return make_simulated<InProcessRobotOptions>(
         *shared, cell_out, settings,
-        [](drivers::SettingsReader& reader, InProcessRobotOptions& options) {
+        [](base::SettingsReader& reader, InProcessRobotOptions& options) {
           reader.number("max_speed_mm_s", options.max_speed_mm_s, 0.0, 10000.0);
           reader.integer("history_samples", options.history_samples, 1, 10000000);
         },
@@ -392,7 +392,7 @@ void register_simulated_drivers(drivers::DriverRegistry& registry,
     }
     return make_simulated<InProcessAxisOptions>(
         *shared, cell_out, settings,
-        [](drivers::SettingsReader& reader, InProcessAxisOptions& options) {
+        [](base::SettingsReader& reader, InProcessAxisOptions& options) {
           reader.integer("tolerance_pulses", options.tolerance_pulses, 0, 1000000);
           reader.integer("poll_interval_ms", options.poll_interval_ms, 1, 1000);
           reader.integer("start_timeout_ms", options.start_timeout_ms, 1, 60000);
@@ -406,7 +406,7 @@ void register_simulated_drivers(drivers::DriverRegistry& registry,
   registry.add_camera_driver("simulated", [shared, cell_out](const std::string& name, const nlohmann::json& settings) {
     return make_simulated<InProcessCameraOptions>(
         *shared, cell_out, settings,
-        [](drivers::SettingsReader& reader, InProcessCameraOptions& options) {
+        [](base::SettingsReader& reader, InProcessCameraOptions& options) {
           reader.integer("queue_frames", options.queue_frames, 1, 10000);
           reader.number("default_frame_rate_hz", options.default_frame_rate_hz, 0.0, 1000.0);
           reader.integer("packet_size_bytes", options.packet_size_bytes, 576, 16384);

@@ -1,9 +1,13 @@
 #include "simulators/scene_config.h"
 
+#include <array>
 #include <cmath>
+#include <limits>
 #include <fstream>
 #include <stdexcept>
 
+#include "base/bounded_json.h"
+#include "base/settings_reader.h"
 #include "geometry/abb_pose.h"
 #include "optics/reference_scanner.h"
 
@@ -15,29 +19,26 @@ using geometry::Vector3;
 
 namespace {
 
-[[noreturn]] void fail(const std::string& key, const std::string& problem) {
-  throw std::invalid_argument("scene: '" + key + "' " + problem);
-}
+// The scene file is read with the common settings reader's value readers (base/settings_reader.h), so its
+// refusals have the shape of every other settings file: "turntable.gear_ratio: must be > 0".
+[[noreturn]] void fail(const std::string& key, const std::string& problem) { throw base::SettingsError(key, problem); }
+
+constexpr base::NumberRange kAnyFinite{std::numeric_limits<double>::lowest(), std::numeric_limits<double>::max()};
 
 double number(const Json& object, const std::string& name, const std::string& key, double fallback) {
   if (!object.contains(name)) return fallback;
-  const Json& value = object.at(name);
-  if (!value.is_number()) fail(key + "." + name, "must be a number");
-  const double result = value.get<double>();
-  if (!std::isfinite(result)) fail(key + "." + name, "must be finite");
-  return result;
+  return base::read_number(object.at(name), base::json_path(key, name), kAnyFinite);
 }
 
 bool boolean(const Json& object, const std::string& name, const std::string& key, bool fallback) {
   if (!object.contains(name)) return fallback;
-  if (!object.at(name).is_boolean()) fail(key + "." + name, "must be true or false");
+  if (!object.at(name).is_boolean()) fail(base::json_path(key, name), "must be true or false");
   return object.at(name).get<bool>();
 }
 
 std::string text(const Json& object, const std::string& name, const std::string& key, const std::string& fallback) {
   if (!object.contains(name)) return fallback;
-  if (!object.at(name).is_string()) fail(key + "." + name, "must be a string");
-  return object.at(name).get<std::string>();
+  return base::read_text(object.at(name), base::json_path(key, name));
 }
 
 // Runs an options struct's Check() and reports its complaint under the scene key.
@@ -51,26 +52,19 @@ void check_under(const std::string& key, const Checkable& checkable) {
 }
 
 std::uint16_t port(const Json& object, const std::string& name, const std::string& key, std::uint16_t fallback) {
-  const double value = number(object, name, key, fallback);
-  if (value < 0 || value > 65535 || value != std::floor(value)) fail(key + "." + name, "must be a port 0..65535");
-  return static_cast<std::uint16_t>(value);
+  if (!object.contains(name)) return fallback;
+  return static_cast<std::uint16_t>(base::read_integer(object.at(name), base::json_path(key, name), {0, 65535}));
 }
 
 Vector3 vector3(const Json& value, const std::string& key) {
-  if (!value.is_array() || value.size() != 3) fail(key, "must be an array of 3 numbers");
-  Vector3 result;
-  for (int i = 0; i < 3; ++i) {
-    if (!value[i].is_number()) fail(key, "must be an array of 3 numbers");
-    result[i] = value[i].get<double>();
-  }
-  if (!result.allFinite()) fail(key, "must be finite");
-  return result;
+  const std::array<double, 3> v = base::read_vector3(value, key);
+  return {v[0], v[1], v[2]};
 }
 
 const Json& section(const Json& json, const std::string& name, const std::string& key) {
   static const Json empty = Json::object();
   if (!json.contains(name)) return empty;
-  if (!json.at(name).is_object()) fail(key.empty() ? name : key + "." + name, "must be an object");
+  if (!json.at(name).is_object()) fail(base::json_path(key, name), "must be an object");
   return json.at(name);
 }
 
@@ -288,13 +282,15 @@ SceneConfig SceneConfig::from_json(const Json& json) {
     if (!rows.is_array() || rows.size() != 6) fail("robot.dh_error", "must be 6 rows of [Δd_mm, Δa_mm, Δα_deg, Δθ_deg]");
     for (int i = 0; i < 6; ++i) {
       if (!rows[i].is_array() || rows[i].size() != 4) fail("robot.dh_error", "must be 6 rows of 4 numbers");
-      for (int j = 0; j < 4; ++j) r.dh_error[i][j] = rows[i][j].get<double>();
+      for (int j = 0; j < 4; ++j) {
+        r.dh_error[i][j] = base::read_number(rows[i][j], "robot.dh_error[" + std::to_string(i) + "]", kAnyFinite);
+      }
     }
   }
   if (robot.contains("home_joints_deg")) {
     const Json& joints = robot.at("home_joints_deg");
     if (!joints.is_array() || joints.size() != 6) fail("robot.home_joints_deg", "must be 6 numbers");
-    for (int i = 0; i < 6; ++i) r.home_joints_deg[i] = joints[i].get<double>();
+    for (int i = 0; i < 6; ++i) r.home_joints_deg[i] = base::read_number(joints[i], "robot.home_joints_deg", kAnyFinite, "°");
   }
   check_under("robot", r);
   scene.abb_command_port = port(robot, "command_port", "robot", scene.abb_command_port);
@@ -307,9 +303,11 @@ SceneConfig SceneConfig::from_json(const Json& json) {
   if (scanner.contains("laser_plane")) {
     const Json& plane = scanner.at("laser_plane");
     if (!plane.is_array() || plane.size() != 4) fail("scanner.laser_plane", "must be [a, b, c, d]");
+    const std::string key = "scanner.laser_plane";
+    std::array<double, 4> abcd{};
+    for (int i = 0; i < 4; ++i) abcd[i] = base::read_number(plane[i], key, kAnyFinite);
     try {
-      scene.laser_plane = optics::LaserPlane::from_coefficients(plane[0].get<double>(), plane[1].get<double>(),
-                                                                plane[2].get<double>(), plane[3].get<double>());
+      scene.laser_plane = optics::LaserPlane::from_coefficients(abcd[0], abcd[1], abcd[2], abcd[3]);
     } catch (const std::exception& error) {
       fail("scanner.laser_plane", error.what());
     }
@@ -407,15 +405,12 @@ SceneConfig SceneConfig::from_json(const Json& json) {
 }
 
 SceneConfig SceneConfig::load(const std::filesystem::path& path) {
-  std::ifstream file(path);
-  if (!file) throw std::invalid_argument("scene: cannot read " + path.string());
-  Json json;
+  SceneConfig scene;
   try {
-    json = Json::parse(file);
-  } catch (const Json::parse_error& error) {
-    throw std::invalid_argument("scene: " + path.string() + " is not JSON: " + error.what());
+    scene = from_json(base::read_json_file(path.string(), base::kApiJsonLimits));
+  } catch (const std::exception& error) {  // a missing file, too large, not JSON, or a refused value
+    throw std::invalid_argument("scene " + path.string() + ": " + error.what());
   }
-  SceneConfig scene = from_json(json);
   for (ObjectConfig& object : scene.objects) {
     if (object.kind == "mesh" && std::filesystem::path(object.mesh_file).is_relative()) {
       object.mesh_file = (path.parent_path() / object.mesh_file).string();

@@ -3,5 +3,5 @@
 scancell_add_library(NAME abb
   INCLUDE_ROOT "${PROJECT_SOURCE_DIR}"
   SOURCES scanlink_protocol.cc scanlink_transport.cc scanlink_connection.cc abb_robot.cc
-  DEPENDS drivers geometry
+  DEPENDS base drivers geometry
   LIBS nlohmann_json::nlohmann_json Threads::Threads)

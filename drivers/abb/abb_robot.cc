@@ -7,7 +7,7 @@
 #include <nlohmann/json.hpp>
 
 #include "drivers/device_error.h"
-#include "drivers/settings_reader.h"
+#include "base/settings_reader.h"
 #include "geometry/abb_pose.h"
 
 namespace scancell::drivers::abb {
@@ -54,7 +54,7 @@ void AbbRobotOptions::check_robot() const {
 
 AbbRobotOptions AbbRobotOptions::from_json(const nlohmann::json& settings) {
   AbbRobotOptions options;
-  SettingsReader reader(settings);
+  base::SettingsReader reader(settings);
   reader.text("host", options.host);
   reader.port("command_port", options.command_port);
   reader.port("stream_port", options.stream_port);

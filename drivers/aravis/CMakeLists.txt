@@ -2,6 +2,6 @@
 scancell_add_library(NAME aravis
   INCLUDE_ROOT "${PROJECT_SOURCE_DIR}"
   SOURCES aravis_camera.cc
-  DEPENDS drivers geometry
+  DEPENDS base drivers geometry
   LIBS nlohmann_json::nlohmann_json Threads::Threads
   PRIVATE_LIBS PkgConfig::ARAVIS)

@@ -11,7 +11,7 @@
 #include <thread>
 
 #include "drivers/device_error.h"
-#include "drivers/settings_reader.h"
+#include "base/settings_reader.h"
 
 namespace scancell::drivers::aravis {
 namespace {
@@ -66,19 +66,18 @@ std::optional<PixelFormat> pixel_format_from_arv(ArvPixelFormat format) {
 }
 
 OutputSwitch output_from_json(const nlohmann::json& object, const char* key) {
-  if (!object.is_object()) throw std::invalid_argument(std::string("'") + key + "' must be an object");
   OutputSwitch output;
-  SettingsReader reader(object);
+  base::SettingsReader reader(object, key);
   reader.text("selector_feature", output.selector_feature);
   reader.text("selector_value", output.selector_value);
   reader.text("feature", output.value_feature);
   if (const auto* on = reader.raw("on")) output.on_value = *on;
   if (const auto* off = reader.raw("off")) output.off_value = *off;
   reader.refuse_unknown();
-  if (output.value_feature.empty()) throw std::invalid_argument(std::string("'") + key + ".feature' is required");
+  if (output.value_feature.empty()) reader.fail("feature", "is required");
   for (const auto* value : {&output.on_value, &output.off_value}) {
     if (!value->is_boolean() && !value->is_number_integer() && !value->is_string()) {
-      throw std::invalid_argument(std::string("'") + key + "' on/off must be booleans, integers or strings");
+      reader.fail(value == &output.on_value ? "on" : "off", "must be a boolean, an integer or a string");
     }
   }
   return output;
@@ -86,23 +85,21 @@ OutputSwitch output_from_json(const nlohmann::json& object, const char* key) {
 
 CameraSettings settings_from_json(const nlohmann::json& object) {
   CameraSettings settings;
-  SettingsReader reader(object);
+  base::SettingsReader reader(object, "settings");
   reader.integer("width", settings.width, 0, 1 << 16);
   reader.integer("height", settings.height, 0, 1 << 16);
   reader.integer("offset_x", settings.offset_x, 0, 1 << 16);
   reader.integer("offset_y", settings.offset_y, 0, 1 << 16);
   std::string format = pixel_format_name(settings.pixel_format);
-  reader.text("pixel_format", format);
+  reader.choice("pixel_format", format, {"Mono8", "Mono12", "Mono16"});
   if (format == "Mono8") settings.pixel_format = PixelFormat::mono8;
   else if (format == "Mono12") settings.pixel_format = PixelFormat::mono12;
-  else if (format == "Mono16") settings.pixel_format = PixelFormat::mono16;
-  else throw std::invalid_argument("'settings.pixel_format' must be Mono8, Mono12 or Mono16");
+  else settings.pixel_format = PixelFormat::mono16;
   reader.number("exposure_us", settings.exposure_us, 1e-3, 1e8);
   reader.number("gain", settings.gain, 0.0, 1e6);
   reader.number("frame_rate_hz", settings.frame_rate_hz, 0.0, 1e6);
   std::string trigger = settings.trigger_mode == TriggerMode::software ? "software" : "free_run";
-  reader.text("trigger_mode", trigger);
-  if (trigger != "software" && trigger != "free_run") throw std::invalid_argument("'settings.trigger_mode' must be free_run or software");
+  reader.choice("trigger_mode", trigger, {"free_run", "software"});
   settings.trigger_mode = trigger == "software" ? TriggerMode::software : TriggerMode::free_run;
   reader.integer("packet_size_bytes", settings.packet_size_bytes, 0, 16384);
   reader.integer("packet_delay_ticks", settings.packet_delay_ticks, 0, 1 << 30);
@@ -140,7 +137,7 @@ void AravisCameraOptions::Check() const {
 
 AravisCameraOptions AravisCameraOptions::from_json(const nlohmann::json& settings) {
   AravisCameraOptions options;
-  SettingsReader reader(settings);
+  base::SettingsReader reader(settings);
   reader.text("camera", options.camera);
   reader.integer("buffer_count", options.buffer_count, 2, 1024);
   reader.integer("queue_frames", options.queue_frames, 1, 1024);
@@ -148,8 +145,7 @@ AravisCameraOptions AravisCameraOptions::from_json(const nlohmann::json& setting
   reader.integer("frame_timeout_ms", options.frame_timeout_ms, 100, 600000);
   reader.number("clock_max_drift_ppm", options.clock.max_drift_ppm, 0.0, 999999.0);
   std::string mark = "exposure_start";
-  reader.text("timestamp_mark", mark);
-  if (mark != "exposure_start" && mark != "exposure_end") throw std::invalid_argument("'timestamp_mark' must be exposure_start or exposure_end");
+  reader.choice("timestamp_mark", mark, {"exposure_start", "exposure_end"});
   options.timestamp_mark = mark == "exposure_start" ? TimestampMark::exposure_start : TimestampMark::exposure_end;
   if (const auto* laser = reader.raw("laser_output")) options.laser = output_from_json(*laser, "laser_output");
   if (const auto* light = reader.raw("light_output")) options.light = output_from_json(*light, "light_output");

@@ -3,6 +3,6 @@
 scancell_add_library(NAME modbus
   INCLUDE_ROOT "${PROJECT_SOURCE_DIR}"
   SOURCES axis_profile.cc libmodbus_bus.cc modbus_axis.cc
-  DEPENDS drivers geometry
+  DEPENDS base drivers geometry
   LIBS nlohmann_json::nlohmann_json Threads::Threads
   PRIVATE_LIBS PkgConfig::MODBUS)

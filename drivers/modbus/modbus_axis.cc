@@ -11,7 +11,7 @@
 
 #include "drivers/device_error.h"
 #include "drivers/modbus/libmodbus_bus.h"
-#include "drivers/settings_reader.h"
+#include "base/settings_reader.h"
 
 namespace scancell::drivers::modbus {
 namespace {
@@ -83,7 +83,7 @@ void ModbusAxisOptions::check_axis() const {
 
 ModbusAxisOptions ModbusAxisOptions::from_json(const nlohmann::json& settings) {
   ModbusAxisOptions options;
-  SettingsReader reader(settings);
+  base::SettingsReader reader(settings);
   reader.text("transport", options.transport);
   reader.text("host", options.host);
   reader.port("port", options.port);

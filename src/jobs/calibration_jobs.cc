@@ -1,5 +1,7 @@
 #include "jobs/calibration_jobs.h"
 
+#include "base/settings_reader.h"
+
 #include <algorithm>
 #include <fstream>
 #include <set>
@@ -216,7 +218,7 @@ class CalibrateScannerJob final : public JobKind {
     try {
       return calib::camera_model_kind_from_string(name);
     } catch (const std::exception&) {
-      throw InvalidJob("'camera_model' must be \"dlt\" or \"opencv\"");
+      throw InvalidJob("camera_model: must be \"dlt\" or \"opencv\"");
     }
   }
 
@@ -697,31 +699,24 @@ class CalibrateTimeOffsetJob final : public JobKind {
 }  // namespace
 
 void check_request_keys(const Json& request, std::initializer_list<const char*> allowed) {
-  if (!request.is_object()) throw InvalidJob("a job must be a JSON object");
-  std::set<std::string> known(allowed.begin(), allowed.end());
-  known.insert("calibrations");
-  known.insert("activate");
-  for (const auto& [key, value] : request.items()) {
-    if (!known.count(key)) {
-      std::string list;
-      for (const auto& name : known) list += (list.empty() ? "" : ", ") + name;
-      throw InvalidJob("unknown field '" + key + "' (this job takes: " + list + ")");
+  try {
+    base::SettingsReader reader(request);
+    std::set<std::string> known(allowed.begin(), allowed.end());
+    known.insert("calibrations");
+    known.insert("activate");
+    reader.allow_only(known);
+    // The types of the common fields, so that a wrong one is named rather than met deep in a job; each kind
+    // reads its numbers through jobs/job_limits.h, which checks their ranges.
+    bool flag = false;
+    for (const char* key : {"activate", "ball_bar", "estimate_angle_offsets"}) reader.flag(key, flag);
+    std::string text;
+    for (const char* key : {"mode", "frame", "camera_model", "label"}) reader.text(key, text);
+    if (reader.has("label") && request["label"].get_ref<const std::string&>().size() > limits::kMaxLabelCharacters) {
+      reader.fail("label", "has " + std::to_string(request["label"].get_ref<const std::string&>().size()) +
+                               " characters; at most " + std::to_string(limits::kMaxLabelCharacters));
     }
-  }
-  if (request.contains("activate") && !request["activate"].is_boolean()) throw InvalidJob("'activate' must be true or false");
-  // The types of the common fields, so that a wrong one is named rather than met deep in a job; each kind
-  // reads its numbers through jobs/job_limits.h, which checks their ranges.
-  for (const char* key : {"mode", "frame", "camera_model", "label"}) {
-    if (request.contains(key) && !request[key].is_string()) throw InvalidJob(std::string("'") + key + "' must be a string");
-  }
-  if (request.contains("label") && request["label"].get_ref<const std::string&>().size() > limits::kMaxLabelCharacters) {
-    throw InvalidJob("'label' has " + std::to_string(request["label"].get_ref<const std::string&>().size()) +
-                     " characters; at most " + std::to_string(limits::kMaxLabelCharacters));
-  }
-  for (const char* key : {"ball_bar", "estimate_angle_offsets"}) {
-    if (request.contains(key) && !request[key].is_boolean()) {
-      throw InvalidJob(std::string("'") + key + "' must be true or false");
-    }
+  } catch (const base::SettingsError& error) {
+    throw InvalidJob(error.what());
   }
 }
 

@@ -30,7 +30,7 @@ std::optional<store::CalibrationRecord> find(const store::CellStore& store, cons
   if (const auto id = requested_id(request, kind)) {
     auto record = store.calibration(*id);
     if (!record || record->kind != kind) {
-      throw InvalidJob(std::string("calibrations.") + kind + " = " + std::to_string(*id) + " is not a " + kind +
+      throw InvalidJob(std::string("calibrations.") + kind + ": " + std::to_string(*id) + " is not a " + kind +
                        " calibration");
     }
     return record;
@@ -56,12 +56,12 @@ Json CalibrationsInUse::ids() const {
 CalibrationsInUse load_calibrations(const store::CellStore& store, const Json& request, unsigned needs) {
   if (request.contains("calibrations")) {
     const Json& ids = request["calibrations"];
-    if (!ids.is_object()) throw InvalidJob("'calibrations' must be an object {kind: id}");
+    if (!ids.is_object()) throw InvalidJob("calibrations: must be an object {kind: id}");
     for (const auto& [kind, id] : ids.items()) {
       if (kind != "scanner" && kind != "tcp" && kind != "turntable" && kind != "time_offset") {
         throw InvalidJob("calibrations." + kind + ": not a calibration kind");
       }
-      if (!id.is_number_integer()) throw InvalidJob("calibrations." + kind + " must be a calibration id");
+      if (!id.is_number_integer()) throw InvalidJob("calibrations." + kind + ": must be a calibration id");
     }
   }
   CalibrationsInUse in_use;

@@ -18,21 +18,17 @@
 
 #include <nlohmann/json_fwd.hpp>
 
+#include "base/settings_reader.h"
+
 namespace scancell::jobs::limits {
 
-// A closed range of a number, or of an integer, or of a list's length.
-struct NumberRange {
-  double min;
-  double max;
-};
-struct IntegerRange {
-  std::int64_t min;
-  std::int64_t max;
-};
-struct CountRange {
-  std::size_t min;
-  std::size_t max;
-};
+// The range types and the reading are base/settings_reader.h's, shared with every other settings reader;
+// here they throw InvalidJob, so a refused request is an invalid job, never stored.
+using base::CountRange;
+using base::IntegerRange;
+using base::NumberRange;
+using base::range_text;
+using base::shown;
 
 // Every job: the slowest linear speed a job may ask (below it a pass takes hours and the frame rate that
 // spaces the profiles goes to nothing); the fastest is safety.max_linear_speed_mm_s.
@@ -88,11 +84,5 @@ std::optional<std::vector<double>> number_list_field(const nlohmann::json& reque
 // A linear speed in [kMinLinearSpeedMmS, max_speed_mm_s].
 double speed_field(const nlohmann::json& request, const char* field, double max_speed_mm_s, double fallback,
                    const std::string& where = {});
-
-// How a value is shown in a refusal: short (a long string or a big array is cut).
-std::string shown(const nlohmann::json& value);
-std::string range_text(NumberRange range, const char* unit);
-std::string range_text(IntegerRange range);
-std::string range_text(CountRange range);
 
 }  // namespace scancell::jobs::limits

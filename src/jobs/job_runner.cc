@@ -1,5 +1,7 @@
 #include "jobs/job_runner.h"
 
+#include "base/settings_reader.h"
+
 #include <algorithm>
 
 #include <spdlog/spdlog.h>
@@ -132,7 +134,11 @@ std::int64_t JobRunner::submit(const std::string& kind_name, const Json& request
     if (stopping_) throw InvalidJob("the daemon is shutting down");
     kind = it->second.get();
   }
-  kind->validate(request);  // throws: nothing stored
+  try {
+    kind->validate(request);  // throws: nothing stored
+  } catch (const base::SettingsError& error) {
+    throw InvalidJob(error.what());  // a reader's refusal of a field is the request's
+  }
   const Json calibrations = kind->calibrations_used(request);
   const std::int64_t id = store_.create_job(kind_name, request, calibrations);
   notify(id);  // before a worker can pick it up, so listeners always hear `queued` first

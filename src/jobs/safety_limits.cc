@@ -1,9 +1,12 @@
 #include "jobs/safety_limits.h"
 
+#include <array>
 #include <cmath>
+#include <limits>
 #include <set>
 #include <sstream>
 
+#include "base/settings_reader.h"
 #include "jobs/job_runner.h"
 
 namespace scancell::jobs {
@@ -26,16 +29,16 @@ std::string number(double value) {
 
 std::string SafetyLimits::Check() const {
   for (int i = 0; i < 3; ++i) {
-    if (!(workspace_min_mm[i] < workspace_max_mm[i])) return "safety.workspace: min must be below max on every axis";
+    if (!(workspace_min_mm[i] < workspace_max_mm[i])) return "safety.workspace_min_mm: must be below safety.workspace_max_mm on every axis";
   }
-  if (!(max_linear_speed_mm_s > 0)) return "safety.max_linear_speed_mm_s must be positive";
+  if (!(max_linear_speed_mm_s > 0)) return "safety.max_linear_speed_mm_s: must be positive";
   if (!(max_joint_speed_percent > 0 && max_joint_speed_percent <= 100)) {
-    return "safety.max_joint_speed_percent must be in (0, 100]";
+    return "safety.max_joint_speed_percent: must be in (0, 100]";
   }
-  if (!(table_min_deg < table_max_deg)) return "safety.table_min_deg must be below safety.table_max_deg";
-  if (!(max_table_speed_deg_s > 0)) return "safety.max_table_speed_deg_s must be positive";
-  if (!(stage_min_mm < stage_max_mm)) return "safety.stage_min_mm must be below safety.stage_max_mm";
-  if (!(max_stage_speed_mm_s > 0)) return "safety.max_stage_speed_mm_s must be positive";
+  if (!(table_min_deg < table_max_deg)) return "safety.table_min_deg: must be below safety.table_max_deg";
+  if (!(max_table_speed_deg_s > 0)) return "safety.max_table_speed_deg_s: must be positive";
+  if (!(stage_min_mm < stage_max_mm)) return "safety.stage_min_mm: must be below safety.stage_max_mm";
+  if (!(max_stage_speed_mm_s > 0)) return "safety.max_stage_speed_mm_s: must be positive";
   return {};
 }
 
@@ -89,38 +92,24 @@ void SafetyLimits::check_stage_move(double position_mm, double speed_mm_s, const
 
 SafetyLimits parse_safety_limits(const nlohmann::json& safety) {
   SafetyLimits limits;
-  if (!safety.is_object()) throw std::invalid_argument("'safety' must be a JSON object");
-  auto read_number = [&](const char* key, double& out) {
-    if (!safety.contains(key)) return;
-    if (!safety[key].is_number()) throw std::invalid_argument(std::string("'safety.") + key + "' must be a number");
-    out = safety[key].get<double>();
-  };
+  base::SettingsReader reader(safety, "safety");
+  constexpr base::NumberRange kAnyFinite{std::numeric_limits<double>::lowest(), std::numeric_limits<double>::max()};
   auto read_vector = [&](const char* key, geometry::Vector3& out) {
-    if (!safety.contains(key)) return;
-    const auto& value = safety[key];
-    if (!value.is_array() || value.size() != 3 || !value[0].is_number() || !value[1].is_number() ||
-        !value[2].is_number()) {
-      throw std::invalid_argument(std::string("'safety.") + key + "' must be [x, y, z] in mm");
-    }
-    out = {value[0].get<double>(), value[1].get<double>(), value[2].get<double>()};
+    std::array<double, 3> value{out.x(), out.y(), out.z()};
+    reader.vector3(key, value);
+    out = {value[0], value[1], value[2]};
   };
-  static const std::set<std::string> known = {"workspace_min_mm", "workspace_max_mm", "max_linear_speed_mm_s",
-                                              "max_joint_speed_percent", "table_min_deg", "table_max_deg",
-                                              "max_table_speed_deg_s", "stage_min_mm", "stage_max_mm",
-                                              "max_stage_speed_mm_s"};
-  for (const auto& [key, value] : safety.items()) {
-    if (!known.count(key)) throw std::invalid_argument("unknown key 'safety." + key + "'");
-  }
   read_vector("workspace_min_mm", limits.workspace_min_mm);
   read_vector("workspace_max_mm", limits.workspace_max_mm);
-  read_number("max_linear_speed_mm_s", limits.max_linear_speed_mm_s);
-  read_number("max_joint_speed_percent", limits.max_joint_speed_percent);
-  read_number("table_min_deg", limits.table_min_deg);
-  read_number("table_max_deg", limits.table_max_deg);
-  read_number("max_table_speed_deg_s", limits.max_table_speed_deg_s);
-  read_number("stage_min_mm", limits.stage_min_mm);
-  read_number("stage_max_mm", limits.stage_max_mm);
-  read_number("max_stage_speed_mm_s", limits.max_stage_speed_mm_s);
+  reader.number("max_linear_speed_mm_s", limits.max_linear_speed_mm_s, kAnyFinite, "mm/s");
+  reader.number("max_joint_speed_percent", limits.max_joint_speed_percent, kAnyFinite, "%");
+  reader.number("table_min_deg", limits.table_min_deg, kAnyFinite, "°");
+  reader.number("table_max_deg", limits.table_max_deg, kAnyFinite, "°");
+  reader.number("max_table_speed_deg_s", limits.max_table_speed_deg_s, kAnyFinite, "°/s");
+  reader.number("stage_min_mm", limits.stage_min_mm, kAnyFinite, "mm");
+  reader.number("stage_max_mm", limits.stage_max_mm, kAnyFinite, "mm");
+  reader.number("max_stage_speed_mm_s", limits.max_stage_speed_mm_s, kAnyFinite, "mm/s");
+  reader.refuse_unknown();
   if (const std::string problem = limits.Check(); !problem.empty()) throw std::invalid_argument(problem);
   return limits;
 }

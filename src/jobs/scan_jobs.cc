@@ -220,16 +220,16 @@ class ScanJob final : public JobKind {
     check_request_keys(request, {"mode", "frame", "passes", "box", "table_angles_deg", "overlap", "speed_mm_s",
                                  "step_mm", "run_in_mm", "scanner_yaw_deg", "profile_spacing_mm", "label"});
     const std::string mode = request.value("mode", "continuous");
-    if (mode != "continuous" && mode != "stop_and_go") throw InvalidJob("'mode' must be continuous or stop_and_go");
+    if (mode != "continuous" && mode != "stop_and_go") throw InvalidJob("mode: is \"" + mode + "\"; it must be \"continuous\" or \"stop_and_go\"");
     try {
       scan::output_frame_from_string(request.value("frame", "base"));
     } catch (const std::exception&) {
-      throw InvalidJob("'frame' must be base or table");
+      throw InvalidJob("frame: must be \"base\" or \"table\"");
     }
     const double speed = speed_mm_s(request);
     const double step = step_mm(request);
     if (const auto rate_hz = spaced_frame_rate_hz(request); rate_hz && *rate_hz > kMaxFrameRateHz) {
-      throw InvalidJob("'profile_spacing_mm' asks " + std::to_string(*rate_hz) + " frames/s at " + std::to_string(speed) +
+      throw InvalidJob("profile_spacing_mm: asks " + std::to_string(*rate_hz) + " frames/s at " + std::to_string(speed) +
                        " mm/s; at most " + std::to_string(kMaxFrameRateHz) + " (slow down or space the profiles further)");
     }
     const PassPlan plan = make_plan(request, load_calibrations(store_, request, kNeedScanner | kNeedTcp | kNeedTurntable));
@@ -250,7 +250,7 @@ class ScanJob final : public JobKind {
     }
     const double max_frames = static_cast<double>(continuous ? limits::kMaxScanFrames : limits::kMaxStopAndGoFrames);
     if (frames > max_frames) {
-      throw InvalidJob("the scan would take " + std::to_string(static_cast<std::int64_t>(frames)) + " frames over " +
+      throw InvalidJob(std::string(request.contains("passes") ? "passes" : "box") + ": the scan would take " + std::to_string(static_cast<std::int64_t>(frames)) + " frames over " +
                        std::to_string(plan.passes.size()) + " passes; at most " +
                        std::to_string(static_cast<std::int64_t>(max_frames)) +
                        (continuous ? " (space the profiles further or scan a smaller box)" : " (take longer steps or scan a smaller box)"));
@@ -442,23 +442,23 @@ class ScanJob final : public JobKind {
     PassPlan plan;
     const double speed = speed_mm_s(request);
     if (request.contains("passes")) {
-      if (request.contains("box")) throw InvalidJob("give either 'passes' or 'box', not both");
+      if (request.contains("box")) throw InvalidJob("box: give either passes or box, not both");
       const Json& passes = request["passes"];
       if (!passes.is_array() || passes.size() < limits::kScanPasses.min || passes.size() > limits::kScanPasses.max) {
-        throw InvalidJob("'passes' is " + limits::shown(passes) + "; it must be a list of " +
+        throw InvalidJob("passes: is " + limits::shown(passes) + "; it must be a list of " +
                          limits::range_text(limits::kScanPasses) + " passes");
       }
       for (std::size_t i = 0; i < passes.size(); ++i) {
         const std::string where = "passes[" + std::to_string(i) + "]";
         const Json& item = passes[i];
-        if (!item.is_object()) throw InvalidJob("'" + where + "' must be {table_angle_deg, start, end, speed_mm_s}");
+        if (!item.is_object()) throw InvalidJob(where + ": must be {table_angle_deg, start, end, speed_mm_s}");
         for (const auto& [key, unused] : item.items()) {
           if (key != "table_angle_deg" && key != "start" && key != "end" && key != "speed_mm_s") {
-            throw InvalidJob("unknown field '" + where + "." + key + "' (a pass takes: table_angle_deg, start, end, speed_mm_s)");
+            throw InvalidJob(where + "." + key + ": unknown key (a pass takes: table_angle_deg, start, end, speed_mm_s)");
           }
         }
         scan::ScanPass pass;
-        if (!item.contains("table_angle_deg")) throw InvalidJob("'" + where + ".table_angle_deg' is missing");
+        if (!item.contains("table_angle_deg")) throw InvalidJob(where + ".table_angle_deg: is missing");
         pass.table_angle_deg = limits::number_field(item, "table_angle_deg", table_range(), 0.0, "°", where);
         pass.speed_mm_s = speed_mm_s(item, where);
         if (!item.contains("speed_mm_s")) pass.speed_mm_s = speed;
@@ -473,11 +473,11 @@ class ScanJob final : public JobKind {
       }
       return plan;
     }
-    if (!request.contains("box")) throw InvalidJob("a scan needs 'passes' or a 'box' {min_table_mm, max_table_mm}");
+    if (!request.contains("box")) throw InvalidJob("box: is missing; a scan needs passes or a box {min_table_mm, max_table_mm}");
     scan::ScanPlanOptions options;
     const Json& box = request["box"];
     if (!box.is_object() || box.size() != 2 || !box.contains("min_table_mm") || !box.contains("max_table_mm")) {
-      throw InvalidJob("'box' must be {min_table_mm: [x, y, z], max_table_mm: [x, y, z]} (table frame, mm)");
+      throw InvalidJob("box: must be {min_table_mm: [x, y, z], max_table_mm: [x, y, z]} (table frame, mm)");
     }
     // Nothing beyond the robot's reach from the table's axis can be scanned: the box stays inside it.
     const limits::NumberRange box_range{-cell_.setup.reach_mm, cell_.setup.reach_mm};
@@ -486,7 +486,7 @@ class ScanJob final : public JobKind {
     for (int c = 0; c < 2; ++c) {
       const Json& value = box[corner_names[c]];
       if (!value.is_array() || value.size() != 3) {
-        throw InvalidJob(std::string("'box.") + corner_names[c] + "' is " + limits::shown(value) + "; it must be [x, y, z] in mm");
+        throw InvalidJob(std::string("box.") + corner_names[c] + ": is " + limits::shown(value) + "; it must be [x, y, z] in mm");
       }
       for (int k = 0; k < 3; ++k) {
         (*corners[c])[k] = limits::number_value(value[k], std::string("box.") + corner_names[c] + "[" + std::to_string(k) + "]",
@@ -495,7 +495,7 @@ class ScanJob final : public JobKind {
     }
     for (int k = 0; k < 3; ++k) {
       if (!(options.box_min_table_mm[k] < options.box_max_table_mm[k])) {
-        throw InvalidJob(std::string("'box': min_table_mm must be below max_table_mm on ") + "xyz"[k]);
+        throw InvalidJob(std::string("box.min_table_mm: must be below box.max_table_mm on ") + "xyz"[k]);
       }
     }
     if (const auto angles = limits::number_list_field(request, "table_angles_deg", limits::kScanTableAngles, table_range(), "°")) {
@@ -509,7 +509,7 @@ class ScanJob final : public JobKind {
         options.scanner_yaws_deg = {limits::number_field(request, "scanner_yaw_deg", limits::kScannerYawDeg, 0.0, "°")};
       }
       if (options.scanner_yaws_deg.size() != 1 && options.scanner_yaws_deg.size() != options.table_angles_deg.size()) {
-        throw InvalidJob("'scanner_yaw_deg' lists " + std::to_string(options.scanner_yaws_deg.size()) +
+        throw InvalidJob("scanner_yaw_deg: lists " + std::to_string(options.scanner_yaws_deg.size()) +
                          " yaws for " + std::to_string(options.table_angles_deg.size()) + " table angles: give one, or one per angle");
       }
     } else if (cell_.setup.scan_scanner_yaw_deg) {
@@ -528,12 +528,12 @@ class ScanJob final : public JobKind {
       // The planner checks the arm's kinematics along every candidate pass: count them first.
       const CandidatePasses candidates = candidate_passes(options, field, *in_use.base_from_table);
       if (candidates.count > static_cast<double>(limits::kScanPasses.max)) {
-        throw InvalidJob("the box needs up to " + std::to_string(static_cast<std::int64_t>(candidates.count)) + " passes at " +
+        throw InvalidJob("box: needs up to " + std::to_string(static_cast<std::int64_t>(candidates.count)) + " passes at " +
                          std::to_string(options.table_angles_deg.size()) + " table angles; at most " +
                          std::to_string(limits::kScanPasses.max) + " (scan a smaller box, from fewer angles, or with less overlap)");
       }
       if (candidates.length_mm > limits::kMaxPlannedPassLengthMm) {
-        throw InvalidJob("the box needs up to " + std::to_string(static_cast<std::int64_t>(candidates.length_mm / 1000.0)) +
+        throw InvalidJob("box: needs up to " + std::to_string(static_cast<std::int64_t>(candidates.length_mm / 1000.0)) +
                          " m of passes at " + std::to_string(options.table_angles_deg.size()) + " table angles; at most " +
                          std::to_string(static_cast<std::int64_t>(limits::kMaxPlannedPassLengthMm / 1000.0)) +
                          " m (scan a smaller box, from fewer angles, or with a shorter run-in)");
@@ -678,17 +678,17 @@ class ReprocessJob final : public JobKind {
 
   void validate(const Json& request) const override {
     check_request_keys(request, {"scan_job_id", "frame"});
-    if (!request.contains("scan_job_id")) throw InvalidJob("'scan_job_id' must name the scan job whose profiles to reprocess");
+    if (!request.contains("scan_job_id")) throw InvalidJob("scan_job_id: is missing; it must name the scan job whose profiles to reprocess");
     const std::int64_t scan_job_id = limits::integer_field(request, "scan_job_id", limits::kId, 0);
     const auto job = store_.job(scan_job_id);
-    if (!job || job->kind != "scan") throw InvalidJob("job " + std::to_string(scan_job_id) + " is not a scan job");
+    if (!job || job->kind != "scan") throw InvalidJob("scan_job_id: job " + std::to_string(scan_job_id) + " is not a scan job");
     if (!std::filesystem::exists(recording_path(job->id))) {
-      throw InvalidJob("scan job " + std::to_string(job->id) + " has no recording");
+      throw InvalidJob("scan_job_id: scan job " + std::to_string(job->id) + " has no recording");
     }
     try {
       scan::output_frame_from_string(request.value("frame", "base"));
     } catch (const std::exception&) {
-      throw InvalidJob("'frame' must be base or table");
+      throw InvalidJob("frame: must be \"base\" or \"table\"");
     }
     load_calibrations(store_, request, kNeedScanner | kNeedTcp | kNeedTurntable);
   }

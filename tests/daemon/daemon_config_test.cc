@@ -39,12 +39,12 @@ TEST(DaemonConfig, WrongTypesAndRangesNameTheKey) {
     }
     return std::string("no error");
   };
-  EXPECT_NE(message({{"api", {{"port", "7450"}}}}).find("'api.port'"), std::string::npos);
-  EXPECT_NE(message({{"api", {{"port", 70000}}}}).find("'api.port'"), std::string::npos);
-  EXPECT_NE(message({{"api", {{"port", -1}}}}).find("'api.port'"), std::string::npos);
-  EXPECT_NE(message({{"api", 5}}).find("'api'"), std::string::npos);
-  EXPECT_NE(message({{"log_level", "loud"}}).find("'log_level'"), std::string::npos);
-  EXPECT_NE(message({{"devices", {{"robot", {{"driver", "kuka"}}}}}}).find("'devices.robot.driver'"),
+  EXPECT_NE(message({{"api", {{"port", "7450"}}}}).find("api.port:"), std::string::npos);
+  EXPECT_NE(message({{"api", {{"port", 70000}}}}).find("api.port:"), std::string::npos);
+  EXPECT_NE(message({{"api", {{"port", -1}}}}).find("api.port:"), std::string::npos);
+  EXPECT_NE(message({{"api", 5}}).find("api:"), std::string::npos);
+  EXPECT_NE(message({{"log_level", "loud"}}).find("log_level:"), std::string::npos);
+  EXPECT_NE(message({{"devices", {{"robot", {{"driver", "kuka"}}}}}}).find("devices.robot.driver:"),
             std::string::npos);
   EXPECT_NE(message(Json::array()).find("JSON object"), std::string::npos);
 }

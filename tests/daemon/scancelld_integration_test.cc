@@ -194,7 +194,7 @@ TEST(ScancelldConfig, BadConfigFileStopsWithAClearMessage) {
   std::ifstream file(directory / "log");
   std::stringstream text;
   text << file.rdbuf();
-  EXPECT_NE(text.str().find("'api.port' must be a non-negative integer"), std::string::npos) << text.str();
+  EXPECT_NE(text.str().find("api.port: is \"seven\"; it must be an integer in 0 … 65535"), std::string::npos) << text.str();
 }
 
 }  // namespace

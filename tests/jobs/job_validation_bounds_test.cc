@@ -2,6 +2,7 @@
 // from the issue, and one past each end of each range, is refused as InvalidJob naming the field, quickly;
 // the largest request each range accepts validates. Run against the simulated cell's config with its
 // scene's true calibrations (tests/jobs/truth_calibrations.h), no devices.
+#include <algorithm>
 #include <chrono>
 #include <filesystem>
 #include <fstream>
@@ -28,14 +29,20 @@ class JobValidationBounds : public ::testing::Test {
   JobValidationBounds() { test_cell::store_truth_calibrations(store, test_cell::simulated_scene()); }
 
   // The kind's validate() on `request` throws InvalidJob whose message names `field`, within the budget.
-  void expect_refused(const std::string& kind, const Json& request, const std::string& field) {
+  // `also`: a phrase the refusal must contain besides the field's name.
+  void expect_refused(const std::string& kind, const Json& request, const std::string& field,
+                      const std::string& also = {}) {
     const auto started = Clock::now();
     try {
       cell.kind(kind).validate(request);
       ADD_FAILURE() << kind << " accepted " << request.dump().substr(0, 200);
     } catch (const InvalidJob& error) {
-      EXPECT_NE(std::string(error.what()).find(field), std::string::npos)
-          << kind << ": the refusal does not name '" << field << "': " << error.what();
+      // Every refusal has the shape "where: what" (base/settings_reader.h); `field` is given as 'name'.
+      std::string where = field;
+      where.erase(std::remove(where.begin(), where.end(), '\''), where.end());
+      EXPECT_NE(std::string(error.what()).find(where + ":"), std::string::npos)
+          << kind << ": the refusal does not name '" << where << "': " << error.what();
+      EXPECT_NE(std::string(error.what()).find(also), std::string::npos) << kind << ": " << error.what();
     } catch (const std::exception& error) {
       ADD_FAILURE() << kind << " refused " << request.dump().substr(0, 200) << " with something else than InvalidJob: "
                     << error.what();
@@ -119,11 +126,11 @@ TEST_F(JobValidationBounds, ScanFieldsAndPlansAreBounded) {
   expect_refused("scan", {{"box", kMouldBox}, {"table_angles_deg", list(37, 0.0, 10.0)}}, "'table_angles_deg'");
   // A box inside the reach that would still need too many passes.
   const Json reach_box = {{"min_table_mm", {-1800.0, -1800.0, 0.0}}, {"max_table_mm", {1800.0, 1800.0, 1800.0}}};
-  expect_refused("scan", {{"box", reach_box}, {"table_angles_deg", {0}}}, "passes");
-  expect_refused("scan", {{"box", kMouldBox}, {"table_angles_deg", list(36, 0.0, 10.0)}}, "passes");
+  expect_refused("scan", {{"box", reach_box}, {"table_angles_deg", {0}}}, "'box'", "passes");
+  expect_refused("scan", {{"box", kMouldBox}, {"table_angles_deg", list(36, 0.0, 10.0)}}, "'box'", "passes");
   // Fewer passes, but metres long each (the planner samples each along its length).
   const Json wide_box = {{"min_table_mm", {-950.0, -950.0, 0.0}}, {"max_table_mm", {950.0, 950.0, 24.0}}};
-  expect_refused("scan", {{"box", wide_box}, {"table_angles_deg", {0}}, {"run_in_mm", 200}}, "m of passes");
+  expect_refused("scan", {{"box", wide_box}, {"table_angles_deg", {0}}, {"run_in_mm", 200}}, "'box'", "m of passes");
   expect_refused("scan", {{"box", {{"min_table_mm", {0, 0, 0}}, {"max_table_mm", {10, 10, 1e308}}}}}, "'box.max_table_mm[2]'");
   expect_refused("scan", {{"box", {{"min_table_mm", {0, 0}}, {"max_table_mm", {10, 10, 10}}}}}, "'box.min_table_mm'");
   expect_refused("scan", {{"box", kMouldBox}, {"overlap", 0.95}}, "'overlap'");
@@ -138,7 +145,7 @@ TEST_F(JobValidationBounds, ScanFieldsAndPlansAreBounded) {
   // Stop-and-go at the finest step over the whole mould patch from six angles: too many stops.
   expect_refused("scan", {{"box", kMouldBox}, {"table_angles_deg", list(6, 0.0, 60.0)}, {"mode", "stop_and_go"},
                           {"step_mm", 0.05}},
-                 "frames");
+                 "'box'", "frames");
   // Explicit passes: their count, and each pass's own fields.
   const Json pose = {{"x", 1100.0}, {"y", -300.0}, {"z", 1000.0}, {"qw", 0.0}, {"qx", 0.0}, {"qy", 1.0}, {"qz", 0.0}};
   const Json pass = {{"table_angle_deg", 0.0}, {"start", pose}, {"end", pose}};
