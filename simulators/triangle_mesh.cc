@@ -1,5 +1,7 @@
 #include "simulators/triangle_mesh.h"
 
+#include "base/ply_file.h"
+
 #include <algorithm>
 #include <cmath>
 #include <cstring>
@@ -79,98 +81,16 @@ TriangleMesh load_stl(const std::filesystem::path& path) {
 }
 
 TriangleMesh load_ply(const std::filesystem::path& path) {
-  std::ifstream file(path, std::ios::binary);
-  if (!file) fail(path, "cannot be read");
-  std::string line;
-  std::getline(file, line);
-  if (line.rfind("ply", 0) != 0) fail(path, "does not start with 'ply'");
-  std::string format;
-  std::size_t vertex_count = 0, face_count = 0;
-  std::vector<std::string> vertex_types;  // per vertex property
-  int x_index = -1, y_index = -1, z_index = -1;
-  std::string face_count_type = "uchar", face_index_type = "int";
-  std::string element;
-  while (std::getline(file, line)) {
-    if (!line.empty() && line.back() == '\r') line.pop_back();
-    std::istringstream words(line);
-    std::string keyword;
-    words >> keyword;
-    if (keyword == "format") words >> format;
-    else if (keyword == "element") {
-      std::size_t count = 0;
-      words >> element >> count;
-      if (element == "vertex") vertex_count = count;
-      else if (element == "face") face_count = count;
-    } else if (keyword == "property" && element == "vertex") {
-      std::string type, name;
-      words >> type >> name;
-      if (name == "x") x_index = static_cast<int>(vertex_types.size());
-      if (name == "y") y_index = static_cast<int>(vertex_types.size());
-      if (name == "z") z_index = static_cast<int>(vertex_types.size());
-      vertex_types.push_back(type);
-    } else if (keyword == "property" && element == "face") {
-      std::string list;
-      words >> list >> face_count_type >> face_index_type;
-    } else if (keyword == "end_header") {
-      break;
-    }
+  base::PlyMesh ply;
+  try {
+    ply = base::read_ply(path.string());
+  } catch (const std::runtime_error& error) {
+    throw std::invalid_argument(std::string("mesh ") + error.what());
   }
-  if (x_index < 0 || y_index < 0 || z_index < 0) fail(path, "has no x, y, z vertex properties");
   TriangleMesh mesh;
-  mesh.vertices.resize(vertex_count);
-  const auto type_size = [&](const std::string& type) -> std::size_t {
-    if (type == "char" || type == "uchar" || type == "int8" || type == "uint8") return 1;
-    if (type == "short" || type == "ushort" || type == "int16" || type == "uint16") return 2;
-    if (type == "int" || type == "uint" || type == "float" || type == "int32" || type == "uint32" || type == "float32") return 4;
-    if (type == "double" || type == "float64") return 8;
-    fail(path, "unknown property type '" + type + "'");
-  };
-  const auto read_binary = [&](const std::string& type) -> double {
-    char raw[8];
-    const std::size_t size = type_size(type);
-    if (!file.read(raw, static_cast<std::streamsize>(size))) fail(path, "ends early");
-    if (type == "float" || type == "float32") { float v; std::memcpy(&v, raw, 4); return v; }
-    if (type == "double" || type == "float64") { double v; std::memcpy(&v, raw, 8); return v; }
-    if (type == "uchar" || type == "uint8") return static_cast<unsigned char>(raw[0]);
-    if (type == "char" || type == "int8") return static_cast<signed char>(raw[0]);
-    if (type == "ushort" || type == "uint16") { std::uint16_t v; std::memcpy(&v, raw, 2); return v; }
-    if (type == "short" || type == "int16") { std::int16_t v; std::memcpy(&v, raw, 2); return v; }
-    if (type == "uint" || type == "uint32") { std::uint32_t v; std::memcpy(&v, raw, 4); return v; }
-    std::int32_t v; std::memcpy(&v, raw, 4); return v;
-  };
-  const bool ascii = format == "ascii";
-  if (!ascii && format != "binary_little_endian") fail(path, "format '" + format + "' is not supported (ascii, binary_little_endian)");
-  for (std::size_t i = 0; i < vertex_count; ++i) {
-    std::vector<double> values(vertex_types.size());
-    for (std::size_t p = 0; p < vertex_types.size(); ++p) {
-      if (ascii) {
-        if (!(file >> values[p])) fail(path, "ends early in the vertices");
-      } else {
-        values[p] = read_binary(vertex_types[p]);
-      }
-    }
-    mesh.vertices[i] = Eigen::Vector3d(values[x_index], values[y_index], values[z_index]);
-  }
-  for (std::size_t i = 0; i < face_count; ++i) {
-    double count = 0;
-    if (ascii) {
-      if (!(file >> count)) fail(path, "ends early in the faces");
-    } else {
-      count = read_binary(face_count_type);
-    }
-    std::vector<std::uint32_t> indices(static_cast<std::size_t>(count));
-    for (auto& index : indices) {
-      double value = 0;
-      if (ascii) {
-        if (!(file >> value)) fail(path, "ends early in the faces");
-      } else {
-        value = read_binary(face_index_type);
-      }
-      index = static_cast<std::uint32_t>(value);
-    }
-    // A polygon becomes a triangle fan.
-    for (std::size_t k = 1; k + 1 < indices.size(); ++k) mesh.triangles.push_back({indices[0], indices[k], indices[k + 1]});
-  }
+  mesh.vertices.reserve(ply.vertices.size());
+  for (const auto& v : ply.vertices) mesh.vertices.emplace_back(v[0], v[1], v[2]);
+  mesh.triangles = std::move(ply.triangles);
   return mesh;
 }
 

@@ -1,5 +1,7 @@
 #include "simulators/world.h"
 
+#include "base/ply_file.h"
+
 #include <cmath>
 #include <fstream>
 #include <stdexcept>
@@ -128,25 +130,28 @@ Json json_from_dh(const std::array<geometry::DhLink, 6>& links) {
 
 // The freeform surface sampled on a grid, as an ASCII PLY mesh (vertices in the object frame).
 void write_freeform_ply(const FreeformSurface& surface, const std::filesystem::path& path, double step_mm) {
-  std::ofstream file(path);
-  if (!file) throw std::runtime_error("ground truth: cannot write " + path.string());
   const int nx = static_cast<int>(std::ceil(2 * surface.half_x_mm / step_mm)) + 1;
   const int ny = static_cast<int>(std::ceil(2 * surface.half_y_mm / step_mm)) + 1;
-  file << "ply\nformat ascii 1.0\ncomment scancell-sim ground truth: freeform surface, object frame, mm\n"
-       << "element vertex " << nx * ny << "\nproperty float x\nproperty float y\nproperty float z\n"
-       << "element face " << 2 * (nx - 1) * (ny - 1) << "\nproperty list uchar int vertex_indices\nend_header\n";
+  base::PlyMesh mesh;
   for (int j = 0; j < ny; ++j) {
     for (int i = 0; i < nx; ++i) {
       const double x = std::min(-surface.half_x_mm + i * step_mm, surface.half_x_mm);
       const double y = std::min(-surface.half_y_mm + j * step_mm, surface.half_y_mm);
-      file << x << ' ' << y << ' ' << surface.height(x, y) << '\n';
+      mesh.vertices.push_back({x, y, surface.height(x, y)});
     }
   }
   for (int j = 0; j + 1 < ny; ++j) {
     for (int i = 0; i + 1 < nx; ++i) {
-      const int a = j * nx + i, b = a + 1, c = a + nx, d = c + 1;
-      file << "3 " << a << ' ' << b << ' ' << d << "\n3 " << a << ' ' << d << ' ' << c << '\n';
+      const auto a = static_cast<std::uint32_t>(j * nx + i), b = a + 1, c = a + static_cast<std::uint32_t>(nx), d = c + 1;
+      mesh.triangles.push_back({a, b, d});
+      mesh.triangles.push_back({a, d, c});
     }
+  }
+  try {
+    base::write_ply(path.string(), mesh, base::PlyEncoding::ascii,
+                    "scancell-sim ground truth: freeform surface, object frame, mm");
+  } catch (const std::runtime_error& error) {
+    throw std::runtime_error(std::string("ground truth: ") + error.what());
   }
 }
 

@@ -2,5 +2,5 @@
 # profiles, validation (merged sphere, ball bar), point-cloud files, scan planning.
 scancell_add_library(NAME scan
   SOURCES cell_chain.cc validation.cc point_cloud_io.cc scan_recording.cc scan_planner.cc streaming_ply_writer.cc profile_pipeline.cc
-  DEPENDS geometry optics calib
+  DEPENDS base geometry optics calib
   LIBS Eigen3::Eigen)

@@ -1,8 +1,9 @@
 #include "scan/point_cloud_io.h"
 
+#include "base/ply_file.h"
+
 #include <algorithm>
 #include <cctype>
-#include <cstring>
 #include <fstream>
 #include <sstream>
 #include <stdexcept>
@@ -19,99 +20,11 @@ std::string lower_extension(const std::string& path) {
   return extension;
 }
 
-std::size_t ply_type_size(const std::string& type) {
-  if (type == "char" || type == "uchar" || type == "int8" || type == "uint8") return 1;
-  if (type == "short" || type == "ushort" || type == "int16" || type == "uint16") return 2;
-  if (type == "int" || type == "uint" || type == "float" || type == "int32" || type == "uint32" || type == "float32") return 4;
-  if (type == "double" || type == "float64") return 8;
-  return 0;
-}
-
 std::vector<Vector3> read_ply(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw std::runtime_error("cannot open " + path);
-  std::string line;
-  if (!std::getline(in, line) || line.rfind("ply", 0) != 0) throw std::runtime_error(path + ": not a PLY file");
-  std::string format;
-  std::size_t vertex_count = 0;
-  bool in_vertex = false;
-  struct Property {
-    std::string name, type;
-  };
-  std::vector<Property> vertex_properties;
-  while (std::getline(in, line)) {
-    if (!line.empty() && line.back() == '\r') line.pop_back();
-    std::istringstream words(line);
-    std::string keyword;
-    words >> keyword;
-    if (keyword == "format") {
-      words >> format;
-    } else if (keyword == "element") {
-      std::string name;
-      std::size_t count = 0;
-      words >> name >> count;
-      in_vertex = name == "vertex";
-      if (in_vertex) vertex_count = count;
-      else if (vertex_count == 0) throw std::runtime_error(path + ": elements before 'vertex' are not supported");
-    } else if (keyword == "property" && in_vertex) {
-      std::string type, name;
-      words >> type;
-      if (type == "list") throw std::runtime_error(path + ": list properties on vertices are not supported");
-      words >> name;
-      if (ply_type_size(type) == 0) throw std::runtime_error(path + ": unknown PLY type '" + type + "'");
-      vertex_properties.push_back({name, type});
-    } else if (keyword == "end_header") {
-      break;
-    }
-  }
-  int ix = -1, iy = -1, iz = -1;
-  for (std::size_t k = 0; k < vertex_properties.size(); ++k) {
-    if (vertex_properties[k].name == "x") ix = static_cast<int>(k);
-    if (vertex_properties[k].name == "y") iy = static_cast<int>(k);
-    if (vertex_properties[k].name == "z") iz = static_cast<int>(k);
-  }
-  if (ix < 0 || iy < 0 || iz < 0) throw std::runtime_error(path + ": the vertices have no x, y, z");
+  const base::PlyMesh mesh = base::read_ply(path);
   std::vector<Vector3> points;
-  points.reserve(vertex_count);
-  if (format == "ascii") {
-    for (std::size_t i = 0; i < vertex_count; ++i) {
-      std::vector<double> values(vertex_properties.size());
-      for (auto& value : values) {
-        if (!(in >> value)) throw std::runtime_error(path + ": truncated at vertex " + std::to_string(i));
-      }
-      points.emplace_back(values[ix], values[iy], values[iz]);
-    }
-  } else if (format == "binary_little_endian") {
-    std::size_t stride = 0;
-    std::vector<std::size_t> offsets;
-    for (const auto& property : vertex_properties) {
-      offsets.push_back(stride);
-      stride += ply_type_size(property.type);
-    }
-    std::vector<char> record(stride);
-    auto value_at = [&](int k) {
-      const auto& type = vertex_properties[static_cast<std::size_t>(k)].type;
-      if (type == "double" || type == "float64") {
-        double v;
-        std::memcpy(&v, record.data() + offsets[static_cast<std::size_t>(k)], 8);
-        return v;
-      }
-      if (type == "float" || type == "float32") {
-        float v;
-        std::memcpy(&v, record.data() + offsets[static_cast<std::size_t>(k)], 4);
-        return static_cast<double>(v);
-      }
-      throw std::runtime_error(path + ": x, y, z must be float or double");
-    };
-    for (std::size_t i = 0; i < vertex_count; ++i) {
-      if (!in.read(record.data(), static_cast<std::streamsize>(stride))) {
-        throw std::runtime_error(path + ": truncated at vertex " + std::to_string(i));
-      }
-      points.emplace_back(value_at(ix), value_at(iy), value_at(iz));
-    }
-  } else {
-    throw std::runtime_error(path + ": PLY format '" + format + "' is not supported (ascii, binary_little_endian)");
-  }
+  points.reserve(mesh.vertices.size());
+  for (const auto& v : mesh.vertices) points.emplace_back(v[0], v[1], v[2]);
   return points;
 }
 
@@ -153,10 +66,12 @@ void write_point_cloud(const std::string& path, const std::vector<Vector3>& poin
   if (!out) throw std::runtime_error("cannot write " + path);
   switch (format) {
     case CloudFormat::kPly: {
-      out << "ply\nformat binary_little_endian 1.0\ncomment scancell, millimetres\nelement vertex " << points_mm.size()
-          << "\nproperty double x\nproperty double y\nproperty double z\nend_header\n";
-      for (const auto& p : points_mm) out.write(reinterpret_cast<const char*>(p.data()), 3 * sizeof(double));
-      break;
+      out.close();
+      base::PlyMesh cloud;
+      cloud.vertices.reserve(points_mm.size());
+      for (const auto& p : points_mm) cloud.vertices.push_back({p.x(), p.y(), p.z()});
+      base::write_ply(path, cloud, base::PlyEncoding::binary_float64, "scancell, millimetres");
+      return;
     }
     case CloudFormat::kXyz: {
       out.precision(10);

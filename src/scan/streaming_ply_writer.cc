@@ -1,5 +1,7 @@
 #include "scan/streaming_ply_writer.h"
 
+#include "base/ply_file.h"
+
 #include <algorithm>
 #include <cstring>
 #include <stdexcept>
@@ -8,19 +10,23 @@ namespace scancell::scan {
 namespace {
 
 constexpr int kCountDigits = 12;  // up to 10^12 points
-
-constexpr const char* kHeaderStart = "ply\nformat binary_little_endian 1.0\ncomment scancell point cloud, millimetres\n"
-                                    "element vertex ";
-constexpr const char* kHeaderEnd = "\nproperty float x\nproperty float y\nproperty float z\nend_header\n";
 constexpr std::int64_t kPointBytes = 12;
+
+// The header with a zero count, and where the count's digits start in it.
+std::string empty_header(std::size_t& count_offset) {
+  return base::ply_header(base::PlyEncoding::binary_float32, 0, 0, "scancell point cloud, millimetres", kCountDigits,
+                          &count_offset);
+}
 
 }  // namespace
 
 std::optional<StreamedPlyContent> StreamingPlyWriter::read_content(const std::string& path) {
   std::FILE* file = std::fopen(path.c_str(), "rb");
   if (!file) return std::nullopt;
-  const std::string start = kHeaderStart, end = kHeaderEnd;
-  std::string header(start.size() + kCountDigits + end.size(), '\0');
+  std::size_t count_offset = 0;
+  const std::string expected = empty_header(count_offset);
+  const std::string start = expected.substr(0, count_offset), end = expected.substr(count_offset + kCountDigits);
+  std::string header(expected.size(), '\0');
   const std::size_t got = std::fread(header.data(), 1, header.size(), file);
   std::fseek(file, 0, SEEK_END);
   const long size = std::ftell(file);
@@ -42,9 +48,12 @@ StreamingPlyWriter::StreamingPlyWriter(const std::string& path, std::size_t flus
     : path_(path), flush_every_points_(flush_every_points ? flush_every_points : 1) {
   file_ = std::fopen(path.c_str(), "wb");
   if (!file_) throw std::runtime_error("cannot create " + path + ": " + std::strerror(errno));
-  std::fputs(kHeaderStart, file_);
-  count_offset_ = static_cast<long>(std::strlen(kHeaderStart));
-  std::fprintf(file_, "%0*d%s", kCountDigits, 0, kHeaderEnd);
+  std::size_t count_offset = 0;
+  const std::string header = empty_header(count_offset);
+  count_offset_ = static_cast<long>(count_offset);
+  if (std::fwrite(header.data(), 1, header.size(), file_) != header.size()) {
+    throw std::runtime_error("cannot write " + path + ": " + std::strerror(errno));
+  }
   buffer_.reserve(flush_every_points_ * 3);
 }
 
