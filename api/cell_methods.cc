@@ -177,9 +177,12 @@ std::string base64_encode(const std::string& data) {
   return out;
 }
 
-void register_cell_methods(MethodTable& methods, jobs::JobRunner& runner, store::CellStore& store, CellInfo info) {
-  const MethodOptions needs_token{.requires_token = true};
+namespace {
 
+constexpr MethodOptions kNeedsToken{.requires_token = true};
+
+// server.ping, cell.status, devices.status.
+void register_status_methods(MethodTable& methods, jobs::JobRunner& runner, store::CellStore& store, CellInfo info) {
   methods.add("server.ping", [](const Json& params, const CallContext&) {
     Params(params, {});
     return Json{{"pong", true}};
@@ -210,7 +213,10 @@ void register_cell_methods(MethodTable& methods, jobs::JobRunner& runner, store:
     Params(params, {});
     return info.device_status ? info.device_status() : Json::object();
   });
+}
 
+// job.submit, job.get, job.list, job.cancel, job.resume.
+void register_job_methods(MethodTable& methods, jobs::JobRunner& runner, store::CellStore& store) {
   methods.add("job.submit", [&runner](const Json& params, const CallContext&) {
     const Params reader(params, {"job"});
     const Json& job = reader.object("job");
@@ -223,7 +229,7 @@ void register_cell_methods(MethodTable& methods, jobs::JobRunner& runner, store:
       const std::int64_t id = runner.submit(job["kind"].get<std::string>(), request);
       return Json{{"id", id}};
     });
-  }, needs_token);
+  }, kNeedsToken);
 
   methods.add("job.get", [&store](const Json& params, const CallContext&) {
     const std::int64_t id = Params(params, {"id"}).id();
@@ -254,7 +260,7 @@ void register_cell_methods(MethodTable& methods, jobs::JobRunner& runner, store:
       runner.cancel(id);
       return Json{{"id", id}, {"cancel_requested", true}};
     });
-  }, needs_token);
+  }, kNeedsToken);
 
   methods.add("job.resume", [&runner](const Json& params, const CallContext&) {
     const std::int64_t id = Params(params, {"id"}).id();
@@ -262,8 +268,11 @@ void register_cell_methods(MethodTable& methods, jobs::JobRunner& runner, store:
       runner.resume(id);
       return Json{{"id", id}, {"resumed", true}};
     });
-  }, needs_token);
+  }, kNeedsToken);
+}
 
+// calibration.list, calibration.get, calibration.activate.
+void register_calibration_methods(MethodTable& methods, store::CellStore& store) {
   methods.add("calibration.list", [&store](const Json& params, const CallContext&) {
     const std::string kind = Params(params, {"kind"}).string("kind");
     if (!kind.empty() && !kCalibrationKinds.count(kind)) {
@@ -289,8 +298,11 @@ void register_cell_methods(MethodTable& methods, jobs::JobRunner& runner, store:
       throw RpcError(error_code::kNotFound, "no calibration " + std::to_string(id));
     }
     return store::to_json(*store.calibration(id), false);
-  }, needs_token);
+  }, kNeedsToken);
+}
 
+// cloud.list, cloud.info, cloud.read, cloud.export, picture.list, picture.read: the files jobs made.
+void register_file_methods(MethodTable& methods, store::CellStore& store) {
   methods.add("cloud.list", [&store](const Json& params, const CallContext&) {
     const auto job_id = Params(params, {"job_id"}).optional_id("job_id");
     Json list = Json::array();
@@ -367,7 +379,16 @@ void register_cell_methods(MethodTable& methods, jobs::JobRunner& runner, store:
     fs::copy_file(store.state_directory() / cloud.path, target, fs::copy_options::overwrite_existing, error);
     if (error) throw RpcError(error_code::kInternalError, "cannot write " + target.string() + ": " + error.message());
     return Json{{"id", cloud.id}, {"path", target.string()}, {"bytes", fs::file_size(target)}};
-  }, needs_token);
+  }, kNeedsToken);
+}
+
+}  // namespace
+
+void register_cell_methods(MethodTable& methods, jobs::JobRunner& runner, store::CellStore& store, CellInfo info) {
+  register_status_methods(methods, runner, store, std::move(info));
+  register_job_methods(methods, runner, store);
+  register_calibration_methods(methods, store);
+  register_file_methods(methods, store);
 }
 
 }  // namespace scancell::api

@@ -166,6 +166,119 @@ scancell::jobs::CellDevices make_devices(const scancell::daemon::DaemonConfig& c
   return devices;
 }
 
+// The config file (--config, else the default path, else built-in defaults) with the command line's
+// overrides; nullopt (after saying why on stderr) when it cannot be used.
+std::optional<scancell::daemon::LoadedConfig> load_config(const CommandLine& command_line) {
+  scancell::daemon::LoadedConfig loaded;
+  try {
+    if (command_line.config_path) {
+      loaded = scancell::daemon::load_daemon_config(*command_line.config_path);
+    } else if (std::filesystem::exists(kDefaultConfigPath)) {
+      loaded = scancell::daemon::load_daemon_config(kDefaultConfigPath);
+    } else {
+      loaded = scancell::daemon::parse_daemon_config(Json::object());
+      loaded.warnings.push_back(std::string("no config file at ") + kDefaultConfigPath + ": built-in defaults");
+    }
+    if (command_line.port) loaded.config.api.port = static_cast<std::uint16_t>(*command_line.port);
+    if (command_line.state_directory) loaded.config.state_directory = *command_line.state_directory;
+    if (command_line.log_level) {
+      Json document = scancell::daemon::to_json(loaded.config);
+      document["log_level"] = *command_line.log_level;
+      loaded.config.log_level = scancell::daemon::parse_daemon_config(document).config.log_level;
+    }
+  } catch (const std::exception& error) {
+    std::cerr << "scancelld: " << error.what() << "\n";
+    return std::nullopt;
+  }
+  return loaded;
+}
+
+scancell::api::ServerOptions server_options(const scancell::daemon::ApiConfig& api) {
+  scancell::api::ServerOptions options;
+  options.host = api.host;
+  options.port = api.port;
+  options.max_line_bytes = api.max_line_bytes;
+  options.max_queued_bytes = api.max_queued_bytes;
+  options.max_clients = api.max_clients;
+  options.max_batch_entries = api.max_batch_entries;
+  options.max_json_depth = api.max_json_depth;
+  options.idle_timeout = std::chrono::seconds(api.idle_timeout_s);
+  options.hello_params = Json{{"server", "scancelld"}, {"version", kVersion}};
+  return options;
+}
+
+// What cell.status and devices.status report besides the jobs and calibrations.
+scancell::api::CellInfo cell_info(const scancell::daemon::DaemonConfig& config, scancell::jobs::CellDevices& devices,
+                                  std::chrono::steady_clock::time_point started) {
+  scancell::api::CellInfo info;
+  info.cell_name = config.cell_name;
+  info.version = kVersion;
+  info.uptime_s = [started] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count(); };
+  // Called on the API's worker threads: the devices' state() and state_detail() are thread-safe.
+  info.device_status = [&devices, &config] {
+    Json status = devices.status();
+    status["camera"]["driver"] = config.camera.driver;
+    status["robot"]["driver"] = config.robot.driver;
+    status["turntable"]["driver"] = config.turntable.driver;
+    status["stage"]["driver"] = config.stage.driver;
+    return status;
+  };
+  return info;
+}
+
+// Written to a temporary name and renamed, so a reader never sees a half-written number.
+void write_port_file(const std::string& path, std::uint16_t port) {
+  const std::string temporary = path + ".tmp";
+  std::ofstream(temporary) << port << "\n";
+  std::filesystem::rename(temporary, path);
+}
+
+// systemd's watchdog: ping at half the interval, but only while the job threads come round their loops;
+// a hung job thread stops the pings and systemd restarts the daemon. `ping` holds the timer's handler and
+// must live as long as the timer.
+void start_watchdog(boost::asio::steady_timer& timer, std::function<void()>& ping, scancell::jobs::JobRunner& runner) {
+  std::uint64_t watchdog_usec = 0;
+  if (sd_watchdog_enabled(0, &watchdog_usec) <= 0) return;
+  const auto interval = std::chrono::microseconds(watchdog_usec / 2);
+  const auto max_silence = std::chrono::microseconds(watchdog_usec);
+  ping = [&timer, &ping, &runner, interval, max_silence] {
+    if (runner.healthy(max_silence)) {
+      sd_notify(0, "WATCHDOG=1");
+    } else {
+      spdlog::error("a job thread has not checked in for {} s: withholding the watchdog ping",
+                    std::chrono::duration<double>(max_silence).count());
+    }
+    timer.expires_after(interval);
+    timer.async_wait([&ping](const boost::system::error_code& error) {
+      if (!error) ping();
+    });
+  };
+  ping();
+  spdlog::info("systemd watchdog enabled: {} s", watchdog_usec / 1e6);
+}
+
+void add_job_kinds(scancell::jobs::JobRunner& runner, const scancell::jobs::CellContext& cell,
+                   scancell::store::CellStore& store) {
+  runner.add_kind(scancell::jobs::make_calibrate_scanner_job(cell, store));
+  runner.add_kind(scancell::jobs::make_calibrate_tcp_job(cell, store));
+  runner.add_kind(scancell::jobs::make_calibrate_turntable_job(cell, store));
+  runner.add_kind(scancell::jobs::make_calibrate_time_offset_job(cell, store));
+  runner.add_kind(scancell::jobs::make_validate_job(cell, store));
+  runner.add_kind(scancell::jobs::make_scan_job(cell, store));
+  runner.add_kind(scancell::jobs::make_reprocess_job(store));
+}
+
+// At shutdown: every device stopped again for anything no job owned, then disconnected.
+void stop_and_disconnect(scancell::jobs::CellDevices& devices) {
+  if (const std::string problems = devices.stop_motion(); !problems.empty()) {
+    spdlog::warn("at shutdown, could not stop: {}", problems);
+  }
+  for (scancell::drivers::Device* device : std::initializer_list<scancell::drivers::Device*>{
+           devices.camera.get(), devices.robot.get(), devices.turntable.get(), devices.stage.get()}) {
+    if (device) device->disconnect();
+  }
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -181,30 +294,11 @@ int main(int argc, char** argv) {
   auto logger = spdlog::stderr_color_mt("scancelld");
   spdlog::set_default_logger(logger);
 
-  scancell::daemon::LoadedConfig loaded;
-  try {
-    if (command_line->config_path) {
-      loaded = scancell::daemon::load_daemon_config(*command_line->config_path);
-    } else if (std::filesystem::exists(kDefaultConfigPath)) {
-      loaded = scancell::daemon::load_daemon_config(kDefaultConfigPath);
-    } else {
-      loaded = scancell::daemon::parse_daemon_config(Json::object());
-      loaded.warnings.push_back(std::string("no config file at ") + kDefaultConfigPath + ": built-in defaults");
-    }
-    if (command_line->port) loaded.config.api.port = static_cast<std::uint16_t>(*command_line->port);
-    if (command_line->state_directory) loaded.config.state_directory = *command_line->state_directory;
-    if (command_line->log_level) {
-      Json document = scancell::daemon::to_json(loaded.config);
-      document["log_level"] = *command_line->log_level;
-      loaded.config.log_level = scancell::daemon::parse_daemon_config(document).config.log_level;
-    }
-  } catch (const std::exception& error) {
-    std::cerr << "scancelld: " << error.what() << "\n";
-    return 1;
-  }
-  const scancell::daemon::DaemonConfig& config = loaded.config;
+  const auto loaded = load_config(*command_line);
+  if (!loaded) return 1;
+  const scancell::daemon::DaemonConfig& config = loaded->config;
   spdlog::set_level(spdlog::level::from_str(config.log_level));
-  for (const auto& warning : loaded.warnings) spdlog::warn("{}", warning);
+  for (const auto& warning : loaded->warnings) spdlog::warn("{}", warning);
 
   scancell::jobs::CellDevices devices;
   scancell::jobs::SafetyLimits safety;
@@ -245,41 +339,13 @@ int main(int argc, char** argv) {
   });
 
   const scancell::jobs::CellContext cell{devices, safety, setup};
-  runner.add_kind(scancell::jobs::make_calibrate_scanner_job(cell, *store));
-  runner.add_kind(scancell::jobs::make_calibrate_tcp_job(cell, *store));
-  runner.add_kind(scancell::jobs::make_calibrate_turntable_job(cell, *store));
-  runner.add_kind(scancell::jobs::make_calibrate_time_offset_job(cell, *store));
-  runner.add_kind(scancell::jobs::make_validate_job(cell, *store));
-  runner.add_kind(scancell::jobs::make_scan_job(cell, *store));
-  runner.add_kind(scancell::jobs::make_reprocess_job(*store));
+  add_job_kinds(runner, cell, *store);
 
   scancell::api::MethodTable methods;
   methods.set_token(read_or_create_token(config.api.token_file));
-  scancell::api::CellInfo info;
-  info.cell_name = config.cell_name;
-  info.version = kVersion;
-  info.uptime_s = [started] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count(); };
-  // Called on the API's worker threads: the devices' state() and state_detail() are thread-safe.
-  info.device_status = [&devices, &config] {
-    Json status = devices.status();
-    status["camera"]["driver"] = config.camera.driver;
-    status["robot"]["driver"] = config.robot.driver;
-    status["turntable"]["driver"] = config.turntable.driver;
-    status["stage"]["driver"] = config.stage.driver;
-    return status;
-  };
-  scancell::api::register_cell_methods(methods, runner, *store, info);
+  scancell::api::register_cell_methods(methods, runner, *store, cell_info(config, devices, started));
 
-  scancell::api::ServerOptions options;
-  options.host = config.api.host;
-  options.port = config.api.port;
-  options.max_line_bytes = config.api.max_line_bytes;
-  options.max_queued_bytes = config.api.max_queued_bytes;
-  options.max_clients = config.api.max_clients;
-  options.max_batch_entries = config.api.max_batch_entries;
-  options.max_json_depth = config.api.max_json_depth;
-  options.idle_timeout = std::chrono::seconds(config.api.idle_timeout_s);
-  options.hello_params = Json{{"server", "scancelld"}, {"version", kVersion}};
+  const scancell::api::ServerOptions options = server_options(config.api);
 
   std::optional<scancell::api::JsonRpcServer> server;
   try {
@@ -302,12 +368,7 @@ int main(int argc, char** argv) {
   supervisor.start();
   const std::string listening = "listening on " + config.api.host + ":" + std::to_string(server->port());
   spdlog::info("scancelld {} {}", kVersion, listening);
-  if (command_line->port_file) {
-    // Written to a temporary name and renamed, so a reader never sees a half-written number.
-    const std::string temporary = *command_line->port_file + ".tmp";
-    std::ofstream(temporary) << server->port() << "\n";
-    std::filesystem::rename(temporary, *command_line->port_file);
-  }
+  if (command_line->port_file) write_port_file(*command_line->port_file, server->port());
 
   boost::asio::signal_set signals(io, SIGTERM, SIGINT);
   signals.async_wait([&](const boost::system::error_code& error, int signal_number) {
@@ -319,28 +380,9 @@ int main(int argc, char** argv) {
     io.stop();
   });
 
-  // systemd's watchdog: ping at half the interval, but only while the job threads come round their loops;
-  // a hung job thread stops the pings and systemd restarts the daemon.
   boost::asio::steady_timer watchdog(io);
-  std::uint64_t watchdog_usec = 0;
-  if (sd_watchdog_enabled(0, &watchdog_usec) > 0) {
-    const auto interval = std::chrono::microseconds(watchdog_usec / 2);
-    const auto max_silence = std::chrono::microseconds(watchdog_usec);
-    std::function<void()> ping = [&, interval, max_silence] {
-      if (runner.healthy(max_silence)) {
-        sd_notify(0, "WATCHDOG=1");
-      } else {
-        spdlog::error("a job thread has not checked in for {} s: withholding the watchdog ping",
-                      std::chrono::duration<double>(max_silence).count());
-      }
-      watchdog.expires_after(interval);
-      watchdog.async_wait([&ping](const boost::system::error_code& error) {
-        if (!error) ping();
-      });
-    };
-    ping();
-    spdlog::info("systemd watchdog enabled: {} s", watchdog_usec / 1e6);
-  }
+  std::function<void()> watchdog_ping;
+  start_watchdog(watchdog, watchdog_ping, runner);
 
   sd_notifyf(0, "READY=1\nSTATUS=%s", listening.c_str());
   io.run();
@@ -349,13 +391,7 @@ int main(int argc, char** argv) {
   // stopped again below for anything no job owned.
   runner.stop("the daemon was stopped (SIGTERM or SIGINT)");
   supervisor.stop();
-  if (const std::string problems = devices.stop_motion(); !problems.empty()) {
-    spdlog::warn("at shutdown, could not stop: {}", problems);
-  }
-  for (scancell::drivers::Device* device : std::initializer_list<scancell::drivers::Device*>{
-           devices.camera.get(), devices.robot.get(), devices.turntable.get(), devices.stage.get()}) {
-    if (device) device->disconnect();
-  }
+  stop_and_disconnect(devices);
   server.reset();
   spdlog::info("scancelld stopped");
   return 0;
