@@ -5,7 +5,7 @@
 # and aravis/ (GigE Vision camera). Each talks through a transport interface (socket or in-memory).
 scancell_add_library(NAME drivers
   INCLUDE_ROOT "${PROJECT_SOURCE_DIR}"
-  SOURCES device_error.cc camera.cc robot.cc driver_registry.cc clock_mapper.cc
+  SOURCES device_error.cc camera.cc camera_frame_path.cc robot.cc driver_registry.cc clock_mapper.cc
   DEPENDS base geometry
   LIBS nlohmann_json::nlohmann_json Threads::Threads)
 

@@ -14,19 +14,25 @@ void ClockMapperOptions::Check() const {
   }
   if (!(min_drift_span_s >= 0.0)) throw std::invalid_argument("clock mapper: min_drift_span_s must be >= 0");
   if (!(max_drift_ppm >= 0.0)) throw std::invalid_argument("clock mapper: max_drift_ppm must be >= 0");
+  if (!(std::abs(nominal_drift) <= max_drift_ppm * 1e-6)) {
+    throw std::invalid_argument("clock mapper: |nominal_drift| must be within max_drift_ppm");
+  }
   if (!(max_backward_jump_s >= 0.0)) {
     throw std::invalid_argument("clock mapper: max_backward_jump_s must be >= 0");
   }
 }
 
-ClockMapper::ClockMapper(ClockMapperOptions options) : options_(options) { options_.Check(); }
+ClockMapper::ClockMapper(ClockMapperOptions options) : options_(options) {
+  options_.Check();
+  drift_ = options_.nominal_drift;
+}
 
 void ClockMapper::reset() {
   buckets_.clear();
   observed_ = false;
   observations_ = 0;
   offset_s_ = 0.0;
-  drift_ = 0.0;
+  drift_ = options_.nominal_drift;
   reference_device_time_s_ = 0.0;
   drift_estimated_ = false;
   estimated_drift_ = 0.0;
@@ -55,8 +61,9 @@ void ClockMapper::observe(double device_time_s, double host_receive_s) {
 }
 
 void ClockMapper::refit() {
-  // Without a new fit: the last estimated drift (0 before the first), the offset the minimum under it.
-  const double drift = drift_estimated_ ? estimated_drift_ : 0.0;
+  // Without a new fit: the last estimated drift (the nominal one before the first), the offset the minimum
+  // under it.
+  const double drift = drift_estimated_ ? estimated_drift_ : options_.nominal_drift;
   const double reference_s = buckets_.back().device_time_s;
   double minimum_s = buckets_.front().difference_s - drift * (buckets_.front().device_time_s - reference_s);
   for (const Bucket& bucket : buckets_) {

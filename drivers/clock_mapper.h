@@ -35,6 +35,10 @@ struct ClockMapperOptions {
   double max_drift_ppm = 500.0;
   // A device time that jumps backwards by more than this (a reset, a new stream) restarts the mapping.
   double max_backward_jump_s = 1.0;
+  // The drift known before any estimate (dimensionless, host − device per device second): 0 for hardware,
+  // whose clocks agree to tens of ppm; 1/rate − 1 for a simulated device whose clock runs `rate` times the
+  // host's (the in-process camera knows its cell's time scale). Used until the first estimate.
+  double nominal_drift = 0.0;
 
   void Check() const;  // throws std::invalid_argument
 };

@@ -1,11 +1,14 @@
-// The in-process camera: drivers::Camera with drivers/aravis' semantics, its frames rendered by the world at
-// their mid-exposure time (the renderer the GigE Vision camera uses), stamped with the camera's tick clock.
+// The in-process camera: the simulated camera's face (its feature ranges, its tick clock, its 16-bit frame
+// ids, its packet loss) over the frame path the Aravis driver uses (drivers/camera_frame_path.h): each frame
+// is rendered by the world at its mid-exposure time (the renderer the GigE Vision camera uses), handed over
+// as received — stamp, id, receive time, complete or not — and unwrapped, counted, clock-mapped and queued
+// by the same code as a frame off the wire.
 
 #include <cmath>
-#include <deque>
 #include <random>
 #include <thread>
 
+#include "drivers/camera_frame_path.h"
 #include "simulators/in_process_link.h"
 
 namespace scancell::simulators {
@@ -30,7 +33,11 @@ constexpr int kLeaderAndTrailerPackets = 2;
 class InProcessCamera final : public drivers::Camera {
  public:
   InProcessCamera(std::string name, std::shared_ptr<InProcessCell> cell, InProcessLink& link, InProcessCameraOptions options)
-      : Camera(std::move(name)), cell_(std::move(cell)), link_(link), options_(options) {
+      : Camera(std::move(name)),
+        cell_(std::move(cell)),
+        link_(link),
+        options_(options),
+        frames_(this->name(), frame_path_options(*cell_, options)) {
     const auto& size = cell_->world().camera_model().image_size();
     sensor_width_ = size.width_px;
     sensor_height_ = size.height_px;
@@ -47,29 +54,29 @@ class InProcessCamera final : public drivers::Camera {
     // A camera opened again (after it was lost) does not stream until asked, as drivers/aravis, which
     // applies the configuration again: the settings and outputs held here are that configuration.
     stop_stream(deadline);
+    frames_.set_connected(true);
     std::lock_guard lock(mutex_);
     generation_ = generation;
-    connected_ = true;
     detail_ = "in-process camera " + cell_->world().scene().camera.serial + " (" + std::to_string(sensor_width_) + "x" +
               std::to_string(sensor_height_) + " Mono8)";
   }
 
   void disconnect() override {
     stop_stream(drivers::deadline_in(std::chrono::milliseconds(0)));
-    std::lock_guard lock(mutex_);
-    connected_ = false;
+    frames_.set_connected(false);
   }
 
   DeviceState state() const override {
+    if (!frames_.connected()) return DeviceState::disconnected;
     std::lock_guard lock(mutex_);
-    if (!connected_) return DeviceState::disconnected;
     if (!link_.intact(generation_)) return DeviceState::fault;
     return streaming_ ? DeviceState::busy : DeviceState::ready;
   }
 
   std::string state_detail() const override {
+    const bool connected = frames_.connected();
     std::lock_guard lock(mutex_);
-    if (connected_ && !link_.intact(generation_)) return "camera lost: the control channel does not answer";
+    if (connected && !link_.intact(generation_)) return "camera lost: the control channel does not answer";
     return detail_;
   }
 
@@ -124,7 +131,7 @@ class InProcessCamera final : public drivers::Camera {
     if (streaming_) return;
     streaming_ = true;
     stream_generation_ = generation;
-    queue_.clear();
+    frames_.begin_stream();
     if (applied_.trigger_mode == drivers::TriggerMode::free_run) {
       free_run_ = std::thread([this, generation] { free_run(generation); });
     }
@@ -135,11 +142,11 @@ class InProcessCamera final : public drivers::Camera {
     {
       std::lock_guard lock(mutex_);
       streaming_ = false;
-      queue_.clear();
       free_run.swap(free_run_);
     }
     changed_.notify_all();
     if (free_run.joinable()) free_run.join();
+    frames_.drop_queued();
   }
 
   bool streaming() const override {
@@ -148,20 +155,18 @@ class InProcessCamera final : public drivers::Camera {
   }
 
   std::optional<drivers::Frame> wait_frame(Deadline deadline) override {
-    std::unique_lock lock(mutex_);
-    if (!connected_) throw DeviceError(name(), DeviceErrorKind::not_connected, "not connected");
+    // In short slices: between them, a broken link while streaming is the camera lost, as the Aravis
+    // driver learns it from its control channel.
     for (;;) {
-      if (!queue_.empty()) {
-        drivers::Frame frame = std::move(queue_.front());
-        queue_.pop_front();
-        return frame;
+      const Deadline slice = std::min(deadline, HostClock::now() + std::chrono::milliseconds(5));
+      if (std::optional<drivers::Frame> frame = frames_.wait(slice)) return frame;
+      {
+        std::lock_guard lock(mutex_);
+        if (streaming_ && !link_.intact(stream_generation_)) {
+          frames_.mark_lost("no frame, the control channel does not answer");
+        }
       }
-      if (streaming_ && !link_.intact(stream_generation_)) {
-        throw DeviceError(name(), DeviceErrorKind::link_lost, "camera lost while streaming (no frame, the control channel does not answer)");
-      }
-      if (HostClock::now() >= deadline) return std::nullopt;
-      // Short slices: a lost link is noticed within one.
-      changed_.wait_until(lock, std::min(deadline, HostClock::now() + std::chrono::milliseconds(5)));
+      if (HostClock::now() >= deadline) return frames_.wait(deadline);
     }
   }
 
@@ -172,13 +177,15 @@ class InProcessCamera final : public drivers::Camera {
       if (!streaming_ || applied_.trigger_mode != drivers::TriggerMode::software) {
         throw DeviceError(name(), DeviceErrorKind::refused, "trigger_frame() needs the stream started in software-trigger mode");
       }
-      queue_.clear();
     }
+    frames_.drop_queued();
     link_.request(generation, "TriggerSoftware", deadline);
     // The exposure starts at the trigger; the frame is rendered once it has ended, at its middle.
-    const double start_s = cell_->clock().now_s();
-    if (std::optional<drivers::Frame> frame = expose(start_s, generation)) return std::move(*frame);
-    // The frame came incomplete (lost packets) and was dropped, as the Aravis driver drops it: nothing
+    expose(cell_->clock().now_s(), generation);
+    if (std::optional<drivers::Frame> frame = frames_.wait(drivers::deadline_in(std::chrono::milliseconds(0)))) {
+      return std::move(*frame);
+    }
+    // The frame came incomplete (lost packets) and was dropped by the frame path, as off the wire: nothing
     // comes for this trigger.
     if (!link_.sleep_until(generation, deadline)) {
       throw DeviceError(name(), DeviceErrorKind::link_lost, "camera lost while waiting for the triggered frame");
@@ -192,24 +199,38 @@ class InProcessCamera final : public drivers::Camera {
     (output == CameraOutput::laser ? laser_on_ : light_on_) = on;
   }
 
-  drivers::CameraStatistics statistics() const override {
-    std::lock_guard lock(mutex_);
-    return statistics_;
-  }
+  drivers::CameraStatistics statistics() const override { return frames_.statistics(); }
 
  private:
   std::uint64_t usable(const char* what) const {
-    std::lock_guard lock(mutex_);
-    if (!connected_) throw DeviceError(name(), DeviceErrorKind::not_connected, std::string(what) + ": not connected");
+    if (!frames_.connected()) throw DeviceError(name(), DeviceErrorKind::not_connected, std::string(what) + ": not connected");
     if (!link_.intact(generation_)) {
       throw DeviceError(name(), DeviceErrorKind::link_lost, std::string(what) + ": camera lost (the control channel does not answer)");
     }
+    std::lock_guard lock(mutex_);
     return generation_;
   }
 
-  // Exposes one frame from world time start_s (waits until the exposure has ended), renders it and counts
-  // it. Nothing when it came incomplete or the link broke meanwhile.
-  std::optional<drivers::Frame> expose(double start_s, std::uint64_t generation) {
+  // The frame path's options: the driver's queue, and a clock mapper that accepts the simulated camera's
+  // drift against the host (its ticks run on the world clock: 1/time_scale − 1, −75 % at a time scale of 4,
+  // as clock_max_drift_ppm does for scancell-sim in config/simulated-cell.json) and starts from it: the
+  // in-process camera knows its cell's time scale, which the socket path learns in min_drift_span_s.
+  static drivers::CameraFramePathOptions frame_path_options(InProcessCell& cell, const InProcessCameraOptions& options) {
+    drivers::CameraFramePathOptions path;
+    path.queue_frames = options.queue_frames;
+    path.timestamp_mark = drivers::TimestampMark::exposure_start;
+    const double camera_rate = (1.0 + cell.world().scene().camera.clock_drift_ppm * 1e-6) * cell.clock().time_scale();
+    const double drift_ppm = std::abs(1.0 / camera_rate - 1.0) * 1e6;
+    path.clock.max_drift_ppm = std::clamp(drift_ppm * 1.05 + 1000.0, path.clock.max_drift_ppm, 999999.0);
+    path.clock.nominal_drift = 1.0 / camera_rate - 1.0;
+    return path;
+  }
+
+  // Exposes one frame from world time start_s (waits until the exposure has ended), renders it and hands it
+  // to the frame path as the transport would: the camera's stamp (its tick clock at the start of the
+  // exposure, like a camera without PTP), its 16-bit GVSP block id, the host time it arrived (the end of
+  // the exposure: the in-process transfer takes no time) and whether every packet came.
+  void expose(double start_s, std::uint64_t generation) {
     CameraSettings settings;
     FrameExposure exposure;
     {
@@ -221,29 +242,30 @@ class InProcessCamera final : public drivers::Camera {
     exposure.exposure_us = settings.exposure_us;
     exposure.gain_db = settings.gain;
     const double exposure_s = settings.exposure_us * 1e-6;
-    if (!link_.sleep_until(generation, cell_->clock().wall_at(start_s + exposure_s))) return std::nullopt;
-    drivers::Frame frame;
-    frame.width = settings.width;
-    frame.height = settings.height;
-    frame.pixel_format = drivers::PixelFormat::mono8;
-    frame.exposure_us = settings.exposure_us;
-    frame.pixels.assign(static_cast<std::size_t>(frame.width) * frame.height, 0);
-    const double mid_s = start_s + 0.5 * exposure_s;
-    cell_->world().render(mid_s, exposure,
-                          ImageView{frame.pixels.data(), frame.width, frame.height, settings.offset_x, settings.offset_y});
+    if (!link_.sleep_until(generation, cell_->clock().wall_at(start_s + exposure_s))) return;
+    pixels_.assign(static_cast<std::size_t>(settings.width) * settings.height, 0);
+    cell_->world().render(start_s + 0.5 * exposure_s, exposure,
+                          ImageView{pixels_.data(), settings.width, settings.height, settings.offset_x, settings.offset_y});
     const CameraConfig& camera = cell_->world().scene().camera;
-    // Stamped like a camera without PTP: its own tick clock at the start of the exposure.
-    frame.camera_time_s = camera.clock_offset_s + (1.0 + camera.clock_drift_ppm * 1e-6) * start_s;
-    frame.mid_exposure_time_s = cell_->host_time_s(mid_s);
-    std::lock_guard lock(mutex_);
-    frame.camera_frame_id = ++camera_frame_id_;
-    if (lost_packets(frame.pixels.size(), settings.packet_size_bytes)) {
-      ++statistics_.frames_incomplete;
-      return std::nullopt;
+    drivers::ReceivedFrame received;
+    received.camera_time_s = camera.clock_offset_s + (1.0 + camera.clock_drift_ppm * 1e-6) * start_s;
+    received.receive_time_s = cell_->host_time_s(start_s + exposure_s);
+    received.exposure_us = settings.exposure_us;
+    received.pixel_format = drivers::PixelFormat::mono8;
+    received.width = settings.width;
+    received.height = settings.height;
+    received.offset_x = settings.offset_x;
+    received.offset_y = settings.offset_y;
+    received.data = pixels_.data();
+    received.size_bytes = pixels_.size();
+    {
+      std::lock_guard lock(mutex_);
+      // GigE Vision 1.x block ids: 16 bit, 1 … 65535, skipping 0 on wrap.
+      camera_frame_id_ = camera_frame_id_ % 0xFFFF + 1;
+      received.raw_frame_id = camera_frame_id_;
+      received.complete = !lost_packets(pixels_.size(), settings.packet_size_bytes);
     }
-    frame.frame_index = next_frame_index_++;
-    ++statistics_.frames_delivered;
-    return frame;
+    frames_.deliver(received);
   }
 
   // The packet-loss fault: whether any packet of a frame of `bytes` was lost (caller holds mutex_).
@@ -272,19 +294,7 @@ class InProcessCamera final : public drivers::Camera {
         if (!streaming_) return;
         period_s = 1.0 / applied_.frame_rate_hz;
       }
-      std::optional<drivers::Frame> frame = expose(start_s, generation);
-      {
-        std::lock_guard lock(mutex_);
-        if (!streaming_) return;
-        if (frame) {
-          if (queue_.size() >= static_cast<std::size_t>(options_.queue_frames)) {
-            queue_.pop_front();
-            ++statistics_.frames_dropped;
-          }
-          queue_.push_back(std::move(*frame));
-        }
-      }
-      changed_.notify_all();
+      expose(start_s, generation);
       if (!link_.intact(generation)) return;  // the camera is gone: wait_frame() reports it
       start_s = std::max(start_s + period_s, cell_->clock().now_s());
       std::unique_lock lock(mutex_);
@@ -298,9 +308,11 @@ class InProcessCamera final : public drivers::Camera {
   int sensor_width_ = 0;
   int sensor_height_ = 0;
 
+  drivers::CameraFramePath frames_;
+  std::vector<std::uint8_t> pixels_;  // the sensor's image of the frame being exposed (one exposer at a time)
+
   mutable std::mutex mutex_;
   std::condition_variable changed_;
-  bool connected_ = false;
   std::uint64_t generation_ = 0;
   std::uint64_t stream_generation_ = 0;
   std::string detail_;
@@ -308,10 +320,7 @@ class InProcessCamera final : public drivers::Camera {
   bool laser_on_ = true;  // the simulated camera's power-on outputs
   bool light_on_ = false;
   bool streaming_ = false;
-  std::deque<drivers::Frame> queue_;
-  drivers::CameraStatistics statistics_;
   std::uint64_t camera_frame_id_ = 0;
-  std::uint64_t next_frame_index_ = 0;
   std::uint64_t loss_seed_ = 0;
   std::mt19937_64 loss_random_;
   std::thread free_run_;

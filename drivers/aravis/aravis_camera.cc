@@ -110,21 +110,6 @@ CameraSettings settings_from_json(const nlohmann::json& object) {
 
 }  // namespace
 
-std::uint64_t frames_skipped(std::uint64_t previous, std::uint64_t current) {
-  if (previous > 0xFFFF || current > 0xFFFF) return current > previous ? current - previous - 1 : 0;
-  std::uint64_t step = (current - previous) & 0xFFFF;
-  if (current < previous && step > 1) --step;  // GigE Vision 1.x ids wrap from 65535 to 1, skipping 0
-  return step == 0 ? 0 : step - 1;
-}
-
-// Whether `current` comes before `previous` (out of order, or a repeat), not after a wrap: within half the
-// id range behind it.
-bool is_late_frame(std::uint64_t previous, std::uint64_t current) {
-  if (previous > 0xFFFF || current > 0xFFFF) return current <= previous;
-  const std::uint64_t behind = (previous - current) & 0xFFFF;
-  return behind < 0x8000;
-}
-
 void AravisCameraOptions::Check() const {
   if (camera.empty()) throw std::invalid_argument("'camera' (address or Aravis id) is required");
   if (buffer_count < 2) throw std::invalid_argument("'buffer_count' must be >= 2");
@@ -169,23 +154,18 @@ struct AravisCamera::Impl {
 
   // Shared with the grab thread and Aravis' control-lost thread.
   mutable std::mutex mutex;
-  std::condition_variable changed;
-  bool connected = false;
-  bool lost = false;
   std::string detail;
-  std::string lost_reason;
   std::optional<CameraSettings> applied;
   std::optional<bool> laser_on;
   std::optional<bool> light_on;
-  std::deque<Frame> queue;
-  CameraStatistics statistics;
-  std::uint64_t frame_index = 0;
-  std::optional<std::uint64_t> last_raw_frame_id;
-  std::uint64_t unwrapped_frame_id = 0;
-  ClockMapper clock;
-  HostClock::time_point last_frame_at;
+  // Connected, lost, the frame ids, the clock mapping, the queue and the counts: the shared frame path.
+  CameraFramePath frames;
+  HostClock::time_point last_probe_at;  // grab thread only
 
-  Impl(AravisCamera& o, AravisCameraOptions opts) : owner(o), options(std::move(opts)), clock(options.clock) {}
+  Impl(AravisCamera& o, AravisCameraOptions opts)
+      : owner(o),
+        options(std::move(opts)),
+        frames(o.name(), CameraFramePathOptions{options.queue_frames, options.clock, options.timestamp_mark}) {}
 
   [[noreturn]] void fail(DeviceErrorKind kind, const std::string& message) const {
     throw DeviceError(owner.name(), kind, message);
@@ -196,19 +176,16 @@ struct AravisCamera::Impl {
     fail(error.kind(), what + ": " + error.message());
   }
   void require_usable() const {
-    std::lock_guard lock(mutex);
-    if (!connected) fail(DeviceErrorKind::not_connected, "not connected");
-    if (lost) fail(DeviceErrorKind::link_lost, "camera lost (" + lost_reason + "); connect() again");
+    if (!frames.connected()) fail(DeviceErrorKind::not_connected, "not connected");
+    if (const auto lost = frames.lost_reason()) fail(DeviceErrorKind::link_lost, "camera lost (" + *lost + "); connect() again");
   }
 
   void mark_lost(const std::string& why) {
-    std::lock_guard lock(mutex);
-    if (!lost) {
-      lost = true;
-      lost_reason = why;
-      detail = "lost: " + why;
+    {
+      std::lock_guard lock(mutex);
+      if (!frames.lost_reason()) detail = "lost: " + why;
     }
-    changed.notify_all();
+    frames.mark_lost(why);
   }
 
   static void on_control_lost(ArvDevice*, gpointer user_data) {
@@ -238,8 +215,7 @@ struct AravisCamera::Impl {
       g_object_unref(stream);
       stream = nullptr;
     }
-    std::lock_guard lock(mutex);
-    queue.clear();
+    frames.drop_queued();
   }
 
   // --- configuration -------------------------------------------------------------------------------------
@@ -387,14 +363,17 @@ struct AravisCamera::Impl {
     while (grabbing) {
       ArvBuffer* buffer = arv_stream_timeout_pop_buffer(stream, kPopTimeout_us);
       if (!buffer) {
-        bool probe = false;
+        bool free_run = false;
         {
           std::lock_guard lock(mutex);
-          probe = !lost && applied && applied->trigger_mode == TriggerMode::free_run &&
-                  HostClock::now() - last_frame_at > std::chrono::milliseconds(options.frame_timeout_ms);
-          if (probe) last_frame_at = HostClock::now();  // one probe per timeout
+          free_run = applied && applied->trigger_mode == TriggerMode::free_run;
         }
-        if (probe) probe_control_channel();
+        const auto now = HostClock::now();
+        const auto silent_since = std::max(frames.last_frame_at(), last_probe_at);
+        if (free_run && !frames.lost_reason() && now - silent_since > std::chrono::milliseconds(options.frame_timeout_ms)) {
+          last_probe_at = now;  // one probe per timeout
+          probe_control_channel();
+        }
         continue;
       }
       handle_buffer(buffer);
@@ -413,82 +392,28 @@ struct AravisCamera::Impl {
   }
 
   void handle_buffer(ArvBuffer* buffer) {
-    const ArvBufferStatus status = arv_buffer_get_status(buffer);
-    const std::uint64_t raw_id = arv_buffer_get_frame_id(buffer);
-    std::lock_guard lock(mutex);
-    last_frame_at = HostClock::now();
-    if (raw_id == 0 && status != ARV_BUFFER_STATUS_SUCCESS) {
-      // A frame whose leader never came carries no id (0 is not a GigE Vision block id): it counts as
-      // incomplete, and the ids around it say nothing of it.
-      ++statistics.frames_incomplete;
-      return;
+    ReceivedFrame received;
+    received.complete = arv_buffer_get_status(buffer) == ARV_BUFFER_STATUS_SUCCESS;
+    received.raw_frame_id = arv_buffer_get_frame_id(buffer);
+    if (received.complete) {
+      received.pixel_format = pixel_format_from_arv(arv_buffer_get_image_pixel_format(buffer));
+      received.width = arv_buffer_get_image_width(buffer);
+      received.height = arv_buffer_get_image_height(buffer);
+      received.offset_x = static_cast<int>(arv_buffer_get_image_x(buffer));
+      received.offset_y = static_cast<int>(arv_buffer_get_image_y(buffer));
+      size_t size = 0;
+      received.data = static_cast<const std::uint8_t*>(arv_buffer_get_data(buffer, &size));
+      received.size_bytes = size;
     }
-    std::uint64_t frame_id = 0;  // this frame's id, unwrapped (set below)
-    if (last_raw_frame_id && is_late_frame(*last_raw_frame_id, raw_id)) {
-      // A frame completed after a later one (Aravis finishes an incomplete frame at its timeout): it was
-      // counted as skipped when the later one came, so it is not lost; it is still delivered.
-      if (raw_id != *last_raw_frame_id && statistics.frames_lost > 0) --statistics.frames_lost;
-      const std::uint64_t last = *last_raw_frame_id;
-      const std::uint64_t behind = (last > 0xFFFF || raw_id > 0xFFFF) ? last - raw_id : ((last - raw_id) & 0xFFFF);
-      frame_id = unwrapped_frame_id - std::min(behind, unwrapped_frame_id);
-    } else if (last_raw_frame_id) {
-      const std::uint64_t skipped = frames_skipped(*last_raw_frame_id, raw_id);
-      statistics.frames_lost += skipped;
-      unwrapped_frame_id += skipped + 1;
-      last_raw_frame_id = raw_id;
-      frame_id = unwrapped_frame_id;
-    } else {
-      unwrapped_frame_id = raw_id;
-      last_raw_frame_id = raw_id;
-      frame_id = unwrapped_frame_id;
+    {
+      std::lock_guard lock(mutex);
+      received.exposure_us = applied ? applied->exposure_us : 0.0;
     }
-    if (status != ARV_BUFFER_STATUS_SUCCESS) {
-      ++statistics.frames_incomplete;
-      return;
-    }
-    const auto format = pixel_format_from_arv(arv_buffer_get_image_pixel_format(buffer));
-    if (!format) {
-      ++statistics.frames_incomplete;
-      return;
-    }
-    Frame frame;
-    frame.frame_index = frame_index++;
-    frame.camera_frame_id = frame_id;
-    frame.width = arv_buffer_get_image_width(buffer);
-    frame.height = arv_buffer_get_image_height(buffer);
-    frame.pixel_format = *format;
-    frame.offset_x = static_cast<int>(arv_buffer_get_image_x(buffer));
-    frame.offset_y = static_cast<int>(arv_buffer_get_image_y(buffer));
-    frame.exposure_us = applied ? applied->exposure_us : 0.0;
-    size_t size = 0;
-    const auto* data = static_cast<const std::uint8_t*>(arv_buffer_get_data(buffer, &size));
-    const std::size_t expected = static_cast<std::size_t>(frame.width) * frame.height * bytes_per_pixel(frame.pixel_format);
-    if (!data || size < expected) {
-      ++statistics.frames_incomplete;
-      return;
-    }
-    frame.pixels.assign(data, data + expected);
     // The camera's stamp against the host time the frame's first packet arrived (Aravis' system time stamp
-    // is wall-clock, taken to the monotonic clock here): the mapper keeps the lower envelope.
-    frame.camera_time_s = arv_buffer_get_timestamp(buffer) * 1e-9;
-    const double receive_s = arv_buffer_get_system_timestamp(buffer) * 1e-9 + realtime_to_monotonic_offset_s();
-    // No packet can leave before the exposure has ended: observe the end of the exposure, or the minimum of
-    // (receive − stamp) would fold the exposure time into the offset and every stamp would come out one
-    // exposure late. The readout and the first packet's transfer remain in the offset: a fixed latency the
-    // cell's camera-to-robot time offset calibrates (DESIGN.md §2.6).
-    const double exposure_s = frame.exposure_us * 1e-6;
-    const bool stamped_at_start = options.timestamp_mark == TimestampMark::exposure_start;
-    clock.observe(frame.camera_time_s + (stamped_at_start ? exposure_s : 0.0), receive_s);
-    const double half_exposure_s = frame.exposure_us * 0.5e-6;
-    frame.mid_exposure_time_s = clock.host_time_or_throw(frame.camera_time_s) +
-                                (options.timestamp_mark == TimestampMark::exposure_start ? half_exposure_s : -half_exposure_s);
-    if (queue.size() >= static_cast<std::size_t>(options.queue_frames)) {
-      queue.pop_front();
-      ++statistics.frames_dropped;
-    }
-    queue.push_back(std::move(frame));
-    ++statistics.frames_delivered;
-    changed.notify_all();
+    // is wall-clock, taken to the monotonic clock here): the frame path keeps the lower envelope.
+    received.camera_time_s = arv_buffer_get_timestamp(buffer) * 1e-9;
+    received.receive_time_s = arv_buffer_get_system_timestamp(buffer) * 1e-9 + realtime_to_monotonic_offset_s();
+    frames.deliver(received);
   }
 };
 
@@ -504,11 +429,9 @@ void AravisCamera::connect(Deadline deadline) {
   std::lock_guard control(d.control_mutex);
   d.stop_grabbing();
   d.release_camera();
+  d.frames.set_connected(false);
   {
     std::lock_guard lock(d.mutex);
-    d.connected = false;
-    d.lost = false;
-    d.lost_reason.clear();
     d.detail = "connecting";
   }
   std::string failure;
@@ -535,9 +458,9 @@ void AravisCamera::connect(Deadline deadline) {
     }
     std::this_thread::sleep_for(kOpenRetryPause);
   }
+  d.frames.set_connected(true);
   {
     std::lock_guard lock(d.mutex);
-    d.connected = true;
     ErrorHolder error;
     const char* vendor = arv_camera_get_vendor_name(d.camera, error.out());
     const char* model = arv_camera_get_model_name(d.camera, error.out());
@@ -563,8 +486,7 @@ void AravisCamera::connect(Deadline deadline) {
     if (light) d.write_output(d.options.light, *light, "light");
   } catch (...) {
     d.release_camera();
-    std::lock_guard lock(d.mutex);
-    d.connected = false;
+    d.frames.set_connected(false);
     throw;
   }
 }
@@ -574,15 +496,12 @@ void AravisCamera::disconnect() {
   std::lock_guard control(d.control_mutex);
   d.stop_grabbing();
   d.release_camera();
-  std::lock_guard lock(d.mutex);
-  d.connected = false;
-  d.changed.notify_all();
+  d.frames.set_connected(false);
 }
 
 DeviceState AravisCamera::state() const {
-  std::lock_guard lock(impl_->mutex);
-  if (!impl_->connected) return DeviceState::disconnected;
-  if (impl_->lost) return DeviceState::fault;
+  if (!impl_->frames.connected()) return DeviceState::disconnected;
+  if (impl_->frames.lost_reason()) return DeviceState::fault;
   return impl_->grabbing ? DeviceState::busy : DeviceState::ready;
 }
 
@@ -630,12 +549,7 @@ void AravisCamera::start_stream(Deadline /*deadline*/) {
     }
   }
   for (int i = 0; i < d.options.buffer_count; ++i) arv_stream_push_buffer(d.stream, arv_buffer_new(payload, nullptr));
-  {
-    std::lock_guard lock(d.mutex);
-    d.queue.clear();
-    d.last_raw_frame_id.reset();
-    d.last_frame_at = HostClock::now();
-  }
+  d.frames.begin_stream();
   arv_camera_start_acquisition(d.camera, error.out());
   if (error) {
     g_object_unref(d.stream);
@@ -653,20 +567,7 @@ void AravisCamera::stop_stream(Deadline /*deadline*/) {
 
 bool AravisCamera::streaming() const { return impl_->grabbing; }
 
-std::optional<Frame> AravisCamera::wait_frame(Deadline deadline) {
-  Impl& d = *impl_;
-  std::unique_lock lock(d.mutex);
-  if (!d.connected) d.fail(DeviceErrorKind::not_connected, "not connected");
-  d.changed.wait_until(lock, deadline, [&] { return !d.queue.empty() || d.lost || !d.connected; });
-  if (!d.queue.empty()) {
-    Frame frame = std::move(d.queue.front());
-    d.queue.pop_front();
-    return frame;
-  }
-  if (d.lost) d.fail(DeviceErrorKind::link_lost, "camera lost while streaming (" + d.lost_reason + ")");
-  if (!d.connected) d.fail(DeviceErrorKind::not_connected, "disconnected while waiting for a frame");
-  return std::nullopt;
-}
+std::optional<Frame> AravisCamera::wait_frame(Deadline deadline) { return impl_->frames.wait(deadline); }
 
 Frame AravisCamera::trigger_frame(Deadline deadline) {
   Impl& d = *impl_;
@@ -678,8 +579,8 @@ Frame AravisCamera::trigger_frame(Deadline deadline) {
       if (!d.grabbing || !d.applied || d.applied->trigger_mode != TriggerMode::software) {
         d.fail(DeviceErrorKind::refused, "trigger_frame() needs the stream started in software-trigger mode");
       }
-      d.queue.clear();
     }
+    d.frames.drop_queued();
     ErrorHolder error;
     arv_camera_software_trigger(d.camera, error.out());
     d.check(error, "TriggerSoftware");
@@ -708,8 +609,7 @@ void AravisCamera::set_output(CameraOutput output, bool on, Deadline /*deadline*
 CameraStatistics AravisCamera::statistics() const {
   Impl& d = *impl_;
   std::lock_guard control(d.control_mutex);
-  std::lock_guard lock(d.mutex);
-  CameraStatistics result = d.statistics;
+  CameraStatistics result = d.frames.statistics();
   if (d.stream) {
     guint64 completed = 0, failures = 0, underruns = 0;
     arv_stream_get_statistics(d.stream, &completed, &failures, &underruns);

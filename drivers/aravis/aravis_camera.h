@@ -18,6 +18,7 @@
 #include <nlohmann/json.hpp>
 
 #include "drivers/camera.h"
+#include "drivers/camera_frame_path.h"
 #include "drivers/clock_mapper.h"
 
 namespace scancell::drivers::aravis {
@@ -34,10 +35,7 @@ struct OutputSwitch {
   bool configured() const { return !value_feature.empty(); }
 };
 
-enum class TimestampMark {
-  exposure_start,  // the camera latches its time stamp when the exposure starts (most SFNC cameras)
-  exposure_end,
-};
+using drivers::TimestampMark;  // exposure_start: most SFNC cameras latch their stamp when the exposure starts
 
 struct AravisCameraOptions {
   std::string camera;           // address or Aravis device id (required)
@@ -85,11 +83,8 @@ class AravisCamera final : public Camera {
   std::unique_ptr<Impl> impl_;
 };
 
-// Frame-id bookkeeping: GVSP block ids are 16 bit (and skip 0 on wrap in GigE Vision 1.x). Returns the
-// number of ids skipped between `previous` and `current` (0 for consecutive ones).
-std::uint64_t frames_skipped(std::uint64_t previous, std::uint64_t current);
-// Whether frame id `current` comes before (or repeats) `previous` rather than after it: a frame completed
-// out of order, which frames_skipped would otherwise count as nearly a whole wrap of ids lost.
-bool is_late_frame(std::uint64_t previous, std::uint64_t current);
+// Frame-id bookkeeping (GVSP block ids are 16 bit and skip 0 on wrap): the shared frame path's.
+using drivers::frames_skipped;
+using drivers::is_late_frame;
 
 }  // namespace scancell::drivers::aravis

@@ -1,5 +1,5 @@
 scancell_add_test(NAME drivers_tests
-  SOURCES clock_mapper_test.cc driver_registry_test.cc
+  SOURCES camera_frame_path_test.cc clock_mapper_test.cc driver_registry_test.cc
   LIBS scancell::drivers)
 
 scancell_add_test(NAME abb_robot_tests

@@ -242,21 +242,6 @@ TEST_F(FakeCameraTest, NoCameraAtTheAddressFailsWithinTheDeadline) {
   EXPECT_EQ(camera.state(), DeviceState::disconnected);
 }
 
-TEST(FramesSkipped, UnwrapsSixteenBitIds) {
-  EXPECT_EQ(frames_skipped(5, 6), 0u);
-  EXPECT_EQ(frames_skipped(5, 8), 2u);
-  EXPECT_EQ(frames_skipped(65535, 1), 0u);  // GigE Vision 1.x skips 0 on wrap
-  EXPECT_EQ(frames_skipped(65534, 2), 2u);
-  EXPECT_EQ(frames_skipped(70000, 70003), 2u);  // 64-bit ids
-  // A frame finished out of order is late, not a wrap; a wrap is not late.
-  EXPECT_TRUE(is_late_frame(101, 100));
-  EXPECT_TRUE(is_late_frame(101, 101));
-  EXPECT_TRUE(is_late_frame(2, 65535));
-  EXPECT_FALSE(is_late_frame(65535, 1));
-  EXPECT_FALSE(is_late_frame(100, 101));
-  EXPECT_TRUE(is_late_frame(70003, 70001));
-}
-
 TEST(AravisCameraOptions, FromJsonChecksKeys) {
   EXPECT_THROW(AravisCameraOptions::from_json(nlohmann::json::object()), std::invalid_argument);
   EXPECT_THROW(AravisCameraOptions::from_json(nlohmann::json{{"camera", "x"}, {"buffers", 3}}), std::invalid_argument);
