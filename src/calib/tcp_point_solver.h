@@ -6,9 +6,9 @@
 // Two solvers of the same problem:
 //  - solve_tcp_points_schur_lm: Levenberg–Marquardt written here, accumulating the normal equations point by
 //    point in one pass with each pose's τ_i eliminated by its 3×3 Schur complement, the rotation updated with
-//    ceres::EigenQuaternionManifold::Plus. Hand-written because Ceres stores the full Jacobian (600 000 × 14
-//    for the benchmark's data), zeroes it every iteration and preprocesses ~0.4 s per solve: this runs the
-//    benchmark ~4× faster (bench/RESULTS.md).
+//    ceres::EigenQuaternionManifold::Plus. Hand-written because Ceres stores the full Jacobian (one row per
+//    stripe point), zeroes it every iteration and preprocesses it on every solve; bench/tcp_calibration_bench.cc
+//    compares the two (figures in bench/RESULTS.md).
 //  - solve_tcp_points_ceres: the same problem in Ceres (one residual block per pose, DENSE_SCHUR), kept as the
 //    reference the tests compare the hand-written solver with.
 

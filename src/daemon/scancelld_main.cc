@@ -283,7 +283,7 @@ void stop_and_disconnect(scancell::jobs::CellDevices& devices) {
 
 int main(int argc, char** argv) {
   // Frames (up to 1.3 MB) are allocated and freed hundreds of times a second; with glibc's defaults each
-  // free trims the heap and each new frame is fresh pages, which cost 2.6x of the pipeline's time
+  // free trims the heap and each new frame is fresh pages, which multiplied the pipeline's time
   // (bench/RESULTS.md, scan pipeline). Keep up to 256 MiB of freed memory and serve frames from the heap.
   mallopt(M_TRIM_THRESHOLD, 256 << 20);
   mallopt(M_MMAP_THRESHOLD, 32 << 20);

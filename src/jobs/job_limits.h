@@ -1,7 +1,7 @@
 #pragma once
 // The range of every field of every job kind, in one table (issue 14). A request is outside input: each
 // number is checked against its range before anything is planned, so that validating any accepted request
-// costs at most ~50 ms and a bounded amount of memory (bench/job_validation_bench.cc, bench/RESULTS.md),
+// stays within the bound of bench/job_validation_bench.cc and a bounded amount of memory (bench/RESULTS.md),
 // and a refusal names the field, its value and the range. api/PROTOCOL.md's job kinds table documents
 // every range here; change the two together.
 //
@@ -39,7 +39,7 @@ inline constexpr IntegerRange kId{1, std::numeric_limits<std::int64_t>::max()};
 // calibrate_scanner: the stage positions (each inside safety.stage_min_mm … stage_max_mm).
 inline constexpr CountRange kStagePositions{2, 50};
 
-// calibrate_tcp: poses (DESIGN.md §2.3 asks at least 30; 120 plan in ~25 ms, bench/RESULTS.md) and
+// calibrate_tcp: poses (DESIGN.md §2.3 asks at least 30; the most plan quickly, bench/RESULTS.md) and
 // profiles taken at each.
 inline constexpr IntegerRange kTcpPoses{30, 120};
 inline constexpr IntegerRange kTcpProfilesPerPose{1, 20};
@@ -55,7 +55,8 @@ inline constexpr CountRange kValidationAngles{1, 36};
 
 // scan.
 inline constexpr CountRange kScanPasses{1, 200};      // given, or planned from a box (every candidate)
-// A box's candidate passes, summed (the planner checks the arm's reach along each): 150 m plan in ~40 ms.
+// A box's candidate passes, summed (the planner checks the arm's reach along each; bench/RESULTS.md times
+// the largest).
 inline constexpr double kMaxPlannedPassLengthMm = 150'000.0;
 inline constexpr CountRange kScanTableAngles{1, 36};  // a box's table angles
 inline constexpr CountRange kScanYaws{1, 36};         // scanner_yaw_deg as a list: one, or one per angle

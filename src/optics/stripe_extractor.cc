@@ -184,8 +184,7 @@ static_assert(__BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__, "first_lane assumes lit
 // The 32-byte form takes its two halves with SSE2 rather than one AVX2 vpmovmskb: a function with an AVX2
 // target called from one without (an unoptimised build, where flatten inlines nothing) would pass the
 // 32-byte vector by a different convention. In an A/B of two binaries this, with the off-line check in
-// finish_line, cost at most 3 % (best of 35 runs each, 85.2 against 88.7 µs per frame, bench/RESULTS.md; the machine's noise is
-// larger).
+// finish_line, cost at most a few per cent (bench/RESULTS.md has the A/B; the machine's noise is larger).
 typedef char Bytes16 __attribute__((vector_size(16)));
 typedef char Bytes32 __attribute__((vector_size(32)));
 inline std::uint32_t byte_mask_x86(Bytes16 mask) { return static_cast<std::uint32_t>(__builtin_ia32_pmovmskb128(mask)); }

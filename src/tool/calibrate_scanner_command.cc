@@ -130,7 +130,8 @@ int calibrate_with_chessboard(const nlohmann::json& dataset, const std::filesyst
 }  // namespace
 
 int run_calibrate_scanner(const std::vector<std::string>& arguments) {
-  const Arguments args(arguments, {"--output", "--model"});
+  const Arguments args(arguments, {{"--output", "write the result to FILE (default: standard output)"},
+                                        {"--model", "camera model: dlt (the paper's) or opencv (default: the dataset's)"}});
   if (args.positional().size() != 1) throw UsageError("expected one dataset JSON file");
   const std::filesystem::path dataset_path = args.positional()[0];
   const nlohmann::json dataset = calib::read_json_file(dataset_path.string());

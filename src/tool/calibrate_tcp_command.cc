@@ -24,9 +24,15 @@ nlohmann::json matrix_to_json(const Eigen::Matrix<double, 6, 6>& matrix) {
 
 int run_calibrate_tcp(const std::vector<std::string>& arguments) {
   const Arguments args(arguments,
-                       {"--output", "--sensor-sigma-mm", "--robot-sigma-mm", "--max-condition", "--radius-prior-sigma-mm",
-                        "--max-residual-ratio"},
-                       {"--paper", "--estimate-radius", "--fixed-noise"});
+                       {{"--output", "write the result to FILE (default: standard output)"},
+                        {"--sensor-sigma-mm", "the scanner's 1 sigma per point in mm (default: the dataset's)"},
+                        {"--robot-sigma-mm", "the robot's pose repeatability, 1 sigma in mm"},
+                        {"--max-condition", "refuse a pose set whose condition number is above this"},
+                        {"--radius-prior-sigma-mm", "with --estimate-radius: prior 1 sigma of the radius in mm"},
+                        {"--max-residual-ratio", "fail when the RMS residual is this many times the stated noise"}},
+                       {{"--paper", "the paper's formulation, eq. (14) (Euler angles, no per-pose model), for comparison"},
+                        {"--estimate-radius", "estimate the sphere's radius too"},
+                        {"--fixed-noise", "keep the stated noise instead of estimating it from the residuals"}});
   if (args.positional().size() != 1) throw UsageError("expected one dataset file");
   const calib::TcpDataset dataset = calib::read_tcp_dataset(args.positional()[0]);
   calib::TcpCalibrationOptions options;

@@ -9,7 +9,11 @@
 namespace scancell::tool {
 
 int run_calibrate_turntable(const std::vector<std::string>& arguments) {
-  const Arguments args(arguments, {"--output", "--method", "--angle-offset-sigma-deg"}, {"--estimate-angle-offsets"});
+  const Arguments args(arguments,
+                       {{"--output", "write the result to FILE (default: standard output)"},
+                        {"--method", "joint (one adjustment of every view) or two-circle (the paper's construction)"},
+                        {"--angle-offset-sigma-deg", "prior 1 sigma of each table angle's offset, in degrees"}},
+                       {{"--estimate-angle-offsets", "estimate an offset per table angle (the drive's angle error)"}});
   if (args.positional().size() != 1) throw UsageError("expected one dataset file");
   const std::string method = args.value("--method").value_or("joint");
   if (method != "joint" && method != "two-circle") throw UsageError("--method is 'joint' or 'two-circle'");

@@ -43,8 +43,15 @@ optics::StripeExtractorOptions stripe_options_from_json(const nlohmann::json& js
 }
 
 int run_stripe(const std::vector<std::string>& arguments) {
-  const Arguments args(arguments, {"--output", "--format", "--roi", "--window", "--min-height", "--mono16-scale"},
-                       {"--per-column", "--all"});
+  const Arguments args(arguments,
+                       {{"--output", "write the result to FILE (default: standard output)"},
+                        {"--format", "csv or json"},
+                        {"--roi", "x,y,width,height of the region to search, in pixels"},
+                        {"--window", "half width in pixels of the window around each peak"},
+                        {"--min-height", "the least peak height above the background, in DN"},
+                        {"--mono16-scale", "divide Mono16 pixels by this (default: from the detected depth)"}},
+                       {{"--per-column", "the stripe runs along the rows: search each column"},
+                        {"--all", "also list the rejected lines and why"}});
   if (args.positional().size() != 1) throw UsageError("expected one image file");
   const std::string format = args.value("--format").value_or("csv");
   if (format != "csv" && format != "json") throw UsageError("--format is csv or json");

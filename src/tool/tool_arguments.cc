@@ -4,16 +4,16 @@
 
 namespace scancell::tool {
 
-Arguments::Arguments(const std::vector<std::string>& arguments, const std::set<std::string>& value_options,
-                     const std::set<std::string>& flag_options) {
+Arguments::Arguments(const std::vector<std::string>& arguments, const OptionHelp& value_options,
+                     const OptionHelp& flag_options) {
   CLI::App app;
   std::map<std::string, CLI::Option*> given_values;
   std::map<std::string, std::string> parsed_values;
-  for (const std::string& name : value_options) {
-    given_values[name] = app.add_option(name, parsed_values[name])->option_text("VALUE");
+  for (const auto& [name, help] : value_options) {
+    given_values[name] = app.add_option(name, parsed_values[name], help)->option_text("VALUE");
   }
   std::map<std::string, CLI::Option*> given_flags;
-  for (const std::string& name : flag_options) given_flags[name] = app.add_flag(name);
+  for (const auto& [name, help] : flag_options) given_flags[name] = app.add_flag(name, help);
   app.add_option("arguments", positional_, "files and other positional arguments");
   // CLI11 takes the arguments in reverse order.
   std::vector<std::string> reversed(arguments.rbegin(), arguments.rend());

@@ -24,11 +24,14 @@ class HelpRequested : public std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
+// Each option's name and its one-line help (shown by --help).
+using OptionHelp = std::map<std::string, std::string>;
+
 class Arguments {
  public:
   // `value_options` take a value (`--output FILE`), `flag_options` do not (`--json`).
-  Arguments(const std::vector<std::string>& arguments, const std::set<std::string>& value_options,
-            const std::set<std::string>& flag_options = {});
+  Arguments(const std::vector<std::string>& arguments, const OptionHelp& value_options,
+            const OptionHelp& flag_options = {});
 
   bool flag(const std::string& name) const { return flags_.count(name) != 0; }
   std::optional<std::string> value(const std::string& name) const;

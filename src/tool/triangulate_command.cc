@@ -66,7 +66,7 @@ std::vector<Eigen::Vector2d> read_stripe_points(const std::string& path) {
 }  // namespace
 
 int run_triangulate(const std::vector<std::string>& arguments) {
-  const Arguments args(arguments, {"--calibration", "--output", "--format"});
+  const Arguments args(arguments, {{"--calibration", "the scanner calibration file"}, {"--output", "write the result to FILE (default: standard output)"}, {"--format", "csv or json"}});
   if (args.positional().size() != 1) throw UsageError("expected one stripe-points file (CSV or JSON)");
   const std::string format = args.value("--format").value_or("csv");
   if (format != "csv" && format != "json") throw UsageError("--format is csv or json");

@@ -1,8 +1,9 @@
 #!/usr/bin/env python3
 """scancelld with the whole simulated cell inside it (every device's driver "simulated",
-config/simulated-in-process.json), driven through the API by the Python client: the devices come up, and a
-scanner calibration from scratch is scored against the simulator's ground truth (written by scancell-sim
-for the same built-in scene). No sockets but the API's, so no network namespace is needed.
+config/simulated-in-process.json), driven through the API by the Python client: the devices come up, and the
+whole calibration chain from scratch and a scan of the mould run and are scored against the simulator's
+ground truth (written by scancell-sim for the same built-in scene) by the same steps and bounds as the
+socket test (cell_calibration_steps.py). No sockets but the API's, so no network namespace is needed.
 
 usage: test_daemon_runs_in_process_cell.py BUILD_DIR SOURCE_DIR
 """
@@ -19,15 +20,18 @@ sys.path.insert(0, os.path.join(SOURCE, "api"))
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import scancell_client  # noqa: E402
 from simulated_cell import wait_text  # noqa: E402
+from cell_calibration_steps import CalibrationSteps  # noqa: E402
 
 TIME_SCALE = 10.0
 
 
-class DaemonRunsTheInProcessCell(unittest.TestCase):
+class DaemonRunsTheInProcessCell(CalibrationSteps, unittest.TestCase):
+    done = set()
+
     @classmethod
     def setUpClass(cls):
         cls.directory = tempfile.TemporaryDirectory(prefix="scancell-in-process-")
-        work = cls.directory.name
+        work = cls.work = cls.directory.name
         # The ground truth of the built-in scene, from the simulator (servers on free ports, no camera).
         sim = subprocess.Popen(
             [os.path.join(BUILD, "simulators", "scancell-sim"), "--no-camera", "--abb-command-port", "0",
@@ -65,7 +69,7 @@ class DaemonRunsTheInProcessCell(unittest.TestCase):
         cls.daemon_log.close()
         cls.directory.cleanup()
 
-    def test_devices_come_up_and_the_scanner_calibrates_against_ground_truth(self):
+    def test_0_devices_come_up(self):
         deadline = time.monotonic() + 20
         devices = {}
         while time.monotonic() < deadline:
@@ -76,14 +80,6 @@ class DaemonRunsTheInProcessCell(unittest.TestCase):
         for name in ("camera", "robot", "turntable", "stage"):
             self.assertEqual(devices[name]["state"], "ready", devices)
             self.assertEqual(devices[name]["driver"], "simulated")
-        job_id = self.client.submit({"kind": "calibrate_scanner", "activate": True})
-        record = self.client.wait(job_id, 300)
-        self.assertEqual(record["state"], "succeeded", record.get("error"))
-        result = record["result"]
-        print("calibrate_scanner in-process:", json.dumps(result))
-        self.assertLess(abs(result["fx_px"] / self.truth["camera"]["fx_px"] - 1), 1e-3)
-        self.assertLess(abs(result["fy_px"] / self.truth["camera"]["fy_px"] - 1), 1e-3)
-        self.assertLess(result["d_n_mm"], 0.015)
 
 
 if __name__ == "__main__":
