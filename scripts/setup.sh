@@ -19,6 +19,8 @@ packages=(
   python3-open3d
   # the fuzzer (fuzz/): clang 14 and its runtimes (libclang-rt-14-dev has libFuzzer, ASan and UBSan for clang)
   clang libclang-rt-14-dev
+  # the format check (scripts/check_format.sh, ctest architecture.clang_format)
+  clang-format
   # systemd-analyze: the installed unit's test (verify, security --offline)
   systemd
 )

@@ -107,7 +107,8 @@ nlohmann::json to_json(const DaemonConfig& config) {
                 {"token_file", config.api.token_file}}},
               {"state_directory", config.state_directory},
               {"log_level", config.log_level},
-              {"cell", [&] {
+              {"cell",
+               [&] {
                  Json cell = config.cell;
                  cell["name"] = config.cell_name;
                  return cell;
