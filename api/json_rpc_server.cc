@@ -4,6 +4,7 @@
 #include <atomic>
 #include <deque>
 #include <unordered_map>
+#include <vector>
 
 #include <boost/asio/ip/tcp.hpp>
 #include <boost/asio/post.hpp>
@@ -57,6 +58,7 @@ struct JsonRpcServer::Impl : std::enable_shared_from_this<JsonRpcServer::Impl> {
   std::unordered_map<std::uint64_t, std::shared_ptr<Connection>> connections;
   std::uint64_t next_id = 1;
   bool stopped = false;
+  std::vector<JsonRpcServer::BroadcastListener> broadcast_listeners;
 };
 
 // Everything of a Connection runs on the io thread except the one call of MethodTable::handle_line that
@@ -275,6 +277,11 @@ void JsonRpcServer::broadcast(const std::string& method, const Json& params) {
   // Copy: send() may drop a slow client, which erases it from the map.
   auto connections = impl_->connections;
   for (auto& [id, connection] : connections) connection->send(message);
+  for (const auto& listener : impl_->broadcast_listeners) listener(method, params);
+}
+
+void JsonRpcServer::add_broadcast_listener(BroadcastListener listener) {
+  impl_->broadcast_listeners.push_back(std::move(listener));
 }
 
 void JsonRpcServer::stop() {

@@ -9,6 +9,7 @@
 
 #include <chrono>
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <string>
 
@@ -45,6 +46,11 @@ class JsonRpcServer {
 
   // Sends a notification to every connected client (call on the io thread, or post to it).
   void broadcast(const std::string& method, const Json& params);
+
+  // Called by broadcast() with every notification, after the TCP clients have it: how the other transports
+  // of the same API (the WebSocket clients of src/web) get the same notifications. Call on the io thread.
+  using BroadcastListener = std::function<void(const std::string& method, const Json& params)>;
+  void add_broadcast_listener(BroadcastListener listener);
 
   // Stops accepting and closes every connection.
   void stop();

@@ -21,6 +21,9 @@ packages=(
   clang libclang-rt-14-dev
   # systemd-analyze: the installed unit's test (verify, security --offline)
   systemd
+  # the browser console (issue 18): three.js for its 3D view (served from /usr/share/javascript/three),
+  # and headless Chromium driven by Selenium for its test
+  libjs-three chromium chromium-driver python3-selenium
 )
 
 missing=()

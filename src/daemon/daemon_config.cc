@@ -29,6 +29,26 @@ class ObjectReader {
     }
   }
 
+  void boolean(const char* key, bool& out) {
+    if (const Json* value = find(key)) {
+      if (!value->is_boolean()) throw std::invalid_argument(where(key) + " must be true or false");
+      out = value->get<bool>();
+    }
+  }
+
+  void string_list(const char* key, std::vector<std::string>& out) {
+    if (const Json* value = find(key)) {
+      if (!value->is_array()) throw std::invalid_argument(where(key) + " must be an array of strings");
+      out.clear();
+      for (const Json& item : *value) {
+        if (!item.is_string() || item.get<std::string>().empty()) {
+          throw std::invalid_argument(where(key) + " must hold non-empty strings");
+        }
+        out.push_back(item.get<std::string>());
+      }
+    }
+  }
+
   template <typename Unsigned>
   void unsigned_integer(const char* key, Unsigned& out, std::uint64_t min, std::uint64_t max) {
     if (const Json* value = find(key)) {
@@ -118,6 +138,19 @@ LoadedConfig parse_daemon_config(const Json& document) {
     }
     reader.warn_unknown();
   }
+  if (const Json* web = root.object("web")) {
+    ObjectReader reader(*web, "web", loaded.warnings);
+    config.web.enabled = true;
+    reader.boolean("enabled", config.web.enabled);
+    reader.string("host", config.web.host);
+    if (config.web.host.empty()) throw std::invalid_argument("'web.host' must not be empty");
+    reader.unsigned_integer("port", config.web.port, 0, 65535);
+    reader.string_list("allowed_hosts", config.web.allowed_hosts);
+    reader.unsigned_integer("max_header_bytes", config.web.max_header_bytes, 512, 1u << 20);
+    reader.unsigned_integer("max_connections", config.web.max_connections, 1, 100000);
+    reader.string("console_directory", config.web.console_directory);
+    reader.warn_unknown();
+  }
   root.string("state_directory", config.state_directory);
   if (config.state_directory.empty()) throw std::invalid_argument("'state_directory' must not be empty");
   root.string("log_level", config.log_level);
@@ -180,6 +213,14 @@ nlohmann::json to_json(const DaemonConfig& config) {
                 {"max_json_depth", config.api.max_json_depth},
                 {"idle_timeout_s", config.api.idle_timeout_s},
                 {"token_file", config.api.token_file}}},
+              {"web",
+               {{"enabled", config.web.enabled},
+                {"host", config.web.host},
+                {"port", config.web.port},
+                {"allowed_hosts", config.web.allowed_hosts},
+                {"max_header_bytes", config.web.max_header_bytes},
+                {"max_connections", config.web.max_connections},
+                {"console_directory", config.web.console_directory}}},
               {"state_directory", config.state_directory},
               {"log_level", config.log_level},
               {"cell", [&] {

@@ -24,6 +24,19 @@ struct ApiConfig {
   std::string token_file = "/var/lib/scancell/token";  // in the state directory: the service user owns it
 };
 
+// The HTTP server of the browser console (src/web; api/PROTOCOL.md "HTTP and WebSocket"). Off unless
+// the config has a "web" object: an HTTP port is one more way in, so it is opened only when asked for. Its
+// WebSocket endpoint takes the limits of "api" (line length, queue, batch, depth, idle timeout).
+struct WebConfig {
+  bool enabled = false;             // true when the config has a "web" object (and its "enabled" is not false)
+  std::string host = "127.0.0.1";
+  std::uint16_t port = 7451;        // 0 = any free port (server.hello's http_port says which)
+  std::vector<std::string> allowed_hosts;  // more names for Host/Origin (a LAN name when host is 0.0.0.0)
+  std::size_t max_header_bytes = 8 * 1024;
+  std::size_t max_connections = 64;
+  std::string console_directory;    // empty: the installed console (or the source tree's, run from a build)
+};
+
 // One device: which driver serves it ("none": not configured, "simulated": the in-process fake, or the
 // real driver's name) and the driver's own settings, which the driver validates when it is created.
 struct DeviceConfig {
@@ -33,6 +46,7 @@ struct DeviceConfig {
 
 struct DaemonConfig {
   ApiConfig api;
+  WebConfig web;
   std::string state_directory = "/var/lib/scancell";
   std::string log_level = "info";
   std::string cell_name = "scancell";

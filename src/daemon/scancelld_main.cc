@@ -32,6 +32,7 @@
 #include "api/json_rpc_server.h"
 #include "daemon/daemon_config.h"
 #include "daemon/hardware_drivers.h"
+#include "daemon/web_console.h"
 #include "drivers/driver_registry.h"
 #include "jobs/calibration_jobs.h"
 #include "jobs/cell_devices.h"
@@ -282,8 +283,11 @@ int main(int argc, char** argv) {
   options.hello_params = Json{{"server", "scancelld"}, {"version", kVersion}};
 
   std::optional<scancell::api::JsonRpcServer> server;
+  std::unique_ptr<scancell::web::WebServer> web;  // the browser console (config "web"), when configured
   try {
+    web = scancell::daemon::start_web_console(io, config, methods, options);
     server.emplace(io, options, methods);
+    if (web) scancell::daemon::forward_notifications(*server, *web);
   } catch (const std::exception& error) {
     spdlog::critical("{}", error.what());
     return 1;
@@ -316,6 +320,7 @@ int main(int argc, char** argv) {
     sd_notify(0, "STOPPING=1");
     server_for_notifications = nullptr;
     server->stop();
+    if (web) web->stop();
     io.stop();
   });
 

@@ -13,7 +13,7 @@ table = (root / "cmake" / "ScancellTargets.cmake").read_text()
 allowed = {m.group(1): set(m.group(2).replace('"', "").split())
            for m in re.finditer(r"^set\(SCANCELL_ALLOWED_(\w+)\s*(.*)\)\s*$", table, re.M)}
 
-src_layers = {"base", "geometry", "optics", "calib", "scan", "report", "jobs", "store", "daemon", "tool"}
+src_layers = {"base", "geometry", "optics", "calib", "scan", "report", "jobs", "store", "daemon", "tool", "web"}
 top_layers = {"drivers", "simulators", "api"}
 # drivers/ holds the device interfaces (layer "drivers"); each hardware driver below it is a layer of its own.
 hardware_layers = {"abb", "modbus", "aravis"}
