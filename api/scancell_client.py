@@ -11,7 +11,7 @@ command-line script:
     scancell_client.py cancel 12 | resume 12
     scancell_client.py jobs [--state running]
     scancell_client.py calibrations [--kind tcp] | activate 7
-    scancell_client.py clouds | fetch 3 -o mould.ply
+    scancell_client.py clouds | fetch 3 -o mould.ply   # over HTTP when the daemon serves it (--no-http: not)
     scancell_client.py pictures 12 [-d DIR]   # a job's pictures (PNG); -d fetches them all into DIR
     scancell_client.py fetch-picture 12 report -o report.png
 
@@ -30,6 +30,7 @@ Exit codes, for shell scripts:
 """
 import argparse
 import base64
+import http.client
 import json
 import os
 import socket
@@ -70,11 +71,18 @@ class ChecksumMismatch(Exception):
     pass
 
 
+class HttpUnavailable(Exception):
+    """The daemon's HTTP server did not serve the file (not reachable, or it refused): use JSON-RPC."""
+
+
 class ScancellClient:
     """A connection to scancelld. Notifications that arrive while waiting for a reply are kept in
     `notifications` (a list of (method, params)), newest last, at most 1000."""
 
-    def __init__(self, host=DEFAULT_HOST, port=DEFAULT_PORT, token=None, timeout_s=10.0):
+    def __init__(self, host=DEFAULT_HOST, port=DEFAULT_PORT, token=None, timeout_s=10.0, use_http=True):
+        self.host = host
+        self.use_http = use_http
+        self.http_fallback_reason = None  # why the last fetch fell back from HTTP to JSON-RPC, if it did
         self.token = token
         self.timeout_s = timeout_s
         self.notifications = []
@@ -146,15 +154,71 @@ class ScancellClient:
                 raise TimeoutError(f"job {job_id} still {record['state']} after {timeout_s} s")
             time.sleep(poll_s)
 
+    def http_port(self):
+        """The daemon's HTTP port (server.hello's http_port), or None when it serves no HTTP or use_http is off."""
+        port = self.hello.get("http_port")
+        return int(port) if self.use_http and port else None
+
     def fetch_cloud(self, cloud_id, path, on_progress=None):
-        """Reads a cloud in chunks into `path`, checking each chunk's CRC-32 and the whole file's. Writes to
-        `path + '.part'` and renames at the end, so a broken fetch never leaves a file that looks whole."""
+        """Reads a cloud into `path`: over HTTP (GET /clouds/N.FORMAT) when the daemon serves it, else in
+        cloud.read chunks (each chunk's CRC-32 checked); either way the whole file's CRC-32 is checked against
+        cloud.info's. Writes to `path + '.part'` and renames at the end, so a broken fetch never leaves a
+        file that looks whole. The result's `transport` says which way it came."""
         info = self.call("cloud.info", {"id": cloud_id})
-        result = self._fetch_file("cloud.read", {"id": cloud_id}, f"cloud {cloud_id}", path,
-                                  int(info.get("max_chunk_bytes", 524288)), int(info.get("file_bytes", 0)),
-                                  info.get("crc32"), on_progress)
+        result = self._fetch_over_http(f"/clouds/{cloud_id}.{info.get('format', 'ply')}", f"cloud {cloud_id}", path,
+                                       info.get("crc32"), on_progress)
+        if result is None:
+            result = self._fetch_file("cloud.read", {"id": cloud_id}, f"cloud {cloud_id}", path,
+                                      int(info.get("max_chunk_bytes", 524288)), int(info.get("file_bytes", 0)),
+                                      info.get("crc32"), on_progress)
         result["complete"] = info.get("complete", False)
         return result
+
+    def _fetch_over_http(self, target, what, path, expected_crc, on_progress):
+        """GET target into path with its CRC-32 checked (against expected_crc and the ETag); None when HTTP
+        is not on offer or did not serve the file (the reason is kept in http_fallback_reason)."""
+        port = self.http_port()
+        self.http_fallback_reason = None
+        if not port:
+            return None
+        partial = path + ".part"
+        connection = http.client.HTTPConnection(self.host, port, timeout=self.timeout_s)
+        try:
+            connection.request("GET", target)
+            response = connection.getresponse()
+            if response.status != 200:
+                raise HttpUnavailable(f"HTTP {response.status} {response.reason}: {response.read(500).decode(errors='replace').strip()}")
+            total = int(response.getheader("Content-Length", "0"))
+            etag = (response.getheader("ETag") or "").strip('"')
+            whole_crc = 0
+            received = 0
+            with open(partial, "wb") as out:
+                while True:
+                    data = response.read(4 << 20)
+                    if not data:
+                        break
+                    out.write(data)
+                    whole_crc = zlib.crc32(data, whole_crc)
+                    received += len(data)
+                    if on_progress:
+                        on_progress(received, total)
+        except (OSError, http.client.HTTPException, HttpUnavailable, ValueError) as error:
+            if os.path.exists(partial):
+                os.unlink(partial)
+            self.http_fallback_reason = f"{what} over HTTP on port {port}: {error}"
+            return None
+        finally:
+            connection.close()
+        crc = f"{whole_crc & 0xffffffff:08x}"
+        for expected, source in ((expected_crc, "its record"), (etag, "the ETag")):
+            if expected and crc != expected:
+                os.unlink(partial)
+                raise ChecksumMismatch(f"{what}: file CRC-32 {crc}, expected {expected} ({source})")
+        if received != total:
+            os.unlink(partial)
+            raise ChecksumMismatch(f"{what}: {received} bytes came over HTTP, Content-Length said {total}")
+        os.replace(partial, path)
+        return {"bytes": received, "crc32": crc, "verified_whole_file": bool(expected_crc or etag), "transport": "http"}
 
     def pictures(self, job_id):
         """The pictures a job wrote: [{name, path, bytes, crc32, width_px, height_px}] or {name, error}."""
@@ -167,6 +231,10 @@ class ScancellClient:
         if entry is None or "path" not in entry:
             # Let the daemon word the refusal (no such picture, or why it was not made).
             self.call("picture.read", {"job_id": job_id, "name": name, "length": 1})
+        result = self._fetch_over_http(f"/jobs/{job_id}/pictures/{name}.png", f"picture {name} of job {job_id}",
+                                       path, entry.get("crc32"), on_progress)
+        if result is not None:
+            return result
         return self._fetch_file("picture.read", {"job_id": job_id, "name": name}, f"picture {name} of job {job_id}",
                                 path, int(listing.get("max_chunk_bytes", 524288)), int(entry.get("bytes", 0)),
                                 entry.get("crc32"), on_progress)
@@ -193,7 +261,8 @@ class ScancellClient:
             os.unlink(partial)
             raise ChecksumMismatch(f"{what}: file CRC-32 {whole_crc & 0xffffffff:08x}, expected {expected_crc}")
         os.replace(partial, path)
-        return {"bytes": offset, "crc32": f"{whole_crc & 0xffffffff:08x}", "verified_whole_file": bool(expected_crc)}
+        return {"bytes": offset, "crc32": f"{whole_crc & 0xffffffff:08x}", "verified_whole_file": bool(expected_crc),
+                "transport": "json-rpc"}
 
     # --- transport ---
     def call(self, method, params=None, needs_token=False):
@@ -311,6 +380,8 @@ def build_parser():
     parser.add_argument("--token-file", help=f"file holding the token (default {DEFAULT_TOKEN_FILE})")
     parser.add_argument("--timeout", type=float, default=10.0, help="seconds to wait for one answer (10)")
     parser.add_argument("--json", action="store_true", help="print results as JSON")
+    parser.add_argument("--no-http", action="store_true",
+                        help="fetch clouds and pictures with cloud.read/picture.read even when the daemon serves HTTP")
     commands = parser.add_subparsers(dest="command", required=True)
     commands.add_parser("status", help="the cell's status")
     commands.add_parser("ping", help="check that the daemon answers")
@@ -349,7 +420,7 @@ def build_parser():
 
 def run(args, out=sys.stdout, err=sys.stderr):
     token = resolve_token(args.token, args.token_file)
-    with ScancellClient(args.host, args.port, token, args.timeout) as client:
+    with ScancellClient(args.host, args.port, token, args.timeout, use_http=not args.no_http) as client:
         command = args.command
         if command == "status":
             print(json.dumps(client.status(), indent=2), file=out)
@@ -419,7 +490,10 @@ def run(args, out=sys.stdout, err=sys.stderr):
             if printer:
                 err.write("\n")
             note = "" if result["complete"] else " (the cloud is incomplete: its job did not finish)"
-            print(f"wrote {args.output}: {result['bytes']} bytes, crc32 {result['crc32']}{note}", file=out)
+            if client.http_fallback_reason:
+                print(f"scancell: fell back to cloud.read: {client.http_fallback_reason}", file=err)
+            print(f"wrote {args.output}: {result['bytes']} bytes, crc32 {result['crc32']}, over "
+                  f"{result['transport']}{note}", file=out)
         elif command == "pictures":
             records = client.pictures(args.job_id)
             if args.json and not args.directory:

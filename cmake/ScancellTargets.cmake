@@ -19,7 +19,7 @@ set(SCANCELL_ALLOWED_store base geometry optics calib scan drivers)
 set(SCANCELL_ALLOWED_jobs base geometry optics calib scan report drivers store)
 set(SCANCELL_ALLOWED_api base jobs geometry optics calib scan report store)
 # web: the HTTP/WebSocket transport of the same API (src/web), above api.
-set(SCANCELL_ALLOWED_web base jobs geometry optics calib scan report store api)
+set(SCANCELL_ALLOWED_web base jobs geometry optics calib scan report store api web)
 set(SCANCELL_ALLOWED_tool base geometry optics calib scan report)
 set(SCANCELL_ALLOWED_daemon base geometry optics calib scan report drivers abb modbus aravis simulators store jobs api web daemon)
 

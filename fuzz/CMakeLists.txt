@@ -12,6 +12,17 @@ if(NOT SCANCELL_FUZZ)
              COMMAND request_path_replay ${CMAKE_CURRENT_SOURCE_DIR}/corpus ${CMAKE_CURRENT_SOURCE_DIR}/crashes)
     set_tests_properties(fuzz.replay_saved_inputs PROPERTIES TIMEOUT 600 LABELS "cpp_unit")
   endif()
+  # The HTTP server's request parsing (src/web), its seeds and saved inputs replayed the same way.
+  scancell_add_executable(NAME http_request_replay LAYER web
+    SOURCES http_request_fuzzer.cc
+    DEPENDS web
+    LIBS scancell_asio)
+  target_compile_definitions(http_request_replay PRIVATE SCANCELL_HTTP_REPLAY_MAIN)
+  if(SCANCELL_BUILD_TESTS)
+    add_test(NAME fuzz.http_replay_saved_inputs
+             COMMAND http_request_replay ${CMAKE_CURRENT_SOURCE_DIR}/http_corpus)
+    set_tests_properties(fuzz.http_replay_saved_inputs PROPERTIES TIMEOUT 120 LABELS "cpp_unit")
+  endif()
   return()
 endif()
 
@@ -23,7 +34,17 @@ target_compile_definitions(request_path_fuzzer PRIVATE SCANCELL_SOURCE_DIR="${PR
 # Only the fuzzer links libFuzzer's main; every other target has its coverage hooks (-fsanitize=fuzzer-no-link).
 target_link_options(request_path_fuzzer PRIVATE -fsanitize=fuzzer)
 
+scancell_add_executable(NAME http_request_fuzzer LAYER web
+  SOURCES http_request_fuzzer.cc
+  DEPENDS web
+  LIBS scancell_asio)
+target_link_options(http_request_fuzzer PRIVATE -fsanitize=fuzzer)
+
 if(SCANCELL_BUILD_TESTS)
+  add_test(NAME fuzz.http_request_short
+           COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/run_fuzzer.sh $<TARGET_FILE:http_request_fuzzer> 60
+                   --corpus ${CMAKE_CURRENT_SOURCE_DIR}/http_corpus)
+  set_tests_properties(fuzz.http_request_short PROPERTIES TIMEOUT 600 LABELS "fuzz")
   # The short run of the test suite: 60 s from the seed corpus, new inputs in a temporary directory.
   add_test(NAME fuzz.request_path_short
            COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/run_fuzzer.sh $<TARGET_FILE:request_path_fuzzer> 60)
