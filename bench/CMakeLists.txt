@@ -37,3 +37,7 @@ target_include_directories(job_validation_bench PRIVATE "${PROJECT_SOURCE_DIR}/t
 target_compile_definitions(job_validation_bench PRIVATE SCANCELL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 scancell_set_warnings(job_validation_bench)
 endif()
+
+# Issue 18: a cloud over HTTP (src/web) against cloud.read over the JSON-RPC API, same file, same run.
+scancell_add_benchmark(NAME cloud_fetch_bench SOURCES cloud_fetch_bench.cc
+                       LIBS scancell::web scancell::api scancell::jobs scancell_asio ZLIB::ZLIB)

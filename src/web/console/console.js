@@ -294,13 +294,22 @@ function sigmaSummary(uncertainty) {
   return parts.join(', ');
 }
 
+// Where a calibration keeps its 1σ: the scanner's in uncertainty_1sigma, the turntable's in its report's,
+// the TCP's as the report's *_sigma_* numbers.
+function uncertaintyOf(data) {
+  if (data.uncertainty_1sigma) return data.uncertainty_1sigma;
+  const report = data.report || {};
+  if (report.uncertainty_1sigma) return report.uncertainty_1sigma;
+  return Object.fromEntries(Object.entries(report).filter(([key, value]) => /sigma/.test(key) && typeof value === 'number'));
+}
+
 async function refreshCalibrations() {
   const { calibrations } = await rpc.call('calibration.list');
   const body = $('#calibrations tbody');
   const rows = [];
   for (const calibration of calibrations) {
     const full = await rpc.call('calibration.get', { id: calibration.id });
-    const sigma = sigmaSummary((full.data || {}).uncertainty_1sigma);
+    const sigma = sigmaSummary(uncertaintyOf(full.data || {}));
     const actions = calibration.active
       ? element('span', { className: 'state state-ready' }, 'active')
       : element('button', { type: 'button', className: 'activate', onclick: () => activate(calibration.id) }, 'activate');
@@ -325,7 +334,7 @@ async function activate(id) {
 // --- clouds --------------------------------------------------------------------------------------------------
 async function refreshClouds() {
   const { clouds } = await rpc.call('cloud.list');
-  const rows = clouds.slice().reverse().map((cloud) => element('tr', { 'data-cloud': cloud.id },
+  const rows = clouds.map((cloud) => element('tr', { 'data-cloud': cloud.id },
     element('td', {}, cloud.id), element('td', {}, cloud.job_id ?? ''), element('td', {}, cloud.point_count),
     element('td', {}, cloud.frame), element('td', {}, formatBytes(cloud.size_bytes)),
     element('td', {}, element('button', { type: 'button', className: 'view', onclick: () => viewCloud(cloud.id) }, 'view'))));
