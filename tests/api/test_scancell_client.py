@@ -6,6 +6,7 @@ usage: test_scancell_client.py PATH_TO_SCANCELLD
 import io
 import json
 import os
+import socket
 import sqlite3
 import subprocess
 import sys
@@ -21,11 +22,16 @@ SCANCELLD = None
 
 
 class ClientAgainstDaemon(unittest.TestCase):
+    # The daemon's HTTP server (config "web"): off here, on in ClientAgainstDaemonWithHttp below.
+    WEB = False
+
     def setUp(self):
         self.directory = tempfile.TemporaryDirectory(prefix="scancell-client-")
         root = self.directory.name
         self.token_file = os.path.join(root, "token")
         config = {"api": {"port": 0, "token_file": self.token_file}, "state_directory": os.path.join(root, "state")}
+        if self.WEB:
+            config["web"] = {"port": 0}
         with open(os.path.join(root, "config.json"), "w") as file:
             json.dump(config, file)
         self.port_file = os.path.join(root, "port")
@@ -97,6 +103,11 @@ class ClientAgainstDaemon(unittest.TestCase):
         with open(output, "rb") as file:
             self.assertEqual(file.read(), content)
         self.assertIn(crc, out)
+        self.assertIn("over http" if self.WEB else "over json-rpc", out)
+        # --no-http: cloud.read even when HTTP is on offer.
+        code, out, _ = self.run_client("--no-http", "fetch", "1", "-o", output)
+        self.assertEqual(code, 0, out)
+        self.assertIn("over json-rpc", out)
         # A wrong whole-file checksum is caught, and nothing that looks whole is left behind.
         with sqlite3.connect(os.path.join(state, "scancell.db")) as database:
             database.execute("UPDATE clouds SET crc32_hex = '00000000' WHERE id = 1")
@@ -145,6 +156,28 @@ class ClientAgainstDaemon(unittest.TestCase):
                          scancell_client.EXIT_CHECKSUM)
         self.assertFalse(os.path.exists(output2) or os.path.exists(output2 + ".part"))
 
+    def test_fetch_falls_back_to_cloud_read_when_http_fails(self):
+        state = os.path.join(self.directory.name, "state")
+        content = b"ply\n" + bytes(range(256)) * 100
+        with open(os.path.join(state, "clouds", "small.ply"), "wb") as file:
+            file.write(content)
+        with sqlite3.connect(os.path.join(state, "scancell.db")) as database:
+            database.execute("INSERT INTO clouds (path, format, frame, point_count, size_bytes, complete, crc32_hex, "
+                             "created_unix_s) VALUES ('clouds/small.ply', 'ply', 'base', 1, ?, 1, ?, 0)",
+                             (len(content), f"{zlib.crc32(content) & 0xffffffff:08x}"))
+        with socket.socket() as unused:  # a port nobody listens on
+            unused.bind(("127.0.0.1", 0))
+            dead_port = unused.getsockname()[1]
+        with scancell_client.ScancellClient(port=self.port) as client:
+            self.assertEqual(client.http_port() is not None, self.WEB)
+            client.hello["http_port"] = dead_port
+            output = os.path.join(self.directory.name, "small.ply")
+            result = client.fetch_cloud(1, output)
+            self.assertEqual(result["transport"], "json-rpc")
+            self.assertIn(str(dead_port), client.http_fallback_reason)
+            with open(output, "rb") as file:
+                self.assertEqual(file.read(), content)
+
     def run_client_catching(self, *arguments):
         try:
             return self.run_client(*arguments)
@@ -160,6 +193,11 @@ class ClientAgainstDaemon(unittest.TestCase):
                    "message": "raise the sphere"}
         self.assertIn("operator: raise the sphere (then: resume 4)", scancell_client.progress_line(waiting))
 
+
+
+class ClientAgainstDaemonWithHttp(ClientAgainstDaemon):
+    """The same, with the daemon's HTTP server on: clouds and pictures come over HTTP, checked the same way."""
+    WEB = True
 
 if __name__ == "__main__":
     SCANCELLD = sys.argv.pop(1)
