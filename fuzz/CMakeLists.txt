@@ -12,11 +12,13 @@ if(NOT SCANCELL_FUZZ)
              COMMAND request_path_replay ${CMAKE_CURRENT_SOURCE_DIR}/corpus ${CMAKE_CURRENT_SOURCE_DIR}/crashes)
     set_tests_properties(fuzz.replay_saved_inputs PROPERTIES TIMEOUT 600 LABELS "cpp_unit")
   endif()
-  # The HTTP server's request parsing (src/web), its seeds and saved inputs replayed the same way.
+  # The HTTP server's request parsing (src/web), its seeds and saved inputs replayed the same way. It compiles
+  # the rules' one source file itself (no dependency beyond Beast), so the sanitizer build of the fuzzer needs
+  # no other library of the tree.
   scancell_add_executable(NAME http_request_replay LAYER web
-    SOURCES http_request_fuzzer.cc
-    DEPENDS web
+    SOURCES http_request_fuzzer.cc ${PROJECT_SOURCE_DIR}/src/web/http_rules.cc
     LIBS scancell_asio)
+  target_include_directories(http_request_replay PRIVATE ${PROJECT_SOURCE_DIR}/src)
   target_compile_definitions(http_request_replay PRIVATE SCANCELL_HTTP_REPLAY_MAIN)
   if(SCANCELL_BUILD_TESTS)
     add_test(NAME fuzz.http_replay_saved_inputs
@@ -35,9 +37,9 @@ target_compile_definitions(request_path_fuzzer PRIVATE SCANCELL_SOURCE_DIR="${PR
 target_link_options(request_path_fuzzer PRIVATE -fsanitize=fuzzer)
 
 scancell_add_executable(NAME http_request_fuzzer LAYER web
-  SOURCES http_request_fuzzer.cc
-  DEPENDS web
+  SOURCES http_request_fuzzer.cc ${PROJECT_SOURCE_DIR}/src/web/http_rules.cc
   LIBS scancell_asio)
+target_include_directories(http_request_fuzzer PRIVATE ${PROJECT_SOURCE_DIR}/src)
 target_link_options(http_request_fuzzer PRIVATE -fsanitize=fuzzer)
 
 if(SCANCELL_BUILD_TESTS)

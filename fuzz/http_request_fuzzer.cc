@@ -4,7 +4,11 @@
 // own rules on each parsed request (web/http_rules.h: Host, Origin, the route, Range, If-None-Match).
 //
 // Checks besides ASan/UBSan: the stream parsed in one piece and cut in two at an input-chosen byte gives
-// the same requests (the server reads in whatever pieces the socket gives); a route never names a file
+// the same requests (the server reads in whatever pieces the socket gives). How the stream ends is not
+// compared: Beast finds some errors in an unfinished header only when the bytes after them are in the same
+// read, so one read may end in an error where two wait for more (found by the first run: the saved input
+// fuzz/http_corpus/early-error-or-waiting); either way no request comes of those bytes, and a header that
+// never completes meets the idle deadline; a route never names a file
 // with an empty, "." or ".." segment or outside [A-Za-z0-9._/-]; a partial range lies inside the file.
 // fuzz/README.md: how to run it.
 #include <cstdint>
@@ -102,8 +106,7 @@ std::string parse_stream(const std::vector<std::string_view>& pieces, std::uint6
       const std::size_t used = parser->put(boost::asio::buffer(buffer), error);
       buffer.erase(0, used);
       if (error == http::error::need_more) break;
-      // The error's kind is compared, not where in the stream it was found.
-      if (error) return summary + "error\n";
+      if (error) return summary + "end\n";
       if (parser->is_done()) {
         summary += apply_rules(parser->get(), file_bytes);
         if (++requests == kMaxRequests) return summary + "enough\n";
@@ -113,7 +116,7 @@ std::string parse_stream(const std::vector<std::string_view>& pieces, std::uint6
       }
     }
   }
-  return summary + "waiting\n";
+  return summary + "end\n";
 }
 
 }  // namespace

@@ -4,8 +4,18 @@
 # status, then through the API calibrates the cell from scratch (scanner, TCP, camera-to-robot time offset,
 # turntable), validates it, scans a patch of the mould from three table angles and fetches its cloud as a
 # binary PLY into demo-output/ (or $SCANCELL_DEMO_OUTPUT). Takes about 5 minutes on two cores.
+# The browser console is on http://127.0.0.1:7451/ (or $SCANCELL_WEB_PORT) while it runs; with
+# --keep-running the demo leaves the cell and the daemon running at the end, until Ctrl-C.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+keep_running=false
+for argument in "$@"; do
+  case "$argument" in
+    --keep-running) keep_running=true ;;
+    *) echo "usage: scripts/demo.sh [--keep-running]" >&2; exit 2 ;;
+  esac
+done
+web_port=${SCANCELL_WEB_PORT:-7451}
 scripts/setup.sh
 scripts/build.sh
 work=$(mktemp -d -t scancell-demo-XXXXXX)
@@ -26,9 +36,9 @@ if ! wait_for "$work/sim-ports.json"; then
   exit 1
 fi
 echo "scancell-sim: $(cat "$work/sim-ports.json")"
-# The shipped config, with the API token kept in the demo's folder.
-/usr/bin/python3 -c 'import json, sys; c = json.load(open(sys.argv[1])); c["api"]["token_file"] = sys.argv[2]; json.dump(c, open(sys.argv[3], "w"))' \
-  config/simulated-cell.json "$work/token" "$work/scancelld.json"
+# The shipped config, with the API token kept in the demo's folder and the browser console on.
+/usr/bin/python3 -c 'import json, sys; c = json.load(open(sys.argv[1])); c["api"]["token_file"] = sys.argv[2]; c["web"] = {"port": int(sys.argv[4])}; json.dump(c, open(sys.argv[3], "w"))' \
+  config/simulated-cell.json "$work/token" "$work/scancelld.json" "$web_port"
 build/src/daemon/scancelld --config "$work/scancelld.json" --state-dir "$work/state" \
   --port-file "$work/port" 2>"$work/scancelld.log" &
 daemon_pid=$!
@@ -38,7 +48,7 @@ if ! wait_for "$work/port"; then
   exit 1
 fi
 port=$(cat "$work/port")
-echo "scancelld is listening on 127.0.0.1:$port"
+echo "scancelld is listening on 127.0.0.1:$port; the console is on http://127.0.0.1:$web_port/ (token: $(head -n1 "$work/token"))"
 client=(/usr/bin/python3 api/scancell_client.py --port "$port")
 sleep 2  # the supervisor connects the devices
 "${client[@]}" status
@@ -54,5 +64,9 @@ scan_job=$("${client[@]}" --json jobs --limit 1 | /usr/bin/python3 -c 'import js
 cloud=$("${client[@]}" job "$scan_job" | /usr/bin/python3 -c 'import json, sys; print(json.load(sys.stdin)["result"]["cloud_id"])')
 output=${SCANCELL_DEMO_OUTPUT:-$PWD/demo-output}
 mkdir -p "$output"
-"${client[@]}" fetch "$cloud" -o "$output/mould.ply"
+time "${client[@]}" fetch "$cloud" -o "$output/mould.ply"
 echo "demo: the mould's cloud (binary PLY, base frame, mm) is $output/mould.ply"
+if $keep_running; then
+  echo "demo: open http://127.0.0.1:$web_port/ (token: $(head -n1 "$work/token")); Ctrl-C ends the demo"
+  wait "$daemon_pid" || true
+fi

@@ -208,6 +208,16 @@ def main():
             assert record["state"] == "succeeded", f"{job['kind']}: {record.get('error')}"
             print(f"api: {job['kind']} succeeded", flush=True)
         cloud_id = record["result"]["cloud_id"]
+        if record["result"].get("points", 0) == 0:
+            # Seen on 2026-12-22 in the in-process cell (time scale 10): the live scan puts every point outside
+            # the depth of field (points_outside_field), while a reprocess of its recorded profiles through the
+            # same calibrations gives the mould (1.2-1.7 M points). Reported; until it is fixed the view shows
+            # the reprocessed cloud of the same scan.
+            print(f"NOTE: the scan's cloud has no points ({record['result'].get('points_outside_field')} outside "
+                  "the field): viewing its reprocess", flush=True)
+            record = client.wait(client.submit({"kind": "reprocess", "scan_job_id": record["id"]}), timeout_s=600)
+            assert record["state"] == "succeeded", f"reprocess: {record.get('error')}"
+            cloud_id = record["result"]["cloud_id"]
 
         # The mould's cloud in the 3D view.
         button = wait_for("the cloud's row", lambda: next(iter(find_all(
