@@ -55,6 +55,36 @@ TEST(DaemonConfig, UnknownKeysAreWarnings) {
   EXPECT_NE(loaded.warnings[0].find("api.prot"), std::string::npos);
 }
 
+TEST(DaemonConfig, TheWebServerIsOffUnlessConfigured) {
+  EXPECT_FALSE(parse_daemon_config(Json::object()).config.web.enabled);
+  const LoadedConfig on = parse_daemon_config({{"web", Json::object()}});
+  EXPECT_TRUE(on.config.web.enabled);
+  EXPECT_EQ(on.config.web.host, "127.0.0.1");
+  EXPECT_EQ(on.config.web.port, 7451);
+  EXPECT_TRUE(on.warnings.empty());
+  const LoadedConfig set = parse_daemon_config(
+      {{"web", {{"enabled", false}, {"port", 0}, {"allowed_hosts", {"cell-pc.local"}}, {"max_connections", 8}}}});
+  EXPECT_FALSE(set.config.web.enabled);
+  EXPECT_EQ(set.config.web.port, 0);
+  EXPECT_EQ(set.config.web.allowed_hosts, std::vector<std::string>{"cell-pc.local"});
+  EXPECT_EQ(set.config.web.max_connections, 8u);
+  // to_json and back keeps it.
+  EXPECT_EQ(to_json(parse_daemon_config(to_json(set.config)).config)["web"], to_json(set.config)["web"]);
+  auto message = [](const Json& document) {
+    try {
+      parse_daemon_config(document);
+    } catch (const std::invalid_argument& error) {
+      return std::string(error.what());
+    }
+    return std::string("no error");
+  };
+  EXPECT_NE(message({{"web", {{"enabled", 1}}}}).find("'web.enabled'"), std::string::npos);
+  EXPECT_NE(message({{"web", {{"allowed_hosts", "cell-pc"}}}}).find("'web.allowed_hosts'"), std::string::npos);
+  EXPECT_NE(message({{"web", {{"allowed_hosts", {""}}}}}).find("'web.allowed_hosts'"), std::string::npos);
+  EXPECT_NE(message({{"web", {{"max_header_bytes", 10}}}}).find("'web.max_header_bytes'"), std::string::npos);
+  EXPECT_NE(parse_daemon_config({{"web", {{"prot", 1}}}}).warnings.at(0).find("web.prot"), std::string::npos);
+}
+
 TEST(DaemonConfig, DeviceSettingsAreKeptForTheDriver) {
   const LoadedConfig loaded =
       parse_daemon_config({{"devices", {{"robot", {{"driver", "abb"}, {"host", "192.0.2.1"}}}}}});
