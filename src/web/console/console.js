@@ -191,7 +191,9 @@ function showJobRow(record) {
   const progress = record.progress || {};
   const fraction = record.state === 'succeeded' ? 1 : (progress.fraction || 0);
   row.querySelector('progress').value = fraction;
-  row.querySelector('.stage').textContent = `${Math.round(fraction * 100)} % ${progress.stage || ''}`;
+  row.querySelector('.stage').textContent = record.state === 'waiting_for_operator' && record.message
+    ? `waiting: ${record.message}`
+    : `${Math.round(fraction * 100)} % ${progress.stage || ''}${record.error ? `: ${record.error}` : ''}`;
   row.querySelector('.eta').textContent = record.state === 'running' ? formatSeconds(progress.eta_s) : '';
   const actions = row.querySelector('.actions');
   actions.replaceChildren(element('button', { type: 'button', className: 'open', onclick: () => showJob(record.id) }, 'open'));
