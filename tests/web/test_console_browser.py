@@ -5,6 +5,7 @@ chromium, chromium-driver, python3-selenium) against scancelld with the whole si
 
 The page loads and shows the four devices ready; a calibrate_scanner submitted with a wrong token is
 refused and leaves no job; submitted with the token, its progress bar moves and its report picture is shown;
+a calibrate_tcp submitted from the page is cancelled with its row's button;
 after the TCP, time-offset and turntable calibrations and a scan of the mould (through the Python client: the page is
 just another client), the mould's cloud opens in the 3D view, and a screenshot's centre is not background.
 
@@ -199,6 +200,16 @@ def main():
         if SCREENSHOTS:
             os.makedirs(SCREENSHOTS, exist_ok=True)
             browser.save_screenshot(os.path.join(SCREENSHOTS, "console.png"))
+
+        # Cancel from the page: a calibrate_tcp submitted and cancelled with the row's button.
+        Select(find(By.ID, "submit-kind")).select_by_value("calibrate_tcp")
+        find(By.ID, "submit-button").click()
+        tcp_row = wait_for("the second job's row", lambda: next(iter(find_all(
+            By.CSS_SELECTOR, f"#jobs tr[data-job='{job_id + 1}'] button.cancel")), None), 10)
+        tcp_row.click()
+        wait_for("the job cancelled", lambda: find(By.CSS_SELECTOR, f"#jobs tr[data-job='{job_id + 1}'] .state").text
+                 == "cancelled", 60)
+        print(f"page: job {job_id + 1} cancelled from its row", flush=True)
 
         # The rest of the cell's calibration and a scan of the mould, through the API.
         for job in ({"kind": "calibrate_tcp", "activate": True}, {"kind": "calibrate_time_offset", "activate": True},

@@ -1,10 +1,12 @@
 // The console's 3D view of a cloud: the PLY file over HTTP (GET /clouds/N.ply), parsed here (binary
 // little-endian or ASCII, any vertex properties, x/y/z taken), decimated to at most MAX_POINTS for the
-// GPU, drawn as points coloured by height with three.js (Debian's libjs-three, served at /three/).
+// GPU, drawn as points with three.js (Debian's libjs-three, served at /three/): coloured by a per-point
+// distance where the file has one (a property named in DISTANCE_PROPERTIES), else by height.
 'use strict';
 
 const CloudView = (() => {
   const MAX_POINTS = 2000000;
+  const DISTANCE_PROPERTIES = ['distance_mm', 'distance', 'error_mm'];
   const SIZES = { char: 1, uchar: 1, int8: 1, uint8: 1, short: 2, ushort: 2, int16: 2, uint16: 2,
                   int: 4, uint: 4, int32: 4, uint32: 4, float: 4, float32: 4, double: 8, float64: 8 };
   let view = null;
@@ -30,11 +32,13 @@ const CloudView = (() => {
     return header;
   }
 
-  // Every `step`-th vertex's x, y, z as a Float32Array.
+  // Every `step`-th vertex's x, y, z as a Float32Array, and its distance (when the file has one).
   function readPoints(buffer, header, step) {
     const count = Math.floor((header.vertices + step - 1) / step);
     const out = new Float32Array(count * 3);
     const index = Object.fromEntries(header.properties.map((p, i) => [p.name, i]));
+    const distanceName = DISTANCE_PROPERTIES.find((name) => index[name] !== undefined);
+    const distances = distanceName ? new Float32Array(count) : null;
     for (const axis of ['x', 'y', 'z']) if (index[axis] === undefined) throw new Error(`the PLY has no ${axis}`);
     if (header.format === 'ascii') {
       const lines = new TextDecoder().decode(new Uint8Array(buffer, header.headerBytes)).split('\n');
@@ -42,8 +46,9 @@ const CloudView = (() => {
       for (let v = 0; v < header.vertices && n < count; v += step, ++n) {
         const words = lines[v].trim().split(/\s+/);
         out[3 * n] = Number(words[index.x]); out[3 * n + 1] = Number(words[index.y]); out[3 * n + 2] = Number(words[index.z]);
+        if (distances) distances[n] = Number(words[index[distanceName]]);
       }
-      return out;
+      return { positions: out.subarray(0, 3 * n), distances, distanceName };
     }
     if (header.format !== 'binary_little_endian') throw new Error(`PLY format ${header.format} is not supported`);
     const offsets = [];
@@ -53,21 +58,26 @@ const CloudView = (() => {
       stride += SIZES[property.type] || 0;
     }
     const data = new DataView(buffer, header.headerBytes);
+    const GETTERS = { char: 'getInt8', int8: 'getInt8', uchar: 'getUint8', uint8: 'getUint8', short: 'getInt16',
+                      int16: 'getInt16', ushort: 'getUint16', uint16: 'getUint16', int: 'getInt32', int32: 'getInt32',
+                      uint: 'getUint32', uint32: 'getUint32', float: 'getFloat32', float32: 'getFloat32',
+                      double: 'getFloat64', float64: 'getFloat64' };
     const reader = (name) => {
-      const property = header.properties[index[name]];
+      const getter = GETTERS[header.properties[index[name]].type];
+      if (!getter) throw new Error(`PLY property type ${header.properties[index[name]].type} is not supported`);
       const offset = offsets[index[name]];
-      return property.type.startsWith('double') || property.type === 'float64'
-        ? (base) => data.getFloat64(base + offset, true)
-        : (base) => data.getFloat32(base + offset, true);
+      return (base) => data[getter](base + offset, true);
     };
     const [rx, ry, rz] = [reader('x'), reader('y'), reader('z')];
+    const rd = distances ? reader(distanceName) : null;
     const available = Math.min(header.vertices, Math.floor(data.byteLength / stride));
     let n = 0;
     for (let v = 0; v < available && n < count; v += step, ++n) {
       const base = v * stride;
       out[3 * n] = rx(base); out[3 * n + 1] = ry(base); out[3 * n + 2] = rz(base);
+      if (rd) distances[n] = rd(base);
     }
-    return out.subarray(0, 3 * n);
+    return { positions: out.subarray(0, 3 * n), distances, distanceName };
   }
 
   // Height colour map (blue → cyan → green → yellow → red), t in 0 … 1.
@@ -108,7 +118,7 @@ const CloudView = (() => {
     const buffer = await response.arrayBuffer();
     const header = parseHeader(new Uint8Array(buffer));
     const step = Math.max(1, Math.ceil(header.vertices / MAX_POINTS));
-    const positions = readPoints(buffer, header, step);
+    const { positions, distances, distanceName } = readPoints(buffer, header, step);
     const count = positions.length / 3;
     if (count === 0) throw new Error('the cloud has no points');
     let zMin = Infinity, zMax = -Infinity;
@@ -120,7 +130,16 @@ const CloudView = (() => {
       for (let c = 0; c < 3; ++c) centre[c] += positions[3 * i + c] / count;
     }
     const colours = new Float32Array(count * 3);
-    for (let i = 0; i < count; ++i) colour((positions[3 * i + 2] - zMin) / Math.max(zMax - zMin, 1e-9), colours, i);
+    let colouredBy = 'height';
+    if (distances) {
+      // 0 (blue) … the 99th percentile of |distance| (red), so a few outliers do not wash the map out.
+      const sorted = Float32Array.from(distances.subarray(0, count), Math.abs).sort();
+      const top = Math.max(sorted[Math.floor(0.99 * (sorted.length - 1))], 1e-9);
+      for (let i = 0; i < count; ++i) colour(Math.abs(distances[i]) / top, colours, i);
+      colouredBy = `${distanceName} (red: ${top.toPrecision(2)} and more)`;
+    } else {
+      for (let i = 0; i < count; ++i) colour((positions[3 * i + 2] - zMin) / Math.max(zMax - zMin, 1e-9), colours, i);
+    }
     const v = ensureView(container);
     if (v.points) {
       v.scene.remove(v.points);
@@ -143,8 +162,8 @@ const CloudView = (() => {
     v.camera.updateProjectionMatrix();
     v.controls.update();
     v.renderer.render(v.scene, v.camera);
-    return { shown: count, total: header.vertices, zMin, zMax };
+    return { shown: count, total: header.vertices, zMin, zMax, colouredBy };
   }
 
-  return { show, parseHeader };
+  return { show, parseHeader, readPoints };
 })();

@@ -352,7 +352,7 @@ async function viewCloud(id) {
     const shown = await CloudView.show($('#cloud-view'), `/clouds/${id}.${info.format}`);
     $('#cloud-view-caption').textContent =
       `cloud ${id}: ${info.point_count} points (${shown.shown} shown${shown.shown < shown.total ? ', decimated' : ''}), ` +
-      `frame ${info.frame}, coloured by height (z ${shown.zMin.toFixed(1)} … ${shown.zMax.toFixed(1)} mm)`;
+      `frame ${info.frame}, coloured by ${shown.colouredBy}, z ${shown.zMin.toFixed(1)} … ${shown.zMax.toFixed(1)} mm`;
     box.dataset.loaded = String(id);
   } catch (error) {
     $('#cloud-view-caption').textContent = `cloud ${id}: ${error.message}`;
