@@ -39,12 +39,12 @@ TEST(DaemonConfig, WrongTypesAndRangesNameTheKey) {
     }
     return std::string("no error");
   };
-  EXPECT_NE(message({{"api", {{"port", "7450"}}}}).find("'api.port'"), std::string::npos);
-  EXPECT_NE(message({{"api", {{"port", 70000}}}}).find("'api.port'"), std::string::npos);
-  EXPECT_NE(message({{"api", {{"port", -1}}}}).find("'api.port'"), std::string::npos);
-  EXPECT_NE(message({{"api", 5}}).find("'api'"), std::string::npos);
-  EXPECT_NE(message({{"log_level", "loud"}}).find("'log_level'"), std::string::npos);
-  EXPECT_NE(message({{"devices", {{"robot", {{"driver", "kuka"}}}}}}).find("'devices.robot.driver'"),
+  EXPECT_NE(message({{"api", {{"port", "7450"}}}}).find("api.port:"), std::string::npos);
+  EXPECT_NE(message({{"api", {{"port", 70000}}}}).find("api.port:"), std::string::npos);
+  EXPECT_NE(message({{"api", {{"port", -1}}}}).find("api.port:"), std::string::npos);
+  EXPECT_NE(message({{"api", 5}}).find("api:"), std::string::npos);
+  EXPECT_NE(message({{"log_level", "loud"}}).find("log_level:"), std::string::npos);
+  EXPECT_NE(message({{"devices", {{"robot", {{"driver", "kuka"}}}}}}).find("devices.robot.driver:"),
             std::string::npos);
   EXPECT_NE(message(Json::array()).find("JSON object"), std::string::npos);
 }
@@ -78,10 +78,10 @@ TEST(DaemonConfig, TheWebServerIsOffUnlessConfigured) {
     }
     return std::string("no error");
   };
-  EXPECT_NE(message({{"web", {{"enabled", 1}}}}).find("'web.enabled'"), std::string::npos);
-  EXPECT_NE(message({{"web", {{"allowed_hosts", "cell-pc"}}}}).find("'web.allowed_hosts'"), std::string::npos);
-  EXPECT_NE(message({{"web", {{"allowed_hosts", {""}}}}}).find("'web.allowed_hosts'"), std::string::npos);
-  EXPECT_NE(message({{"web", {{"max_header_bytes", 10}}}}).find("'web.max_header_bytes'"), std::string::npos);
+  EXPECT_NE(message({{"web", {{"enabled", 1}}}}).find("web.enabled:"), std::string::npos);
+  EXPECT_NE(message({{"web", {{"allowed_hosts", "cell-pc"}}}}).find("web.allowed_hosts:"), std::string::npos);
+  EXPECT_NE(message({{"web", {{"allowed_hosts", {""}}}}}).find("web.allowed_hosts:"), std::string::npos);
+  EXPECT_NE(message({{"web", {{"max_header_bytes", 10}}}}).find("web.max_header_bytes:"), std::string::npos);
   EXPECT_NE(parse_daemon_config({{"web", {{"prot", 1}}}}).warnings.at(0).find("web.prot"), std::string::npos);
 }
 
