@@ -220,10 +220,11 @@ def main():
             print(f"api: {job['kind']} succeeded", flush=True)
         cloud_id = record["result"]["cloud_id"]
         if record["result"].get("points", 0) == 0:
-            # Seen on 2026-12-22 in the in-process cell (time scale 10): the live scan puts every point outside
-            # the depth of field (points_outside_field), while a reprocess of its recorded profiles through the
-            # same calibrations gives the mould (1.2-1.7 M points). Reported; until it is fixed the view shows
-            # the reprocessed cloud of the same scan.
+            # Seen on 2026-12-22 before main's dc747bd (the camera's one frame path, ClockMapper with the
+            # in-process camera's time scale): in the in-process cell at time scale 10 the live scan put every
+            # point outside the depth of field, while a reprocess of its recorded profiles gave the mould. Since
+            # the merge of dc747bd the live scan has its points; should it lose them again, the view shows the
+            # reprocess of the same scan and says so.
             print(f"NOTE: the scan's cloud has no points ({record['result'].get('points_outside_field')} outside "
                   "the field): viewing its reprocess", flush=True)
             record = client.wait(client.submit({"kind": "reprocess", "scan_job_id": record["id"]}), timeout_s=600)
