@@ -18,13 +18,13 @@
 #include <thread>
 
 #include <benchmark/benchmark.h>
+#include <zlib.h>
 #include <boost/asio/connect.hpp>
 #include <boost/asio/io_context.hpp>
 #include <boost/asio/ip/tcp.hpp>
 #include <boost/asio/read_until.hpp>
 #include <boost/asio/streambuf.hpp>
 #include <boost/asio/write.hpp>
-#include <zlib.h>
 
 #include "api/cell_methods.h"
 #include "api/json_rpc_server.h"
@@ -139,8 +139,9 @@ void BM_CloudFetchHttp(benchmark::State& state) {
   const bool verify = state.range(0) != 0;
   boost::asio::io_context io;
   std::vector<char> buffer(4 << 20);
-  const std::string request = "GET /clouds/" + std::to_string(cell.cloud_id) + ".ply HTTP/1.1\r\nHost: 127.0.0.1:" +
-                              std::to_string(cell.web->port()) + "\r\nConnection: close\r\n\r\n";
+  const std::string request = "GET /clouds/" + std::to_string(cell.cloud_id) +
+                              ".ply HTTP/1.1\r\nHost: 127.0.0.1:" + std::to_string(cell.web->port()) +
+                              "\r\nConnection: close\r\n\r\n";
   for (auto _ : state) {
     tcp::socket socket(io);
     socket.connect(tcp::endpoint(boost::asio::ip::make_address("127.0.0.1"), cell.web->port()));
@@ -196,12 +197,16 @@ void BM_CloudReadJsonRpc(benchmark::State& state) {
     int id = 1;
     bool ok = true;
     for (;;) {
-      const std::string line = Json{{"jsonrpc", "2.0"}, {"id", id++}, {"method", "cloud.read"},
+      const std::string line = Json{{"jsonrpc", "2.0"},
+                                    {"id", id++},
+                                    {"method", "cloud.read"},
                                     {"params", {{"id", cell.cloud_id}, {"offset", offset}, {"length", 524288}}}}
-                                   .dump() + "\n";
+                                   .dump() +
+                               "\n";
       boost::asio::write(socket, boost::asio::buffer(line));
       const std::size_t n = boost::asio::read_until(socket, input, '\n');
-      const std::string reply_text(boost::asio::buffers_begin(input.data()), boost::asio::buffers_begin(input.data()) + n);
+      const std::string reply_text(boost::asio::buffers_begin(input.data()),
+                                   boost::asio::buffers_begin(input.data()) + n);
       input.consume(n);
       const Json reply = Json::parse(reply_text);
       const Json& result = reply.at("result");

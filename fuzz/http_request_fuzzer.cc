@@ -62,7 +62,8 @@ std::string apply_rules(const http::request<http::string_body>& request, std::ui
     std::size_t start = 0;
     while (true) {
       const auto slash = route.file.find('/', start);
-      const std::string segment = route.file.substr(start, slash == std::string::npos ? std::string::npos : slash - start);
+      const std::string segment =
+          route.file.substr(start, slash == std::string::npos ? std::string::npos : slash - start);
       check(!segment.empty() && segment.front() != '.', "no empty, '.' or '..' segment in a served path");
       if (slash == std::string::npos) break;
       start = slash + 1;

@@ -61,7 +61,9 @@ LoadedConfig parse_daemon_config(const Json& document) {
     if (const Json* hosts = web->raw("allowed_hosts")) {
       if (!hosts->is_array()) web->fail("allowed_hosts", "must be an array of host names");
       for (const Json& host : *hosts) {
-        if (!host.is_string() || host.get<std::string>().empty()) web->fail("allowed_hosts", "must hold non-empty strings");
+        if (!host.is_string() || host.get<std::string>().empty()) {
+          web->fail("allowed_hosts", "must hold non-empty strings");
+        }
         config.web.allowed_hosts.push_back(host.get<std::string>());
       }
     }

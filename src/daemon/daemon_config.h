@@ -28,13 +28,13 @@ struct ApiConfig {
 // the config has a "web" object: an HTTP port is one more way in, so it is opened only when asked for. Its
 // WebSocket endpoint takes the limits of "api" (line length, queue, batch, depth, idle timeout).
 struct WebConfig {
-  bool enabled = false;             // true when the config has a "web" object (and its "enabled" is not false)
+  bool enabled = false;  // true when the config has a "web" object (and its "enabled" is not false)
   std::string host = "127.0.0.1";
-  std::uint16_t port = 7451;        // 0 = any free port (server.hello's http_port says which)
+  std::uint16_t port = 7451;               // 0 = any free port (server.hello's http_port says which)
   std::vector<std::string> allowed_hosts;  // more names for Host/Origin (a LAN name when host is 0.0.0.0)
   std::size_t max_header_bytes = 8 * 1024;
   std::size_t max_connections = 64;
-  std::string console_directory;    // empty: the installed console (or the source tree's, run from a build)
+  std::string console_directory;  // empty: the installed console (or the source tree's, run from a build)
 };
 
 // One device: which driver serves it ("none": not configured, "simulated": the in-process fake, or the

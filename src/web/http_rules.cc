@@ -226,7 +226,8 @@ bool etag_matches(std::string_view header, const std::string& etag) {
   std::size_t start = 0;
   while (start <= header.size()) {
     const auto comma = header.find(',', start);
-    std::string_view candidate = trim(header.substr(start, comma == std::string_view::npos ? header.npos : comma - start));
+    std::string_view candidate =
+        trim(header.substr(start, comma == std::string_view::npos ? header.npos : comma - start));
     if (candidate.substr(0, 2) == "W/") candidate.remove_prefix(2);
     if (candidate == etag) return true;
     if (comma == std::string_view::npos) break;

@@ -47,10 +47,10 @@ ByteRange parse_range(std::string_view range_header, std::uint64_t file_bytes);
 // folders can be named however the path is written.
 struct Route {
   enum class Kind { not_found, console_file, three_js_file, cloud, picture, websocket } kind = Kind::not_found;
-  std::string file;            // console_file / three_js_file: path below the folder ("index.html")
-  std::int64_t id = 0;         // cloud: cloud id; picture: job id
-  std::string extension;       // cloud: "ply" etc. ("" when the path has none)
-  std::string picture_name;    // picture: "report", "stripe", "preview", …
+  std::string file;          // console_file / three_js_file: path below the folder ("index.html")
+  std::int64_t id = 0;       // cloud: cloud id; picture: job id
+  std::string extension;     // cloud: "ply" etc. ("" when the path has none)
+  std::string picture_name;  // picture: "report", "stripe", "preview", …
 };
 Route parse_route(std::string_view target);
 

@@ -11,9 +11,10 @@
 #include <deque>
 #include <functional>
 #include <optional>
-#include <utility>
 #include <unordered_map>
+#include <utility>
 
+#include <spdlog/spdlog.h>
 #include <boost/asio/ip/tcp.hpp>
 #include <boost/asio/post.hpp>
 #include <boost/asio/steady_timer.hpp>
@@ -21,7 +22,6 @@
 #include <boost/beast/core.hpp>
 #include <boost/beast/http.hpp>
 #include <boost/beast/websocket.hpp>
-#include <spdlog/spdlog.h>
 
 #include "web/http_rules.h"
 
@@ -245,7 +245,10 @@ using ServerImpl = WebServer::Impl;
 class WebSocketSession : public Session {
  public:
   WebSocketSession(beast::tcp_stream stream, std::uint64_t id, std::weak_ptr<ServerImpl> server, std::string peer)
-      : ws_(std::move(stream)), id_(id), server_(std::move(server)), peer_(std::move(peer)),
+      : ws_(std::move(stream)),
+        id_(id),
+        server_(std::move(server)),
+        peer_(std::move(peer)),
         idle_timer_(ws_.get_executor()) {}
 
   void start(http::request<http::string_body> request) {
@@ -363,15 +366,13 @@ class WebSocketSession : public Session {
     api::LineLimits limits;
     limits.max_depth = server->options.max_json_depth;
     limits.max_batch_entries = server->options.max_batch_entries;
-    limits.max_reply_bytes = server->options.max_queued_bytes > queued_bytes_
-                                 ? server->options.max_queued_bytes - queued_bytes_ - 1
-                                 : 0;
+    limits.max_reply_bytes =
+        server->options.max_queued_bytes > queued_bytes_ ? server->options.max_queued_bytes - queued_bytes_ - 1 : 0;
     boost::asio::post(server->workers, [self = self(), line = std::move(line), context, limits,
                                         &methods = server->methods, &io = server->io]() mutable {
       api::LineReply reply = methods.handle_line(line, context, limits);
-      boost::asio::post(io, [self = std::move(self), reply = std::move(reply)]() mutable {
-        self->line_done(std::move(reply));
-      });
+      boost::asio::post(
+          io, [self = std::move(self), reply = std::move(reply)]() mutable { self->line_done(std::move(reply)); });
     });
   }
 
@@ -448,14 +449,15 @@ class HttpSession : public Session {
   }
 
   void drain() {
-    stream_.async_read_some(boost::asio::buffer(drain_buffer_), [self = self()](const beast::error_code& error, std::size_t n) {
-      self->lingered_bytes_ += n;
-      if (error || self->lingered_bytes_ > (1u << 20)) {
-        self->close();
-        return;
-      }
-      self->drain();
-    });
+    stream_.async_read_some(boost::asio::buffer(drain_buffer_),
+                            [self = self()](const beast::error_code& error, std::size_t n) {
+                              self->lingered_bytes_ += n;
+                              if (error || self->lingered_bytes_ > (1u << 20)) {
+                                self->close();
+                                return;
+                              }
+                              self->drain();
+                            });
   }
 
   void read_request() {
@@ -467,23 +469,24 @@ class HttpSession : public Session {
     // The whole request (not each read) must arrive within the idle timeout: a client dribbling a header
     // byte by byte is closed as one that sends nothing.
     stream_.expires_after(server->options.idle_timeout);
-    http::async_read(stream_, buffer_, *parser_, [self = self()](const beast::error_code& error, std::size_t) {
-      self->on_read(error);
-    });
+    http::async_read(stream_, buffer_, *parser_,
+                     [self = self()](const beast::error_code& error, std::size_t) { self->on_read(error); });
   }
 
   void on_read(const beast::error_code& error) {
     if (closed_) return;
     if (error) {
       if (error == http::error::header_limit) {
-        refuse(http::status::request_header_fields_too_large, "the request's header is longer than web.max_header_bytes");
+        refuse(http::status::request_header_fields_too_large,
+               "the request's header is longer than web.max_header_bytes");
       } else if (error == http::error::body_limit) {
         refuse(http::status::payload_too_large, "the request's body is longer than the limit");
       } else if (error.category() == http::make_error_code(http::error::header_limit).category() &&
                  error != http::error::end_of_stream && error != http::error::partial_message) {
         refuse(http::status::bad_request, "malformed request: " + error.message());
       } else {
-        if (error == beast::error::timeout) spdlog::info("web client {} sent no complete request in time: closed", peer_);
+        if (error == beast::error::timeout)
+          spdlog::info("web client {} sent no complete request in time: closed", peer_);
         close();
       }
       return;
@@ -569,7 +572,8 @@ class HttpSession : public Session {
       return;
     }
     // A cached copy that is still the file: 304, nothing sent (RFC 9110 §13.1.2).
-    if (!resolved.etag.empty() && !if_none_match_header_.empty() && etag_matches(if_none_match_header_, resolved.etag)) {
+    if (!resolved.etag.empty() && !if_none_match_header_.empty() &&
+        etag_matches(if_none_match_header_, resolved.etag)) {
       auto response = std::make_shared<http::response<http::empty_body>>(http::status::not_modified, version_);
       common_fields(*response, resolved);
       response->keep_alive(keep_alive_);
@@ -578,13 +582,14 @@ class HttpSession : public Session {
     }
     ByteRange range;
     // If-Range: the range only while the file is the one the client has part of (a strong match).
-    if (!range_header_.empty() && (if_range_header_.empty() || (!resolved.etag.empty() && if_range_header_ == resolved.etag))) {
+    if (!range_header_.empty() &&
+        (if_range_header_.empty() || (!resolved.etag.empty() && if_range_header_ == resolved.etag))) {
       range = parse_range(range_header_, resolved.size_bytes);
     }
     if (range.kind == ByteRange::Kind::unsatisfiable) {
-      auto response = text_response(http::status::range_not_satisfiable,
-                                    "the range '" + range_header_ + "' is outside the file's " +
-                                        std::to_string(resolved.size_bytes) + " bytes");
+      auto response = text_response(
+          http::status::range_not_satisfiable,
+          "the range '" + range_header_ + "' is outside the file's " + std::to_string(resolved.size_bytes) + " bytes");
       response->set(http::field::content_range, "bytes */" + std::to_string(resolved.size_bytes));
       write(response);
       return;
@@ -687,13 +692,14 @@ class HttpSession : public Session {
       return;
     }
     if (sent < 0 && (error == EAGAIN || error == EWOULDBLOCK)) {
-      stream_.socket().async_wait(tcp::socket::wait_write, [self = self()](const boost::system::error_code& wait_error) {
-        if (wait_error) {
-          self->close();
-          return;
-        }
-        self->send_file_part();
-      });
+      stream_.socket().async_wait(tcp::socket::wait_write,
+                                  [self = self()](const boost::system::error_code& wait_error) {
+                                    if (wait_error) {
+                                      self->close();
+                                      return;
+                                    }
+                                    self->send_file_part();
+                                  });
       return;
     }
     if (sent < 0 && error == EINTR) {

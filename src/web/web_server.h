@@ -31,20 +31,20 @@ struct WebOptions {
   // Names besides localhost, 127.0.0.1, [::1] and `host` by which clients may reach the server (the Host
   // and Origin they send): a cell PC's LAN name when it listens on 0.0.0.0.
   std::vector<std::string> allowed_hosts;
-  std::filesystem::path state_directory;     // clouds and pictures: their records' paths are relative to it
-  std::filesystem::path console_directory;   // index.html, console.js, console.css
+  std::filesystem::path state_directory;    // clouds and pictures: their records' paths are relative to it
+  std::filesystem::path console_directory;  // index.html, console.js, console.css
   std::filesystem::path three_js_directory = "/usr/share/javascript/three";  // Debian's libjs-three
-  std::size_t max_header_bytes = 8 * 1024;   // request line and header fields
-  std::size_t max_body_bytes = 64 * 1024;    // a request body (no route takes one; bounded all the same)
-  std::size_t max_message_bytes = 1 << 20;   // one WebSocket message (api.max_line_bytes)
-  std::size_t max_queued_bytes = 16 << 20;   // replies and notifications waiting for a WebSocket client
-  std::size_t max_batch_entries = 100;       // as api.max_batch_entries
-  int max_json_depth = 64;                   // as api.max_json_depth
+  std::size_t max_header_bytes = 8 * 1024;                                   // request line and header fields
+  std::size_t max_body_bytes = 64 * 1024;   // a request body (no route takes one; bounded all the same)
+  std::size_t max_message_bytes = 1 << 20;  // one WebSocket message (api.max_line_bytes)
+  std::size_t max_queued_bytes = 16 << 20;  // replies and notifications waiting for a WebSocket client
+  std::size_t max_batch_entries = 100;      // as api.max_batch_entries
+  int max_json_depth = 64;                  // as api.max_json_depth
   std::size_t max_connections = 64;
   std::chrono::milliseconds idle_timeout{std::chrono::seconds(60)};
-  unsigned worker_threads = 2;               // lookups, file opening, sendfile, WebSocket JSON-RPC lines
+  unsigned worker_threads = 2;                   // lookups, file opening, sendfile, WebSocket JSON-RPC lines
   api::Json hello_params = api::Json::object();  // server.hello's fields (as the TCP API's)
-  std::string Check() const;                 // empty when valid, else what is wrong
+  std::string Check() const;                     // empty when valid, else what is wrong
 };
 
 class WebServer {

@@ -8,6 +8,7 @@
 #include <random>
 #include <thread>
 
+#include <gtest/gtest.h>
 #include <boost/asio/connect.hpp>
 #include <boost/asio/io_context.hpp>
 #include <boost/asio/ip/tcp.hpp>
@@ -17,7 +18,6 @@
 #include <boost/beast/core.hpp>
 #include <boost/beast/http.hpp>
 #include <boost/beast/websocket.hpp>
-#include <gtest/gtest.h>
 
 #include "base/crc32.h"
 
@@ -43,9 +43,8 @@ std::string random_bytes(std::size_t n, unsigned seed) {
 class WebServerTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    directory_ = fs::temp_directory_path() /
-                 ("scancell-web-test-" + std::to_string(::getpid()) + "-" +
-                  ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    directory_ = fs::temp_directory_path() / ("scancell-web-test-" + std::to_string(::getpid()) + "-" +
+                                              ::testing::UnitTest::GetInstance()->current_test_info()->name());
     fs::remove_all(directory_);
     fs::create_directories(directory_ / "clouds");
     fs::create_directories(directory_ / "reports");
@@ -58,12 +57,16 @@ class WebServerTest : public ::testing::Test {
 
     methods_.set_token(kToken);
     methods_.add("server.ping", [](const Json&, const api::CallContext&) { return Json{{"pong", true}}; });
-    methods_.add("job.cancel", [](const Json&, const api::CallContext&) { return Json{{"cancel_requested", true}}; },
+    methods_.add("job.cancel",
+                 [](const Json&, const api::CallContext&) {
+                   return Json{{"cancel_requested", true}};
+                 },
                  {.requires_token = true});
     methods_.add("cloud.info", [this](const Json& params, const api::CallContext&) {
       const auto id = params.at("id").get<std::int64_t>();
       if (id == 1) {
-        return Json{{"id", 1}, {"path", "clouds/cloud-1.ply"}, {"format", "ply"}, {"complete", true}, {"crc32", cloud_crc_}};
+        return Json{
+            {"id", 1}, {"path", "clouds/cloud-1.ply"}, {"format", "ply"}, {"complete", true}, {"crc32", cloud_crc_}};
       }
       if (id == 2) return Json{{"id", 2}, {"path", "clouds/cloud-1.ply"}, {"format", "ply"}, {"complete", false}};
       throw api::RpcError(api::error_code::kNotFound, "no cloud " + std::to_string(id));
@@ -277,7 +280,8 @@ TEST_F(WebServerTest, AnOversizedBodyIs413AndGarbageIs400) {
   start(options);
   {
     tcp::socket socket = connect();
-    const std::string request = "GET / HTTP/1.1\r\nHost: " + host() + "\r\nContent-Length: 5000\r\n\r\n" + std::string(5000, 'b');
+    const std::string request =
+        "GET / HTTP/1.1\r\nHost: " + host() + "\r\nContent-Length: 5000\r\n\r\n" + std::string(5000, 'b');
     boost::asio::write(socket, boost::asio::buffer(request));
     const std::string reply = read_to_close(socket);
     EXPECT_EQ(reply.rfind("HTTP/1.1 413", 0), 0u) << reply.substr(0, 200);
@@ -416,7 +420,8 @@ TEST_F(WebServerTest, AWebSocketMessageOverTheLimitClosesTheConnection) {
   start(options);
   WebSocketClient client(client_io_, port_, "http://localhost:" + std::to_string(port_));
   client.read();  // hello
-  client.send({{"jsonrpc", "2.0"}, {"id", 1}, {"method", "server.ping"}, {"params", {{"pad", std::string(8000, 'x')}}}});
+  client.send(
+      {{"jsonrpc", "2.0"}, {"id", 1}, {"method", "server.ping"}, {"params", {{"pad", std::string(8000, 'x')}}}});
   beast::flat_buffer buffer;
   boost::system::error_code error;
   client.stream().read(buffer, error);
