@@ -1,6 +1,5 @@
 #include "api/cell_methods.h"
 
-
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -31,12 +30,13 @@ decltype(auto) checked(Read read) {
 
 class Params {
  public:
-  Params(const Json& params, std::set<std::string> allowed) : reader_(checked([&] {
-      allowed.insert("token");
-      base::SettingsReader reader(params);
-      reader.allow_only(allowed);
-      return reader;
-    })) {}
+  Params(const Json& params, std::set<std::string> allowed)
+      : reader_(checked([&] {
+          allowed.insert("token");
+          base::SettingsReader reader(params);
+          reader.allow_only(allowed);
+          return reader;
+        })) {}
 
   std::int64_t id(const char* key = "id") const {
     return checked([&] { return base::read_integer(reader_.required(key), key, jobs::limits::kId); });
@@ -79,8 +79,8 @@ class Params {
   mutable base::SettingsReader reader_;
 };
 
-const std::set<std::string> kJobStates = {"queued",    "running",   "waiting_for_operator", "succeeded",
-                                          "failed",    "cancelled", "interrupted"};
+const std::set<std::string> kJobStates = {"queued", "running",   "waiting_for_operator", "succeeded",
+                                          "failed", "cancelled", "interrupted"};
 const std::set<std::string> kCalibrationKinds = {"scanner", "tcp", "turntable", "time_offset"};
 
 // Maps the jobs layer's exceptions to the API's error codes.
@@ -159,8 +159,8 @@ std::string base64_encode(const std::string& data) {
   out.reserve((data.size() + 2) / 3 * 4);
   std::size_t i = 0;
   for (; i + 2 < data.size(); i += 3) {
-    const std::uint32_t n = (std::uint32_t(std::uint8_t(data[i])) << 16) | (std::uint32_t(std::uint8_t(data[i + 1])) << 8) |
-                            std::uint8_t(data[i + 2]);
+    const std::uint32_t n = (std::uint32_t(std::uint8_t(data[i])) << 16) |
+                            (std::uint32_t(std::uint8_t(data[i + 1])) << 8) | std::uint8_t(data[i + 2]);
     out += kAlphabet[(n >> 18) & 63];
     out += kAlphabet[(n >> 12) & 63];
     out += kAlphabet[(n >> 6) & 63];
@@ -217,19 +217,22 @@ void register_status_methods(MethodTable& methods, jobs::JobRunner& runner, stor
 
 // job.submit, job.get, job.list, job.cancel, job.resume.
 void register_job_methods(MethodTable& methods, jobs::JobRunner& runner, store::CellStore& store) {
-  methods.add("job.submit", [&runner](const Json& params, const CallContext&) {
-    const Params reader(params, {"job"});
-    const Json& job = reader.object("job");
-    if (!job.contains("kind") || !job["kind"].is_string()) {
-      throw RpcError(error_code::kInvalidParams, "job.kind: must be a string naming the job kind");
-    }
-    Json request = job;
-    request.erase("kind");
-    return translate_errors([&] {
-      const std::int64_t id = runner.submit(job["kind"].get<std::string>(), request);
-      return Json{{"id", id}};
-    });
-  }, kNeedsToken);
+  methods.add(
+      "job.submit",
+      [&runner](const Json& params, const CallContext&) {
+        const Params reader(params, {"job"});
+        const Json& job = reader.object("job");
+        if (!job.contains("kind") || !job["kind"].is_string()) {
+          throw RpcError(error_code::kInvalidParams, "job.kind: must be a string naming the job kind");
+        }
+        Json request = job;
+        request.erase("kind");
+        return translate_errors([&] {
+          const std::int64_t id = runner.submit(job["kind"].get<std::string>(), request);
+          return Json{{"id", id}};
+        });
+      },
+      kNeedsToken);
 
   methods.add("job.get", [&store](const Json& params, const CallContext&) {
     const std::int64_t id = Params(params, {"id"}).id();
@@ -254,21 +257,27 @@ void register_job_methods(MethodTable& methods, jobs::JobRunner& runner, store::
     return Json{{"jobs", jobs}};
   });
 
-  methods.add("job.cancel", [&runner](const Json& params, const CallContext&) {
-    const std::int64_t id = Params(params, {"id"}).id();
-    return translate_errors([&] {
-      runner.cancel(id);
-      return Json{{"id", id}, {"cancel_requested", true}};
-    });
-  }, kNeedsToken);
+  methods.add(
+      "job.cancel",
+      [&runner](const Json& params, const CallContext&) {
+        const std::int64_t id = Params(params, {"id"}).id();
+        return translate_errors([&] {
+          runner.cancel(id);
+          return Json{{"id", id}, {"cancel_requested", true}};
+        });
+      },
+      kNeedsToken);
 
-  methods.add("job.resume", [&runner](const Json& params, const CallContext&) {
-    const std::int64_t id = Params(params, {"id"}).id();
-    return translate_errors([&] {
-      runner.resume(id);
-      return Json{{"id", id}, {"resumed", true}};
-    });
-  }, kNeedsToken);
+  methods.add(
+      "job.resume",
+      [&runner](const Json& params, const CallContext&) {
+        const std::int64_t id = Params(params, {"id"}).id();
+        return translate_errors([&] {
+          runner.resume(id);
+          return Json{{"id", id}, {"resumed", true}};
+        });
+      },
+      kNeedsToken);
 }
 
 // calibration.list, calibration.get, calibration.activate.
@@ -290,15 +299,18 @@ void register_calibration_methods(MethodTable& methods, store::CellStore& store)
     return store::to_json(*calibration);
   });
 
-  methods.add("calibration.activate", [&store](const Json& params, const CallContext&) {
-    const std::int64_t id = Params(params, {"id"}).id();
-    try {
-      store.activate_calibration(id);
-    } catch (const std::out_of_range&) {
-      throw RpcError(error_code::kNotFound, "no calibration " + std::to_string(id));
-    }
-    return store::to_json(*store.calibration(id), false);
-  }, kNeedsToken);
+  methods.add(
+      "calibration.activate",
+      [&store](const Json& params, const CallContext&) {
+        const std::int64_t id = Params(params, {"id"}).id();
+        try {
+          store.activate_calibration(id);
+        } catch (const std::out_of_range&) {
+          throw RpcError(error_code::kNotFound, "no calibration " + std::to_string(id));
+        }
+        return store::to_json(*store.calibration(id), false);
+      },
+      kNeedsToken);
 }
 
 // cloud.list, cloud.info, cloud.read, cloud.export, picture.list, picture.read: the files jobs made.
@@ -325,14 +337,16 @@ void register_file_methods(MethodTable& methods, store::CellStore& store) {
     const store::CloudRecord cloud = find_cloud(store, reader.id());
     const std::int64_t offset = reader.integer("offset", 0, 0, std::numeric_limits<std::int64_t>::max());
     const std::int64_t length = reader.integer("length", kMaxCloudChunkBytes, 1, kMaxCloudChunkBytes);
-    Json chunk = read_file_chunk(store.state_directory() / cloud.path, offset, length, "cloud " + std::to_string(cloud.id));
+    Json chunk =
+        read_file_chunk(store.state_directory() / cloud.path, offset, length, "cloud " + std::to_string(cloud.id));
     chunk["id"] = cloud.id;
     return chunk;
   });
 
   methods.add("picture.list", [&store](const Json& params, const CallContext&) {
     const std::int64_t job_id = Params(params, {"job_id"}).id("job_id");
-    return Json{{"job_id", job_id}, {"pictures", job_pictures(store, job_id)}, {"max_chunk_bytes", kMaxCloudChunkBytes}};
+    return Json{
+        {"job_id", job_id}, {"pictures", job_pictures(store, job_id)}, {"max_chunk_bytes", kMaxCloudChunkBytes}};
   });
 
   methods.add("picture.read", [&store](const Json& params, const CallContext&) {
@@ -362,24 +376,30 @@ void register_file_methods(MethodTable& methods, store::CellStore& store) {
                                               (names.empty() ? " (it has none)" : " (it has: " + names + ")"));
   });
 
-  methods.add("cloud.export", [&store](const Json& params, const CallContext&) {
-    const Params reader(params, {"id", "path", "overwrite"});
-    const store::CloudRecord cloud = find_cloud(store, reader.id());
-    const fs::path target = reader.string("path");
-    if (target.empty() || !target.is_absolute()) {
-      throw RpcError(error_code::kInvalidParams, "path: must be an absolute path on the daemon's host");
-    }
-    if (!fs::is_directory(target.parent_path())) {
-      throw RpcError(error_code::kInvalidParams, "path: the folder " + target.parent_path().string() + " does not exist");
-    }
-    if (fs::exists(target) && !reader.boolean("overwrite", false)) {
-      throw RpcError(error_code::kInvalidParams, "path: " + target.string() + " exists (pass overwrite: true to replace it)");
-    }
-    std::error_code error;
-    fs::copy_file(store.state_directory() / cloud.path, target, fs::copy_options::overwrite_existing, error);
-    if (error) throw RpcError(error_code::kInternalError, "cannot write " + target.string() + ": " + error.message());
-    return Json{{"id", cloud.id}, {"path", target.string()}, {"bytes", fs::file_size(target)}};
-  }, kNeedsToken);
+  methods.add(
+      "cloud.export",
+      [&store](const Json& params, const CallContext&) {
+        const Params reader(params, {"id", "path", "overwrite"});
+        const store::CloudRecord cloud = find_cloud(store, reader.id());
+        const fs::path target = reader.string("path");
+        if (target.empty() || !target.is_absolute()) {
+          throw RpcError(error_code::kInvalidParams, "path: must be an absolute path on the daemon's host");
+        }
+        if (!fs::is_directory(target.parent_path())) {
+          throw RpcError(error_code::kInvalidParams,
+                         "path: the folder " + target.parent_path().string() + " does not exist");
+        }
+        if (fs::exists(target) && !reader.boolean("overwrite", false)) {
+          throw RpcError(error_code::kInvalidParams,
+                         "path: " + target.string() + " exists (pass overwrite: true to replace it)");
+        }
+        std::error_code error;
+        fs::copy_file(store.state_directory() / cloud.path, target, fs::copy_options::overwrite_existing, error);
+        if (error)
+          throw RpcError(error_code::kInternalError, "cannot write " + target.string() + ": " + error.message());
+        return Json{{"id", cloud.id}, {"path", target.string()}, {"bytes", fs::file_size(target)}};
+      },
+      kNeedsToken);
 }
 
 }  // namespace

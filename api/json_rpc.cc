@@ -79,8 +79,9 @@ std::optional<Json> MethodTable::handle_request(const Json& request, const CallC
     // Every method takes named parameters (PROTOCOL.md): an array is refused here, with the same message
     // for every method, rather than met as a type error inside one.
     if (params.is_array() && !params.empty()) {
-      throw RpcError(error_code::kInvalidParams, "params must be an object of named parameters (by-position "
-                                                 "params are not supported)");
+      throw RpcError(error_code::kInvalidParams,
+                     "params must be an object of named parameters (by-position "
+                     "params are not supported)");
     }
     const Json& named = params.is_array() ? kNoParams : params;
     if (entry->second.options.requires_token) check_token(named);
@@ -147,7 +148,7 @@ std::string make_error_reply(const Json& id, int code, const std::string& messag
 
 std::string make_notification(const std::string& method, const Json& params) {
   return Json{{"jsonrpc", "2.0"}, {"method", method}, {"params", params}}.dump(-1, ' ', false,
-                                                                             Json::error_handler_t::replace);
+                                                                               Json::error_handler_t::replace);
 }
 
 }  // namespace scancell::api

@@ -65,7 +65,7 @@ struct MethodOptions {
 
 // What one line may cost (api/PROTOCOL.md, "Limits"). The line's length is the framer's business.
 struct LineLimits {
-  int max_depth = 64;                 // nesting of objects and arrays, checked while parsing
+  int max_depth = 64;  // nesting of objects and arrays, checked while parsing
   std::size_t max_batch_entries = 100;
   // Reply bytes the client may still queue: a batch stops at the first reply that would pass it, so a
   // batch of cloud.read calls costs at most this much memory however long it is.

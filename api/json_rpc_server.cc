@@ -6,12 +6,12 @@
 #include <unordered_map>
 #include <vector>
 
+#include <spdlog/spdlog.h>
 #include <boost/asio/ip/tcp.hpp>
 #include <boost/asio/post.hpp>
 #include <boost/asio/steady_timer.hpp>
 #include <boost/asio/thread_pool.hpp>
 #include <boost/asio/write.hpp>
-#include <spdlog/spdlog.h>
 
 #include "api/line_framer.h"
 
@@ -66,7 +66,11 @@ struct JsonRpcServer::Impl : std::enable_shared_from_this<JsonRpcServer::Impl> {
 class Connection : public std::enable_shared_from_this<Connection> {
  public:
   Connection(tcp::socket socket, std::uint64_t id, std::weak_ptr<JsonRpcServer::Impl> server, std::size_t max_line)
-      : socket_(std::move(socket)), id_(id), server_(std::move(server)), framer_(max_line), idle_timer_(socket_.get_executor()) {
+      : socket_(std::move(socket)),
+        id_(id),
+        server_(std::move(server)),
+        framer_(max_line),
+        idle_timer_(socket_.get_executor()) {
     boost::system::error_code ignored;
     const auto endpoint = socket_.remote_endpoint(ignored);
     peer_ = endpoint.address().to_string() + ":" + std::to_string(endpoint.port());
@@ -176,9 +180,8 @@ class Connection : public std::enable_shared_from_this<Connection> {
       LineReply reply = methods.handle_line(line, context, limits);
       line.clear();
       line.shrink_to_fit();
-      boost::asio::post(io, [self = std::move(self), reply = std::move(reply)]() mutable {
-        self->line_done(std::move(reply));
-      });
+      boost::asio::post(
+          io, [self = std::move(self), reply = std::move(reply)]() mutable { self->line_done(std::move(reply)); });
     });
   }
 
@@ -231,8 +234,7 @@ void JsonRpcServer::Impl::accept() {
     } else if (self->connections.size() >= self->options.max_clients) {
       spdlog::warn("refusing a client: {} clients already connected (api.max_clients)", self->connections.size());
       boost::system::error_code ignored;
-      const std::string refusal =
-          make_error_reply(nullptr, error_code::kBusy, "too many clients connected") + "\n";
+      const std::string refusal = make_error_reply(nullptr, error_code::kBusy, "too many clients connected") + "\n";
       socket.non_blocking(true, ignored);
       socket.write_some(boost::asio::buffer(refusal), ignored);
       socket.close(ignored);

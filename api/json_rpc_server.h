@@ -28,9 +28,9 @@ struct ServerOptions {
   std::size_t max_batch_entries = 100;
   int max_json_depth = 64;
   std::chrono::milliseconds idle_timeout{std::chrono::seconds(60)};
-  unsigned worker_threads = 4;  // the pool that parses lines and runs methods (a cloud.export may hold one)
+  unsigned worker_threads = 4;         // the pool that parses lines and runs methods (a cloud.export may hold one)
   Json hello_params = Json::object();  // extra fields for server.hello
-  std::string Check() const;            // empty when valid, else what is wrong
+  std::string Check() const;           // empty when valid, else what is wrong
 };
 
 class JsonRpcServer {

@@ -7,7 +7,8 @@
 // namespace of its own (GigE Vision's port 3956; needs root, else the runs are skipped).
 //
 // Per requested rate and GVSP packet size (0: what the driver negotiates, 1400 bytes here, as the daemon's
-// default config; 8192: jumbo packets, fine on loopback and on a jumbo-frame NIC), one run of kStreamSeconds (Iterations(1): this measures a rate, not a loop):
+// default config; 8192: jumbo packets, fine on loopback and on a jumbo-frame NIC), one run of kStreamSeconds
+// (Iterations(1): this measures a rate, not a loop):
 //   pipeline:0   the camera and the driver only, frames discarded — the baseline: what the simulator's
 //                rendering and the transport cost by themselves
 //   pipeline:1   the same stream into the pipeline and the PLY writer, as a scan job does
@@ -161,10 +162,9 @@ void BM_ContinuousScanFromSimulatedCamera(benchmark::State& state) {
     cpu_s += process_cpu_s() - cpu_before_s;
     writer.finish();
     const auto after = r.camera->statistics();
-    lost += static_cast<double>((after.frames_lost - before.frames_lost) +
-                                (after.frames_incomplete - before.frames_incomplete) +
-                                (after.frames_dropped - before.frames_dropped) +
-                                (after.buffer_underruns - before.buffer_underruns));
+    lost += static_cast<double>(
+        (after.frames_lost - before.frames_lost) + (after.frames_incomplete - before.frames_incomplete) +
+        (after.frames_dropped - before.frames_dropped) + (after.buffer_underruns - before.buffer_underruns));
   }
   std::error_code ignored;
   std::filesystem::remove_all(directory, ignored);

@@ -13,8 +13,8 @@ using namespace scancell::geometry;
 std::vector<TimedPose> make_stream(int samples) {
   std::vector<TimedPose> stream;
   for (int i = 0; i < samples; ++i) {
-    stream.push_back({0.004 * i, make_isometry(Matrix3(Eigen::AngleAxisd(1e-4 * i, Vector3::UnitZ())),
-                                               Vector3(0.4 * i, 0, 1000))});
+    stream.push_back(
+        {0.004 * i, make_isometry(Matrix3(Eigen::AngleAxisd(1e-4 * i, Vector3::UnitZ())), Vector3(0.4 * i, 0, 1000))});
   }
   return stream;
 }

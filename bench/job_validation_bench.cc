@@ -46,7 +46,8 @@ Json explicit_passes(std::size_t count) {
   const Json start = {{"x", 1100.0}, {"y", -300.0}, {"z", 1000.0}, {"qw", 0.0}, {"qx", 0.0}, {"qy", 1.0}, {"qz", 0.0}};
   Json end = start;
   end["y"] = 300.0;
-  return Json(std::vector<Json>(count, Json{{"table_angle_deg", 0.0}, {"start", start}, {"end", end}, {"speed_mm_s", 250}}));
+  return Json(
+      std::vector<Json>(count, Json{{"table_angle_deg", 0.0}, {"start", start}, {"end", end}, {"speed_mm_s", 250}}));
 }
 
 // The most expensive accepted request of each kind (every list at its cap, the costliest options).
@@ -58,14 +59,19 @@ Json largest(const std::string& kind) {
   if (kind == "validate") return {{"angles_deg", list(36, -350.0, 20.0)}, {"speed_mm_s", 250}};
   // A box planned at as many angles as the pass cap lets through, no yaw given (the planner tries two).
   if (kind == "scan_box") {
-    return {{"box", kMouldBox}, {"table_angles_deg", list(6, 0.0, 60.0)}, {"speed_mm_s", 250},
-            {"profile_spacing_mm", 0.25}, {"run_in_mm", 200}};
+    return {{"box", kMouldBox},
+            {"table_angles_deg", list(6, 0.0, 60.0)},
+            {"speed_mm_s", 250},
+            {"profile_spacing_mm", 0.25},
+            {"run_in_mm", 200}};
   }
   // A box as wide as the length cap lets through at one angle: fewer passes, each metres long (the planner
   // trims each to the arm's reach by sampling it).
   if (kind == "scan_box_wide") {
     return {{"box", {{"min_table_mm", {-430.0, -430.0, 0.0}}, {"max_table_mm", {430.0, 430.0, 24.0}}}},
-            {"table_angles_deg", {0}}, {"run_in_mm", 200}, {"profile_spacing_mm", 2.0}};
+            {"table_angles_deg", {0}},
+            {"run_in_mm", 200},
+            {"profile_spacing_mm", 2.0}};
   }
   if (kind == "scan_passes") return {{"passes", explicit_passes(200)}, {"label", std::string(200, 'x')}};
   return {{"scan_job_id", cell().scan_job}};  // reprocess
@@ -91,20 +97,21 @@ void run(benchmark::State& state, const std::string& name, const Json& request) 
   for (auto _ : state) kind.validate(request);
 }
 
-const char* const kKinds[] = {"calibrate_scanner", "calibrate_tcp", "calibrate_turntable", "calibrate_time_offset",
-                              "validate", "scan_box", "scan_box_wide", "scan_passes", "reprocess"};
+const char* const kKinds[] = {"calibrate_scanner",     "calibrate_tcp", "calibrate_turntable",
+                              "calibrate_time_offset", "validate",      "scan_box",
+                              "scan_box_wide",         "scan_passes",   "reprocess"};
 
 }  // namespace
 
 int main(int argc, char** argv) {
   for (const char* name : kKinds) {
     const std::string kind = name;
-    benchmark::RegisterBenchmark((std::string("BM_ValidateLargest/") + kind).c_str(),
-                                 [kind](benchmark::State& state) { run(state, kind, largest(kind)); })
-        ->Unit(benchmark::kMillisecond);
-    benchmark::RegisterBenchmark((std::string("BM_ValidateDefault/") + kind).c_str(),
-                                 [kind](benchmark::State& state) { run(state, kind, smallest(kind)); })
-        ->Unit(benchmark::kMillisecond);
+    benchmark::RegisterBenchmark((std::string("BM_ValidateLargest/") + kind).c_str(), [kind](benchmark::State& state) {
+      run(state, kind, largest(kind));
+    })->Unit(benchmark::kMillisecond);
+    benchmark::RegisterBenchmark((std::string("BM_ValidateDefault/") + kind).c_str(), [kind](benchmark::State& state) {
+      run(state, kind, smallest(kind));
+    })->Unit(benchmark::kMillisecond);
   }
   benchmark::Initialize(&argc, argv);
   if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;

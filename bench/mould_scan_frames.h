@@ -25,13 +25,13 @@ namespace scancell::bench {
 struct MouldScanFrames {
   int width_px = 0;
   int height_px = 0;
-  std::vector<std::vector<std::uint8_t>> pixels;       // one Mono8 frame each, rows packed
-  std::vector<geometry::Isometry3> base_from_flange;    // the true pose at each frame's mid-exposure
-  std::vector<double> mid_exposure_time_s;              // world time
-  std::vector<std::size_t> stripe_rows;                 // rows the renderer drew the stripe on, per frame
-  std::unique_ptr<optics::CameraModel> camera;          // the simulator's true camera
+  std::vector<std::vector<std::uint8_t>> pixels;      // one Mono8 frame each, rows packed
+  std::vector<geometry::Isometry3> base_from_flange;  // the true pose at each frame's mid-exposure
+  std::vector<double> mid_exposure_time_s;            // world time
+  std::vector<std::size_t> stripe_rows;               // rows the renderer drew the stripe on, per frame
+  std::unique_ptr<optics::CameraModel> camera;        // the simulator's true camera
   optics::LaserPlane laser_plane;
-  scan::CellCalibration calibration;                    // true flange_from_scanner and base_from_table
+  scan::CellCalibration calibration;  // true flange_from_scanner and base_from_table
 
   std::size_t bytes() const;
   double mean_stripe_rows() const;

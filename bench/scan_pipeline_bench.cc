@@ -104,8 +104,8 @@ void BM_ExtractTriangulateChain(benchmark::State& state) {
   for (auto _ : state) {
     const std::size_t k = i++ % f.frame_count();
     extractor.extract(view_of(f, k), stripe);
-    const auto output_from_scanner = scancell::scan::output_from_scanner(
-        f.calibration, f.base_from_flange[k], 0.0, scancell::scan::OutputFrame::kBaseAtZero);
+    const auto output_from_scanner = scancell::scan::output_from_scanner(f.calibration, f.base_from_flange[k], 0.0,
+                                                                         scancell::scan::OutputFrame::kBaseAtZero);
     points_mm.clear();
     for (const auto& point : stripe) {
       if (!point.valid) continue;

@@ -29,9 +29,11 @@ Eigen::Vector3d field_centre(const scancell::optics::CameraModel& camera, const 
 
 struct SphereRig {
   SphereRig()
-      : camera(scancell::optics::reference_dlt_camera()), plane(scancell::optics::reference_laser_plane()),
+      : camera(scancell::optics::reference_dlt_camera()),
+        plane(scancell::optics::reference_laser_plane()),
         sphere(field_centre(camera, plane) + 0.4 * 15.38 * plane.normal + Eigen::Vector3d(0, 0, -12.0), 15.38),
-        renderer(camera, plane, SceneConfig().laser_origin(), StripeOptions{}), image(kWidth * kHeight) {
+        renderer(camera, plane, SceneConfig().laser_origin(), StripeOptions{}),
+        image(kWidth * kHeight) {
     scene.push_back(PlacedShape{&sphere});
   }
   scancell::optics::DltCameraModel camera;
@@ -50,7 +52,8 @@ void BM_RenderSphereStripe(benchmark::State& state) {
     benchmark::DoNotOptimize(rig.image.data());
   }
   state.counters["stripe_rows"] = static_cast<double>(points);
-  state.counters["frames_per_s"] = benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
+  state.counters["frames_per_s"] =
+      benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
 }
 BENCHMARK(BM_RenderSphereStripe)->Unit(benchmark::kMillisecond);
 
@@ -63,7 +66,8 @@ void BM_RenderCellFrame(benchmark::State& state) {
     if (world.scene().objects[i].name == "mould") mould = i;
   }
   const auto& surface = world.scene().objects[mould].surface;
-  const Eigen::Vector3d on_mould = world.base_from_object(mould, 0.0) * Eigen::Vector3d(-100, 20, surface.height(-100, 20));
+  const Eigen::Vector3d on_mould =
+      world.base_from_object(mould, 0.0) * Eigen::Vector3d(-100, 20, surface.height(-100, 20));
   const auto joints = world.joints_to_look_at(on_mould, 0.0, 0.0, 0.0);
   if (joints) {
     world.robot().start_joint(*joints, 100, 1, 0.0);
@@ -77,7 +81,8 @@ void BM_RenderCellFrame(benchmark::State& state) {
   }
   state.counters["stripe_rows"] = static_cast<double>(points);
   state.counters["reachable"] = joints ? 1 : 0;
-  state.counters["frames_per_s"] = benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
+  state.counters["frames_per_s"] =
+      benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
 }
 BENCHMARK(BM_RenderCellFrame)->Unit(benchmark::kMillisecond);
 
@@ -88,7 +93,8 @@ void BM_BaselineFrameCopy(benchmark::State& state) {
     benchmark::DoNotOptimize(image.data());
     benchmark::ClobberMemory();
   }
-  state.counters["frames_per_s"] = benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
+  state.counters["frames_per_s"] =
+      benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
 }
 BENCHMARK(BM_BaselineFrameCopy)->Unit(benchmark::kMillisecond);
 
@@ -97,18 +103,22 @@ void BM_BaselinePerPixelRayCast(benchmark::State& state) {
   // The rays are precomputed (undistortion is not part of the per-frame cost in either renderer).
   std::vector<Eigen::Vector3d> directions(kWidth * kHeight);
   for (int v = 0; v < kHeight; ++v) {
-    for (int u = 0; u < kWidth; ++u) directions[v * kWidth + u] = rig.camera.ray_from_pixel(Eigen::Vector2d(u, v)).direction;
+    for (int u = 0; u < kWidth; ++u)
+      directions[v * kWidth + u] = rig.camera.ray_from_pixel(Eigen::Vector2d(u, v)).direction;
   }
   const Eigen::Vector3d origin = rig.camera.camera_centre_scanner_mm();
   const double half_width_mm = 0.05;
   for (auto _ : state) {
     for (int i = 0; i < kWidth * kHeight; ++i) {
       const auto hit = rig.sphere.intersect(ShapeRay{origin, directions[i]}, 1e-4, 1e5);
-      rig.image[i] = hit && std::abs(rig.plane.signed_distance_mm(origin + hit->distance * directions[i])) < half_width_mm ? 200 : 4;
+      rig.image[i] =
+          hit && std::abs(rig.plane.signed_distance_mm(origin + hit->distance * directions[i])) < half_width_mm ? 200
+                                                                                                                : 4;
     }
     benchmark::DoNotOptimize(rig.image.data());
   }
-  state.counters["frames_per_s"] = benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
+  state.counters["frames_per_s"] =
+      benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
 }
 BENCHMARK(BM_BaselinePerPixelRayCast)->Unit(benchmark::kMillisecond);
 

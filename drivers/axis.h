@@ -19,11 +19,11 @@ struct AxisStatus {
   bool fault = false;
   bool enabled = false;
   bool running = false;
-  bool done = false;   // in position
+  bool done = false;  // in position
   bool homed = false;
-  int alarm_code = 0;          // the drive's alarm code, 0 when none
-  std::string alarm_text;      // the alarm's meaning from the profile ("over-current"), empty when none
-  double position = 0.0;       // feedback, in the axis' unit (deg or mm) from the axis' zero
+  int alarm_code = 0;      // the drive's alarm code, 0 when none
+  std::string alarm_text;  // the alarm's meaning from the profile ("over-current"), empty when none
+  double position = 0.0;   // feedback, in the axis' unit (deg or mm) from the axis' zero
 };
 
 struct AxisMoveResult {

@@ -7,9 +7,12 @@ namespace scancell::drivers {
 
 const char* pixel_format_name(PixelFormat format) {
   switch (format) {
-    case PixelFormat::mono8: return "Mono8";
-    case PixelFormat::mono12: return "Mono12";
-    case PixelFormat::mono16: return "Mono16";
+    case PixelFormat::mono8:
+      return "Mono8";
+    case PixelFormat::mono12:
+      return "Mono12";
+    case PixelFormat::mono16:
+      return "Mono16";
   }
   return "unknown";
 }

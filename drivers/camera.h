@@ -34,8 +34,8 @@ struct CameraSettings {
   double gain = 0.0;  // the camera's Gain (dB for SFNC cameras, raw units for those with GainRaw only)
   double frame_rate_hz = 0.0;
   TriggerMode trigger_mode = TriggerMode::free_run;
-  int packet_size_bytes = 0;  // GevSCPSPacketSize
-  int packet_delay_ticks = 0; // GevSCPD, inter-packet delay in the camera's timestamp ticks
+  int packet_size_bytes = 0;   // GevSCPSPacketSize
+  int packet_delay_ticks = 0;  // GevSCPD, inter-packet delay in the camera's timestamp ticks
 
   // Throws std::invalid_argument naming the field that is out of range.
   void Check() const;

@@ -21,7 +21,10 @@ bool is_late_frame(std::uint64_t previous, std::uint64_t current) {
 }
 
 CameraFramePath::CameraFramePath(std::string camera_name, CameraFramePathOptions options)
-    : camera_name_(std::move(camera_name)), options_(options), clock_(options.clock), last_frame_at_(HostClock::now()) {}
+    : camera_name_(std::move(camera_name)),
+      options_(options),
+      clock_(options.clock),
+      last_frame_at_(HostClock::now()) {}
 
 void CameraFramePath::set_connected(bool connected) {
   {

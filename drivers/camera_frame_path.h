@@ -27,8 +27,8 @@ enum class TimestampMark {
 
 // One frame as the transport received it: a view of its pixels, valid during deliver().
 struct ReceivedFrame {
-  bool complete = true;          // every packet came (false: counted incomplete, dropped)
-  std::uint64_t raw_frame_id = 0;  // as the camera numbered it; 0 = no leader came (GVSP ids start at 1)
+  bool complete = true;                     // every packet came (false: counted incomplete, dropped)
+  std::uint64_t raw_frame_id = 0;           // as the camera numbered it; 0 = no leader came (GVSP ids start at 1)
   std::optional<PixelFormat> pixel_format;  // nullopt: a format no driver reads
   int width = 0;
   int height = 0;

@@ -6,14 +6,22 @@ namespace scancell::drivers {
 
 const char* device_error_kind_name(DeviceErrorKind kind) {
   switch (kind) {
-    case DeviceErrorKind::timeout: return "timeout";
-    case DeviceErrorKind::link_lost: return "link_lost";
-    case DeviceErrorKind::refused: return "refused";
-    case DeviceErrorKind::alarm: return "alarm";
-    case DeviceErrorKind::motion_failed: return "motion_failed";
-    case DeviceErrorKind::protocol: return "protocol";
-    case DeviceErrorKind::not_connected: return "not_connected";
-    case DeviceErrorKind::configuration: return "configuration";
+    case DeviceErrorKind::timeout:
+      return "timeout";
+    case DeviceErrorKind::link_lost:
+      return "link_lost";
+    case DeviceErrorKind::refused:
+      return "refused";
+    case DeviceErrorKind::alarm:
+      return "alarm";
+    case DeviceErrorKind::motion_failed:
+      return "motion_failed";
+    case DeviceErrorKind::protocol:
+      return "protocol";
+    case DeviceErrorKind::not_connected:
+      return "not_connected";
+    case DeviceErrorKind::configuration:
+      return "configuration";
   }
   return "unknown";
 }
@@ -26,11 +34,16 @@ DeviceError::DeviceError(std::string device, DeviceErrorKind kind, const std::st
 
 const char* device_state_name(DeviceState state) {
   switch (state) {
-    case DeviceState::disconnected: return "disconnected";
-    case DeviceState::connecting: return "connecting";
-    case DeviceState::ready: return "ready";
-    case DeviceState::busy: return "busy";
-    case DeviceState::fault: return "fault";
+    case DeviceState::disconnected:
+      return "disconnected";
+    case DeviceState::connecting:
+      return "connecting";
+    case DeviceState::ready:
+      return "ready";
+    case DeviceState::busy:
+      return "busy";
+    case DeviceState::fault:
+      return "fault";
   }
   return "unknown";
 }

@@ -9,14 +9,14 @@
 namespace scancell::drivers {
 
 enum class DeviceErrorKind {
-  timeout,         // a request got no reply before its deadline (the link may still be up)
-  link_lost,       // the connection dropped or could not be opened
-  refused,         // the device answered and refused the request (busy, out of limits, bad value)
-  alarm,           // the device reports an alarm or a controller error; it has stopped
-  motion_failed,   // an accepted move ended without reaching its target (not on request)
-  protocol,        // a reply that breaks the protocol (bad frame, wrong size, unexpected value)
-  not_connected,   // a request on a device that is not connected
-  configuration,   // the device does not match the configuration (pulses per revolution, gear, feature)
+  timeout,        // a request got no reply before its deadline (the link may still be up)
+  link_lost,      // the connection dropped or could not be opened
+  refused,        // the device answered and refused the request (busy, out of limits, bad value)
+  alarm,          // the device reports an alarm or a controller error; it has stopped
+  motion_failed,  // an accepted move ended without reaching its target (not on request)
+  protocol,       // a reply that breaks the protocol (bad frame, wrong size, unexpected value)
+  not_connected,  // a request on a device that is not connected
+  configuration,  // the device does not match the configuration (pulses per revolution, gear, feature)
 };
 
 // "timeout", "link_lost", … (the enumerator's name).

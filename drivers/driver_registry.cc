@@ -10,8 +10,7 @@ namespace scancell::drivers {
 namespace {
 
 template <typename Factory>
-void add(std::map<std::string, Factory>& factories, const char* kind, const std::string& driver,
-         Factory factory) {
+void add(std::map<std::string, Factory>& factories, const char* kind, const std::string& driver, Factory factory) {
   if (driver.empty()) throw std::invalid_argument(std::string(kind) + " driver name is empty");
   if (!factory) throw std::invalid_argument(std::string(kind) + " driver '" + driver + "' has no factory");
   if (!factories.emplace(driver, std::move(factory)).second) {
@@ -42,8 +41,7 @@ auto make(const std::map<std::string, Factory>& factories, const std::string& de
     std::string known;
     for (const auto& [name, f] : factories) known += (known.empty() ? "" : ", ") + name;
     throw std::invalid_argument("devices." + device_name + ".driver = \"" + driver +
-                                "\" is not a known driver (known: " + (known.empty() ? "none" : known) +
-                                ")");
+                                "\" is not a known driver (known: " + (known.empty() ? "none" : known) + ")");
   }
   nlohmann::json settings = device_config;
   settings.erase("driver");

@@ -2,8 +2,8 @@
 // Picks a device implementation by the config string `devices.<device>.driver` ("simulated", "aravis",
 // "abb", "modbus"), in the manner of ros2_control's hardware interfaces: the daemon owns one registry,
 // daemon::register_hardware_drivers() (src/daemon/hardware_drivers.h) adds the real drivers, the simulators
-// add "simulated" (the interfaces know neither), and make_*() passes the rest of the device's JSON object to the factory, which
-// checks it and throws std::invalid_argument naming the key on a bad value.
+// add "simulated" (the interfaces know neither), and make_*() passes the rest of the device's JSON object to the
+// factory, which checks it and throws std::invalid_argument naming the key on a bad value.
 
 #include <functional>
 #include <map>

@@ -13,9 +13,7 @@ using Deadline = HostClock::time_point;
 inline Deadline deadline_in(std::chrono::milliseconds budget) { return HostClock::now() + budget; }
 
 // Seconds on the host's monotonic clock; the time base of geometry::TimedPose::time_s and Frame times.
-inline double host_monotonic_s() {
-  return std::chrono::duration<double>(HostClock::now().time_since_epoch()).count();
-}
+inline double host_monotonic_s() { return std::chrono::duration<double>(HostClock::now().time_since_epoch()).count(); }
 
 inline double seconds_until(Deadline deadline) {
   return std::chrono::duration<double>(deadline - HostClock::now()).count();

@@ -13,8 +13,8 @@ RobotFlags RobotFlags::from_bits(std::uint32_t bits) {
 }
 
 std::uint32_t RobotFlags::bits() const {
-  return (motors_on ? 0x01u : 0u) | (automatic ? 0x02u : 0u) | (moving ? 0x04u : 0u) |
-         (in_position ? 0x08u : 0u) | (error ? 0x10u : 0u);
+  return (motors_on ? 0x01u : 0u) | (automatic ? 0x02u : 0u) | (moving ? 0x04u : 0u) | (in_position ? 0x08u : 0u) |
+         (error ? 0x10u : 0u);
 }
 
 std::vector<geometry::TimedPose> timed_poses(const std::vector<RobotSample>& samples) {

@@ -68,8 +68,7 @@ class Robot : public Device {
   // Starts a linear move of the flange to `base_from_flange` at constant `speed_mm_s`, ending at a fine
   // point. Returns once the controller accepted it; throws DeviceError(refused) with the controller's status
   // as the code when it did not. Only one move at a time.
-  virtual MoveId move_linear(const geometry::Isometry3& base_from_flange, double speed_mm_s,
-                             Deadline deadline) = 0;
+  virtual MoveId move_linear(const geometry::Isometry3& base_from_flange, double speed_mm_s, Deadline deadline) = 0;
   // Starts a joint move; speed_percent of the controller's maximum joint speed, 0 < p ≤ 100.
   virtual MoveId move_joints(const JointsDeg& joints_deg, double speed_percent, Deadline deadline) = 0;
   // Waits for the move's end. Returns reached or stopped; throws DeviceError(motion_failed) when it failed,

@@ -18,10 +18,10 @@
 #include <unistd.h>
 
 #include <chrono>
-#include <ctime>
 #include <cstdint>
 #include <cstdio>
 #include <cstdlib>
+#include <ctime>
 #include <filesystem>
 #include <fstream>
 #include <memory>
@@ -92,7 +92,8 @@ Json scanner_calibration_from_scene(const scancell::simulators::CameraConfig& ca
             {"distortion", {{"k1", 0.0}, {"k2", 0.0}, {"k3", 0.0}, {"p1", 0.0}, {"p2", 0.0}, {"units", "normalised"}}},
             {"camera_from_scanner",
              {{"rotation", rows}, {"translation_mm", {translation.x(), translation.y(), translation.z()}}}}}},
-          {"laser_plane", {{"a", plane.normal.x()}, {"b", plane.normal.y()}, {"c", plane.normal.z()}, {"d", plane.offset_mm}}}};
+          {"laser_plane",
+           {{"a", plane.normal.x()}, {"b", plane.normal.y()}, {"c", plane.normal.z()}, {"d", plane.offset_mm}}}};
 }
 
 // What scancelld builds at start-up (src/daemon/scancelld_main.cc), minus the server and the threads.
@@ -126,7 +127,8 @@ class RequestPath {
     const auto scene = scancell::simulators::SceneConfig::load(source / "config" / "simulated-scene.json");
     scanner_calibration_ = scanner_calibration_from_scene(scene.camera, scene.laser_plane);
     tcp_calibration_ = scancell::jobs::tcp_calibration_data(scene.flange_from_scanner, {{"source", "fuzzer"}});
-    turntable_calibration_ = scancell::jobs::turntable_calibration_data(scene.turntable.base_from_table, {{"source", "fuzzer"}});
+    turntable_calibration_ =
+        scancell::jobs::turntable_calibration_data(scene.turntable.base_from_table, {{"source", "fuzzer"}});
 
     // tmpfs when there is one: the store's fsyncs then cost nothing.
     const fs::path temporary = fs::exists("/dev/shm") ? fs::path("/dev/shm") : fs::temp_directory_path();
@@ -159,7 +161,7 @@ class RequestPath {
     }
     scancell::api::CallContext context;
     context.connection_id = 1;
-    scancell::api::LineLimits limits;  // the daemon's defaults (api.max_json_depth, api.max_batch_entries)
+    scancell::api::LineLimits limits;   // the daemon's defaults (api.max_json_depth, api.max_batch_entries)
     limits.max_reply_bytes = 16 << 20;  // api.max_queued_bytes' default
     for (const Framed& framed : whole) {
       if (framed.too_long) continue;  // the server answers −32006 itself; nothing reaches the table
@@ -227,8 +229,8 @@ class RequestPath {
     std::fprintf(stderr, "SLOW INPUT: a line of %zu bytes took %.1f ms of CPU: %.300s\n", line.size(), elapsed_s * 1e3,
                  line.c_str());
     if (const char* directory = std::getenv("SCANCELL_FUZZ_SLOW_DIR")) {
-      const fs::path path = fs::path(directory) / ("slow-" + std::to_string(static_cast<long>(elapsed_s * 1e3)) + "ms-" +
-                                                   std::to_string(std::hash<std::string>{}(line)));
+      const fs::path path = fs::path(directory) / ("slow-" + std::to_string(static_cast<long>(elapsed_s * 1e3)) +
+                                                   "ms-" + std::to_string(std::hash<std::string>{}(line)));
       std::ofstream(path, std::ios::binary) << line << "\n";
     }
   }

@@ -3,10 +3,10 @@
 #include <unistd.h>
 
 #include <array>
-#include <cerrno>
-#include <cstring>
 #include <atomic>
+#include <cerrno>
 #include <cmath>
+#include <cstring>
 #include <deque>
 #include <mutex>
 #include <stdexcept>
@@ -94,8 +94,12 @@ class Connection;
 
 struct AbbLinkServer::Impl : std::enable_shared_from_this<AbbLinkServer::Impl> {
   Impl(SimulatedRobot& simulated_robot, const WorldClock& world_clock, const AbbLinkServerOptions& server_options)
-      : robot(simulated_robot), clock(world_clock), options(server_options), command_acceptor(io),
-        stream_acceptor(io), poll_timer(io) {}
+      : robot(simulated_robot),
+        clock(world_clock),
+        options(server_options),
+        command_acceptor(io),
+        stream_acceptor(io),
+        poll_timer(io) {}
 
   void open(tcp::acceptor& acceptor, std::uint16_t port, const char* name);
   void accept(tcp::acceptor& acceptor, ScanlinkPort port);
@@ -218,8 +222,8 @@ class Connection : public std::enable_shared_from_this<Connection> {
         if (!geometry::check_abb_pose(pose).empty() || !std::isfinite(speed_mm_s) || speed_mm_s <= 0.0) {
           return reply(header, abb_status::bad_message);
         }
-        return reply(header, robot.start_linear(geometry::isometry_from_abb_pose(pose), speed_mm_s,
-                                                header.sequence, now));
+        return reply(header,
+                     robot.start_linear(geometry::isometry_from_abb_pose(pose), speed_mm_s, header.sequence, now));
       }
       case MessageType::move_j: {
         const JointsDeg joints = reader.joints();
@@ -376,8 +380,8 @@ void AbbLinkServer::Impl::open(tcp::acceptor& acceptor, std::uint16_t port, cons
   if (!error) acceptor.bind(endpoint, error);
   if (!error) acceptor.listen(4, error);
   if (error) {
-    throw std::runtime_error(std::string("abb link: cannot listen on ") + options.address + ":" +
-                             std::to_string(port) + " (" + name + " port): " + error.message());
+    throw std::runtime_error(std::string("abb link: cannot listen on ") + options.address + ":" + std::to_string(port) +
+                             " (" + name + " port): " + error.message());
   }
 }
 

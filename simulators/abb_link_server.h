@@ -2,8 +2,9 @@
 // The simulated IRC5 controller's side of the ABB link (abb-link.md): the command port (motion task) and the
 // stream port (background task) on loopback, served by one io_context thread, with the SimulatedRobot behind
 // them. The same sessions serve in-process pipes (open_pipe()): the "simulated" robot is drivers/abb's
-// AbbRobot over such a pipe, so both transports meet one simulated controller. Faults: dropped links, a link that refuses service, delayed and missing replies; robot-side faults
-// (unreachable targets, motors off, controller errors) are set on the robot.
+// AbbRobot over such a pipe, so both transports meet one simulated controller. Faults: dropped links, a link that
+// refuses service, delayed and missing replies; robot-side faults (unreachable targets, motors off, controller errors)
+// are set on the robot.
 
 #include <cstdint>
 #include <memory>
@@ -31,8 +32,8 @@ struct AbbLinkServerOptions {
 
 class AbbLinkServer {
  public:
-  // Binds both ports (when `listen`) and starts serving on its own thread. Throws std::runtime_error naming the port when
-  // a bind fails, std::invalid_argument for a manual clock (the stream needs a clock that runs).
+  // Binds both ports (when `listen`) and starts serving on its own thread. Throws std::runtime_error naming the port
+  // when a bind fails, std::invalid_argument for a manual clock (the stream needs a clock that runs).
   AbbLinkServer(SimulatedRobot& robot, const WorldClock& clock, const AbbLinkServerOptions& options);
   ~AbbLinkServer();
   AbbLinkServer(const AbbLinkServer&) = delete;

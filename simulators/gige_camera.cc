@@ -39,7 +39,8 @@ void GigeCameraOptions::Check() const {
   if (!(trigger_frequency_hz >= 1.0 && trigger_frequency_hz <= 10000.0)) {
     throw std::invalid_argument("camera: trigger_frequency_hz must be in 1..10000");
   }
-  if (!(frame_rate_hz > 0.0 && frame_rate_hz <= 1000.0)) throw std::invalid_argument("camera: frame_rate_hz must be in (0, 1000]");
+  if (!(frame_rate_hz > 0.0 && frame_rate_hz <= 1000.0))
+    throw std::invalid_argument("camera: frame_rate_hz must be in (0, 1000]");
 }
 
 SimulatedGigeCamera::SimulatedGigeCamera(World& world, const GigeCameraOptions& options)
@@ -85,7 +86,8 @@ void SimulatedGigeCamera::create() {
   write(camera, ARV_FAKE_CAMERA_REGISTER_PIXEL_FORMAT, ARV_PIXEL_FORMAT_MONO_8);
   write(camera, ARV_FAKE_CAMERA_REGISTER_EXPOSURE_TIME_US, 1000);
   write(camera, kCameraGainCentiDbRegister, 0);
-  write(camera, kCameraFramePeriodWorldUsRegister, static_cast<std::uint32_t>(std::lround(1e6 / options_.frame_rate_hz)));
+  write(camera, kCameraFramePeriodWorldUsRegister,
+        static_cast<std::uint32_t>(std::lround(1e6 / options_.frame_rate_hz)));
   write(camera, kCameraUserOutputRegister + 0, 1);  // laser on at power-on
   write(camera, kCameraUserOutputRegister + 4, 0);  // light off
   arv_fake_camera_set_fill_pattern(camera, fill_callback, this);

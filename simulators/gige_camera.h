@@ -71,7 +71,7 @@ class SimulatedGigeCamera {
   std::filesystem::path xml_path_;
   std::string device_id_;
   mutable std::mutex mutex_;
-  void* gv_camera_ = nullptr;  // ArvGvFakeCamera*
+  void* gv_camera_ = nullptr;    // ArvGvFakeCamera*
   void* fake_camera_ = nullptr;  // ArvFakeCamera*
   double packet_loss_ratio_ = 0.0;
   std::atomic<std::uint64_t> frames_rendered_{0};

@@ -22,8 +22,9 @@ BusResult InMemoryRegisterBus::open(int unit_id, drivers::Deadline deadline) {
     generation_ = link_.open(deadline, "open");
   } catch (const drivers::DeviceError& error) {
     return {BusOutcome::link_lost, 0,
-            error.kind() == drivers::DeviceErrorKind::link_lost ? "cannot open " + where() + ": connection refused (the link is down)"
-                                                                : "cannot open " + where() + ": no reply"};
+            error.kind() == drivers::DeviceErrorKind::link_lost
+                ? "cannot open " + where() + ": connection refused (the link is down)"
+                : "cannot open " + where() + ": no reply"};
   }
   open_ = true;
   return {};

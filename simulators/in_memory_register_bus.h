@@ -32,7 +32,8 @@ class InMemoryRegisterBus final : public drivers::modbus::RegisterBus {
   bool is_open() const override { return open_; }
   drivers::modbus::BusResult read_registers(int address, int count, std::uint16_t* words,
                                             std::chrono::nanoseconds timeout) override;
-  drivers::modbus::BusResult write_register(int address, std::uint16_t value, std::chrono::nanoseconds timeout) override;
+  drivers::modbus::BusResult write_register(int address, std::uint16_t value,
+                                            std::chrono::nanoseconds timeout) override;
   drivers::modbus::BusResult write_registers(int address, int count, const std::uint16_t* words,
                                              std::chrono::nanoseconds timeout) override;
   // A request here is answered within its call or not at all: no reply can come late, nothing is buffered.

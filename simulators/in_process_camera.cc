@@ -32,7 +32,8 @@ constexpr int kLeaderAndTrailerPackets = 2;
 
 class InProcessCamera final : public drivers::Camera {
  public:
-  InProcessCamera(std::string name, std::shared_ptr<InProcessCell> cell, InProcessLink& link, InProcessCameraOptions options)
+  InProcessCamera(std::string name, std::shared_ptr<InProcessCell> cell, InProcessLink& link,
+                  InProcessCameraOptions options)
       : Camera(std::move(name)),
         cell_(std::move(cell)),
         link_(link),
@@ -95,12 +96,16 @@ class InProcessCamera final : public drivers::Camera {
     };
     applied.width = settings.width == 0 ? sensor_width_ : std::min(settings.width, sensor_width_);
     applied.height = settings.height == 0 ? sensor_height_ : std::min(settings.height, sensor_height_);
-    if (settings.width != 0 && applied.width != settings.width) changed("Width", std::to_string(settings.width), std::to_string(applied.width));
-    if (settings.height != 0 && applied.height != settings.height) changed("Height", std::to_string(settings.height), std::to_string(applied.height));
+    if (settings.width != 0 && applied.width != settings.width)
+      changed("Width", std::to_string(settings.width), std::to_string(applied.width));
+    if (settings.height != 0 && applied.height != settings.height)
+      changed("Height", std::to_string(settings.height), std::to_string(applied.height));
     applied.offset_x = std::min(settings.offset_x, sensor_width_ - applied.width);
     applied.offset_y = std::min(settings.offset_y, sensor_height_ - applied.height);
-    if (applied.offset_x != settings.offset_x) changed("OffsetX", std::to_string(settings.offset_x), std::to_string(applied.offset_x));
-    if (applied.offset_y != settings.offset_y) changed("OffsetY", std::to_string(settings.offset_y), std::to_string(applied.offset_y));
+    if (applied.offset_x != settings.offset_x)
+      changed("OffsetX", std::to_string(settings.offset_x), std::to_string(applied.offset_x));
+    if (applied.offset_y != settings.offset_y)
+      changed("OffsetY", std::to_string(settings.offset_y), std::to_string(applied.offset_y));
     if (settings.pixel_format != drivers::PixelFormat::mono8) {
       applied.pixel_format = drivers::PixelFormat::mono8;
       changed("PixelFormat", drivers::pixel_format_name(settings.pixel_format), "Mono8 (the only format)");
@@ -175,7 +180,8 @@ class InProcessCamera final : public drivers::Camera {
     {
       std::lock_guard lock(mutex_);
       if (!streaming_ || applied_.trigger_mode != drivers::TriggerMode::software) {
-        throw DeviceError(name(), DeviceErrorKind::refused, "trigger_frame() needs the stream started in software-trigger mode");
+        throw DeviceError(name(), DeviceErrorKind::refused,
+                          "trigger_frame() needs the stream started in software-trigger mode");
       }
     }
     frames_.drop_queued();
@@ -203,9 +209,11 @@ class InProcessCamera final : public drivers::Camera {
 
  private:
   std::uint64_t usable(const char* what) const {
-    if (!frames_.connected()) throw DeviceError(name(), DeviceErrorKind::not_connected, std::string(what) + ": not connected");
+    if (!frames_.connected())
+      throw DeviceError(name(), DeviceErrorKind::not_connected, std::string(what) + ": not connected");
     if (!link_.intact(generation_)) {
-      throw DeviceError(name(), DeviceErrorKind::link_lost, std::string(what) + ": camera lost (the control channel does not answer)");
+      throw DeviceError(name(), DeviceErrorKind::link_lost,
+                        std::string(what) + ": camera lost (the control channel does not answer)");
     }
     std::lock_guard lock(mutex_);
     return generation_;
@@ -215,7 +223,8 @@ class InProcessCamera final : public drivers::Camera {
   // drift against the host (its ticks run on the world clock: 1/time_scale − 1, −75 % at a time scale of 4,
   // as clock_max_drift_ppm does for scancell-sim in config/simulated-cell.json) and starts from it: the
   // in-process camera knows its cell's time scale, which the socket path learns in min_drift_span_s.
-  static drivers::CameraFramePathOptions frame_path_options(InProcessCell& cell, const InProcessCameraOptions& options) {
+  static drivers::CameraFramePathOptions frame_path_options(InProcessCell& cell,
+                                                            const InProcessCameraOptions& options) {
     drivers::CameraFramePathOptions path;
     path.queue_frames = options.queue_frames;
     path.timestamp_mark = drivers::TimestampMark::exposure_start;
@@ -244,8 +253,9 @@ class InProcessCamera final : public drivers::Camera {
     const double exposure_s = settings.exposure_us * 1e-6;
     if (!link_.sleep_until(generation, cell_->clock().wall_at(start_s + exposure_s))) return;
     pixels_.assign(static_cast<std::size_t>(settings.width) * settings.height, 0);
-    cell_->world().render(start_s + 0.5 * exposure_s, exposure,
-                          ImageView{pixels_.data(), settings.width, settings.height, settings.offset_x, settings.offset_y});
+    cell_->world().render(
+        start_s + 0.5 * exposure_s, exposure,
+        ImageView{pixels_.data(), settings.width, settings.height, settings.offset_x, settings.offset_y});
     const CameraConfig& camera = cell_->world().scene().camera;
     drivers::ReceivedFrame received;
     received.camera_time_s = camera.clock_offset_s + (1.0 + camera.clock_drift_ppm * 1e-6) * start_s;

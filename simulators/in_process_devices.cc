@@ -6,13 +6,13 @@
 
 #include <nlohmann/json.hpp>
 
+#include "base/settings_reader.h"
 #include "drivers/abb/abb_robot.h"
 #include "drivers/modbus/modbus_axis.h"
-#include "base/settings_reader.h"
 #include "simulators/abb_link_server.h"
 #include "simulators/in_memory_register_bus.h"
-#include "simulators/in_process_scanlink_transport.h"
 #include "simulators/in_process_link.h"
+#include "simulators/in_process_scanlink_transport.h"
 
 namespace scancell::simulators {
 
@@ -171,7 +171,8 @@ double InProcessCell::world_time_s(double host_s) const {
   return (host_s - host_at_zero_s) * clock_.time_scale();
 }
 
-std::unique_ptr<drivers::Robot> InProcessCell::make_robot(const std::string& name, const InProcessRobotOptions& options) {
+std::unique_ptr<drivers::Robot> InProcessCell::make_robot(const std::string& name,
+                                                          const InProcessRobotOptions& options) {
   options.Check();
   drivers::abb::AbbRobotOptions abb;
   abb.max_speed_mm_s = options.max_speed_mm_s;
@@ -196,8 +197,8 @@ drivers::modbus::ModbusAxisOptions modbus_options(const SceneConfig& scene, bool
   drivers::modbus::ModbusAxisOptions modbus;
   modbus.profile = drivers::modbus::leadshine_profile();
   modbus.kind = turntable ? drivers::AxisKind::rotary : drivers::AxisKind::linear;
-  modbus.pulses_per_revolution = static_cast<int>(turntable ? scene.turntable.axis.pulses_per_revolution
-                                                            : scene.stage.axis.pulses_per_revolution);
+  modbus.pulses_per_revolution =
+      static_cast<int>(turntable ? scene.turntable.axis.pulses_per_revolution : scene.stage.axis.pulses_per_revolution);
   if (turntable) {
     modbus.gear_ratio = scene.turntable.gear_ratio;
   } else {
@@ -217,7 +218,7 @@ drivers::modbus::ModbusAxisOptions modbus_options(const SceneConfig& scene, bool
 }  // namespace
 
 std::unique_ptr<drivers::Axis> InProcessCell::make_axis(const std::string& name, bool turntable,
-                                                       const InProcessAxisOptions& options) {
+                                                        const InProcessAxisOptions& options) {
   options.Check();
   InProcessLink& link = turntable ? *turntable_link_ : *stage_link_;
   // The real driver over the in-memory bus onto the world's drive; the bus keeps the cell alive.
@@ -227,7 +228,8 @@ std::unique_ptr<drivers::Axis> InProcessCell::make_axis(const std::string& name,
                                                        std::move(bus));
 }
 
-std::unique_ptr<drivers::Axis> InProcessCell::make_turntable(const std::string& name, const InProcessAxisOptions& options) {
+std::unique_ptr<drivers::Axis> InProcessCell::make_turntable(const std::string& name,
+                                                             const InProcessAxisOptions& options) {
   return make_axis(name, true, options);
 }
 
@@ -235,7 +237,8 @@ std::unique_ptr<drivers::Axis> InProcessCell::make_stage(const std::string& name
   return make_axis(name, false, options);
 }
 
-std::unique_ptr<drivers::Camera> InProcessCell::make_camera(const std::string& name, const InProcessCameraOptions& options) {
+std::unique_ptr<drivers::Camera> InProcessCell::make_camera(const std::string& name,
+                                                            const InProcessCameraOptions& options) {
   options.Check();
   return make_in_process_camera(name, shared_from_this(), *camera_link_, options);
 }
@@ -253,28 +256,40 @@ double parameter(const nlohmann::json& parameters, const char* key, double fallb
 std::string InProcessCell::apply_robot_fault(const std::string& kind, const nlohmann::json& parameters) {
   // The link faults are the simulated controller's own (its sessions serve the driver's pipes as they serve
   // TCP): a dropped link stops a running move without MOTION_DONE (abb-link.md).
-  if (kind == "drop_link") controller_->drop_links();
-  else if (kind == "link_down") controller_->set_link_down(true);
-  else if (kind == "link_up") controller_->set_link_down(false);
-  else if (kind == "reply_delay") controller_->set_reply_delay_ms(parameter(parameters, "ms", 500));
-  else if (kind == "drop_replies") controller_->drop_next_replies(static_cast<int>(parameter(parameters, "count", 1)));
-  else if (kind == "unreachable_target") world_->robot().refuse_next_move_unreachable();
-  else if (kind == "motors_off") world_->robot().set_motors_on(false);
-  else if (kind == "motors_on") world_->robot().set_motors_on(true);
-  else if (kind == "controller_error") world_->robot().fail_next_move(static_cast<int>(parameter(parameters, "rapid_error", 50024)));
-  else return "robot fault '" + kind + "' unknown (drop_link, link_down, link_up, reply_delay, drop_replies, "
-              "unreachable_target, motors_off, motors_on, controller_error)";
+  if (kind == "drop_link")
+    controller_->drop_links();
+  else if (kind == "link_down")
+    controller_->set_link_down(true);
+  else if (kind == "link_up")
+    controller_->set_link_down(false);
+  else if (kind == "reply_delay")
+    controller_->set_reply_delay_ms(parameter(parameters, "ms", 500));
+  else if (kind == "drop_replies")
+    controller_->drop_next_replies(static_cast<int>(parameter(parameters, "count", 1)));
+  else if (kind == "unreachable_target")
+    world_->robot().refuse_next_move_unreachable();
+  else if (kind == "motors_off")
+    world_->robot().set_motors_on(false);
+  else if (kind == "motors_on")
+    world_->robot().set_motors_on(true);
+  else if (kind == "controller_error")
+    world_->robot().fail_next_move(static_cast<int>(parameter(parameters, "rapid_error", 50024)));
+  else
+    return "robot fault '" + kind +
+           "' unknown (drop_link, link_down, link_up, reply_delay, drop_replies, "
+           "unreachable_target, motors_off, motors_on, controller_error)";
   return "";
 }
 
-std::string InProcessCell::apply_fault(const std::string& device, const std::string& kind, const nlohmann::json& parameters) {
+std::string InProcessCell::apply_fault(const std::string& device, const std::string& kind,
+                                       const nlohmann::json& parameters) {
   try {
     const double now = clock_.now_s();
     if (device == "robot") return apply_robot_fault(kind, parameters);
     InProcessLink* link = device == "turntable" ? turntable_link_.get()
-                          : device == "stage"     ? stage_link_.get()
-                          : device == "camera"    ? camera_link_.get()
-                                                  : nullptr;
+                          : device == "stage"   ? stage_link_.get()
+                          : device == "camera"  ? camera_link_.get()
+                                                : nullptr;
     if (!link) return "unknown device '" + device + "' (robot, turntable, stage, camera)";
     // The faults every link can have.
     if (kind == "drop_link" || kind == "link_down" || kind == "disappear") {
@@ -300,10 +315,14 @@ std::string InProcessCell::apply_fault(const std::string& device, const std::str
     }
     if (device == "turntable" || device == "stage") {
       SimulatedAxis& axis = device == "turntable" ? world_->turntable() : world_->stage();
-      if (kind == "alarm") axis.raise_alarm(static_cast<std::uint16_t>(parameter(parameters, "code", 0x01)), now);
-      else if (kind == "clear_alarm") axis.raise_alarm(0, now);
-      else return device + " fault '" + kind + "' unknown (drop_link, link_down, link_up, reply_delay, drop_replies, "
-                  "alarm, clear_alarm)";
+      if (kind == "alarm")
+        axis.raise_alarm(static_cast<std::uint16_t>(parameter(parameters, "code", 0x01)), now);
+      else if (kind == "clear_alarm")
+        axis.raise_alarm(0, now);
+      else
+        return device + " fault '" + kind +
+               "' unknown (drop_link, link_down, link_up, reply_delay, drop_replies, "
+               "alarm, clear_alarm)";
       return "";
     }
     if (kind == "packet_loss") {
@@ -311,7 +330,8 @@ std::string InProcessCell::apply_fault(const std::string& device, const std::str
                             static_cast<std::uint64_t>(parameter(parameters, "seed", 1)));
       return "";
     }
-    return "camera fault '" + kind + "' unknown (drop_link, link_down, link_up, disappear, reappear, reply_delay, "
+    return "camera fault '" + kind +
+           "' unknown (drop_link, link_down, link_up, disappear, reappear, reply_delay, "
            "drop_replies, packet_loss)";
   } catch (const std::exception& error) {
     return device + " fault '" + kind + "': " + error.what();
@@ -331,7 +351,7 @@ struct SharedCell {
 
 // The world's keys of a device's settings; the first device makes the cell, the others must agree.
 struct WorldKeys {
-  std::string scene;  // empty: the built-in scene
+  std::string scene;        // empty: the built-in scene
   double time_scale = 0.0;  // 0: the scene's
   void read(base::SettingsReader& reader) {
     reader.text("scene", scene);
@@ -349,9 +369,10 @@ std::shared_ptr<InProcessCell> cell_for(SharedCell& shared, const WorldKeys& key
     shared.scene = keys.scene;
     shared.time_scale = time_scale;
   } else if (keys.scene != shared.scene || (keys.time_scale > 0.0 && keys.time_scale != shared.time_scale)) {
-    throw std::invalid_argument("every simulated device shares one world: 'scene' and 'time_scale' must be those of "
-                                "the first simulated device (scene '" + shared.scene + "', time_scale " +
-                                std::to_string(shared.time_scale) + ")");
+    throw std::invalid_argument(
+        "every simulated device shares one world: 'scene' and 'time_scale' must be those of "
+        "the first simulated device (scene '" +
+        shared.scene + "', time_scale " + std::to_string(shared.time_scale) + ")");
   }
   if (cell_out) *cell_out = shared.cell;
   return shared.cell;
@@ -411,7 +432,9 @@ void register_simulated_drivers(drivers::DriverRegistry& registry,
           reader.number("default_frame_rate_hz", options.default_frame_rate_hz, 0.0, 1000.0);
           reader.integer("packet_size_bytes", options.packet_size_bytes, 576, 16384);
         },
-        [&name](InProcessCell& cell, const InProcessCameraOptions& options) { return cell.make_camera(name, options); });
+        [&name](InProcessCell& cell, const InProcessCameraOptions& options) {
+          return cell.make_camera(name, options);
+        });
   });
 }
 

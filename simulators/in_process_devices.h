@@ -57,18 +57,19 @@ struct InProcessRobotOptions {
 
 // The simulated axis' own keys, handed to ModbusAxisOptions (the rest comes from the scene).
 struct InProcessAxisOptions {
-  int tolerance_pulses = 2;       // |feedback − target| for "done"
-  int poll_interval_ms = 2;       // status polling while a move runs (host time)
-  int start_timeout_ms = 200;     // a triggered move that shows no start within this fails (host time)
-  int ramp_ms_per_1000_rpm = 200; // acceleration and deceleration ramps, the drive's unit
-  double max_speed = 90.0;        // °/s or mm/s
+  int tolerance_pulses = 2;        // |feedback − target| for "done"
+  int poll_interval_ms = 2;        // status polling while a move runs (host time)
+  int start_timeout_ms = 200;      // a triggered move that shows no start within this fails (host time)
+  int ramp_ms_per_1000_rpm = 200;  // acceleration and deceleration ramps, the drive's unit
+  double max_speed = 90.0;         // °/s or mm/s
   void Check() const;
 };
 
 struct InProcessCameraOptions {
-  int queue_frames = 8;          // complete frames waiting for wait_frame(); the oldest is dropped past this
+  int queue_frames = 8;                 // complete frames waiting for wait_frame(); the oldest is dropped past this
   double default_frame_rate_hz = 25.0;  // world frames per second when the settings leave it to the camera
-  int packet_size_bytes = 1500;  // GVSP packet size for the packet-loss model (a frame needs width·height/payload packets)
+  int packet_size_bytes =
+      1500;  // GVSP packet size for the packet-loss model (a frame needs width·height/payload packets)
   void Check() const;
 };
 
@@ -101,7 +102,8 @@ class InProcessCell : public std::enable_shared_from_this<InProcessCell> {
 
  private:
   InProcessCell(const SceneConfig& scene, double time_scale);
-  std::unique_ptr<drivers::Axis> make_axis(const std::string& name, bool turntable, const InProcessAxisOptions& options);
+  std::unique_ptr<drivers::Axis> make_axis(const std::string& name, bool turntable,
+                                           const InProcessAxisOptions& options);
   // Within apply_fault()'s try (it may throw std::invalid_argument for a bad parameter).
   std::string apply_robot_fault(const std::string& kind, const nlohmann::json& parameters);
 

@@ -20,8 +20,8 @@ class InProcessLink {
   explicit InProcessLink(std::string device) : device_(std::move(device)) {}
 
   // Faults.
-  void drop();                      // the link breaks now (a pulled cable); it can be opened again at once
-  void set_down(bool down);         // while down, the link breaks and cannot be opened
+  void drop();               // the link breaks now (a pulled cable); it can be opened again at once
+  void set_down(bool down);  // while down, the link breaks and cannot be opened
   void set_reply_delay_ms(double delay_ms);
   void drop_next_replies(int count);
   // The camera's stream: each packet is lost with this probability (0 = none), drawn from a generator

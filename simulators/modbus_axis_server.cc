@@ -81,8 +81,8 @@ int ModbusAxisServer::Impl::execute(const std::uint8_t* request, int length) {
     case 0x04: {
       const std::uint16_t count = be16(request + header + 3);
       if (count > MODBUS_MAX_READ_REGISTERS) return kModbusIllegalDataValue;
-      return axis.read_registers(address, count,
-                                 (function == 0x03 ? mapping->tab_registers : mapping->tab_input_registers) + address, now);
+      return axis.read_registers(
+          address, count, (function == 0x03 ? mapping->tab_registers : mapping->tab_input_registers) + address, now);
     }
     case 0x06:
       return axis.write_register(address, be16(request + header + 3), now);
@@ -159,8 +159,10 @@ void ModbusAxisServer::Impl::run() {
     if (FD_ISSET(listen_fd, &readable)) {
       const int fd = ::accept(listen_fd, nullptr, nullptr);
       if (fd >= 0) {
-        if (link_down.load()) ::close(fd);
-        else clients.push_back(fd);
+        if (link_down.load())
+          ::close(fd);
+        else
+          clients.push_back(fd);
       }
     }
     const std::vector<int> snapshot = clients;

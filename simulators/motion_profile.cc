@@ -16,8 +16,8 @@ TrapezoidProfile::TrapezoidProfile(double distance, double speed, double acceler
   const double triangle_peak = std::sqrt(2.0 * distance * acceleration * deceleration / (acceleration + deceleration));
   peak_speed_ = std::min(speed, triangle_peak);
   accel_end_s_ = peak_speed_ / acceleration;
-  const double ramp_distance = peak_speed_ * peak_speed_ / (2.0 * acceleration) +
-                               peak_speed_ * peak_speed_ / (2.0 * deceleration);
+  const double ramp_distance =
+      peak_speed_ * peak_speed_ / (2.0 * acceleration) + peak_speed_ * peak_speed_ / (2.0 * deceleration);
   const double cruise_s = peak_speed_ > 0.0 ? std::max(0.0, distance - ramp_distance) / peak_speed_ : 0.0;
   cruise_end_s_ = accel_end_s_ + cruise_s;
   nominal_end_s_ = cruise_end_s_ + peak_speed_ / deceleration;

@@ -32,7 +32,8 @@ int main(int argc, char** argv) {
   std::optional<std::uint64_t> seed;
   std::vector<std::string> faults;
   // The command line (CLI11): --help prints it; a bad value or unknown option exits 2 naming it.
-  CLI::App app{"scancell-sim: the simulated cell on loopback (ABB link, Modbus drives, GigE Vision camera)", "scancell-sim"};
+  CLI::App app{"scancell-sim: the simulated cell on loopback (ABB link, Modbus drives, GigE Vision camera)",
+               "scancell-sim"};
   app.add_option("--scene", scene_file, "scene JSON (default: the built-in scene = config/simulated-scene.json)")
       ->option_text("FILE");
   app.add_option("--time-scale", time_scale, "world seconds per wall second (overrides the scene; default 1.0)")
@@ -69,7 +70,8 @@ int main(int argc, char** argv) {
                             ->option_text("S");
   bool no_camera = false;
   app.add_flag("--no-camera", no_camera, "run without the camera");
-  app.add_option("--ports-file", ports_file, "write the bound ports as JSON once everything listens")->option_text("FILE");
+  app.add_option("--ports-file", ports_file, "write the bound ports as JSON once everything listens")
+      ->option_text("FILE");
   app.add_option("--ground-truth", ground_truth_dir, "write ground_truth.json (and the surfaces as PLY) at start")
       ->option_text("DIR");
   app.add_option("--fault", faults, "schedule a fault (world seconds), e.g. 5:robot:drop_link; repeatable")
@@ -120,7 +122,8 @@ int main(int argc, char** argv) {
     std::cerr << "scancell-sim: serving; ABB link " << ports["abb_command"] << "/" << ports["abb_stream"]
               << ", Modbus turntable " << ports["turntable_modbus"] << ", stage " << ports["stage_modbus"]
               << ", control " << ports["control"]
-              << (options.camera ? ", camera " + options.camera_options.interface + ":3956" : std::string(", no camera"))
+              << (options.camera ? ", camera " + options.camera_options.interface + ":3956"
+                                 : std::string(", no camera"))
               << "; time scale " << cell.clock().time_scale() << std::endl;
     while (!stop_requested) ::usleep(50000);
   } catch (const std::exception& error) {

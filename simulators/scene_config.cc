@@ -2,8 +2,8 @@
 
 #include <array>
 #include <cmath>
-#include <limits>
 #include <fstream>
+#include <limits>
 #include <stdexcept>
 
 #include "base/bounded_json.h"
@@ -69,7 +69,8 @@ const Json& section(const Json& json, const std::string& name, const std::string
 }
 
 void parse_axis(const Json& json, const std::string& key, AxisOptions& axis) {
-  axis.pulses_per_revolution = static_cast<std::uint32_t>(number(json, "pulses_per_revolution", key, axis.pulses_per_revolution));
+  axis.pulses_per_revolution =
+      static_cast<std::uint32_t>(number(json, "pulses_per_revolution", key, axis.pulses_per_revolution));
   axis.max_rpm = number(json, "max_rpm", key, axis.max_rpm);
   axis.home_switch_pulses = number(json, "home_switch_pulses", key, axis.home_switch_pulses);
   axis.homing_rpm = number(json, "homing_rpm", key, axis.homing_rpm);
@@ -98,12 +99,17 @@ ObjectConfig parse_object(const Json& json, const std::string& key) {
   if (object.name.empty()) fail(key + ".name", "is required");
   object.kind = text(json, "kind", key, "");
   const std::string frame = text(json, "frame", key, "base");
-  if (frame == "base") object.frame = ObjectFrame::kBase;
-  else if (frame == "table") object.frame = ObjectFrame::kTable;
-  else if (frame == "stage") object.frame = ObjectFrame::kStage;
-  else fail(key + ".frame", "must be base, table or stage");
+  if (frame == "base")
+    object.frame = ObjectFrame::kBase;
+  else if (frame == "table")
+    object.frame = ObjectFrame::kTable;
+  else if (frame == "stage")
+    object.frame = ObjectFrame::kStage;
+  else
+    fail(key + ".frame", "must be base, table or stage");
   if (json.contains("pose")) object.parent_from_object = pose_from_json(json.at("pose"), key + ".pose");
-  if (json.contains("centre_mm")) object.parent_from_object.translation() = vector3(json.at("centre_mm"), key + ".centre_mm");
+  if (json.contains("centre_mm"))
+    object.parent_from_object.translation() = vector3(json.at("centre_mm"), key + ".centre_mm");
   object.reflectance = number(json, "reflectance", key, 1.0);
   object.group = text(json, "group", key, "");
   if (object.reflectance < 0 || object.reflectance > 1) fail(key + ".reflectance", "must be in 0..1");
@@ -135,8 +141,9 @@ ObjectConfig parse_object(const Json& json, const std::string& key) {
       for (std::size_t i = 0; i < json.at("bumps").size(); ++i) {
         const Json& bump = json.at("bumps")[i];
         const std::string bump_key = key + ".bumps[" + std::to_string(i) + "]";
-        object.surface.bumps.push_back({number(bump, "amplitude_mm", bump_key, 0.0), number(bump, "x_mm", bump_key, 0.0),
-                                        number(bump, "y_mm", bump_key, 0.0), number(bump, "sigma_mm", bump_key, 1.0)});
+        object.surface.bumps.push_back({number(bump, "amplitude_mm", bump_key, 0.0),
+                                        number(bump, "x_mm", bump_key, 0.0), number(bump, "y_mm", bump_key, 0.0),
+                                        number(bump, "sigma_mm", bump_key, 1.0)});
       }
     }
     check_under(key, object.surface);
@@ -182,7 +189,8 @@ Isometry3 pose_from_json(const Json& json, const std::string& key) {
 }
 
 std::unique_ptr<optics::CameraModel> CameraConfig::make_model() const {
-  if (model == "dlt") return std::make_unique<optics::DltCameraModel>(intrinsics, dlt_distortion, camera_from_scanner, image_size);
+  if (model == "dlt")
+    return std::make_unique<optics::DltCameraModel>(intrinsics, dlt_distortion, camera_from_scanner, image_size);
   return std::make_unique<optics::OpenCvCameraModel>(intrinsics, opencv_distortion, camera_from_scanner, image_size);
 }
 
@@ -192,7 +200,8 @@ SceneConfig::SceneConfig() {
   rotation << -0.0070, -0.9998, 0.0030,  //
       0.1476, -0.0040, -0.9890,          //
       0.9890, -0.0064, 0.1477;
-  flange_from_scanner = geometry::make_isometry(geometry::nearest_rotation(rotation), Vector3(527.215, 11.762, 420.643));
+  flange_from_scanner =
+      geometry::make_isometry(geometry::nearest_rotation(rotation), Vector3(527.215, 11.762, 420.643));
   camera.intrinsics = optics::reference_intrinsics();
   camera.dlt_distortion = optics::reference_dlt_distortion();
   camera.opencv_distortion = optics::reference_opencv_distortion();
@@ -228,7 +237,8 @@ SceneConfig::SceneConfig() {
   table_top.reflectance = 0.5;
   objects.push_back(table_top);
   objects.push_back(sphere("fixture_low", ObjectFrame::kTable, Vector3(250.0, 0.0, 80.0), 15.38, "two_sphere_fixture"));
-  objects.push_back(sphere("fixture_high", ObjectFrame::kTable, Vector3(250.0, 0.0, 180.0), 15.38, "two_sphere_fixture"));
+  objects.push_back(
+      sphere("fixture_high", ObjectFrame::kTable, Vector3(250.0, 0.0, 180.0), 15.38, "two_sphere_fixture"));
   objects.push_back(sphere("table_sphere", ObjectFrame::kTable, Vector3(-200.0, 200.0, 60.0), 15.38));
   ObjectConfig mould;
   mould.name = "mould";
@@ -279,7 +289,8 @@ SceneConfig SceneConfig::from_json(const Json& json) {
   r.kinematic_error = boolean(robot, "kinematic_error", "robot", r.kinematic_error);
   if (robot.contains("dh_error")) {
     const Json& rows = robot.at("dh_error");
-    if (!rows.is_array() || rows.size() != 6) fail("robot.dh_error", "must be 6 rows of [Δd_mm, Δa_mm, Δα_deg, Δθ_deg]");
+    if (!rows.is_array() || rows.size() != 6)
+      fail("robot.dh_error", "must be 6 rows of [Δd_mm, Δa_mm, Δα_deg, Δθ_deg]");
     for (int i = 0; i < 6; ++i) {
       if (!rows[i].is_array() || rows[i].size() != 4) fail("robot.dh_error", "must be 6 rows of 4 numbers");
       for (int j = 0; j < 4; ++j) {
@@ -290,7 +301,8 @@ SceneConfig SceneConfig::from_json(const Json& json) {
   if (robot.contains("home_joints_deg")) {
     const Json& joints = robot.at("home_joints_deg");
     if (!joints.is_array() || joints.size() != 6) fail("robot.home_joints_deg", "must be 6 numbers");
-    for (int i = 0; i < 6; ++i) r.home_joints_deg[i] = base::read_number(joints[i], "robot.home_joints_deg", kAnyFinite, "°");
+    for (int i = 0; i < 6; ++i)
+      r.home_joints_deg[i] = base::read_number(joints[i], "robot.home_joints_deg", kAnyFinite, "°");
   }
   check_under("robot", r);
   scene.abb_command_port = port(robot, "command_port", "robot", scene.abb_command_port);
@@ -312,7 +324,8 @@ SceneConfig SceneConfig::from_json(const Json& json) {
       fail("scanner.laser_plane", error.what());
     }
   }
-  if (scanner.contains("laser_origin_mm")) scene.laser_origin_mm = vector3(scanner.at("laser_origin_mm"), "scanner.laser_origin_mm");
+  if (scanner.contains("laser_origin_mm"))
+    scene.laser_origin_mm = vector3(scanner.at("laser_origin_mm"), "scanner.laser_origin_mm");
   const Json& camera = section(scanner, "camera", "scanner");
   CameraConfig& c = scene.camera;
   c.model = text(camera, "model", "scanner.camera", c.model);
@@ -334,10 +347,10 @@ SceneConfig SceneConfig::from_json(const Json& json) {
   if (camera.contains("distortion")) {
     const Json& d = camera.at("distortion");
     const std::string key = "scanner.camera.distortion";
-    c.dlt_distortion = {number(d, "k1", key, 0), number(d, "k2", key, 0), number(d, "k3", key, 0), number(d, "p1", key, 0),
-                        number(d, "p2", key, 0)};
-    c.opencv_distortion = {number(d, "k1", key, 0), number(d, "k2", key, 0), number(d, "p1", key, 0), number(d, "p2", key, 0),
-                           number(d, "k3", key, 0)};
+    c.dlt_distortion = {number(d, "k1", key, 0), number(d, "k2", key, 0), number(d, "k3", key, 0),
+                        number(d, "p1", key, 0), number(d, "p2", key, 0)};
+    c.opencv_distortion = {number(d, "k1", key, 0), number(d, "k2", key, 0), number(d, "p1", key, 0),
+                           number(d, "p2", key, 0), number(d, "k3", key, 0)};
   }
   if (camera.contains("camera_from_scanner")) {
     c.camera_from_scanner = pose_from_json(camera.at("camera_from_scanner"), "scanner.camera.camera_from_scanner");
@@ -365,9 +378,12 @@ SceneConfig SceneConfig::from_json(const Json& json) {
   if (!(scene.turntable.gear_ratio > 0)) fail("turntable.gear_ratio", "must be > 0");
   scene.turntable.direction = static_cast<int>(number(table, "direction", "turntable", scene.turntable.direction));
   if (scene.turntable.direction != 1 && scene.turntable.direction != -1) fail("turntable.direction", "must be 1 or -1");
-  if (table.contains("base_from_table")) scene.turntable.base_from_table = pose_from_json(table.at("base_from_table"), "turntable.base_from_table");
-  scene.turntable.angle_error_amplitude_deg = number(table, "angle_error_amplitude_deg", "turntable", scene.turntable.angle_error_amplitude_deg);
-  scene.turntable.angle_error_phase_deg = number(table, "angle_error_phase_deg", "turntable", scene.turntable.angle_error_phase_deg);
+  if (table.contains("base_from_table"))
+    scene.turntable.base_from_table = pose_from_json(table.at("base_from_table"), "turntable.base_from_table");
+  scene.turntable.angle_error_amplitude_deg =
+      number(table, "angle_error_amplitude_deg", "turntable", scene.turntable.angle_error_amplitude_deg);
+  scene.turntable.angle_error_phase_deg =
+      number(table, "angle_error_phase_deg", "turntable", scene.turntable.angle_error_phase_deg);
   scene.turntable.port = port(table, "port", "turntable", scene.turntable.port);
 
   const Json& stage = section(json, "stage", "");
@@ -376,7 +392,8 @@ SceneConfig SceneConfig::from_json(const Json& json) {
   if (!(scene.stage.lead_mm_per_rev > 0)) fail("stage.lead_mm_per_rev", "must be > 0");
   scene.stage.direction = static_cast<int>(number(stage, "direction", "stage", scene.stage.direction));
   if (scene.stage.direction != 1 && scene.stage.direction != -1) fail("stage.direction", "must be 1 or -1");
-  if (stage.contains("base_from_stage")) scene.stage.base_from_stage = pose_from_json(stage.at("base_from_stage"), "stage.base_from_stage");
+  if (stage.contains("base_from_stage"))
+    scene.stage.base_from_stage = pose_from_json(stage.at("base_from_stage"), "stage.base_from_stage");
   scene.stage.port = port(stage, "port", "stage", scene.stage.port);
 
   if (json.contains("objects")) {

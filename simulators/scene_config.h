@@ -79,14 +79,14 @@ struct ObjectConfig {
   double radius_mm = 0.0;  // sphere; plane (disc) when > 0
   double half_x_mm = 0.0;  // plane (rectangle)
   double half_y_mm = 0.0;
-  HoleGrid grid;           // hole_block
-  FreeformSurface surface; // freeform
-  std::string mesh_file;   // mesh: an STL or PLY file (relative paths are relative to the scene file)
-  std::string group;       // e.g. "ball_bar", "two_sphere_fixture"
+  HoleGrid grid;            // hole_block
+  FreeformSurface surface;  // freeform
+  std::string mesh_file;    // mesh: an STL or PLY file (relative paths are relative to the scene file)
+  std::string group;        // e.g. "ball_bar", "two_sphere_fixture"
 };
 
 struct FaultEvent {
-  double at_s = 0.0;  // world time
+  double at_s = 0.0;   // world time
   std::string device;  // robot, turntable, stage, camera
   std::string kind;    // see faults.h
   Json parameters = Json::object();

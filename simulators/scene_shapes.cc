@@ -102,7 +102,8 @@ double FreeformSurface::height(double x, double y) const {
     const double dx = x - bump.x_mm, dy = y - bump.y_mm;
     z += bump.amplitude_mm * std::exp(-(dx * dx + dy * dy) / (2.0 * bump.sigma_mm * bump.sigma_mm));
   }
-  z += wave_amplitude_mm * std::sin(2.0 * kPi * x / wave_length_mm + wave_phase_rad) * std::cos(kPi * y / (2.0 * half_y_mm));
+  z += wave_amplitude_mm * std::sin(2.0 * kPi * x / wave_length_mm + wave_phase_rad) *
+       std::cos(kPi * y / (2.0 * half_y_mm));
   return z;
 }
 

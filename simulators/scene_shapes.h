@@ -19,7 +19,7 @@ struct ShapeRay {
 };
 
 struct ShapeHit {
-  double distance = 0.0;                            // along the ray, mm
+  double distance = 0.0;                              // along the ray, mm
   Eigen::Vector3d normal = Eigen::Vector3d::UnitZ();  // unit, facing the ray's origin
 };
 

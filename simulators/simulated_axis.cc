@@ -90,8 +90,10 @@ void SimulatedAxis::run_pr0_locked(double world_s) {
 
 std::uint16_t SimulatedAxis::status_locked(double world_s) const {
   std::uint16_t status = 0;
-  if (alarm_code_ != 0) status |= kAxisStatusFault;
-  else status |= kAxisStatusEnabled;
+  if (alarm_code_ != 0)
+    status |= kAxisStatusFault;
+  else
+    status |= kAxisStatusEnabled;
   const bool is_running = motion_.has_value() && world_s < motion_->start_s + motion_->profile.duration_s();
   if (is_running) status |= kAxisStatusRunning;
   if (done_ && !is_running && alarm_code_ == 0) status |= kAxisStatusDone;
@@ -102,8 +104,12 @@ std::uint16_t SimulatedAxis::status_locked(double world_s) const {
 std::optional<std::uint16_t> SimulatedAxis::read_register(std::uint16_t address, double world_s) {
   std::lock_guard lock(mutex_);
   advance_locked(world_s);
-  const auto high = [](std::int64_t value) { return static_cast<std::uint16_t>((static_cast<std::uint32_t>(value) >> 16) & 0xFFFF); };
-  const auto low = [](std::int64_t value) { return static_cast<std::uint16_t>(static_cast<std::uint32_t>(value) & 0xFFFF); };
+  const auto high = [](std::int64_t value) {
+    return static_cast<std::uint16_t>((static_cast<std::uint32_t>(value) >> 16) & 0xFFFF);
+  };
+  const auto low = [](std::int64_t value) {
+    return static_cast<std::uint16_t>(static_cast<std::uint32_t>(value) & 0xFFFF);
+  };
   const auto feedback = static_cast<std::int32_t>(std::llround(motor_position_locked(world_s) - zero_offset_pulses_));
   if (address == map_.pulses_per_revolution) return high(pulses_per_revolution_);
   if (address == map_.pulses_per_revolution + 1) return low(pulses_per_revolution_);
@@ -123,10 +129,10 @@ std::optional<std::uint16_t> SimulatedAxis::read_register(std::uint16_t address,
 }
 
 int SimulatedAxis::check_write(std::uint16_t address) const {
-  for (std::uint16_t writable : {map_.pulses_per_revolution, static_cast<std::uint16_t>(map_.pulses_per_revolution + 1),
-                                 map_.pr0_mode, map_.pr0_target, static_cast<std::uint16_t>(map_.pr0_target + 1),
-                                 map_.pr0_velocity_rpm, map_.pr0_acceleration, map_.pr0_deceleration, map_.command,
-                                 map_.control_word}) {
+  for (std::uint16_t writable :
+       {map_.pulses_per_revolution, static_cast<std::uint16_t>(map_.pulses_per_revolution + 1), map_.pr0_mode,
+        map_.pr0_target, static_cast<std::uint16_t>(map_.pr0_target + 1), map_.pr0_velocity_rpm, map_.pr0_acceleration,
+        map_.pr0_deceleration, map_.command, map_.control_word}) {
     if (address == writable) return 0;
   }
   return kModbusIllegalDataAddress;

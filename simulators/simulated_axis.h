@@ -23,7 +23,7 @@ struct AxisRegisterMap {
   std::uint16_t pr0_velocity_rpm = 0x6203;
   std::uint16_t pr0_acceleration = 0x6204;  // ms per 1000 rpm
   std::uint16_t pr0_deceleration = 0x6205;
-  std::uint16_t command = 0x6002;           // 0x10 + n run PRn, 0x20 home, 0x21 set zero, 0x40 quick stop
+  std::uint16_t command = 0x6002;            // 0x10 + n run PRn, 0x20 home, 0x21 set zero, 0x40 quick stop
   std::uint16_t feedback_position = 0x1014;  // i32, 0x1014/15
   std::uint16_t motion_status = 0x1003;      // bit 0 fault, 1 enabled, 2 running, 4 done, 5 homed
   std::uint16_t alarm_code = 0x2203;
@@ -106,8 +106,8 @@ class SimulatedAxis {
 
   void advance_locked(double world_s);
   double motor_position_locked(double world_s) const;
-  void start_motion_locked(MotionKind kind, double target_motor_pulses, double rpm, double accel_ms,
-                           double decel_ms, double world_s);
+  void start_motion_locked(MotionKind kind, double target_motor_pulses, double rpm, double accel_ms, double decel_ms,
+                           double world_s);
   void run_pr0_locked(double world_s);
   double pulses_per_s2(double ms_per_1000rpm) const;
   std::uint16_t status_locked(double world_s) const;

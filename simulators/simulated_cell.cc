@@ -57,7 +57,8 @@ FaultEvent parse_fault(const std::string& text) {
       const std::size_t comma = std::min(rest.find(',', position), rest.size());
       const std::string pair = rest.substr(position, comma - position);
       const std::size_t equals = pair.find('=');
-      if (equals == std::string::npos) throw std::invalid_argument("fault '" + text + "': '" + pair + "' is not key=value");
+      if (equals == std::string::npos)
+        throw std::invalid_argument("fault '" + text + "': '" + pair + "' is not key=value");
       fault.parameters[pair.substr(0, equals)] = pair.substr(equals + 1);
       position = comma + 1;
     }
@@ -90,7 +91,8 @@ SimulatedCell::SimulatedCell(const CellOptions& options) : options_(options) {
   address.sin_family = AF_INET;
   address.sin_port = htons(options_.control_port);
   if (::inet_pton(AF_INET, options_.address.c_str(), &address.sin_addr) != 1 ||
-      ::bind(control_fd_, reinterpret_cast<sockaddr*>(&address), sizeof address) != 0 || ::listen(control_fd_, 4) != 0) {
+      ::bind(control_fd_, reinterpret_cast<sockaddr*>(&address), sizeof address) != 0 ||
+      ::listen(control_fd_, 4) != 0) {
     const std::string reason = std::strerror(errno);
     ::close(control_fd_);
     throw std::runtime_error("control endpoint: cannot listen on " + options_.address + ":" +
@@ -103,7 +105,8 @@ SimulatedCell::SimulatedCell(const CellOptions& options) : options_(options) {
 
   schedule_ = options_.scene.faults;
   schedule_.insert(schedule_.end(), options_.faults.begin(), options_.faults.end());
-  std::stable_sort(schedule_.begin(), schedule_.end(), [](const FaultEvent& a, const FaultEvent& b) { return a.at_s < b.at_s; });
+  std::stable_sort(schedule_.begin(), schedule_.end(),
+                   [](const FaultEvent& a, const FaultEvent& b) { return a.at_s < b.at_s; });
   for (const FaultEvent& fault : schedule_) {
     // Refuse an unknown device or kind before anything runs, not when its time comes.
     static const std::vector<std::string> devices{"robot", "turntable", "stage", "camera"};
@@ -147,36 +150,63 @@ std::string SimulatedCell::apply_fault(const FaultEvent& fault) {
     const double now = clock_->now_s();
     const std::string& kind = fault.kind;
     if (fault.device == "robot") {
-      if (kind == "drop_link") abb_->drop_links();
-      else if (kind == "link_down") abb_->set_link_down(true);
-      else if (kind == "link_up") abb_->set_link_down(false);
-      else if (kind == "reply_delay") abb_->set_reply_delay_ms(parameter(fault, "ms", 500));
-      else if (kind == "drop_replies") abb_->drop_next_replies(static_cast<int>(parameter(fault, "count", 1)));
-      else if (kind == "unreachable_target") world_->robot().refuse_next_move_unreachable();
-      else if (kind == "motors_off") world_->robot().set_motors_on(false);
-      else if (kind == "motors_on") world_->robot().set_motors_on(true);
-      else if (kind == "controller_error") world_->robot().fail_next_move(static_cast<int>(parameter(fault, "rapid_error", 50024)));
-      else return "robot fault '" + kind + "' unknown (drop_link, link_down, link_up, reply_delay, drop_replies, "
-                  "unreachable_target, motors_off, motors_on, controller_error)";
+      if (kind == "drop_link")
+        abb_->drop_links();
+      else if (kind == "link_down")
+        abb_->set_link_down(true);
+      else if (kind == "link_up")
+        abb_->set_link_down(false);
+      else if (kind == "reply_delay")
+        abb_->set_reply_delay_ms(parameter(fault, "ms", 500));
+      else if (kind == "drop_replies")
+        abb_->drop_next_replies(static_cast<int>(parameter(fault, "count", 1)));
+      else if (kind == "unreachable_target")
+        world_->robot().refuse_next_move_unreachable();
+      else if (kind == "motors_off")
+        world_->robot().set_motors_on(false);
+      else if (kind == "motors_on")
+        world_->robot().set_motors_on(true);
+      else if (kind == "controller_error")
+        world_->robot().fail_next_move(static_cast<int>(parameter(fault, "rapid_error", 50024)));
+      else
+        return "robot fault '" + kind +
+               "' unknown (drop_link, link_down, link_up, reply_delay, drop_replies, "
+               "unreachable_target, motors_off, motors_on, controller_error)";
     } else if (fault.device == "turntable" || fault.device == "stage") {
       ModbusAxisServer& server = fault.device == "turntable" ? *turntable_server_ : *stage_server_;
       SimulatedAxis& axis = fault.device == "turntable" ? world_->turntable() : world_->stage();
-      if (kind == "exception") server.fail_next_requests(static_cast<int>(parameter(fault, "code", 0x06)), static_cast<int>(parameter(fault, "count", 1)));
-      else if (kind == "reply_delay") server.set_reply_delay_ms(parameter(fault, "ms", 500));
-      else if (kind == "drop_replies") server.drop_next_replies(static_cast<int>(parameter(fault, "count", 1)));
-      else if (kind == "drop_link") server.drop_links();
-      else if (kind == "link_down") server.set_link_down(true);
-      else if (kind == "link_up") server.set_link_down(false);
-      else if (kind == "alarm") axis.raise_alarm(static_cast<std::uint16_t>(parameter(fault, "code", 0x01)), now);
-      else if (kind == "clear_alarm") axis.raise_alarm(0, now);
-      else return fault.device + " fault '" + kind + "' unknown (exception, reply_delay, drop_replies, drop_link, "
-                  "link_down, link_up, alarm, clear_alarm)";
+      if (kind == "exception")
+        server.fail_next_requests(static_cast<int>(parameter(fault, "code", 0x06)),
+                                  static_cast<int>(parameter(fault, "count", 1)));
+      else if (kind == "reply_delay")
+        server.set_reply_delay_ms(parameter(fault, "ms", 500));
+      else if (kind == "drop_replies")
+        server.drop_next_replies(static_cast<int>(parameter(fault, "count", 1)));
+      else if (kind == "drop_link")
+        server.drop_links();
+      else if (kind == "link_down")
+        server.set_link_down(true);
+      else if (kind == "link_up")
+        server.set_link_down(false);
+      else if (kind == "alarm")
+        axis.raise_alarm(static_cast<std::uint16_t>(parameter(fault, "code", 0x01)), now);
+      else if (kind == "clear_alarm")
+        axis.raise_alarm(0, now);
+      else
+        return fault.device + " fault '" + kind +
+               "' unknown (exception, reply_delay, drop_replies, drop_link, "
+               "link_down, link_up, alarm, clear_alarm)";
     } else if (fault.device == "camera") {
       if (!camera_) return "the camera is not running (--no-camera)";
-      if (kind == "disappear") camera_->disappear();
-      else if (kind == "reappear") camera_->reappear();
-      else if (kind == "packet_loss") camera_->set_packet_loss(parameter(fault, "ratio", 0.001), static_cast<std::uint64_t>(parameter(fault, "seed", 1)));
-      else return "camera fault '" + kind + "' unknown (disappear, reappear, packet_loss)";
+      if (kind == "disappear")
+        camera_->disappear();
+      else if (kind == "reappear")
+        camera_->reappear();
+      else if (kind == "packet_loss")
+        camera_->set_packet_loss(parameter(fault, "ratio", 0.001),
+                                 static_cast<std::uint64_t>(parameter(fault, "seed", 1)));
+      else
+        return "camera fault '" + kind + "' unknown (disappear, reappear, packet_loss)";
     } else {
       return "unknown device '" + fault.device + "' (robot, turntable, stage, camera)";
     }
@@ -185,13 +215,20 @@ std::string SimulatedCell::apply_fault(const FaultEvent& fault) {
       FaultEvent undo = fault;
       undo.parameters.erase("duration_s");
       undo.at_s = now + parameter(fault, "duration_s", 0);
-      if (kind == "link_down") undo.kind = "link_up";
-      else if (kind == "reply_delay") undo.parameters["ms"] = 0;
-      else if (kind == "motors_off") undo.kind = "motors_on";
-      else if (kind == "disappear") undo.kind = "reappear";
-      else if (kind == "packet_loss") undo.parameters["ratio"] = 0;
-      else if (kind == "alarm") undo.kind = "clear_alarm";
-      else return "";
+      if (kind == "link_down")
+        undo.kind = "link_up";
+      else if (kind == "reply_delay")
+        undo.parameters["ms"] = 0;
+      else if (kind == "motors_off")
+        undo.kind = "motors_on";
+      else if (kind == "disappear")
+        undo.kind = "reappear";
+      else if (kind == "packet_loss")
+        undo.parameters["ratio"] = 0;
+      else if (kind == "alarm")
+        undo.kind = "clear_alarm";
+      else
+        return "";
       std::lock_guard lock(schedule_mutex_);
       schedule_.insert(std::upper_bound(schedule_.begin(), schedule_.end(), undo,
                                         [](const FaultEvent& a, const FaultEvent& b) { return a.at_s < b.at_s; }),
@@ -220,8 +257,10 @@ void SimulatedCell::run_schedule() {
     schedule_.erase(schedule_.begin());
     lock.unlock();
     const std::string problem = apply_fault(next);
-    if (!problem.empty()) std::fprintf(stderr, "scancell-sim: scheduled fault at %.3f s: %s\n", next.at_s, problem.c_str());
-    else std::fprintf(stderr, "scancell-sim: fault %s:%s at %.3f s\n", next.device.c_str(), next.kind.c_str(), next.at_s);
+    if (!problem.empty())
+      std::fprintf(stderr, "scancell-sim: scheduled fault at %.3f s: %s\n", next.at_s, problem.c_str());
+    else
+      std::fprintf(stderr, "scancell-sim: fault %s:%s at %.3f s\n", next.device.c_str(), next.kind.c_str(), next.at_s);
     lock.lock();
   }
 }

@@ -109,7 +109,8 @@ double SimulatedRobot::fraction_at_locked(const Motion& motion, double world_s) 
 JointsDeg SimulatedRobot::joints_at_locked(const Motion& motion, double fraction) const {
   if (!motion.linear) {
     JointsDeg joints{};
-    for (int i = 0; i < 6; ++i) joints[i] = motion.from_joints[i] + fraction * (motion.to_joints[i] - motion.from_joints[i]);
+    for (int i = 0; i < 6; ++i)
+      joints[i] = motion.from_joints[i] + fraction * (motion.to_joints[i] - motion.from_joints[i]);
     return joints;
   }
   const std::size_t count = motion.path_joints.size();
@@ -162,7 +163,8 @@ RobotSample SimulatedRobot::sample(double world_s) {
   const Motion* motion = motion_at_locked(world_s);
   if (motion != nullptr) {
     const bool over = motion->ended && world_s >= end_time_locked(*motion);
-    sample.joints_deg = joints_at_locked(*motion, over ? end_fraction_locked(*motion) : fraction_at_locked(*motion, world_s));
+    sample.joints_deg =
+        joints_at_locked(*motion, over ? end_fraction_locked(*motion) : fraction_at_locked(*motion, world_s));
   } else {
     sample.joints_deg = rest_joints_;
   }

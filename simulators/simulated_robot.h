@@ -17,8 +17,8 @@
 #include "drivers/abb/scanlink_protocol.h"
 #include "drivers/robot.h"
 #include "geometry/abb_pose.h"
-#include "geometry/rigid_transform.h"
 #include "geometry/irb4400_kinematics.h"
+#include "geometry/rigid_transform.h"
 #include "simulators/motion_profile.h"
 
 namespace scancell::simulators {
@@ -103,8 +103,7 @@ class SimulatedRobot {
   std::int32_t start_linear(const geometry::Isometry3& target, double speed_mm_s, std::uint32_t sequence,
                             double world_s);
   // MOVE_J: 0 < speed_percent <= 100.
-  std::int32_t start_joint(const JointsDeg& target_deg, double speed_percent, std::uint32_t sequence,
-                           double world_s);
+  std::int32_t start_joint(const JointsDeg& target_deg, double speed_percent, std::uint32_t sequence, double world_s);
   // STOP: the move in progress (if any) decelerates and ends −7. True if a move was running.
   bool stop(double world_s);
   // A dropped link: like stop(), but its MOTION_DONE is never delivered (abb-link.md).

@@ -53,9 +53,10 @@ StripeRenderer::StripeRenderer(const optics::CameraModel& camera, const optics::
   // Aim the fan at where the optical axis meets the plane (the middle of the measuring field).
   const Eigen::Vector3d axis = camera_->camera_from_scanner().linear().transpose() * Eigen::Vector3d::UnitZ();
   const auto field_centre = optics::intersect(optics::Ray3{camera_centre_, axis}, plane_);
-  const Eigen::Vector3d towards = field_centre ? Eigen::Vector3d(*field_centre - laser_origin_)
-                                               : Eigen::Vector3d(-plane_.signed_distance_mm(Eigen::Vector3d::Zero()) *
-                                                                     plane_.normal - laser_origin_);
+  const Eigen::Vector3d towards =
+      field_centre
+          ? Eigen::Vector3d(*field_centre - laser_origin_)
+          : Eigen::Vector3d(-plane_.signed_distance_mm(Eigen::Vector3d::Zero()) * plane_.normal - laser_origin_);
   fan_centre_ = (towards - towards.dot(plane_.normal) * plane_.normal).normalized();
   fan_side_ = plane_.normal.cross(fan_centre_).normalized();
   if (!fan_centre_.allFinite()) throw std::invalid_argument("stripe renderer: laser origin is in the measuring field");
@@ -86,8 +87,8 @@ std::optional<ShapeHit> StripeRenderer::hit_one(const PlacedShape& placed, const
 
 std::optional<StripeRenderer::SceneHit> StripeRenderer::first_hit(const std::vector<PlacedShape>& scene,
                                                                   const Eigen::Vector3d& origin,
-                                                                  const Eigen::Vector3d& direction,
-                                                                  double min_distance, double max_distance) const {
+                                                                  const Eigen::Vector3d& direction, double min_distance,
+                                                                  double max_distance) const {
   std::optional<SceneHit> best;
   for (std::size_t i = 0; i < scene.size(); ++i) {
     const Eigen::Isometry3d& scanner_from_object = scene[i].scanner_from_object;
@@ -225,12 +226,14 @@ void StripeRenderer::render_illuminated(const std::vector<PlacedShape>& scene, d
     const int v = y + image.offset_y;
     for (int x = 0; x < image.width; ++x) {
       const int u = x + image.offset_x;
-      const Eigen::Vector3d direction = directions[static_cast<std::size_t>(v) * sensor_width + u].cast<double>().normalized();
+      const Eigen::Vector3d direction =
+          directions[static_cast<std::size_t>(v) * sensor_width + u].cast<double>().normalized();
       const auto hit = first_hit(scene, camera_centre_, direction, kSurfaceEpsilonMm, kFarMm);
       if (!hit) continue;
       const PlacedShape& placed = scene[hit->index];
       double albedo = placed.reflectance;
-      const Eigen::Vector3d point_object = placed.scanner_from_object.inverse() * (camera_centre_ + hit->hit.distance * direction);
+      const Eigen::Vector3d point_object =
+          placed.scanner_from_object.inverse() * (camera_centre_ + hit->hit.distance * direction);
       if (const auto* block = dynamic_cast<const HoleBlockShape*>(placed.shape)) {
         // Antialias the rim: coverage of the bright face over the pixel's footprint on the block.
         const double footprint_mm = hit->hit.distance / focal / std::max(0.2, std::abs(hit->hit.normal.dot(direction)));
@@ -260,7 +263,8 @@ void StripeRenderer::draw_stripe(const std::vector<StripePoint>& points, const s
     const int y = point.row - image.offset_y;
     if (y < 0 || y >= image.height) continue;
     // The horizontal cut through a line of width σ slanted by du/dv is σ·√(1 + slope²) wide.
-    const double sigma = options_.stripe_sigma_px * std::min(4.0, std::sqrt(1.0 + point.slope_du_dv * point.slope_du_dv));
+    const double sigma =
+        options_.stripe_sigma_px * std::min(4.0, std::sqrt(1.0 + point.slope_du_dv * point.slope_du_dv));
     const double reflectance = point.object_index < static_cast<int>(reflectance_by_object.size())
                                    ? reflectance_by_object[point.object_index]
                                    : 1.0;

@@ -92,7 +92,8 @@ class StripeRenderer {
   // The exact stripe (no image): what each row of the sensor shows of the laser line.
   std::vector<StripePoint> trace_stripe(const std::vector<PlacedShape>& scene) const;
   // Renders one frame into `image` (the ROI is filled completely) and returns the stripe points drawn.
-  std::vector<StripePoint> render(const std::vector<PlacedShape>& scene, const FrameExposure& exposure, ImageView image);
+  std::vector<StripePoint> render(const std::vector<PlacedShape>& scene, const FrameExposure& exposure,
+                                  ImageView image);
 
   const optics::CameraModel& camera() const { return *camera_; }
   const optics::LaserPlane& laser_plane() const { return plane_; }

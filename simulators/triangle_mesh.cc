@@ -8,10 +8,10 @@
 #include <fstream>
 #include <limits>
 #include <map>
-#include <tuple>
 #include <sstream>
 #include <stdexcept>
 #include <string>
+#include <tuple>
 
 namespace scancell::simulators {
 
@@ -25,16 +25,15 @@ constexpr std::uint32_t kLeafTriangles = 4;
 
 std::string lower_extension(const std::filesystem::path& path) {
   std::string extension = path.extension().string();
-  std::transform(extension.begin(), extension.end(), extension.begin(), [](unsigned char c) { return std::tolower(c); });
+  std::transform(extension.begin(), extension.end(), extension.begin(),
+                 [](unsigned char c) { return std::tolower(c); });
   return extension;
 }
 
 // Merges STL's per-triangle vertices that are bitwise equal.
 struct VertexKey {
   float x, y, z;
-  bool operator<(const VertexKey& other) const {
-    return std::tie(x, y, z) < std::tie(other.x, other.y, other.z);
-  }
+  bool operator<(const VertexKey& other) const { return std::tie(x, y, z) < std::tie(other.x, other.y, other.z); }
 };
 
 TriangleMesh load_stl(const std::filesystem::path& path) {
@@ -71,7 +70,8 @@ TriangleMesh load_stl(const std::filesystem::path& path) {
     std::array<std::uint32_t, 3> triangle{};
     for (int corner = 0; corner < 3; ++corner) {
       const Eigen::Vector3f& v = corners[i + corner];
-      const auto [it, inserted] = index.emplace(VertexKey{v.x(), v.y(), v.z()}, static_cast<std::uint32_t>(mesh.vertices.size()));
+      const auto [it, inserted] =
+          index.emplace(VertexKey{v.x(), v.y(), v.z()}, static_cast<std::uint32_t>(mesh.vertices.size()));
       if (inserted) mesh.vertices.push_back(v.cast<double>());
       triangle[corner] = it->second;
     }
@@ -111,7 +111,8 @@ double point_triangle_distance(const Eigen::Vector3d& p, const Eigen::Vector3d& 
   const double vb = d5 * d2 - d1 * d6;
   if (vb <= 0 && d2 >= 0 && d6 <= 0) return (p - (a + d2 / (d2 - d6) * ac)).norm();
   const double va = d3 * d6 - d5 * d4;
-  if (va <= 0 && (d4 - d3) >= 0 && (d5 - d6) >= 0) return (p - (b + (d4 - d3) / ((d4 - d3) + (d5 - d6)) * (c - b))).norm();
+  if (va <= 0 && (d4 - d3) >= 0 && (d5 - d6) >= 0)
+    return (p - (b + (d4 - d3) / ((d4 - d3) + (d5 - d6)) * (c - b))).norm();
   const double denominator = 1.0 / (va + vb + vc);
   return (p - (a + ab * (vb * denominator) + ac * (vc * denominator))).norm();
 }
@@ -137,9 +138,12 @@ void TriangleMesh::Check() const {
 TriangleMesh TriangleMesh::load(const std::filesystem::path& path) {
   const std::string extension = lower_extension(path);
   TriangleMesh mesh;
-  if (extension == ".stl") mesh = load_stl(path);
-  else if (extension == ".ply") mesh = load_ply(path);
-  else fail(path, "unknown format (use .stl or .ply)");
+  if (extension == ".stl")
+    mesh = load_stl(path);
+  else if (extension == ".ply")
+    mesh = load_ply(path);
+  else
+    fail(path, "unknown format (use .stl or .ply)");
   try {
     mesh.Check();
   } catch (const std::invalid_argument& error) {
@@ -196,7 +200,8 @@ std::uint32_t TriangleMeshShape::build(std::uint32_t first, std::uint32_t count)
   return index;
 }
 
-std::optional<ShapeHit> TriangleMeshShape::intersect(const ShapeRay& ray, double min_distance, double max_distance) const {
+std::optional<ShapeHit> TriangleMeshShape::intersect(const ShapeRay& ray, double min_distance,
+                                                     double max_distance) const {
   const Eigen::Vector3d inverse = ray.direction.cwiseInverse();
   auto box_hit = [&](const Node& node, double limit) {
     double t0 = min_distance, t1 = limit;
@@ -220,7 +225,7 @@ std::optional<ShapeHit> TriangleMeshShape::intersect(const ShapeRay& ray, double
     const Node& node = nodes_[index];
     if (!box_hit(node, limit)) continue;
     if (node.count == 0) {
-      if (top + 2 > 64) break;  // deeper than any median-split tree of < 2^32 triangles
+      if (top + 2 > 64) break;    // deeper than any median-split tree of < 2^32 triangles
       stack[top++] = node.first;  // right
       stack[top++] = index + 1;   // left
       continue;
@@ -267,7 +272,8 @@ double TriangleMeshShape::surface_distance(const Eigen::Vector3d& point) const {
     }
     for (std::uint32_t i = node.first; i < node.first + node.count; ++i) {
       const auto& t = mesh_.triangles[order_[i]];
-      best = std::min(best, point_triangle_distance(point, mesh_.vertices[t[0]], mesh_.vertices[t[1]], mesh_.vertices[t[2]]));
+      best = std::min(best,
+                      point_triangle_distance(point, mesh_.vertices[t[0]], mesh_.vertices[t[1]], mesh_.vertices[t[2]]));
     }
   }
   return best;

@@ -14,7 +14,11 @@ using geometry::Isometry3;
 using geometry::Vector3;
 
 World::World(const SceneConfig& scene, const WorldClock& clock)
-    : scene_(scene), clock_(clock), robot_(scene.robot), turntable_(scene.turntable.axis), stage_(scene.stage.axis),
+    : scene_(scene),
+      clock_(clock),
+      robot_(scene.robot),
+      turntable_(scene.turntable.axis),
+      stage_(scene.stage.axis),
       camera_model_(scene.camera.make_model()) {
   for (const ObjectConfig& object : scene_.objects) {
     if (object.kind == "sphere") {
@@ -31,7 +35,8 @@ World::World(const SceneConfig& scene, const WorldClock& clock)
       throw std::invalid_argument("world: unknown object kind '" + object.kind + "'");
     }
   }
-  renderer_ = std::make_unique<StripeRenderer>(*camera_model_, scene_.laser_plane, scene_.laser_origin(), scene_.stripe);
+  renderer_ =
+      std::make_unique<StripeRenderer>(*camera_model_, scene_.laser_plane, scene_.laser_origin(), scene_.stripe);
 }
 
 double World::table_angle_rad(double world_s) {
@@ -45,7 +50,8 @@ double World::table_angle_rad(double world_s) {
 
 double World::stage_position_mm(double world_s) {
   const StageConfig& stage = scene_.stage;
-  return stage.direction * stage_.motor_position_pulses(world_s) / stage.axis.pulses_per_revolution * stage.lead_mm_per_rev;
+  return stage.direction * stage_.motor_position_pulses(world_s) / stage.axis.pulses_per_revolution *
+         stage.lead_mm_per_rev;
 }
 
 Isometry3 World::base_from_table(double world_s) {
@@ -86,7 +92,8 @@ std::optional<JointsDeg> World::joints_to_look_at(const Eigen::Vector3d& point_b
   for (int yaw_deg = 0; yaw_deg < 360; yaw_deg += 15) {
     Isometry3 base_from_scanner = geometry::rotation_about_z(geometry::radians_from_degrees(yaw_deg));
     base_from_scanner.translation() = point_base_mm - base_from_scanner.linear() * in_scanner;
-    const auto ik = robot_.nominal_model().inverse_nearest(base_from_scanner * scene_.flange_from_scanner.inverse(), near);
+    const auto ik =
+        robot_.nominal_model().inverse_nearest(base_from_scanner * scene_.flange_from_scanner.inverse(), near);
     if (ik.status == geometry::Irb4400Model::IkStatus::kOk) return ik.joints_deg;
   }
   return std::nullopt;
@@ -117,12 +124,16 @@ std::vector<StripePoint> World::render(double mid_exposure_s, const FrameExposur
 
 namespace {
 
-Json json_from_joints(const std::array<double, 6>& joints) { return Json(std::vector<double>(joints.begin(), joints.end())); }
+Json json_from_joints(const std::array<double, 6>& joints) {
+  return Json(std::vector<double>(joints.begin(), joints.end()));
+}
 
 Json json_from_dh(const std::array<geometry::DhLink, 6>& links) {
   Json rows = Json::array();
   for (const auto& link : links) {
-    rows.push_back({{"d_mm", link.d_mm}, {"a_mm", link.a_mm}, {"alpha_deg", geometry::degrees_from_radians(link.alpha_rad)},
+    rows.push_back({{"d_mm", link.d_mm},
+                    {"a_mm", link.a_mm},
+                    {"alpha_deg", geometry::degrees_from_radians(link.alpha_rad)},
                     {"theta_offset_deg", geometry::degrees_from_radians(link.theta_offset_rad)}});
   }
   return rows;
@@ -142,7 +153,8 @@ void write_freeform_ply(const FreeformSurface& surface, const std::filesystem::p
   }
   for (int j = 0; j + 1 < ny; ++j) {
     for (int i = 0; i + 1 < nx; ++i) {
-      const auto a = static_cast<std::uint32_t>(j * nx + i), b = a + 1, c = a + static_cast<std::uint32_t>(nx), d = c + 1;
+      const auto a = static_cast<std::uint32_t>(j * nx + i), b = a + 1, c = a + static_cast<std::uint32_t>(nx),
+                 d = c + 1;
       mesh.triangles.push_back({a, b, d});
       mesh.triangles.push_back({a, d, c});
     }
@@ -176,10 +188,12 @@ Json World::ground_truth(double world_s) {
                    {"clock_drift_ppm", scene_.camera.clock_drift_ppm}};
   if (scene_.camera.model == "dlt") {
     const auto& d = scene_.camera.dlt_distortion;
-    camera_json["distortion"] = {{"k1", d.k1}, {"k2", d.k2}, {"k3", d.k3}, {"p1", d.p1}, {"p2", d.p2}, {"units", "pixels (paper eq. 8)"}};
+    camera_json["distortion"] = {{"k1", d.k1}, {"k2", d.k2}, {"k3", d.k3},
+                                 {"p1", d.p1}, {"p2", d.p2}, {"units", "pixels (paper eq. 8)"}};
   } else {
     const auto& d = scene_.camera.opencv_distortion;
-    camera_json["distortion"] = {{"k1", d.k1}, {"k2", d.k2}, {"p1", d.p1}, {"p2", d.p2}, {"k3", d.k3}, {"units", "OpenCV normalised"}};
+    camera_json["distortion"] = {{"k1", d.k1}, {"k2", d.k2}, {"p1", d.p1},
+                                 {"p2", d.p2}, {"k3", d.k3}, {"units", "OpenCV normalised"}};
   }
   truth["camera"] = camera_json;
   const auto& plane = scene_.laser_plane;
@@ -222,7 +236,9 @@ Json World::ground_truth(double world_s) {
     const ObjectConfig& object = scene_.objects[i];
     Json entry{{"name", object.name},
                {"kind", object.kind},
-               {"frame", object.frame == ObjectFrame::kTable ? "table" : object.frame == ObjectFrame::kStage ? "stage" : "base"},
+               {"frame", object.frame == ObjectFrame::kTable   ? "table"
+                         : object.frame == ObjectFrame::kStage ? "stage"
+                                                               : "base"},
                {"parent_from_object", json_from_pose(object.parent_from_object)},
                {"base_from_object_now", json_from_pose(base_from_object(i, world_s))},
                {"reflectance", object.reflectance}};
@@ -244,19 +260,30 @@ Json World::ground_truth(double world_s) {
       entry["half_y_mm"] = object.half_y_mm;
     } else if (object.kind == "hole_block") {
       const HoleGrid& grid = object.grid;
-      entry["grid"] = {{"rows", grid.rows}, {"columns", grid.columns}, {"pitch_mm", grid.pitch_mm},
-                       {"hole_radius_mm", grid.hole_radius_mm}, {"margin_mm", grid.margin_mm},
+      entry["grid"] = {{"rows", grid.rows},
+                       {"columns", grid.columns},
+                       {"pitch_mm", grid.pitch_mm},
+                       {"hole_radius_mm", grid.hole_radius_mm},
+                       {"margin_mm", grid.margin_mm},
                        {"layout", "hole (row, column) at (column·pitch, row·pitch, 0) in the block frame; face z = 0"}};
     } else if (object.kind == "freeform") {
       const FreeformSurface& surface = object.surface;
       Json bumps = Json::array();
       for (const auto& bump : surface.bumps) {
-        bumps.push_back({{"amplitude_mm", bump.amplitude_mm}, {"x_mm", bump.x_mm}, {"y_mm", bump.y_mm}, {"sigma_mm", bump.sigma_mm}});
+        bumps.push_back({{"amplitude_mm", bump.amplitude_mm},
+                         {"x_mm", bump.x_mm},
+                         {"y_mm", bump.y_mm},
+                         {"sigma_mm", bump.sigma_mm}});
       }
-      entry["surface"] = {{"formula", "z = sum_k a_k exp(-((x-x_k)^2+(y-y_k)^2)/(2 s_k^2)) + w_a sin(2 pi x / w_l + w_p) cos(pi y / (2 half_y))"},
-                          {"half_x_mm", surface.half_x_mm}, {"half_y_mm", surface.half_y_mm}, {"bumps", bumps},
-                          {"wave_amplitude_mm", surface.wave_amplitude_mm}, {"wave_length_mm", surface.wave_length_mm},
-                          {"wave_phase_rad", surface.wave_phase_rad}};
+      entry["surface"] = {
+          {"formula",
+           "z = sum_k a_k exp(-((x-x_k)^2+(y-y_k)^2)/(2 s_k^2)) + w_a sin(2 pi x / w_l + w_p) cos(pi y / (2 half_y))"},
+          {"half_x_mm", surface.half_x_mm},
+          {"half_y_mm", surface.half_y_mm},
+          {"bumps", bumps},
+          {"wave_amplitude_mm", surface.wave_amplitude_mm},
+          {"wave_length_mm", surface.wave_length_mm},
+          {"wave_phase_rad", surface.wave_phase_rad}};
       entry["ply"] = object.name + ".ply";
     } else if (object.kind == "mesh") {
       entry["file"] = object.mesh_file;  // the mesh is its own truth

@@ -10,15 +10,16 @@ WorldClock::WorldClock(double time_scale) : WorldClock(time_scale, false) {}
 WorldClock::WorldClock(double time_scale, bool manual)
     : time_scale_(time_scale), manual_(manual), start_(std::chrono::steady_clock::now()) {
   if (!(time_scale > 0.0 && time_scale <= 1000.0)) {
-    throw std::invalid_argument("world clock: time_scale " + std::to_string(time_scale) +
-                                " is outside (0, 1000]");
+    throw std::invalid_argument("world clock: time_scale " + std::to_string(time_scale) + " is outside (0, 1000]");
   }
 }
 
 WorldClock WorldClock::manual() { return WorldClock(1.0, true); }
 
 WorldClock::WorldClock(WorldClock&& other) noexcept
-    : time_scale_(other.time_scale_), manual_(other.manual_), start_(other.start_),
+    : time_scale_(other.time_scale_),
+      manual_(other.manual_),
+      start_(other.start_),
       manual_time_s_(other.manual_time_s_.load()) {}
 
 double WorldClock::now_s() const {

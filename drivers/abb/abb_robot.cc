@@ -6,8 +6,8 @@
 
 #include <nlohmann/json.hpp>
 
-#include "drivers/device_error.h"
 #include "base/settings_reader.h"
+#include "drivers/device_error.h"
 #include "geometry/abb_pose.h"
 
 namespace scancell::drivers::abb {
@@ -118,7 +118,8 @@ void AbbRobot::open_links(Deadline deadline) {
     status_reply = command_link_.request(MessageType::status, {}, deadline);
     require_ok(status_reply, "STATUS");
     if (status_reply.payload.size() != kStatusReplyBytes) {
-      throw DeviceError(name(), DeviceErrorKind::protocol, "STATUS reply of " + std::to_string(status_reply.payload.size()) + " bytes");
+      throw DeviceError(name(), DeviceErrorKind::protocol,
+                        "STATUS reply of " + std::to_string(status_reply.payload.size()) + " bytes");
     }
     PayloadReader reader(status_reply.payload);
     if (!RobotFlags::from_bits(reader.u32()).moving) break;
@@ -271,7 +272,8 @@ void AbbRobot::reconnect_loop() {
         break;
       }
       if (!failure.empty()) detail_ = "reconnecting: " + failure;
-      changed_.wait_for(lock, std::chrono::milliseconds(backoff_ms), [&] { return shutting_down_ || !wanted_connected_; });
+      changed_.wait_for(lock, std::chrono::milliseconds(backoff_ms),
+                        [&] { return shutting_down_ || !wanted_connected_; });
       backoff_ms = std::min(backoff_ms * 2, options_.reconnect_max_ms);
     }
   }
@@ -363,7 +365,8 @@ RobotStatus AbbRobot::status(Deadline deadline) {
   const Reply reply = command(MessageType::status, {}, deadline);
   require_ok(reply, "STATUS");
   if (reply.payload.size() != kStatusReplyBytes) {
-    throw DeviceError(name(), DeviceErrorKind::protocol, "STATUS reply of " + std::to_string(reply.payload.size()) + " bytes");
+    throw DeviceError(name(), DeviceErrorKind::protocol,
+                      "STATUS reply of " + std::to_string(reply.payload.size()) + " bytes");
   }
   PayloadReader reader(reply.payload);
   RobotStatus result;
@@ -492,7 +495,8 @@ RobotMoveResult AbbRobot::wait_move(MoveId move, Deadline deadline) {
     return RobotMoveResult{move_->end_status == status::ok, move_->end};
   }
   std::string message = "move ended with " + status_text(move_->end_status);
-  if (move_->end_status == status::controller_error) message += " (RAPID error " + std::to_string(move_->rapid_error) + ")";
+  if (move_->end_status == status::controller_error)
+    message += " (RAPID error " + std::to_string(move_->rapid_error) + ")";
   throw DeviceError(name(), DeviceErrorKind::motion_failed, message, move_->end_status);
 }
 
@@ -536,13 +540,15 @@ std::vector<RobotSample> AbbRobot::pose_samples(double from_s, double to_s) cons
     if (sample.time_s >= from_s && sample.time_s <= to_s) result.push_back(sample);
   }
   // Mapped times follow the controller's clock, which only moves forward; keep them sorted regardless.
-  std::stable_sort(result.begin(), result.end(), [](const RobotSample& a, const RobotSample& b) { return a.time_s < b.time_s; });
+  std::stable_sort(result.begin(), result.end(),
+                   [](const RobotSample& a, const RobotSample& b) { return a.time_s < b.time_s; });
   return result;
 }
 
 bool AbbRobot::wait_for_sample_after(double time_s, Deadline deadline) {
   std::unique_lock lock(mutex_);
-  return changed_.wait_until(lock, deadline, [&] { return !history_.empty() && stamp_locked(history_.back()) >= time_s; });
+  return changed_.wait_until(lock, deadline,
+                             [&] { return !history_.empty() && stamp_locked(history_.back()) >= time_s; });
 }
 
 double AbbRobot::stamp_locked(const RobotSample& sample) const {

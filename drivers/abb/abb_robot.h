@@ -31,14 +31,14 @@ namespace scancell::drivers::abb {
 // The driver's settings: the keys of devices.robot when driver = "abb" (config/README.md).
 struct AbbRobotOptions {
   // The link (TcpScanlinkTransport); not used by a robot made over another transport.
-  std::string host;                       // controller address (required)
+  std::string host;  // controller address (required)
   std::uint16_t command_port = 5000;
   std::uint16_t stream_port = 5001;
-  int connect_timeout_ms = 3000;          // per connection attempt
-  bool reconnect = true;                  // reconnect in the background after a dropped link
-  int reconnect_initial_ms = 200;         // first backoff; doubles up to reconnect_max_ms
+  int connect_timeout_ms = 3000;   // per connection attempt
+  bool reconnect = true;           // reconnect in the background after a dropped link
+  int reconnect_initial_ms = 200;  // first backoff; doubles up to reconnect_max_ms
   int reconnect_max_ms = 5000;
-  int history_samples = 30000;            // pose-stream samples kept (2 minutes at 250 Hz)
+  int history_samples = 30000;  // pose-stream samples kept (2 minutes at 250 Hz)
   // The driver's own safety limits, checked before anything is sent (the controller's are the second line).
   double max_speed_mm_s = 500.0;
   std::optional<std::array<double, 3>> workspace_min_mm;  // flange position box in the base frame
@@ -115,20 +115,20 @@ class AbbRobot final : public Robot {
   DeviceState state_ = DeviceState::disconnected;
   std::string detail_;
   std::string info_;
-  bool wanted_connected_ = false;   // connect() succeeded and disconnect() not called
-  bool links_lost_ = false;         // a link dropped; the reconnect thread works on it
-  bool state_read_ = false;         // PING + STATUS done since the last (re)connect
-  std::uint64_t generation_ = 0;    // increments at every (re)connect
+  bool wanted_connected_ = false;  // connect() succeeded and disconnect() not called
+  bool links_lost_ = false;        // a link dropped; the reconnect thread works on it
+  bool state_read_ = false;        // PING + STATUS done since the last (re)connect
+  std::uint64_t generation_ = 0;   // increments at every (re)connect
   std::uint64_t next_move_id_ = 1;
   std::optional<ActiveMove> move_;
   std::deque<ActiveMove> unclaimed_done_;  // MOTION_DONE that came before its move was recorded
-  int stream_period_ms_ = 0;        // 0: not streaming
+  int stream_period_ms_ = 0;               // 0: not streaming
   std::deque<RobotSample> history_;
   ClockMapper clock_;
   std::atomic<int> reconnects_{0};
   bool shutting_down_ = false;
   std::thread reconnect_thread_;
-  std::mutex connect_mutex_;        // one connect (user or background) at a time
+  std::mutex connect_mutex_;  // one connect (user or background) at a time
 };
 
 }  // namespace scancell::drivers::abb

@@ -34,8 +34,12 @@ bool read_exactly(int fd, std::uint8_t* data, std::size_t size) {
 
 ScanlinkConnection::ScanlinkConnection(std::string device, ScanlinkTransport& transport, ScanlinkPort port,
                                        UnsolicitedHandler on_frame, LostHandler on_lost)
-    : device_(std::move(device)), transport_(transport), port_(port), label_(transport.label(port)),
-      on_frame_(std::move(on_frame)), on_lost_(std::move(on_lost)) {}
+    : device_(std::move(device)),
+      transport_(transport),
+      port_(port),
+      label_(transport.label(port)),
+      on_frame_(std::move(on_frame)),
+      on_lost_(std::move(on_lost)) {}
 
 ScanlinkConnection::~ScanlinkConnection() { close(); }
 
@@ -185,8 +189,8 @@ Reply ScanlinkConnection::request(MessageType type, const std::vector<std::uint8
   }
   (void)answered;
   throw DeviceError(device_, DeviceErrorKind::timeout,
-                    label_ + ": no reply to message type " + std::to_string(static_cast<int>(type)) +
-                        " (sequence " + std::to_string(sequence) + ") before the deadline");
+                    label_ + ": no reply to message type " + std::to_string(static_cast<int>(type)) + " (sequence " +
+                        std::to_string(sequence) + ") before the deadline");
 }
 
 }  // namespace scancell::drivers::abb

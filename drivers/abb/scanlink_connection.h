@@ -53,8 +53,7 @@ class ScanlinkConnection {
   // reply's status is not interpreted here.
   Reply request(MessageType type, const std::vector<std::uint8_t>& payload, Deadline deadline);
   // As request(), also returning the sequence number the request went out with.
-  Reply request(MessageType type, const std::vector<std::uint8_t>& payload, Deadline deadline,
-                std::uint32_t& sequence);
+  Reply request(MessageType type, const std::vector<std::uint8_t>& payload, Deadline deadline, std::uint32_t& sequence);
 
  private:
   void read_loop(int socket_fd);

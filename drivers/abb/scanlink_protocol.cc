@@ -21,15 +21,24 @@ std::uint32_t get_u32(const std::uint8_t* bytes) {
 
 std::string status_text(std::int32_t status_code) {
   switch (status_code) {
-    case status::ok: return "ok";
-    case status::bad_message: return "bad message";
-    case status::unknown_type: return "unknown type or not served on this port";
-    case status::busy: return "busy";
-    case status::unreachable: return "unreachable (no inverse-kinematics solution or path)";
-    case status::outside_limits: return "outside limits";
-    case status::motors_off: return "motors off or not in automatic mode";
-    case status::stopped: return "stopped on request";
-    case status::controller_error: return "controller error";
+    case status::ok:
+      return "ok";
+    case status::bad_message:
+      return "bad message";
+    case status::unknown_type:
+      return "unknown type or not served on this port";
+    case status::busy:
+      return "busy";
+    case status::unreachable:
+      return "unreachable (no inverse-kinematics solution or path)";
+    case status::outside_limits:
+      return "outside limits";
+    case status::motors_off:
+      return "motors off or not in automatic mode";
+    case status::stopped:
+      return "stopped on request";
+    case status::controller_error:
+      return "controller error";
   }
   return "status " + std::to_string(status_code);
 }
@@ -63,9 +72,7 @@ FrameHeader decode_header(const std::uint8_t* bytes) {
   return header;
 }
 
-PayloadWriter& PayloadWriter::f32(double value) {
-  return u32(std::bit_cast<std::uint32_t>(static_cast<float>(value)));
-}
+PayloadWriter& PayloadWriter::f32(double value) { return u32(std::bit_cast<std::uint32_t>(static_cast<float>(value))); }
 PayloadWriter& PayloadWriter::u32(std::uint32_t value) {
   put_u32(bytes_, value);
   return *this;

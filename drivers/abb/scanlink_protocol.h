@@ -18,8 +18,8 @@ namespace scancell::drivers::abb {
 inline constexpr std::uint16_t kProtocolVersion = 1;
 inline constexpr std::size_t kHeaderBytes = 16;
 inline constexpr std::size_t kMaxFrameBytes = 1024;
-inline constexpr std::uint32_t kMinLength = 12;                       // header after the length field
-inline constexpr std::uint32_t kMaxLength = kMaxFrameBytes - 4;       // 1020
+inline constexpr std::uint32_t kMinLength = 12;                  // header after the length field
+inline constexpr std::uint32_t kMaxLength = kMaxFrameBytes - 4;  // 1020
 
 enum class MessageType : std::uint16_t {
   ping = 1,
@@ -123,10 +123,10 @@ inline constexpr std::size_t kTimeBytes = 8;
 inline constexpr std::size_t kPoseBytes = 28;
 inline constexpr std::size_t kJointsBytes = 24;
 inline constexpr std::size_t kGetPoseReplyBytes = kTimeBytes + kPoseBytes + kJointsBytes;  // 60
-inline constexpr std::size_t kPoseSampleBytes = kGetPoseReplyBytes + 4;                     // 64
-inline constexpr std::size_t kMotionDoneBytes = kTimeBytes + kPoseBytes;                     // 36
-inline constexpr std::size_t kMoveLRequestBytes = kPoseBytes + 4;                            // 32
-inline constexpr std::size_t kMoveJRequestBytes = kJointsBytes + 4;                          // 28
+inline constexpr std::size_t kPoseSampleBytes = kGetPoseReplyBytes + 4;                    // 64
+inline constexpr std::size_t kMotionDoneBytes = kTimeBytes + kPoseBytes;                   // 36
+inline constexpr std::size_t kMoveLRequestBytes = kPoseBytes + 4;                          // 32
+inline constexpr std::size_t kMoveJRequestBytes = kJointsBytes + 4;                        // 28
 inline constexpr std::size_t kStreamStartRequestBytes = 4;
 inline constexpr std::size_t kStatusReplyBytes = 8;
 inline constexpr std::size_t kMaxInfoTextBytes = 256;

@@ -39,7 +39,8 @@ int TcpScanlinkTransport::open(ScanlinkPort port, const std::string& device, Dea
   addrinfo* addresses = nullptr;
   const std::string service = std::to_string(port == ScanlinkPort::command ? command_port_ : stream_port_);
   if (const int rc = ::getaddrinfo(host_.c_str(), service.c_str(), &hints, &addresses); rc != 0) {
-    throw DeviceError(device, DeviceErrorKind::link_lost, label + ": cannot resolve '" + host_ + "': " + ::gai_strerror(rc));
+    throw DeviceError(device, DeviceErrorKind::link_lost,
+                      label + ": cannot resolve '" + host_ + "': " + ::gai_strerror(rc));
   }
   std::string failure = "no address";
   int fd = -1;

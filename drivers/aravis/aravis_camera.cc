@@ -10,8 +10,8 @@
 #include <mutex>
 #include <thread>
 
-#include "drivers/device_error.h"
 #include "base/settings_reader.h"
+#include "drivers/device_error.h"
 
 namespace scancell::drivers::aravis {
 namespace {
@@ -92,9 +92,12 @@ CameraSettings settings_from_json(const nlohmann::json& object) {
   reader.integer("offset_y", settings.offset_y, 0, 1 << 16);
   std::string format = pixel_format_name(settings.pixel_format);
   reader.choice("pixel_format", format, {"Mono8", "Mono12", "Mono16"});
-  if (format == "Mono8") settings.pixel_format = PixelFormat::mono8;
-  else if (format == "Mono12") settings.pixel_format = PixelFormat::mono12;
-  else settings.pixel_format = PixelFormat::mono16;
+  if (format == "Mono8")
+    settings.pixel_format = PixelFormat::mono8;
+  else if (format == "Mono12")
+    settings.pixel_format = PixelFormat::mono12;
+  else
+    settings.pixel_format = PixelFormat::mono16;
   reader.number("exposure_us", settings.exposure_us, 1e-3, 1e8);
   reader.number("gain", settings.gain, 0.0, 1e6);
   reader.number("frame_rate_hz", settings.frame_rate_hz, 0.0, 1e6);
@@ -177,7 +180,8 @@ struct AravisCamera::Impl {
   }
   void require_usable() const {
     if (!frames.connected()) fail(DeviceErrorKind::not_connected, "not connected");
-    if (const auto lost = frames.lost_reason()) fail(DeviceErrorKind::link_lost, "camera lost (" + *lost + "); connect() again");
+    if (const auto lost = frames.lost_reason())
+      fail(DeviceErrorKind::link_lost, "camera lost (" + *lost + "); connect() again");
   }
 
   void mark_lost(const std::string& why) {
@@ -234,7 +238,8 @@ struct AravisCamera::Impl {
     check(error, "read the sensor size");
     const int width = wanted.width > 0 ? wanted.width : sensor_width - wanted.offset_x;
     const int height = wanted.height > 0 ? wanted.height : sensor_height - wanted.offset_y;
-    if (width <= 0 || height <= 0 || wanted.offset_x + width > sensor_width || wanted.offset_y + height > sensor_height) {
+    if (width <= 0 || height <= 0 || wanted.offset_x + width > sensor_width ||
+        wanted.offset_y + height > sensor_height) {
       // Refused before anything is written: some cameras (the fake one) would take it and stream garbage.
       fail(DeviceErrorKind::refused, "region " + std::to_string(width) + "x" + std::to_string(height) + "+" +
                                          std::to_string(wanted.offset_x) + "+" + std::to_string(wanted.offset_y) +
@@ -273,7 +278,8 @@ struct AravisCamera::Impl {
       check(error, "set Gain");
       got.gain = arv_camera_get_gain(camera, error.out());
       check(error, "read Gain");
-      warn_if(std::abs(got.gain - wanted.gain) > 1e-3 * std::max(1.0, wanted.gain), "gain " + std::to_string(got.gain) + " instead of " + std::to_string(wanted.gain));
+      warn_if(std::abs(got.gain - wanted.gain) > 1e-3 * std::max(1.0, wanted.gain),
+              "gain " + std::to_string(got.gain) + " instead of " + std::to_string(wanted.gain));
     } else {
       check(error, "look for Gain");
       warn_if(wanted.gain != 0.0, "the camera has no gain feature: gain left alone");
@@ -286,7 +292,8 @@ struct AravisCamera::Impl {
         got.frame_rate_hz = arv_camera_get_frame_rate(camera, error.out());
         check(error, "read AcquisitionFrameRate");
         warn_if(std::abs(got.frame_rate_hz - wanted.frame_rate_hz) > 1e-3 * wanted.frame_rate_hz,
-                "frame rate " + std::to_string(got.frame_rate_hz) + " Hz instead of " + std::to_string(wanted.frame_rate_hz));
+                "frame rate " + std::to_string(got.frame_rate_hz) + " Hz instead of " +
+                    std::to_string(wanted.frame_rate_hz));
       } else {
         check(error, "look for AcquisitionFrameRate");
         warn_if(true, "the camera has no frame-rate feature: it runs at its own rate");
@@ -311,14 +318,16 @@ struct AravisCamera::Impl {
       got.packet_size_bytes = static_cast<int>(arv_camera_gv_get_packet_size(camera, error.out()));
       check(error, "read GevSCPSPacketSize");
       warn_if(wanted.packet_size_bytes > 0 && got.packet_size_bytes != wanted.packet_size_bytes,
-              "packet size " + std::to_string(got.packet_size_bytes) + " instead of " + std::to_string(wanted.packet_size_bytes));
+              "packet size " + std::to_string(got.packet_size_bytes) + " instead of " +
+                  std::to_string(wanted.packet_size_bytes));
       ArvDevice* device = arv_camera_get_device(camera);
       if (arv_device_get_feature(device, "GevSCPD")) {
         arv_device_set_integer_feature_value(device, "GevSCPD", wanted.packet_delay_ticks, error.out());
         check(error, "set GevSCPD");
         got.packet_delay_ticks = static_cast<int>(arv_device_get_integer_feature_value(device, "GevSCPD", error.out()));
         check(error, "read GevSCPD");
-        warn_if(got.packet_delay_ticks != wanted.packet_delay_ticks, "packet delay " + std::to_string(got.packet_delay_ticks) + " ticks");
+        warn_if(got.packet_delay_ticks != wanted.packet_delay_ticks,
+                "packet delay " + std::to_string(got.packet_delay_ticks) + " ticks");
       } else {
         warn_if(wanted.packet_delay_ticks != 0, "the camera has no GevSCPD: packet delay left alone");
         got.packet_delay_ticks = 0;
@@ -329,11 +338,13 @@ struct AravisCamera::Impl {
 
   void write_output(const OutputSwitch& output, bool on, const char* which) {
     // Called with control_mutex held.
-    if (!output.configured()) fail(DeviceErrorKind::configuration, std::string("no camera output configured for the ") + which);
+    if (!output.configured())
+      fail(DeviceErrorKind::configuration, std::string("no camera output configured for the ") + which);
     ArvDevice* device = arv_camera_get_device(camera);
     ErrorHolder error;
     if (!output.selector_feature.empty()) {
-      arv_device_set_string_feature_value(device, output.selector_feature.c_str(), output.selector_value.c_str(), error.out());
+      arv_device_set_string_feature_value(device, output.selector_feature.c_str(), output.selector_value.c_str(),
+                                          error.out());
       check(error, "set " + output.selector_feature + " = " + output.selector_value);
     }
     const nlohmann::json& value = on ? output.on_value : output.off_value;
@@ -342,7 +353,8 @@ struct AravisCamera::Impl {
     if (value.is_boolean()) {
       arv_device_set_boolean_feature_value(device, feature, value.get<bool>(), error.out());
       check(error, std::string("set ") + feature);
-      matches = static_cast<bool>(arv_device_get_boolean_feature_value(device, feature, error.out())) == value.get<bool>();
+      matches =
+          static_cast<bool>(arv_device_get_boolean_feature_value(device, feature, error.out())) == value.get<bool>();
     } else if (value.is_number_integer()) {
       arv_device_set_integer_feature_value(device, feature, value.get<gint64>(), error.out());
       check(error, std::string("set ") + feature);
@@ -354,7 +366,9 @@ struct AravisCamera::Impl {
       matches = read && value.get<std::string>() == read;
     }
     check(error, std::string("read ") + feature);
-    if (!matches) fail(DeviceErrorKind::configuration, std::string(feature) + " did not take the " + which + " value " + value.dump());
+    if (!matches)
+      fail(DeviceErrorKind::configuration,
+           std::string(feature) + " did not take the " + which + " value " + value.dump());
   }
 
   // --- streaming -----------------------------------------------------------------------------------------
@@ -370,7 +384,8 @@ struct AravisCamera::Impl {
         }
         const auto now = HostClock::now();
         const auto silent_since = std::max(frames.last_frame_at(), last_probe_at);
-        if (free_run && !frames.lost_reason() && now - silent_since > std::chrono::milliseconds(options.frame_timeout_ms)) {
+        if (free_run && !frames.lost_reason() &&
+            now - silent_since > std::chrono::milliseconds(options.frame_timeout_ms)) {
           last_probe_at = now;  // one probe per timeout
           probe_control_channel();
         }
@@ -387,7 +402,8 @@ struct AravisCamera::Impl {
     ErrorHolder error;
     guint32 value = 0;
     if (!arv_device_read_register(device, kControlChannelPrivilegeRegister, &value, error.out())) {
-      mark_lost("no frame for " + std::to_string(options.frame_timeout_ms) + " ms and the control channel does not answer (" + error.message() + ")");
+      mark_lost("no frame for " + std::to_string(options.frame_timeout_ms) +
+                " ms and the control channel does not answer (" + error.message() + ")");
     }
   }
 
@@ -623,7 +639,8 @@ long long AravisCamera::integer_feature(const std::string& feature) {
   std::lock_guard control(d.control_mutex);
   d.require_usable();
   ErrorHolder error;
-  const gint64 value = arv_device_get_integer_feature_value(arv_camera_get_device(d.camera), feature.c_str(), error.out());
+  const gint64 value =
+      arv_device_get_integer_feature_value(arv_camera_get_device(d.camera), feature.c_str(), error.out());
   d.check(error, "read " + feature);
   return value;
 }

@@ -29,7 +29,7 @@ namespace scancell::drivers::aravis {
 struct OutputSwitch {
   std::string selector_feature;  // empty: no selector
   std::string selector_value;
-  std::string value_feature;     // empty: this output is not configured
+  std::string value_feature;  // empty: this output is not configured
   nlohmann::json on_value = true;
   nlohmann::json off_value = false;
   bool configured() const { return !value_feature.empty(); }

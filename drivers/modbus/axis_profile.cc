@@ -72,9 +72,11 @@ void AxisProfile::Check() const {
   for (const auto* commands : {&start_move, &home, &set_zero, &quick_stop, &clear_alarm}) {
     for (const auto& write : *commands) check_field(write.field, "command write", true);
   }
-  if (start_move.empty() || quick_stop.empty()) throw std::invalid_argument("profile: start_move and quick_stop are required");
+  if (start_move.empty() || quick_stop.empty())
+    throw std::invalid_argument("profile: start_move and quick_stop are required");
   for (int bit : {fault_bit, enabled_bit, running_bit, done_bit, homed_bit}) {
-    if (bit < -1 || bit >= 16 * status.words) throw std::invalid_argument("profile: a status bit is outside the status register");
+    if (bit < -1 || bit >= 16 * status.words)
+      throw std::invalid_argument("profile: a status bit is outside the status register");
   }
   if (done_bit < 0) throw std::invalid_argument("profile: done_bit is required (moves wait for it)");
 }
@@ -82,9 +84,9 @@ void AxisProfile::Check() const {
 AxisProfile leadshine_profile() {
   AxisProfile profile;
   profile.name = "leadshine";
-  profile.alarms = {{0x01, "over-current"},       {0x02, "over-voltage"},   {0x03, "under-voltage"},
-                    {0x04, "over-temperature"},   {0x05, "encoder fault"},  {0x06, "position error too large"},
-                    {0x07, "motor phase loss"},   {0x08, "EEPROM error"}};
+  profile.alarms = {{0x01, "over-current"},     {0x02, "over-voltage"},  {0x03, "under-voltage"},
+                    {0x04, "over-temperature"}, {0x05, "encoder fault"}, {0x06, "position error too large"},
+                    {0x07, "motor phase loss"}, {0x08, "EEPROM error"}};
   return profile;
 }
 
@@ -101,20 +103,25 @@ AxisProfile oriental_az_profile() {
   profile.deceleration = {0x0062, 2};
   profile.ramp_unit = RampUnit::pulses_per_s2;
   profile.feedback = {0x00CC, 2};
-  profile.status = {0x007F, 1};  // driver output status, lower word (unverified)
-  profile.alarm = {0x0080, 2};   // present alarm (unverified)
-  profile.start_move = {{{0x0066, 2}, 1}};                         // direct-data trigger
-  profile.home = {{{0x007D, 1}, 0x0010}, {{0x007D, 1}, 0x0000}};   // HOME input on, then off (unverified)
-  profile.set_zero = {{{0x018A, 2}, 1}};                           // P-PRESET maintenance command (unverified)
+  profile.status = {0x007F, 1};                                         // driver output status, lower word (unverified)
+  profile.alarm = {0x0080, 2};                                          // present alarm (unverified)
+  profile.start_move = {{{0x0066, 2}, 1}};                              // direct-data trigger
+  profile.home = {{{0x007D, 1}, 0x0010}, {{0x007D, 1}, 0x0000}};        // HOME input on, then off (unverified)
+  profile.set_zero = {{{0x018A, 2}, 1}};                                // P-PRESET maintenance command (unverified)
   profile.quick_stop = {{{0x007D, 1}, 0x0020}, {{0x007D, 1}, 0x0000}};  // STOP input pulse (unverified)
-  profile.clear_alarm = {{{0x0180, 2}, 1}};                        // alarm reset (unverified)
-  profile.fault_bit = 7;    // ALM-A
-  profile.enabled_bit = 5;  // READY
-  profile.running_bit = 13; // MOVE
-  profile.done_bit = 14;    // IN-POS
-  profile.homed_bit = 4;    // HOME-END
-  profile.alarms = {{0x10, "excessive position deviation"}, {0x20, "overcurrent"}, {0x21, "main circuit overheat"},
-                    {0x22, "overvoltage"}, {0x25, "undervoltage"}, {0x30, "overload"}, {0x42, "sensor error"}};
+  profile.clear_alarm = {{{0x0180, 2}, 1}};                             // alarm reset (unverified)
+  profile.fault_bit = 7;                                                // ALM-A
+  profile.enabled_bit = 5;                                              // READY
+  profile.running_bit = 13;                                             // MOVE
+  profile.done_bit = 14;                                                // IN-POS
+  profile.homed_bit = 4;                                                // HOME-END
+  profile.alarms = {{0x10, "excessive position deviation"},
+                    {0x20, "overcurrent"},
+                    {0x21, "main circuit overheat"},
+                    {0x22, "overvoltage"},
+                    {0x25, "undervoltage"},
+                    {0x30, "overload"},
+                    {0x42, "sensor error"}};
   return profile;
 }
 
@@ -163,7 +170,8 @@ AxisProfile profile_from_json(const Json& object, const AxisProfile& base) {
     p.unit_id = object.value("unit_id", p.unit_id);
     if (object.contains("word_order")) {
       const std::string order = object.at("word_order").get<std::string>();
-      if (order != "high_first" && order != "low_first") throw std::invalid_argument("profile.word_order must be high_first or low_first");
+      if (order != "high_first" && order != "low_first")
+        throw std::invalid_argument("profile.word_order must be high_first or low_first");
       p.word_order = order == "high_first" ? WordOrder::high_first : WordOrder::low_first;
     }
     p.pulses_per_revolution = field_from_json(object, "pulses_per_revolution", p.pulses_per_revolution);
@@ -173,14 +181,16 @@ AxisProfile profile_from_json(const Json& object, const AxisProfile& base) {
     p.velocity = field_from_json(object, "velocity", p.velocity);
     if (object.contains("velocity_unit")) {
       const std::string unit = object.at("velocity_unit").get<std::string>();
-      if (unit != "motor_rpm" && unit != "pulses_per_s") throw std::invalid_argument("profile.velocity_unit must be motor_rpm or pulses_per_s");
+      if (unit != "motor_rpm" && unit != "pulses_per_s")
+        throw std::invalid_argument("profile.velocity_unit must be motor_rpm or pulses_per_s");
       p.velocity_unit = unit == "motor_rpm" ? VelocityUnit::motor_rpm : VelocityUnit::pulses_per_s;
     }
     p.acceleration = field_from_json(object, "acceleration", p.acceleration);
     p.deceleration = field_from_json(object, "deceleration", p.deceleration);
     if (object.contains("ramp_unit")) {
       const std::string unit = object.at("ramp_unit").get<std::string>();
-      if (unit != "ms_per_1000_rpm" && unit != "pulses_per_s2") throw std::invalid_argument("profile.ramp_unit must be ms_per_1000_rpm or pulses_per_s2");
+      if (unit != "ms_per_1000_rpm" && unit != "pulses_per_s2")
+        throw std::invalid_argument("profile.ramp_unit must be ms_per_1000_rpm or pulses_per_s2");
       p.ramp_unit = unit == "ms_per_1000_rpm" ? RampUnit::ms_per_1000_rpm : RampUnit::pulses_per_s2;
     }
     p.feedback = field_from_json(object, "feedback", p.feedback);
@@ -198,7 +208,8 @@ AxisProfile profile_from_json(const Json& object, const AxisProfile& base) {
     p.homed_bit = object.value("homed_bit", p.homed_bit);
     if (object.contains("alarms")) {
       p.alarms.clear();
-      for (const auto& [code, text] : object.at("alarms").items()) p.alarms[std::stoi(code, nullptr, 0)] = text.get<std::string>();
+      for (const auto& [code, text] : object.at("alarms").items())
+        p.alarms[std::stoi(code, nullptr, 0)] = text.get<std::string>();
     }
   } catch (const Json::exception& error) {
     throw std::invalid_argument(std::string("profile: ") + error.what());

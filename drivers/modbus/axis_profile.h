@@ -31,8 +31,8 @@ struct RegisterWrite {
 };
 
 enum class VelocityUnit {
-  motor_rpm,       // Leadshine: motor revolutions per minute
-  pulses_per_s,    // Oriental AZ: Hz
+  motor_rpm,     // Leadshine: motor revolutions per minute
+  pulses_per_s,  // Oriental AZ: Hz
 };
 enum class RampUnit {
   ms_per_1000_rpm,  // Leadshine: the time to change speed by 1000 rpm
@@ -47,13 +47,13 @@ struct AxisProfile {
   RegisterField pulses_per_revolution{0x0000, 2};  // read at connect, checked against config
   RegisterField mode{0x6200, 1};                   // written before each move
   std::int64_t mode_absolute = 0x01;
-  RegisterField target{0x6201, 2};                 // signed pulses
+  RegisterField target{0x6201, 2};  // signed pulses
   RegisterField velocity{0x6203, 1};
   VelocityUnit velocity_unit = VelocityUnit::motor_rpm;
   RegisterField acceleration{0x6204, 1};
   RegisterField deceleration{0x6205, 1};
   RampUnit ramp_unit = RampUnit::ms_per_1000_rpm;
-  RegisterField feedback{0x1014, 2};               // signed pulses
+  RegisterField feedback{0x1014, 2};  // signed pulses
   RegisterField status{0x1003, 1};
   RegisterField alarm{0x2203, 1};
 

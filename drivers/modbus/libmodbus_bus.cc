@@ -28,8 +28,8 @@ BusResult LibmodbusBus::open(int unit_id, Deadline deadline) {
   close();
   modbus_t* context = options_.transport == "tcp"
                           ? modbus_new_tcp_pi(options_.host.c_str(), std::to_string(options_.port).c_str())
-                          : modbus_new_rtu(options_.device.c_str(), options_.baud, options_.parity,
-                                           options_.data_bits, options_.stop_bits);
+                          : modbus_new_rtu(options_.device.c_str(), options_.baud, options_.parity, options_.data_bits,
+                                           options_.stop_bits);
   if (!context) {
     return {BusOutcome::link_lost, 0, std::string("cannot create the Modbus context: ") + modbus_strerror(errno)};
   }

@@ -9,9 +9,9 @@
 
 #include <nlohmann/json.hpp>
 
+#include "base/settings_reader.h"
 #include "drivers/device_error.h"
 #include "drivers/modbus/libmodbus_bus.h"
-#include "base/settings_reader.h"
 
 namespace scancell::drivers::modbus {
 namespace {
@@ -26,16 +26,26 @@ constexpr double kMoveDeadlineSlack_s = 1.0;
 
 const char* exception_name(int code) {
   switch (code) {
-    case 1: return "illegal function";
-    case 2: return "illegal data address";
-    case 3: return "illegal data value";
-    case 4: return "slave device failure";
-    case 5: return "acknowledge";
-    case 6: return "slave device busy";
-    case 7: return "negative acknowledge";
-    case 8: return "memory parity error";
-    case 10: return "gateway path unavailable";
-    case 11: return "gateway target device failed to respond";
+    case 1:
+      return "illegal function";
+    case 2:
+      return "illegal data address";
+    case 3:
+      return "illegal data value";
+    case 4:
+      return "slave device failure";
+    case 5:
+      return "acknowledge";
+    case 6:
+      return "slave device busy";
+    case 7:
+      return "negative acknowledge";
+    case 8:
+      return "memory parity error";
+    case 10:
+      return "gateway path unavailable";
+    case 11:
+      return "gateway target device failed to respond";
   }
   return "unknown exception";
 }
@@ -77,7 +87,8 @@ void ModbusAxisOptions::check_axis() const {
   require(retries >= 0 && busy_retries >= 0 && busy_retry_delay_ms >= 0, "retries must be >= 0");
   require(acceleration_ms_per_1000_rpm > 0 && deceleration_ms_per_1000_rpm > 0, "ramps must be > 0 ms");
   require(std::isfinite(max_speed) && max_speed > 0.0, "'max_speed' must be > 0");
-  if (min_position && max_position) require(*min_position < *max_position, "'min_position' must be below 'max_position'");
+  if (min_position && max_position)
+    require(*min_position < *max_position, "'min_position' must be below 'max_position'");
   profile.Check();
 }
 
@@ -110,7 +121,8 @@ ModbusAxisOptions ModbusAxisOptions::from_json(const nlohmann::json& settings) {
   reader.number("lead_mm", options.lead_mm, 1e-6, 1e6);
   reader.integer("direction", options.direction, -1, 1);
   int zero = static_cast<int>(options.zero_position_pulses);
-  reader.integer("zero_position_pulses", zero, std::numeric_limits<std::int32_t>::min(), std::numeric_limits<std::int32_t>::max());
+  reader.integer("zero_position_pulses", zero, std::numeric_limits<std::int32_t>::min(),
+                 std::numeric_limits<std::int32_t>::max());
   options.zero_position_pulses = zero;
   reader.integer("tolerance_pulses", options.tolerance_pulses, 0, 1000000);
   reader.integer("start_timeout_ms", options.start_timeout_ms, 1, 60000);
@@ -139,8 +151,8 @@ ModbusAxisOptions ModbusAxisOptions::from_json(const nlohmann::json& settings) {
 namespace {
 LibmodbusBusOptions link_of(const ModbusAxisOptions& options) {
   options.Check();
-  return {options.transport, options.host, options.port, options.device,
-          options.baud, options.parity, options.data_bits, options.stop_bits};
+  return {options.transport, options.host,   options.port,      options.device,
+          options.baud,      options.parity, options.data_bits, options.stop_bits};
 }
 }  // namespace
 
@@ -217,19 +229,24 @@ int ModbusAxis::request(const char* what, Deadline deadline, Call&& call) {
                  std::string(what) + ": deadline passed (" + last_failure + ")");
     }
     if (!bus_->is_open()) {
-      const BusResult opened = bus_->open(
-          options_.profile.unit_id, std::min(deadline, deadline_in(std::chrono::milliseconds(options_.response_timeout_ms * 5))));
+      const BusResult opened =
+          bus_->open(options_.profile.unit_id,
+                     std::min(deadline, deadline_in(std::chrono::milliseconds(options_.response_timeout_ms * 5))));
       if (!opened.ok()) {
         last_failure = opened.message;
         last_kind = DeviceErrorKind::link_lost;
-        if (++link_attempts > options_.retries) throw fail(DeviceErrorKind::link_lost, std::string(what) + ": " + last_failure);
-        std::this_thread::sleep_for(std::min<std::chrono::nanoseconds>(std::chrono::milliseconds(options_.response_timeout_ms),
-                                                                       std::max<std::chrono::nanoseconds>(deadline - HostClock::now(), 0ns)));
+        if (++link_attempts > options_.retries)
+          throw fail(DeviceErrorKind::link_lost, std::string(what) + ": " + last_failure);
+        std::this_thread::sleep_for(
+            std::min<std::chrono::nanoseconds>(std::chrono::milliseconds(options_.response_timeout_ms),
+                                               std::max<std::chrono::nanoseconds>(deadline - HostClock::now(), 0ns)));
         continue;
       }
     }
     const auto timeout = std::max<std::chrono::nanoseconds>(
-        std::min<std::chrono::nanoseconds>(std::chrono::milliseconds(options_.response_timeout_ms), deadline - HostClock::now()), 1ms);
+        std::min<std::chrono::nanoseconds>(std::chrono::milliseconds(options_.response_timeout_ms),
+                                           deadline - HostClock::now()),
+        1ms);
     const BusResult result = call(*bus_, timeout);
     if (result.ok()) {
       std::lock_guard state_lock(state_mutex_);
@@ -242,7 +259,8 @@ int ModbusAxis::request(const char* what, Deadline deadline, Call&& call) {
         std::this_thread::sleep_for(std::chrono::milliseconds(options_.busy_retry_delay_ms));
         continue;
       }
-      throw fail(DeviceErrorKind::refused, std::string(what) + ": Modbus exception " + hex(code) + " (" + exception_name(code) + ")", code);
+      throw fail(DeviceErrorKind::refused,
+                 std::string(what) + ": Modbus exception " + hex(code) + " (" + exception_name(code) + ")", code);
     }
     last_failure = result.message;
     switch (result.outcome) {
@@ -260,7 +278,8 @@ int ModbusAxis::request(const char* what, Deadline deadline, Call&& call) {
         break;
     }
     if (++link_attempts > options_.retries) {
-      throw fail(last_kind, std::string(what) + ": " + last_failure + " (after " + std::to_string(options_.retries) + " retries)");
+      throw fail(last_kind,
+                 std::string(what) + ": " + last_failure + " (after " + std::to_string(options_.retries) + " retries)");
     }
   }
 }
@@ -276,7 +295,9 @@ std::uint32_t ModbusAxis::read_value(const RegisterField& field, const char* wha
 
 void ModbusAxis::write_value(const RegisterField& field, std::int64_t value, const char* what, Deadline deadline) {
   if (field.words == 1) {
-    if (value < -32768 || value > 0xFFFF) throw DeviceError(name(), DeviceErrorKind::refused, std::string(what) + ": value " + std::to_string(value) + " does not fit 16 bits");
+    if (value < -32768 || value > 0xFFFF)
+      throw DeviceError(name(), DeviceErrorKind::refused,
+                        std::string(what) + ": value " + std::to_string(value) + " does not fit 16 bits");
     const auto word = static_cast<std::uint16_t>(value);
     request(what, deadline, [&](RegisterBus& bus, std::chrono::nanoseconds timeout) {
       return bus.write_register(field.address, word, timeout);
@@ -284,7 +305,8 @@ void ModbusAxis::write_value(const RegisterField& field, std::int64_t value, con
     return;
   }
   if (value < std::numeric_limits<std::int32_t>::min() || value > std::numeric_limits<std::uint32_t>::max()) {
-    throw DeviceError(name(), DeviceErrorKind::refused, std::string(what) + ": value " + std::to_string(value) + " does not fit 32 bits");
+    throw DeviceError(name(), DeviceErrorKind::refused,
+                      std::string(what) + ": value " + std::to_string(value) + " does not fit 32 bits");
   }
   std::uint16_t words[2];
   split_words(static_cast<std::uint32_t>(value), options_.profile.word_order, words[0], words[1]);
@@ -314,7 +336,8 @@ void ModbusAxis::throw_alarm(Deadline deadline, const char* during) {
   int code = 0;
   if (options_.profile.alarm.present()) {
     try {
-      code = static_cast<int>(read_value(options_.profile.alarm, "read alarm", std::max(deadline, deadline_in(kQuickStopBudget))));
+      code = static_cast<int>(
+          read_value(options_.profile.alarm, "read alarm", std::max(deadline, deadline_in(kQuickStopBudget))));
     } catch (const DeviceError&) {
       // Report the alarm without its code rather than not at all.
     }
@@ -325,7 +348,8 @@ void ModbusAxis::throw_alarm(Deadline deadline, const char* during) {
     alarm_active_ = true;
     detail_ = "drive alarm " + hex(code) + ": " + meaning;
   }
-  throw DeviceError(name(), DeviceErrorKind::alarm, std::string(during) + ": drive alarm " + hex(code) + ": " + meaning, code);
+  throw DeviceError(name(), DeviceErrorKind::alarm, std::string(during) + ": drive alarm " + hex(code) + ": " + meaning,
+                    code);
 }
 
 bool ModbusAxis::try_quick_stop() {
@@ -365,7 +389,8 @@ void ModbusAxis::connect(Deadline deadline) {
   stop_abandoned_move(deadline);
   std::string mismatch;
   if (options_.profile.pulses_per_revolution.present()) {
-    const std::uint32_t drive_ppr = read_value(options_.profile.pulses_per_revolution, "read pulses per revolution", deadline);
+    const std::uint32_t drive_ppr =
+        read_value(options_.profile.pulses_per_revolution, "read pulses per revolution", deadline);
     if (drive_ppr != static_cast<std::uint32_t>(options_.pulses_per_revolution)) {
       mismatch = "the drive has " + std::to_string(drive_ppr) + " pulses per revolution, config says " +
                  std::to_string(options_.pulses_per_revolution) + ": every move is refused until they agree";
@@ -414,14 +439,20 @@ MoveId ModbusAxis::start_move(double position, double speed, Deadline deadline) 
   const char* unit = options_.kind == AxisKind::rotary ? "°" : " mm";
   if (!std::isfinite(position)) throw DeviceError(name(), DeviceErrorKind::refused, "target position is not finite");
   if (!std::isfinite(speed) || speed <= 0.0 || speed > options_.max_speed) {
-    throw DeviceError(name(), DeviceErrorKind::refused, "speed " + std::to_string(speed) + unit + "/s is outside (0, " + std::to_string(options_.max_speed) + "]");
+    throw DeviceError(
+        name(), DeviceErrorKind::refused,
+        "speed " + std::to_string(speed) + unit + "/s is outside (0, " + std::to_string(options_.max_speed) + "]");
   }
-  if ((options_.min_position && position < *options_.min_position) || (options_.max_position && position > *options_.max_position)) {
-    throw DeviceError(name(), DeviceErrorKind::refused, "target " + std::to_string(position) + unit + " is outside the configured travel");
+  if ((options_.min_position && position < *options_.min_position) ||
+      (options_.max_position && position > *options_.max_position)) {
+    throw DeviceError(name(), DeviceErrorKind::refused,
+                      "target " + std::to_string(position) + unit + " is outside the configured travel");
   }
   {
     std::lock_guard lock(state_mutex_);
-    if (homing_required_) throw DeviceError(name(), DeviceErrorKind::refused, "the drive lost its home after an alarm: home the axis before moving");
+    if (homing_required_)
+      throw DeviceError(name(), DeviceErrorKind::refused,
+                        "the drive lost its home after an alarm: home the axis before moving");
     if (move_ && !move_->finished) throw DeviceError(name(), DeviceErrorKind::refused, "a move is already running");
   }
   const std::int64_t target = pulses_from_position(position);
@@ -449,8 +480,10 @@ MoveId ModbusAxis::start_move(double position, double speed, Deadline deadline) 
       if (profile.ramp_unit == RampUnit::ms_per_1000_rpm) return ms_per_1000_rpm;
       return std::llround((1000.0 / 60.0 * options_.pulses_per_revolution) / (ms_per_1000_rpm / 1000.0));
     };
-    if (profile.acceleration.present()) write_value(profile.acceleration, ramp(options_.acceleration_ms_per_1000_rpm), "write acceleration", deadline);
-    if (profile.deceleration.present()) write_value(profile.deceleration, ramp(options_.deceleration_ms_per_1000_rpm), "write deceleration", deadline);
+    if (profile.acceleration.present())
+      write_value(profile.acceleration, ramp(options_.acceleration_ms_per_1000_rpm), "write acceleration", deadline);
+    if (profile.deceleration.present())
+      write_value(profile.deceleration, ramp(options_.deceleration_ms_per_1000_rpm), "write deceleration", deadline);
     run_command(profile.start_move, "trigger the move", deadline);
     move.triggered_at_all = true;
     move.triggered = HostClock::now();
@@ -458,7 +491,8 @@ MoveId ModbusAxis::start_move(double position, double speed, Deadline deadline) 
     const double allowed_s =
         kMoveDeadlineFactor * trapezoid_time_s(target - drive.feedback, std::round(rpm)) / bus_->drive_time_scale() +
         kMoveDeadlineSlack_s;
-    move.own_deadline = move.triggered + std::chrono::duration_cast<HostClock::duration>(std::chrono::duration<double>(allowed_s));
+    move.own_deadline =
+        move.triggered + std::chrono::duration_cast<HostClock::duration>(std::chrono::duration<double>(allowed_s));
   } else {
     move.finished = true;  // already there: nothing is triggered (modbus-axis.md)
   }
@@ -472,7 +506,8 @@ AxisMoveResult ModbusAxis::wait_move(MoveId id, Deadline deadline) {
   Move move;
   {
     std::lock_guard lock(state_mutex_);
-    if (!move_ || move_->id != id) throw std::invalid_argument(name() + ": move " + std::to_string(id) + " is not the latest move");
+    if (!move_ || move_->id != id)
+      throw std::invalid_argument(name() + ": move " + std::to_string(id) + " is not the latest move");
     move = *move_;
   }
   // A stop since the move was started (also one before this wait began) ends it unreached.
@@ -514,26 +549,31 @@ AxisMoveResult ModbusAxis::wait_move(MoveId id, Deadline deadline) {
                           std::llabs(drive.feedback - move.start_feedback) > options_.tolerance_pulses)) {
       move.started = true;
     }
-    if (move.started && bit(drive.status_bits, profile.done_bit) && !bit(drive.status_bits, profile.running_bit) && at_target) {
+    if (move.started && bit(drive.status_bits, profile.done_bit) && !bit(drive.status_bits, profile.running_bit) &&
+        at_target) {
       return finish(true, drive.feedback);
     }
     if (!move.started && now >= start_deadline) {
       if (at_target) return finish(true, drive.feedback);
       fail();
-      throw DeviceError(name(), DeviceErrorKind::motion_failed,
-                        "drive did not start within " + std::to_string(options_.start_timeout_ms) + " ms of the trigger");
+      throw DeviceError(
+          name(), DeviceErrorKind::motion_failed,
+          "drive did not start within " + std::to_string(options_.start_timeout_ms) + " ms of the trigger");
     }
     if (now >= move.own_deadline) {
       fail();
       throw DeviceError(name(), DeviceErrorKind::motion_failed,
-                        "move not done within its deadline (1.5x the ramp time + 1 s): feedback " + std::to_string(drive.feedback) +
-                            ", target " + std::to_string(move.target_pulses) + " pulses");
+                        "move not done within its deadline (1.5x the ramp time + 1 s): feedback " +
+                            std::to_string(drive.feedback) + ", target " + std::to_string(move.target_pulses) +
+                            " pulses");
     }
     if (now >= deadline) {
       fail();
-      throw DeviceError(name(), DeviceErrorKind::timeout, "move not done by the caller's deadline; the drive was told to stop");
+      throw DeviceError(name(), DeviceErrorKind::timeout,
+                        "move not done by the caller's deadline; the drive was told to stop");
     }
-    std::this_thread::sleep_for(std::min<HostClock::duration>(std::chrono::milliseconds(options_.poll_interval_ms), deadline - now));
+    std::this_thread::sleep_for(
+        std::min<HostClock::duration>(std::chrono::milliseconds(options_.poll_interval_ms), deadline - now));
   }
 }
 
@@ -551,7 +591,8 @@ void ModbusAxis::home(Deadline deadline) {
     std::lock_guard lock(state_mutex_);
     if (!connected_) throw DeviceError(name(), DeviceErrorKind::not_connected, "not connected");
   }
-  if (options_.profile.home.empty()) throw DeviceError(name(), DeviceErrorKind::refused, "the profile has no homing command");
+  if (options_.profile.home.empty())
+    throw DeviceError(name(), DeviceErrorKind::refused, "the profile has no homing command");
   stop_abandoned_move(deadline);
   const DriveState before = read_drive(deadline);
   if (bit(before.status_bits, options_.profile.fault_bit)) throw_alarm(deadline, "before homing");
@@ -572,7 +613,8 @@ void ModbusAxis::home(Deadline deadline) {
     }
     const bool running = bit(drive.status_bits, options_.profile.running_bit);
     started = started || running || drive.feedback != before.feedback;
-    const bool settled = (started || HostClock::now() - triggered >= std::chrono::milliseconds(options_.start_timeout_ms)) && !running;
+    const bool settled =
+        (started || HostClock::now() - triggered >= std::chrono::milliseconds(options_.start_timeout_ms)) && !running;
     if (settled && bit(drive.status_bits, options_.profile.done_bit) &&
         (options_.profile.homed_bit < 0 || bit(drive.status_bits, options_.profile.homed_bit))) {
       std::lock_guard lock(state_mutex_);
@@ -582,7 +624,8 @@ void ModbusAxis::home(Deadline deadline) {
     }
     if (HostClock::now() >= deadline) {
       try_quick_stop();
-      throw DeviceError(name(), DeviceErrorKind::timeout, "homing not finished by the deadline; the drive was told to stop");
+      throw DeviceError(name(), DeviceErrorKind::timeout,
+                        "homing not finished by the deadline; the drive was told to stop");
     }
     std::this_thread::sleep_for(std::chrono::milliseconds(options_.poll_interval_ms));
   }
@@ -590,14 +633,16 @@ void ModbusAxis::home(Deadline deadline) {
 
 void ModbusAxis::set_zero(Deadline deadline) {
   check_connection_and_config();
-  if (options_.profile.set_zero.empty()) throw DeviceError(name(), DeviceErrorKind::refused, "the profile has no set-zero command");
+  if (options_.profile.set_zero.empty())
+    throw DeviceError(name(), DeviceErrorKind::refused, "the profile has no set-zero command");
   run_command(options_.profile.set_zero, "set zero", deadline);
   // Confirm it took: the feedback reads 0 within tolerance.
   for (;;) {
     const DriveState drive = read_drive(deadline);
     if (std::llabs(drive.feedback) <= options_.tolerance_pulses) return;
     if (HostClock::now() >= deadline) {
-      throw DeviceError(name(), DeviceErrorKind::motion_failed, "set zero sent but the feedback still reads " + std::to_string(drive.feedback));
+      throw DeviceError(name(), DeviceErrorKind::motion_failed,
+                        "set zero sent but the feedback still reads " + std::to_string(drive.feedback));
     }
     std::this_thread::sleep_for(std::chrono::milliseconds(options_.poll_interval_ms));
   }

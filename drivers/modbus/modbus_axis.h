@@ -38,23 +38,23 @@ struct ModbusAxisOptions {
   AxisProfile profile = leadshine_profile();
 
   AxisKind kind = AxisKind::rotary;
-  int pulses_per_revolution = 10000;  // motor pulses per motor revolution; checked against the drive
-  double gear_ratio = 1.0;            // rotary: motor revolutions per table revolution
-  double lead_mm = 5.0;               // linear: millimetres per motor revolution
-  int direction = +1;                 // +1: positive pulses are a positive position (CCW seen from above)
+  int pulses_per_revolution = 10000;      // motor pulses per motor revolution; checked against the drive
+  double gear_ratio = 1.0;                // rotary: motor revolutions per table revolution
+  double lead_mm = 5.0;                   // linear: millimetres per motor revolution
+  int direction = +1;                     // +1: positive pulses are a positive position (CCW seen from above)
   std::int64_t zero_position_pulses = 0;  // drive position of the axis' zero (the cell calibration's)
 
-  int tolerance_pulses = 2;           // |feedback − target| for "done"
-  int start_timeout_ms = 200;         // a move that shows no start sign within this and is not at target fails
-  int response_timeout_ms = 100;      // per request
-  int retries = 2;                    // after a timeout or a broken link
-  int busy_retries = 3;               // after exception 0x06
+  int tolerance_pulses = 2;       // |feedback − target| for "done"
+  int start_timeout_ms = 200;     // a move that shows no start sign within this and is not at target fails
+  int response_timeout_ms = 100;  // per request
+  int retries = 2;                // after a timeout or a broken link
+  int busy_retries = 3;           // after exception 0x06
   int busy_retry_delay_ms = 50;
-  int poll_interval_ms = 10;          // status polling while a move runs
+  int poll_interval_ms = 10;               // status polling while a move runs
   int acceleration_ms_per_1000_rpm = 200;  // ramps, the drive's unit
   int deceleration_ms_per_1000_rpm = 200;
-  double max_speed = 90.0;            // the driver's speed limit, °/s or mm/s
-  std::optional<double> min_position; // the driver's travel limits, deg or mm (none: unlimited)
+  double max_speed = 90.0;             // the driver's speed limit, °/s or mm/s
+  std::optional<double> min_position;  // the driver's travel limits, deg or mm (none: unlimited)
   std::optional<double> max_position;
 
   void Check() const;  // throws std::invalid_argument naming the field
@@ -105,7 +105,7 @@ class ModbusAxis final : public Axis {
     HostClock::time_point triggered;
     HostClock::time_point own_deadline;
     std::uint64_t stops_at_start = 0;  // stop_generation_ when the move was started
-    bool triggered_at_all = false;  // false: already at the target, nothing sent
+    bool triggered_at_all = false;     // false: already at the target, nothing sent
     bool started = false;
     bool finished = false;
   };
@@ -132,16 +132,16 @@ class ModbusAxis final : public Axis {
   void check_connection_and_config() const;
 
   ModbusAxisOptions options_;
-  mutable std::mutex link_mutex_;     // the bus: one request at a time
+  mutable std::mutex link_mutex_;  // the bus: one request at a time
   std::unique_ptr<RegisterBus> bus_;
 
   mutable std::mutex state_mutex_;
   bool connected_ = false;
-  std::string configuration_error_;   // pulses per revolution differ from config
-  bool homing_required_ = false;      // set when an alarm clear lost "homed"
-  bool abandoned_move_ = false;       // a failed move whose quick stop did not get through
-  bool alarm_active_ = false;         // the drive was last seen in alarm
-  std::string link_failure_;          // why the last request failed on a lost link; empty once one got through
+  std::string configuration_error_;  // pulses per revolution differ from config
+  bool homing_required_ = false;     // set when an alarm clear lost "homed"
+  bool abandoned_move_ = false;      // a failed move whose quick stop did not get through
+  bool alarm_active_ = false;        // the drive was last seen in alarm
+  std::string link_failure_;         // why the last request failed on a lost link; empty once one got through
   std::string detail_;
   std::optional<Move> move_;
   std::atomic<std::uint64_t> stop_generation_{0};

@@ -92,9 +92,9 @@ std::string JsonLimits::Check() const {
 
 Json parse_json(std::string_view text, const JsonLimits& limits, const std::string& what) {
   if (text.size() > limits.max_bytes) {
-    throw JsonInputError(JsonInputError::Kind::too_large,
-                         what + ": " + std::to_string(text.size()) + " bytes is more than the maximum of " +
-                             std::to_string(limits.max_bytes) + " bytes");
+    throw JsonInputError(JsonInputError::Kind::too_large, what + ": " + std::to_string(text.size()) +
+                                                              " bytes is more than the maximum of " +
+                                                              std::to_string(limits.max_bytes) + " bytes");
   }
   PathTracker tracker;
   // The callback keeps every value (returns true): it only watches the depth and the path. Its frames and

@@ -31,7 +31,9 @@ uLong update(uLong crc, const char* data, std::size_t size) {
 
 }  // namespace
 
-std::string crc32_hex(std::string_view bytes) { return hex(update(::crc32(0L, Z_NULL, 0), bytes.data(), bytes.size())); }
+std::string crc32_hex(std::string_view bytes) {
+  return hex(update(::crc32(0L, Z_NULL, 0), bytes.data(), bytes.size()));
+}
 
 std::string crc32_hex_of_file(const std::filesystem::path& path) {
   std::ifstream file(path, std::ios::binary);

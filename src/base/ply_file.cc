@@ -15,10 +15,12 @@ enum class Scalar { int8, uint8, int16, uint16, int32, uint32, float32, float64 
 
 bool scalar_from_name(const std::string& name, Scalar& out) {
   static const std::pair<const char*, Scalar> kNames[] = {
-      {"char", Scalar::int8},     {"int8", Scalar::int8},      {"uchar", Scalar::uint8},   {"uint8", Scalar::uint8},
-      {"short", Scalar::int16},   {"int16", Scalar::int16},    {"ushort", Scalar::uint16}, {"uint16", Scalar::uint16},
-      {"int", Scalar::int32},     {"int32", Scalar::int32},    {"uint", Scalar::uint32},   {"uint32", Scalar::uint32},
-      {"float", Scalar::float32}, {"float32", Scalar::float32}, {"double", Scalar::float64}, {"float64", Scalar::float64}};
+      {"char", Scalar::int8},      {"int8", Scalar::int8},       {"uchar", Scalar::uint8},
+      {"uint8", Scalar::uint8},    {"short", Scalar::int16},     {"int16", Scalar::int16},
+      {"ushort", Scalar::uint16},  {"uint16", Scalar::uint16},   {"int", Scalar::int32},
+      {"int32", Scalar::int32},    {"uint", Scalar::uint32},     {"uint32", Scalar::uint32},
+      {"float", Scalar::float32},  {"float32", Scalar::float32}, {"double", Scalar::float64},
+      {"float64", Scalar::float64}};
   for (const auto& [text, scalar] : kNames) {
     if (name == text) {
       out = scalar;
@@ -31,13 +33,17 @@ bool scalar_from_name(const std::string& name, Scalar& out) {
 std::size_t scalar_size(Scalar scalar) {
   switch (scalar) {
     case Scalar::int8:
-    case Scalar::uint8: return 1;
+    case Scalar::uint8:
+      return 1;
     case Scalar::int16:
-    case Scalar::uint16: return 2;
+    case Scalar::uint16:
+      return 2;
     case Scalar::int32:
     case Scalar::uint32:
-    case Scalar::float32: return 4;
-    case Scalar::float64: return 8;
+    case Scalar::float32:
+      return 4;
+    case Scalar::float64:
+      return 8;
   }
   return 0;
 }
@@ -73,21 +79,25 @@ class Reader {
       // The smallest a record can be: a binary one's fixed part, an ascii one's "v " per property.
       std::uint64_t min_record = 0;
       for (const Property& property : element.properties) {
-        min_record += format_ == Format::ascii ? 2 : scalar_size(property.is_list ? property.count_type : property.type);
+        min_record +=
+            format_ == Format::ascii ? 2 : scalar_size(property.is_list ? property.count_type : property.type);
       }
       const std::uint64_t remaining = file_bytes_ - static_cast<std::uint64_t>(in_.tellg());
       if (min_record > 0 && element.count > remaining / min_record) {
         fail("the header claims " + std::to_string(element.count) + " " + element.name + " records; the " +
              std::to_string(remaining) + " bytes after it cannot hold them");
       }
-      if (element.name == "vertex") read_vertices(element, mesh);
-      else if (element.name == "face") read_faces(element, mesh);
-      else skip(element);
+      if (element.name == "vertex")
+        read_vertices(element, mesh);
+      else if (element.name == "face")
+        read_faces(element, mesh);
+      else
+        skip(element);
     }
     for (const auto& triangle : mesh.triangles) {
       for (const std::uint32_t index : triangle) {
-        if (index >= mesh.vertices.size()) fail("a face refers to vertex " + std::to_string(index) + " of " +
-                                                std::to_string(mesh.vertices.size()));
+        if (index >= mesh.vertices.size())
+          fail("a face refers to vertex " + std::to_string(index) + " of " + std::to_string(mesh.vertices.size()));
       }
     }
     return mesh;
@@ -109,10 +119,14 @@ class Reader {
       if (keyword == "format") {
         std::string name;
         words >> name;
-        if (name == "ascii") format_ = Format::ascii;
-        else if (name == "binary_little_endian") format_ = Format::little_endian;
-        else if (name == "binary_big_endian") format_ = Format::big_endian;
-        else fail("unknown format '" + name + "'");
+        if (name == "ascii")
+          format_ = Format::ascii;
+        else if (name == "binary_little_endian")
+          format_ = Format::little_endian;
+        else if (name == "binary_big_endian")
+          format_ = Format::big_endian;
+        else
+          fail("unknown format '" + name + "'");
         have_format = true;
       } else if (keyword == "element") {
         Element element;
@@ -156,14 +170,22 @@ class Reader {
       for (std::size_t i = 0; i < size / 2; ++i) std::swap(raw[i], raw[size - 1 - i]);
     }
     switch (type) {
-      case Scalar::int8: return static_cast<signed char>(raw[0]);
-      case Scalar::uint8: return raw[0];
-      case Scalar::int16: return load<std::int16_t>(raw);
-      case Scalar::uint16: return load<std::uint16_t>(raw);
-      case Scalar::int32: return load<std::int32_t>(raw);
-      case Scalar::uint32: return load<std::uint32_t>(raw);
-      case Scalar::float32: return load<float>(raw);
-      case Scalar::float64: return load<double>(raw);
+      case Scalar::int8:
+        return static_cast<signed char>(raw[0]);
+      case Scalar::uint8:
+        return raw[0];
+      case Scalar::int16:
+        return load<std::int16_t>(raw);
+      case Scalar::uint16:
+        return load<std::uint16_t>(raw);
+      case Scalar::int32:
+        return load<std::int32_t>(raw);
+      case Scalar::uint32:
+        return load<std::uint32_t>(raw);
+      case Scalar::float32:
+        return load<float>(raw);
+      case Scalar::float64:
+        return load<double>(raw);
     }
     return 0;
   }
@@ -223,7 +245,8 @@ class Reader {
           index = static_cast<std::uint32_t>(v);
         }
         if (property.name != "vertex_indices" && property.name != "vertex_index") continue;
-        for (std::size_t k = 1; k + 1 < indices.size(); ++k) mesh.triangles.push_back({indices[0], indices[k], indices[k + 1]});
+        for (std::size_t k = 1; k + 1 < indices.size(); ++k)
+          mesh.triangles.push_back({indices[0], indices[k], indices[k + 1]});
       }
     }
   }

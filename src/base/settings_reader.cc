@@ -90,7 +90,8 @@ std::string read_text(const Json& value, const std::string& where) {
 std::array<double, 3> read_vector3(const Json& value, const std::string& where, const char* unit) {
   const auto finite = [](const Json& item) { return item.is_number() && std::isfinite(item.get<double>()); };
   if (!value.is_array() || value.size() != 3 || !finite(value[0]) || !finite(value[1]) || !finite(value[2])) {
-    throw SettingsError(where, "is " + shown(value) + "; it must be [x, y, z] (3 finite numbers" + with_unit(unit) + ")");
+    throw SettingsError(where,
+                        "is " + shown(value) + "; it must be [x, y, z] (3 finite numbers" + with_unit(unit) + ")");
   }
   return {value[0].get<double>(), value[1].get<double>(), value[2].get<double>()};
 }
@@ -101,7 +102,9 @@ SettingsReader::SettingsReader(const Json& object, std::string where) : object_(
 
 std::string SettingsReader::where(std::string_view key) const { return json_path(where_, key); }
 
-void SettingsReader::fail(std::string_view key, const std::string& what) const { throw SettingsError(where(key), what); }
+void SettingsReader::fail(std::string_view key, const std::string& what) const {
+  throw SettingsError(where(key), what);
+}
 
 bool SettingsReader::has(const char* key) const { return object_->contains(key); }
 

@@ -101,7 +101,9 @@ class SettingsReader {
   }
   void port(const char* key, std::uint16_t& value);
   void number(const char* key, double& value, NumberRange range, const char* unit = "");
-  void number(const char* key, double& value, double minimum, double maximum) { number(key, value, {minimum, maximum}); }
+  void number(const char* key, double& value, double minimum, double maximum) {
+    number(key, value, {minimum, maximum});
+  }
   void vector3(const char* key, std::array<double, 3>& value, const char* unit = "mm");
   void vector3(const char* key, std::optional<std::array<double, 3>>& value, const char* unit = "mm");
   // A list of numbers, each in `range`, of a length in `count`.

@@ -94,8 +94,8 @@ std::string tcp_dataset_to_json(const TcpDataset& dataset) {
   if (dataset.robot_translation_sigma_mm) root["robot_translation_sigma_mm"] = *dataset.robot_translation_sigma_mm;
   root["observations"] = nlohmann::json::array();
   for (const auto& observation : dataset.observations) {
-    root["observations"].push_back(
-        {{"flange_pose", pose_to_json(observation.base_from_flange)}, {"points", points_to_json(observation.points_scanner_mm)}});
+    root["observations"].push_back({{"flange_pose", pose_to_json(observation.base_from_flange)},
+                                    {"points", points_to_json(observation.points_scanner_mm)}});
   }
   return root.dump();
 }

@@ -46,10 +46,12 @@ ScannerCalibrationReport calibrate_scanner_chessboard(const std::vector<Chessboa
   for (const auto& view : views) {
     if (view.corners.size() != corner_count) {
       throw std::invalid_argument("chessboard calibration: view " + view.source + " has " +
-                                  std::to_string(view.corners.size()) + " corners, expected " + std::to_string(corner_count));
+                                  std::to_string(view.corners.size()) + " corners, expected " +
+                                  std::to_string(corner_count));
     }
     std::vector<cv::Point2f> corners;
-    for (const auto& corner : view.corners) corners.emplace_back(static_cast<float>(corner.x()), static_cast<float>(corner.y()));
+    for (const auto& corner : view.corners)
+      corners.emplace_back(static_cast<float>(corner.x()), static_cast<float>(corner.y()));
     object_points.push_back(board);
     image_points.push_back(corners);
   }
@@ -83,7 +85,8 @@ ScannerCalibrationReport calibrate_scanner_chessboard(const std::vector<Chessboa
     for (size_t k = 0; k < corner_count; ++k) {
       const Eigen::Vector3d point = scanner_from_board * Eigen::Vector3d(board[k].x, board[k].y, 0.0);
       const auto projected = camera->project(point);
-      const double error = projected ? (*projected - views[i].corners[k]).norm() : std::numeric_limits<double>::infinity();
+      const double error =
+          projected ? (*projected - views[i].corners[k]).norm() : std::numeric_limits<double>::infinity();
       view_squares += error * error;
       stats.max_px = std::max(stats.max_px, error);
       ++stats.points;
@@ -113,8 +116,8 @@ ScannerCalibrationReport calibrate_scanner_chessboard(const std::vector<Chessboa
   }
   if (points.size() < 3) throw std::invalid_argument("chessboard calibration: fewer than 3 laser points on the boards");
   const PlaneFitReport fit = fit_plane_robust(points, options.laser_plane);
-  report.laser.plane = optics::LaserPlane::from_coefficients(fit.plane.normal.x(), fit.plane.normal.y(), fit.plane.normal.z(),
-                                                             fit.plane.offset_mm);
+  report.laser.plane = optics::LaserPlane::from_coefficients(fit.plane.normal.x(), fit.plane.normal.y(),
+                                                             fit.plane.normal.z(), fit.plane.offset_mm);
   report.laser.points = static_cast<int>(points.size());
   report.laser.inliers = fit.inlier_count;
   double sum_n = 0.0, sum_z = 0.0;

@@ -40,8 +40,8 @@ struct Circle3dDistanceCost {
     const T height = d[0] * normal[0] + d[1] * normal[1] + d[2] * normal[2];
     const T in_plane[3] = {d[0] - height * normal[0], d[1] - height * normal[1], d[2] - height * normal[2]};
     // A tiny floor keeps the derivative finite for a point at the centre (never a real profile point).
-    const T rho = ceres::sqrt(in_plane[0] * in_plane[0] + in_plane[1] * in_plane[1] + in_plane[2] * in_plane[2] +
-                              T(1e-24));
+    const T rho =
+        ceres::sqrt(in_plane[0] * in_plane[0] + in_plane[1] * in_plane[1] + in_plane[2] * in_plane[2] + T(1e-24));
     residual[0] = height;
     residual[1] = rho - radius[0];
     return true;
@@ -169,8 +169,8 @@ Circle3d fit_circle_3d(const std::vector<Vector3>& points_mm, const CircleFitOpt
       ceres::Problem problem;
       for (const auto& p : points_mm) {
         problem.AddResidualBlock(Circle3dDistanceCost::Create(p),
-                                 huber_threshold_mm > 0.0 ? new ceres::HuberLoss(huber_threshold_mm) : nullptr,
-                                 center, unit_normal, &radius);
+                                 huber_threshold_mm > 0.0 ? new ceres::HuberLoss(huber_threshold_mm) : nullptr, center,
+                                 unit_normal, &radius);
       }
       problem.SetManifold(unit_normal, new ceres::SphereManifold<3>());
       ceres::Solver::Summary summary;

@@ -36,7 +36,8 @@ geometry::Isometry3 pose_from_json(const nlohmann::json& value, const std::strin
 
 nlohmann::json pose_to_json(const geometry::Isometry3& pose) {
   const geometry::AbbPose abb = geometry::abb_pose_from_isometry(pose);
-  return {{"x", abb.x_mm}, {"y", abb.y_mm}, {"z", abb.z_mm}, {"qw", abb.q1}, {"qx", abb.q2}, {"qy", abb.q3}, {"qz", abb.q4}};
+  return {{"x", abb.x_mm}, {"y", abb.y_mm}, {"z", abb.z_mm}, {"qw", abb.q1},
+          {"qx", abb.q2},  {"qy", abb.q3},  {"qz", abb.q4}};
 }
 
 geometry::Vector3 point_from_json(const nlohmann::json& value, const std::string& where) {

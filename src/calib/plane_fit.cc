@@ -152,9 +152,8 @@ PlaneFitReport fit_plane_robust(const std::vector<Eigen::Vector3d>& points_mm, c
       }
     }
     if (!std::isfinite(best_median)) throw std::invalid_argument("plane fit: every sample was degenerate");
-    const double threshold = options.ransac_inlier_threshold_mm > 0.0
-                                 ? options.ransac_inlier_threshold_mm
-                                 : std::max(1e-9, 3.0 * 1.4826 * best_median);
+    const double threshold = options.ransac_inlier_threshold_mm > 0.0 ? options.ransac_inlier_threshold_mm
+                                                                      : std::max(1e-9, 3.0 * 1.4826 * best_median);
     const auto absolute = residuals_of(start);
     for (size_t i = 0; i < count; ++i) weights[i] = absolute[i] <= threshold ? 1.0 : 0.0;
   }
@@ -170,8 +169,8 @@ PlaneFitReport fit_plane_robust(const std::vector<Eigen::Vector3d>& points_mm, c
     const auto absolute = residuals_of(report.plane);
     for (size_t i = 0; i < count; ++i) weights[i] = absolute[i] <= threshold_mm ? 1.0 : threshold_mm / absolute[i];
     const PlaneFitReport next = solve_weighted(points_mm, weights, options.plane);
-    const double change = (next.plane.normal - report.plane.normal).norm() +
-                          std::abs(next.plane.offset_mm - report.plane.offset_mm);
+    const double change =
+        (next.plane.normal - report.plane.normal).norm() + std::abs(next.plane.offset_mm - report.plane.offset_mm);
     report = next;
     if (change <= options.tolerance) {
       report.converged = true;

@@ -23,7 +23,7 @@ struct PlaneFitReport {
   FittedPlane plane;
   Eigen::Vector3d centroid_mm = Eigen::Vector3d::Zero();  // (weighted) centroid; lies on the plane
   int point_count = 0;
-  int inlier_count = 0;          // points with |residual| <= the inlier threshold (all, for a plain fit)
+  int inlier_count = 0;  // points with |residual| <= the inlier threshold (all, for a plain fit)
   double inlier_threshold_mm = 0.0;
   // Orthogonal residual statistics over all points and over the inliers.
   double rms_mm = 0.0;
@@ -71,6 +71,7 @@ PlaneFitReport fit_plane_weighted(const std::vector<Eigen::Vector3d>& points_mm,
                                   const PlaneFitOptions& options = {});
 // Robust plane: RANSAC start (optional), then Huber IRLS, then a final least-squares refit on the points
 // within outlier_sigmas.
-PlaneFitReport fit_plane_robust(const std::vector<Eigen::Vector3d>& points_mm, const RobustPlaneFitOptions& options = {});
+PlaneFitReport fit_plane_robust(const std::vector<Eigen::Vector3d>& points_mm,
+                                const RobustPlaneFitOptions& options = {});
 
 }  // namespace scancell::calib

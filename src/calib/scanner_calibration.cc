@@ -191,10 +191,12 @@ std::optional<CameraCovariance> estimate_uncertainty(ceres::Problem& problem,
   // constant (the stage direction when it is not refined) has zero covariance.
   std::vector<std::pair<const double*, const double*>> blocks;
   for (std::size_t i = 0; i < blocks_in_order.size(); ++i) {
-    for (std::size_t j = i; j < blocks_in_order.size(); ++j) blocks.emplace_back(blocks_in_order[i], blocks_in_order[j]);
+    for (std::size_t j = i; j < blocks_in_order.size(); ++j)
+      blocks.emplace_back(blocks_in_order[i], blocks_in_order[j]);
   }
   if (!covariance.Compute(blocks, &problem)) {
-    report.uncertainty_note = "the Jacobian is rank-deficient at the solution: some parameter is not determined by the data";
+    report.uncertainty_note =
+        "the Jacobian is rank-deficient at the solution: some parameter is not determined by the data";
     return std::nullopt;
   }
   CameraCovariance joint = CameraCovariance::Zero();
@@ -213,12 +215,13 @@ std::optional<CameraCovariance> estimate_uncertainty(ceres::Problem& problem,
   const double dlt_scale[5] = {std::pow(kDistortionScalePx, 2), std::pow(kDistortionScalePx, 4),
                                std::pow(kDistortionScalePx, 6), kDistortionScalePx, kDistortionScalePx};
   for (int i = 0; i < 5; ++i) {
-    report.distortion_sigma(i) = std::sqrt(std::max(0.0, joint(4 + i, 4 + i))) /
-                                 (options.model == CameraModelKind::kDlt ? dlt_scale[i] : 1.0);
+    report.distortion_sigma(i) =
+        std::sqrt(std::max(0.0, joint(4 + i, 4 + i))) / (options.model == CameraModelKind::kDlt ? dlt_scale[i] : 1.0);
   }
   double intrinsics_covariance[16];
   covariance.GetCovarianceBlock(intrinsics, intrinsics, intrinsics_covariance);
-  for (int i = 0; i < 4; ++i) report.intrinsics_sigma_px(i) = std::sqrt(std::max(0.0, variance * intrinsics_covariance[5 * i]));
+  for (int i = 0; i < 4; ++i)
+    report.intrinsics_sigma_px(i) = std::sqrt(std::max(0.0, variance * intrinsics_covariance[5 * i]));
   if (options.refine_stage_direction) {
     // The ambient 3x3 block of a unit vector: its trace is the variance of the direction's angle (the
     // tangent-space block is not, Ceres' SphereManifold moves by half the tangent step's length).
@@ -246,7 +249,8 @@ void ScannerCalibrationOptions::Check() const {
     throw std::invalid_argument("scanner calibration: hole_pitch_mm must be positive");
   }
   if (!(huber_px >= 0.0) || max_iterations < 1 || !(stage_direction_prior_rad >= 0.0)) {
-    throw std::invalid_argument("scanner calibration: huber_px >= 0, stage_direction_prior_rad >= 0 and max_iterations >= 1");
+    throw std::invalid_argument(
+        "scanner calibration: huber_px >= 0, stage_direction_prior_rad >= 0 and max_iterations >= 1");
   }
   laser_plane.Check();
 }
@@ -302,7 +306,8 @@ optics::DltMatrix solve_normalised_dlt(const std::vector<Eigen::Vector3d>& point
   const Eigen::JacobiSVD<Eigen::MatrixXd> svd(design, Eigen::ComputeFullV);
   const Eigen::VectorXd solution = svd.matrixV().col(11);
   optics::DltMatrix normalised;
-  normalised << solution.segment<4>(0).transpose(), solution.segment<4>(4).transpose(), solution.segment<4>(8).transpose();
+  normalised << solution.segment<4>(0).transpose(), solution.segment<4>(4).transpose(),
+      solution.segment<4>(8).transpose();
   optics::DltMatrix dlt = normalise2.inverse() * normalised * normalise3;
   // The free sign: the points must lie in front of the camera.
   double depth_sum = 0.0;
@@ -367,8 +372,8 @@ LaserPlaneStatistics fit_laser_plane(const CameraModel& camera, const Eigen::Vec
   if (points.size() < 3) throw std::invalid_argument("laser plane: fewer than 3 usable laser points");
   const PlaneFitReport fit = fit_plane_robust(points, options);
   LaserPlaneStatistics stats;
-  stats.plane = optics::LaserPlane::from_coefficients(fit.plane.normal.x(), fit.plane.normal.y(),
-                                                       fit.plane.normal.z(), fit.plane.offset_mm);
+  stats.plane = optics::LaserPlane::from_coefficients(fit.plane.normal.x(), fit.plane.normal.y(), fit.plane.normal.z(),
+                                                      fit.plane.offset_mm);
   stats.points = static_cast<int>(points.size());
   stats.inliers = fit.inlier_count;
   stats.inlier_threshold_mm = fit.inlier_threshold_mm;
@@ -512,7 +517,8 @@ void propagate_uncertainty(const CameraParameters& parameters, const CameraCovar
   const Eigen::MatrixXd cross = plane_from_camera * camera_covariance;  // 3 × 19
   joint.bottomLeftCorner(3, kCameraParameterCount) = cross;
   joint.topRightCorner(kCameraParameterCount, 3) = cross.transpose();
-  joint.bottomRightCorner(3, 3) = plane_from_camera * camera_covariance * plane_from_camera.transpose() + fit_covariance;
+  joint.bottomRightCorner(3, 3) =
+      plane_from_camera * camera_covariance * plane_from_camera.transpose() + fit_covariance;
   const Eigen::Matrix3d plane_covariance = joint.bottomRightCorner(3, 3);
   report.laser_plane_tilt_sigma_rad = std::sqrt(std::max(0.0, plane_covariance(0, 0) + plane_covariance(1, 1)));
   report.laser_plane_offset_sigma_mm = std::sqrt(std::max(0.0, plane_covariance(2, 2)));
@@ -550,7 +556,8 @@ void propagate_uncertainty(const CameraParameters& parameters, const CameraCovar
   const Eigen::VectorXd theta_sigma = joint.diagonal().cwiseMax(0.0).cwiseSqrt();
   for (const auto& [where, pixel] : places) {
     const auto point_of = [&, &pixel = pixel](const Eigen::VectorXd& t) -> Eigen::VectorXd {
-      const auto [camera, direction] = camera_from_parameters(t.head<kCameraParameterCount>(), options.model, image_size);
+      const auto [camera, direction] =
+          camera_from_parameters(t.head<kCameraParameterCount>(), options.model, image_size);
       const auto point = optics::triangulate(*camera, coordinates.plane(t.tail<3>()), pixel);
       return point ? Eigen::VectorXd(*point) : Eigen::VectorXd(Eigen::Vector3d::Constant(std::nan("")));
     };
@@ -573,7 +580,8 @@ ScannerCalibrationReport calibrate_scanner(const std::vector<TargetView>& target
   std::vector<double> stage_positions;
   int hole_count = 0;
   for (const auto& view : targets) {
-    if (!std::isfinite(view.stage_position_mm)) throw std::invalid_argument("scanner calibration: stage position not finite");
+    if (!std::isfinite(view.stage_position_mm))
+      throw std::invalid_argument("scanner calibration: stage position not finite");
     if (std::find(stage_positions.begin(), stage_positions.end(), view.stage_position_mm) == stage_positions.end()) {
       stage_positions.push_back(view.stage_position_mm);
     }
@@ -609,7 +617,8 @@ ScannerCalibrationReport calibrate_scanner(const std::vector<TargetView>& target
     dlt = solve_normalised_dlt(pairs.points_mm, pairs.pixels);
   }
   report.dlt_camera = std::make_unique<DltCameraModel>(DltCameraModel::from_dlt_matrix(dlt, {}, image_size));
-  report.dlt_reprojection = reprojection_statistics(*report.dlt_camera, targets, options.hole_pitch_mm, nominal_direction);
+  report.dlt_reprojection =
+      reprojection_statistics(*report.dlt_camera, targets, options.hole_pitch_mm, nominal_direction);
   report.dlt_laser = fit_laser_plane(*report.dlt_camera, nominal_direction, lasers, options.laser_plane);
 
   // 2. Ceres refinement from the DLT (skew dropped: eq. 5 has none).
@@ -678,10 +687,9 @@ ScannerCalibrationReport calibrate_scanner(const std::vector<TargetView>& target
   // its σ: for the covariance it is re-added with σ / s, so that after the scaling by s² it keeps its own
   // weight. (With a Huber loss the scale is the robustified cost's: slightly low when residuals exceed
   // huber_px.)
-  const std::optional<CameraCovariance> camera_covariance =
-      estimate_uncertainty(problem, hole_blocks, prior_block, options,
-                           {intrinsics, distortion, rotation.coeffs().data(), translation.data(), stage_direction.data()},
-                           report);
+  const std::optional<CameraCovariance> camera_covariance = estimate_uncertainty(
+      problem, hole_blocks, prior_block, options,
+      {intrinsics, distortion, rotation.coeffs().data(), translation.data(), stage_direction.data()}, report);
   CameraParameters parameters;
   parameters << intrinsics[0], intrinsics[1], intrinsics[2], intrinsics[3], distortion[0], distortion[1], distortion[2],
       distortion[3], distortion[4], rotation.coeffs(), translation, stage_direction;

@@ -93,14 +93,14 @@ struct LaserPlaneStatistics {
   optics::LaserPlane plane;
   int points = 0;
   int inliers = 0;
-  double d_n_mm = 0.0;  // RMS distance of the laser points (ray ∩ block plane) to the fitted plane
-  double d_z_mm = 0.0;  // RMS depth error of triangulated stripe pixels against the block's depth
+  double d_n_mm = 0.0;               // RMS distance of the laser points (ray ∩ block plane) to the fitted plane
+  double d_z_mm = 0.0;               // RMS depth error of triangulated stripe pixels against the block's depth
   double inlier_threshold_mm = 0.0;  // the robust fit's: points farther from the plane are outliers
 };
 
 struct ScannerCalibrationReport {
   CameraModelKind model = CameraModelKind::kDlt;
-  std::unique_ptr<optics::CameraModel> camera;  // the refined model
+  std::unique_ptr<optics::CameraModel> camera;                 // the refined model
   Eigen::Vector3d stage_direction = Eigen::Vector3d::UnitZ();  // in the scanner frame, unit
   bool target_flipped = false;  // the target definition was left-handed and its Y was mirrored
   ReprojectionStatistics reprojection;
@@ -156,8 +156,7 @@ Eigen::Vector3d hole_position_mm(const HoleObservation& hole, double stage_posit
 // The whole calibration. Throws std::invalid_argument with a clear message for unusable input: fewer
 // than 2 target stage positions (the DLT needs depth), too few holes, a left-handed target (unless
 // flipping is asked), no laser points.
-ScannerCalibrationReport calibrate_scanner(const std::vector<TargetView>& targets,
-                                           const std::vector<LaserView>& lasers,
+ScannerCalibrationReport calibrate_scanner(const std::vector<TargetView>& targets, const std::vector<LaserView>& lasers,
                                            const optics::ImageSize& image_size,
                                            const ScannerCalibrationOptions& options = {});
 
@@ -165,7 +164,8 @@ ScannerCalibrationReport calibrate_scanner(const std::vector<TargetView>& target
 LaserPlaneStatistics fit_laser_plane(const optics::CameraModel& camera, const Eigen::Vector3d& stage_direction,
                                      const std::vector<LaserView>& lasers, const RobustPlaneFitOptions& options);
 
-ReprojectionStatistics reprojection_statistics(const optics::CameraModel& camera, const std::vector<TargetView>& targets,
-                                               double pitch_mm, const Eigen::Vector3d& stage_direction);
+ReprojectionStatistics reprojection_statistics(const optics::CameraModel& camera,
+                                               const std::vector<TargetView>& targets, double pitch_mm,
+                                               const Eigen::Vector3d& stage_direction);
 
 }  // namespace scancell::calib

@@ -20,8 +20,11 @@ json statistics_json(const ReprojectionStatistics& stats) {
 }
 
 json laser_json(const LaserPlaneStatistics& laser) {
-  return {{"plane", {{"a", laser.plane.normal.x()}, {"b", laser.plane.normal.y()}, {"c", laser.plane.normal.z()},
-                     {"d", laser.plane.offset_mm}}},
+  return {{"plane",
+           {{"a", laser.plane.normal.x()},
+            {"b", laser.plane.normal.y()},
+            {"c", laser.plane.normal.z()},
+            {"d", laser.plane.offset_mm}}},
           {"points", laser.points},
           {"inliers", laser.inliers},
           {"d_n_mm", laser.d_n_mm},
@@ -65,14 +68,16 @@ const json& required(const json& object, const char* key) {
 
 double number(const json& object, const char* key) {
   const json& value = required(object, key);
-  if (!value.is_number()) throw std::invalid_argument(std::string("scanner calibration file: \"") + key + "\" is not a number");
+  if (!value.is_number())
+    throw std::invalid_argument(std::string("scanner calibration file: \"") + key + "\" is not a number");
   return value.get<double>();
 }
 
 }  // namespace
 
 std::string scanner_calibration_to_json(const ScannerCalibrationReport& report, const std::vector<TargetView>& targets,
-                                        const std::vector<LaserView>& lasers, const ScannerCalibrationOptions& options) {
+                                        const std::vector<LaserView>& lasers,
+                                        const ScannerCalibrationOptions& options) {
   if (!report.camera) throw std::invalid_argument("scanner calibration report has no camera");
   json per_view = json::array();
   for (size_t i = 0; i < report.reprojection_per_view.size() && i < targets.size(); ++i) {
@@ -85,50 +90,52 @@ std::string scanner_calibration_to_json(const ScannerCalibrationReport& report, 
   for (const auto& view : targets) {
     json holes = json::array();
     for (const auto& hole : view.holes) holes.push_back({hole.column, hole.row, hole.pixel.x(), hole.pixel.y()});
-    target_data.push_back({{"source", view.source}, {"stage_position_mm", view.stage_position_mm},
-                           {"holes_column_row_u_v", holes}});
+    target_data.push_back(
+        {{"source", view.source}, {"stage_position_mm", view.stage_position_mm}, {"holes_column_row_u_v", holes}});
   }
   json laser_data = json::array();
   for (const auto& view : lasers) {
     json points = json::array();
     for (const auto& pixel : view.stripe_pixels) points.push_back({pixel.x(), pixel.y()});
-    laser_data.push_back({{"source", view.source}, {"stage_position_mm", view.stage_position_mm}, {"stripe_u_v", points}});
+    laser_data.push_back(
+        {{"source", view.source}, {"stage_position_mm", view.stage_position_mm}, {"stripe_u_v", points}});
   }
-  json out = {
-      {"format", "scancell.scanner_calibration"},
-      {"version", 1},
-      {"camera", camera_json(*report.camera)},
-      {"laser_plane", laser_json(report.laser)["plane"]},
-      {"stage_direction", vector_json(report.stage_direction)},
-      {"target_flipped", report.target_flipped},
-      {"residuals",
-       {{"reprojection", statistics_json(report.reprojection)}, {"per_view", per_view}, {"laser", laser_json(report.laser)}}},
-      {"solver",
-       {{"iterations", report.iterations},
-        {"converged", report.converged},
-        {"initial_cost", report.initial_cost},
-        {"final_cost", report.final_cost},
-        {"message", report.solver_message}}},
-      {"options",
-       {{"model", to_string(options.model)},
-        {"hole_pitch_mm", options.hole_pitch_mm},
-        {"refine_stage_direction", options.refine_stage_direction},
-        {"stage_direction_prior_rad", options.stage_direction_prior_rad},
-        {"refine_k3", options.refine_k3},
-        {"refine_tangential", options.refine_tangential},
-        {"huber_px", options.huber_px},
-        {"flip_left_handed_target", options.flip_left_handed_target}}},
-      {"data", {{"targets", target_data}, {"lasers", laser_data}}}};
+  json out = {{"format", "scancell.scanner_calibration"},
+              {"version", 1},
+              {"camera", camera_json(*report.camera)},
+              {"laser_plane", laser_json(report.laser)["plane"]},
+              {"stage_direction", vector_json(report.stage_direction)},
+              {"target_flipped", report.target_flipped},
+              {"residuals",
+               {{"reprojection", statistics_json(report.reprojection)},
+                {"per_view", per_view},
+                {"laser", laser_json(report.laser)}}},
+              {"solver",
+               {{"iterations", report.iterations},
+                {"converged", report.converged},
+                {"initial_cost", report.initial_cost},
+                {"final_cost", report.final_cost},
+                {"message", report.solver_message}}},
+              {"options",
+               {{"model", to_string(options.model)},
+                {"hole_pitch_mm", options.hole_pitch_mm},
+                {"refine_stage_direction", options.refine_stage_direction},
+                {"stage_direction_prior_rad", options.stage_direction_prior_rad},
+                {"refine_k3", options.refine_k3},
+                {"refine_tangential", options.refine_tangential},
+                {"huber_px", options.huber_px},
+                {"flip_left_handed_target", options.flip_left_handed_target}}},
+              {"data", {{"targets", target_data}, {"lasers", laser_data}}}};
   if (report.uncertainty_estimated) {  // left out when not computed (the chessboard path)
-    out["uncertainty_1sigma"] = {{"fx_px", report.intrinsics_sigma_px(0)},
-                                 {"fy_px", report.intrinsics_sigma_px(1)},
-                                 {"cx_px", report.intrinsics_sigma_px(2)},
-                                 {"cy_px", report.intrinsics_sigma_px(3)},
-                                 {"stage_tilt_rad", report.stage_tilt_sigma_rad},
-                                 {"distortion", std::vector<double>(report.distortion_sigma.data(),
-                                                                    report.distortion_sigma.data() + 5)},
-                                 {"laser_plane_tilt_rad", report.laser_plane_tilt_sigma_rad},
-                                 {"laser_plane_offset_mm", report.laser_plane_offset_sigma_mm}};
+    out["uncertainty_1sigma"] = {
+        {"fx_px", report.intrinsics_sigma_px(0)},
+        {"fy_px", report.intrinsics_sigma_px(1)},
+        {"cx_px", report.intrinsics_sigma_px(2)},
+        {"cy_px", report.intrinsics_sigma_px(3)},
+        {"stage_tilt_rad", report.stage_tilt_sigma_rad},
+        {"distortion", std::vector<double>(report.distortion_sigma.data(), report.distortion_sigma.data() + 5)},
+        {"laser_plane_tilt_rad", report.laser_plane_tilt_sigma_rad},
+        {"laser_plane_offset_mm", report.laser_plane_offset_sigma_mm}};
     json points = json::array();
     for (const auto& point : report.point_sigma) {
       points.push_back({{"where", point.where},
@@ -182,13 +189,15 @@ ScannerCalibration scanner_calibration_from_json(const std::string& text) {
   intrinsics.cy_px = number(camera, "cy_px");
   intrinsics.skew = camera.contains("skew") ? number(camera, "skew") : 0.0;
   const json& size = required(camera, "image_size");
-  if (!size.is_array() || size.size() != 2) throw std::invalid_argument("scanner calibration file: image_size is not [w, h]");
+  if (!size.is_array() || size.size() != 2)
+    throw std::invalid_argument("scanner calibration file: image_size is not [w, h]");
   const optics::ImageSize image_size{size[0].get<int>(), size[1].get<int>()};
   const json& pose = required(camera, "camera_from_scanner");
   const json& rotation_rows = required(pose, "rotation");
   const json& translation = required(pose, "translation_mm");
   if (!rotation_rows.is_array() || rotation_rows.size() != 3 || !translation.is_array() || translation.size() != 3) {
-    throw std::invalid_argument("scanner calibration file: camera_from_scanner needs a 3x3 rotation and 3 translation values");
+    throw std::invalid_argument(
+        "scanner calibration file: camera_from_scanner needs a 3x3 rotation and 3 translation values");
   }
   Eigen::Matrix3d rotation;
   for (int r = 0; r < 3; ++r) {
@@ -198,7 +207,8 @@ ScannerCalibration scanner_calibration_from_json(const std::string& text) {
     for (int c = 0; c < 3; ++c) rotation(r, c) = rotation_rows[r][c].get<double>();
   }
   const Eigen::Isometry3d camera_from_scanner = geometry::make_isometry(
-      rotation, Eigen::Vector3d(translation[0].get<double>(), translation[1].get<double>(), translation[2].get<double>()));
+      rotation,
+      Eigen::Vector3d(translation[0].get<double>(), translation[1].get<double>(), translation[2].get<double>()));
   const json& distortion = required(camera, "distortion");
   const std::string model = required(camera, "model").get<std::string>();
   ScannerCalibration result;

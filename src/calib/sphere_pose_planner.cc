@@ -12,8 +12,8 @@ double fractional(double x) { return x - std::floor(x); }
 
 // Where the sphere centre sits in the scanner frame for a laser-plane offset: the visible arc (centre depth to
 // centre depth + ρ) is put in the middle of the field's depth, then moved by the jitters.
-Vector3 sphere_center_in_scanner(const SyntheticScannerModel& scanner, double radius, double offset_mm,
-                                 double width_mm, double depth_jitter_mm) {
+Vector3 sphere_center_in_scanner(const SyntheticScannerModel& scanner, double radius, double offset_mm, double width_mm,
+                                 double depth_jitter_mm) {
   const double rho = std::sqrt(std::max(0.0, radius * radius - offset_mm * offset_mm));
   const double depth = std::clamp(-0.5 * rho + depth_jitter_mm, -scanner.half_depth_mm, scanner.half_depth_mm);
   return scanner.field_center_mm + offset_mm * scanner.laser_plane_normal + width_mm * scanner.width_direction +
@@ -38,7 +38,8 @@ void TcpPosePlanOptions::Check() const {
   if (!(min_offset_fraction >= 0.0 && max_offset_fraction >= min_offset_fraction && max_offset_fraction < 1.0)) {
     throw std::invalid_argument("pose plan: need 0 <= min_offset_fraction <= max_offset_fraction < 1");
   }
-  if (!(width_spread_mm >= 0.0 && depth_spread_mm >= 0.0)) throw std::invalid_argument("pose plan: spreads must be >= 0");
+  if (!(width_spread_mm >= 0.0 && depth_spread_mm >= 0.0))
+    throw std::invalid_argument("pose plan: spreads must be >= 0");
   if (!geometry::is_proper_rotation(base_from_scanner_nominal_rotation, 1e-6)) {
     throw std::invalid_argument("pose plan: base_from_scanner_nominal_rotation is not a proper rotation");
   }
@@ -55,18 +56,19 @@ TcpPosePlan plan_tcp_poses(const Vector3& nominal_sphere_center_base_mm, double 
   plan.fewest_points_in_a_profile = std::numeric_limits<std::size_t>::max();
   // Low-discrepancy (golden-ratio) sequences spread yaw, tilt, tilt azimuth, offset and the jitters evenly
   // and independently over the poses.
-  constexpr double kGolden[] = {0.6180339887498949, 0.7548776662466927, 0.5698402909980532, 0.4301597090019468,
-                                0.3247179572447460, 0.8191725133961645};
+  constexpr double kGolden[] = {0.6180339887498949, 0.7548776662466927, 0.5698402909980532,
+                                0.4301597090019468, 0.3247179572447460, 0.8191725133961645};
   for (std::size_t k = 0; k < options.num_poses; ++k) {
     const double index = static_cast<double>(k) + 0.5;
-    const double yaw = geometry::radians_from_degrees(options.max_yaw_deg * (2.0 * fractional(index * kGolden[0]) - 1.0));
+    const double yaw =
+        geometry::radians_from_degrees(options.max_yaw_deg * (2.0 * fractional(index * kGolden[0]) - 1.0));
     const double tilt = geometry::radians_from_degrees(
         options.min_tilt_deg + (options.max_tilt_deg - options.min_tilt_deg) * fractional(index * kGolden[1]));
     const double azimuth = 2.0 * geometry::kPi * fractional(index * kGolden[2]);
     const double side = (k % 2 == 0) ? 1.0 : -1.0;
     const double offset = side * sphere_radius_mm *
-                          (options.min_offset_fraction +
-                           (options.max_offset_fraction - options.min_offset_fraction) * fractional(index * kGolden[3]));
+                          (options.min_offset_fraction + (options.max_offset_fraction - options.min_offset_fraction) *
+                                                             fractional(index * kGolden[3]));
     const double width = options.width_spread_mm * (2.0 * fractional(index * kGolden[4]) - 1.0);
     const double depth = options.depth_spread_mm * (2.0 * fractional(index * kGolden[5]) - 1.0);
     const geometry::Matrix3 rotation =
@@ -118,7 +120,8 @@ std::vector<Isometry3> plan_sphere_sweep(const Vector3& sphere_center_base_mm, d
     // A fixed depth (half a radius below the field centre) keeps the path a straight line.
     const Vector3 center_scanner = scanner.field_center_mm + offset * scanner.laser_plane_normal -
                                    0.5 * sphere_radius_mm * scanner.depth_direction();
-    poses.push_back(flange_pose_for(base_from_scanner_rotation, sphere_center_base_mm, center_scanner, flange_from_scanner));
+    poses.push_back(
+        flange_pose_for(base_from_scanner_rotation, sphere_center_base_mm, center_scanner, flange_from_scanner));
   }
   return poses;
 }

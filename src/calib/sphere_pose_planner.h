@@ -52,10 +52,10 @@ TcpPosePlan plan_tcp_poses(const Vector3& nominal_sphere_center_base_mm, double 
 // `num_profiles` flange poses with one orientation (base_from_scanner_rotation) that sweep the laser plane
 // across the sphere from −max_offset_fraction·r to +max_offset_fraction·r along a straight line, the
 // sphere in the middle of the field. A turntable calibration scans each sphere position with these.
-std::vector<Isometry3> plan_sphere_sweep(const Vector3& sphere_center_base_mm, double sphere_radius_mm,
-                                         const Isometry3& flange_from_scanner, const SyntheticScannerModel& scanner,
-                                         std::size_t num_profiles,
-                                         const geometry::Matrix3& base_from_scanner_rotation = geometry::Matrix3::Identity(),
-                                         double max_offset_fraction = 0.9);
+std::vector<Isometry3> plan_sphere_sweep(
+    const Vector3& sphere_center_base_mm, double sphere_radius_mm, const Isometry3& flange_from_scanner,
+    const SyntheticScannerModel& scanner, std::size_t num_profiles,
+    const geometry::Matrix3& base_from_scanner_rotation = geometry::Matrix3::Identity(),
+    double max_offset_fraction = 0.9);
 
 }  // namespace scancell::calib

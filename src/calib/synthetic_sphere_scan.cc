@@ -62,12 +62,13 @@ std::vector<Vector3> sphere_profile(const SyntheticScannerModel& scanner, const 
     if (surface_normal.dot(scanner.camera_center_mm - p) <= 0.0) continue;
     if (surface_normal.dot(scanner.laser_source_mm - p) <= 0.0) continue;
     const Vector3 in_field = p - scanner.field_center_mm;
-    if (std::abs(in_field.dot(u)) > scanner.half_width_mm || std::abs(in_field.dot(v)) > scanner.half_depth_mm) continue;
+    if (std::abs(in_field.dot(u)) > scanner.half_width_mm || std::abs(in_field.dot(v)) > scanner.half_depth_mm)
+      continue;
     visible.push_back(p);
   }
   // The full visible arc is at most half the circle (kSamples / 2 samples): scale the count to the arc.
-  const std::size_t wanted = std::max<std::size_t>(
-      3, scanner.points_per_profile * visible.size() / static_cast<std::size_t>(kSamples / 2));
+  const std::size_t wanted =
+      std::max<std::size_t>(3, scanner.points_per_profile * visible.size() / static_cast<std::size_t>(kSamples / 2));
   if (visible.size() < 3) return {};
   std::vector<Vector3> points;
   const std::size_t count = std::min(wanted, visible.size());
@@ -142,11 +143,13 @@ std::vector<TurntableObservation> simulate_turntable_scan(const SyntheticScanner
   }
   std::vector<TurntableObservation> observations;
   for (std::size_t k = 0; k < scene.commanded_angles_rad.size(); ++k) {
-    const double actual = scene.commanded_angles_rad[k] + (scene.angle_errors_rad.empty() ? 0.0 : scene.angle_errors_rad[k]);
+    const double actual =
+        scene.commanded_angles_rad[k] + (scene.angle_errors_rad.empty() ? 0.0 : scene.angle_errors_rad[k]);
     for (std::size_t j = 0; j < scene.sphere_centers_table_mm.size(); ++j) {
-      const Vector3 centre_base = geometry::base_from_turned_table(scene.base_from_table, actual) * scene.sphere_centers_table_mm[j];
-      const auto poses = plan_sphere_sweep(centre_base, scene.sphere_radius_mm, flange_from_scanner, scanner,
-                                           profiles_per_sphere);
+      const Vector3 centre_base =
+          geometry::base_from_turned_table(scene.base_from_table, actual) * scene.sphere_centers_table_mm[j];
+      const auto poses =
+          plan_sphere_sweep(centre_base, scene.sphere_radius_mm, flange_from_scanner, scanner, profiles_per_sphere);
       for (auto& observation : simulate_sphere_scan(scanner, flange_from_scanner, centre_base, scene.sphere_radius_mm,
                                                     poses, noise, 1, rng)) {
         observations.push_back({observation.reported_base_from_flange, std::move(observation.points_scanner_mm),

@@ -44,7 +44,7 @@ std::vector<Vector3> sphere_profile(const SyntheticScannerModel& scanner, const 
                                     double sphere_radius_mm);
 
 struct SphereScanNoise {
-  double sensor_sigma_mm = 0.0;            // per in-plane axis, per point
+  double sensor_sigma_mm = 0.0;             // per in-plane axis, per point
   double robot_translation_sigma_mm = 0.0;  // per axis, one shift per pose
   double robot_rotation_sigma_rad = 0.0;    // per axis, one rotation per pose (about the flange origin)
 };

@@ -36,12 +36,19 @@ struct PaperAlgebraicSphereCost {
     const T ca = cos(euler_zyx[0]), sa = sin(euler_zyx[0]);
     const T cb = cos(euler_zyx[1]), sb = sin(euler_zyx[1]);
     const T cg = cos(euler_zyx[2]), sg = sin(euler_zyx[2]);
-    const T r[9] = {ca * cb, ca * sb * sg - sa * cg, ca * sb * cg + sa * sg,
-                    sa * cb, sa * sb * sg + ca * cg, sa * sb * cg - ca * sg,
-                    -sb,     cb * sg,                cb * cg};
+    const T r[9] = {ca * cb,
+                    ca * sb * sg - sa * cg,
+                    ca * sb * cg + sa * sg,
+                    sa * cb,
+                    sa * sb * sg + ca * cg,
+                    sa * sb * cg - ca * sg,
+                    -sb,
+                    cb * sg,
+                    cb * cg};
     T flange[3];
     for (int row = 0; row < 3; ++row) {
-      flange[row] = r[3 * row] * T(point_.x()) + r[3 * row + 1] * T(point_.y()) + r[3 * row + 2] * T(point_.z()) + t[row];
+      flange[row] =
+          r[3 * row] * T(point_.x()) + r[3 * row + 1] * T(point_.y()) + r[3 * row + 2] * T(point_.z()) + t[row];
     }
     T squared = T(0.0);
     for (int row = 0; row < 3; ++row) {
@@ -175,21 +182,30 @@ double solve_translation_and_centre(const std::vector<ProfileCircle>& circles, c
 
 const char* to_string(TcpStatus status) {
   switch (status) {
-    case TcpStatus::kOk: return "ok";
-    case TcpStatus::kTooFewObservations: return "too few observations";
-    case TcpStatus::kPureTranslation: return "pure translation";
-    case TcpStatus::kInsufficientRotation: return "insufficient rotation";
-    case TcpStatus::kIllConditioned: return "ill-conditioned";
-    case TcpStatus::kNoInitialValue: return "no initial value";
-    case TcpStatus::kSolverFailed: return "solver failed";
-    case TcpStatus::kResidualTooLarge: return "residual too large";
+    case TcpStatus::kOk:
+      return "ok";
+    case TcpStatus::kTooFewObservations:
+      return "too few observations";
+    case TcpStatus::kPureTranslation:
+      return "pure translation";
+    case TcpStatus::kInsufficientRotation:
+      return "insufficient rotation";
+    case TcpStatus::kIllConditioned:
+      return "ill-conditioned";
+    case TcpStatus::kNoInitialValue:
+      return "no initial value";
+    case TcpStatus::kSolverFailed:
+      return "solver failed";
+    case TcpStatus::kResidualTooLarge:
+      return "residual too large";
   }
   return "unknown";
 }
 
 void ObservabilityOptions::Check() const {
   if (min_observations < 3) throw std::invalid_argument("observability: min_observations must be >= 3");
-  if (min_points_per_observation < 3) throw std::invalid_argument("observability: min_points_per_observation must be >= 3");
+  if (min_points_per_observation < 3)
+    throw std::invalid_argument("observability: min_points_per_observation must be >= 3");
   if (!(min_rotation_spread_deg >= 0.0) || !(min_off_axis_rotation_deg >= 0.0)) {
     throw std::invalid_argument("observability: rotation limits must be >= 0");
   }
@@ -214,7 +230,8 @@ void TcpCalibrationOptions::Check() const {
   if (!(robot_translation_sigma_mm > 0.0)) {
     throw std::invalid_argument("TCP calibration: robot_translation_sigma_mm must be > 0");
   }
-  if (!(huber_threshold_sigmas >= 0.0)) throw std::invalid_argument("TCP calibration: huber_threshold_sigmas must be >= 0");
+  if (!(huber_threshold_sigmas >= 0.0))
+    throw std::invalid_argument("TCP calibration: huber_threshold_sigmas must be >= 0");
   if (coarse_rotation_samples < 1) throw std::invalid_argument("TCP calibration: coarse_rotation_samples must be >= 1");
   if (!(weak_translation_prior_sigma_mm > 0.0)) {
     throw std::invalid_argument("TCP calibration: weak_translation_prior_sigma_mm must be > 0");
@@ -237,9 +254,9 @@ ObservabilityReport assess_pose_rotations(const std::vector<TcpObservation>& obs
   report.num_usable_observations = usable.size();
   if (usable.size() < options.min_observations) {
     report.status = TcpStatus::kTooFewObservations;
-    report.message = std::to_string(usable.size()) + " usable poses (with >= " +
-                     std::to_string(options.min_points_per_observation) + " points), need " +
-                     std::to_string(options.min_observations);
+    report.message = std::to_string(usable.size()) +
+                     " usable poses (with >= " + std::to_string(options.min_points_per_observation) +
+                     " points), need " + std::to_string(options.min_observations);
     return report;
   }
   // Rotation vectors of every pose relative to the first, in the base frame: for rotation about one axis
@@ -268,9 +285,8 @@ ObservabilityReport assess_pose_rotations(const std::vector<TcpObservation>& obs
 }
 
 ObservabilityReport assess_tcp_observability(const std::vector<TcpObservation>& observations,
-                                             const Isometry3& flange_from_scanner,
-                                             const Vector3& sphere_center_base_mm, double sphere_radius_mm,
-                                             const ObservabilityOptions& options) {
+                                             const Isometry3& flange_from_scanner, const Vector3& sphere_center_base_mm,
+                                             double sphere_radius_mm, const ObservabilityOptions& options) {
   ObservabilityReport report = assess_pose_rotations(observations, options);
   if (!report.ok()) return report;
   (void)sphere_radius_mm;  // the Jacobian's rows do not depend on r (it only enters the residual's value)
@@ -370,8 +386,8 @@ std::optional<TcpInitialValue> find_initial_flange_from_scanner(const std::vecto
     for (const auto& circle : circles) {
       const Matrix3& flange_rotation = circle.base_from_flange.linear();
       const Vector3 v = flange_rotation * (rotation * circle.normal);
-      offsets.push_back(v.dot(c - circle.base_from_flange.translation() -
-                              flange_rotation * (rotation * circle.center_mm + t)));
+      offsets.push_back(
+          v.dot(c - circle.base_from_flange.translation() - flange_rotation * (rotation * circle.center_mm + t)));
     }
     // α so that |s_i + α| best matches the half heights √(r² − ρ_i²): the candidates are the exact matches.
     double best_alpha = 0.0, best_alpha_cost = std::numeric_limits<double>::infinity();
@@ -512,13 +528,15 @@ std::vector<PoseNormalEquations> estimating_blocks(const std::vector<TcpObservat
 }
 
 // The point residuals with the per-pose corrections, in mm.
-std::vector<double> corrected_residuals_mm(const std::vector<TcpObservation>& observations, const TcpPointState& state) {
+std::vector<double> corrected_residuals_mm(const std::vector<TcpObservation>& observations,
+                                           const TcpPointState& state) {
   std::vector<double> residuals;
   const Isometry3 x = geometry::make_isometry(state.rotation, state.translation_mm);
   for (std::size_t i = 0; i < observations.size(); ++i) {
     for (const auto& p : observations[i].points_scanner_mm) {
-      residuals.push_back((observations[i].base_from_flange * (x * p) + state.corrections_mm[i] - state.center_mm).norm() -
-                          state.radius_mm);
+      residuals.push_back(
+          (observations[i].base_from_flange * (x * p) + state.corrections_mm[i] - state.center_mm).norm() -
+          state.radius_mm);
     }
   }
   return residuals;
@@ -535,8 +553,8 @@ struct NoiseEstimate {
   double robot_translation_sigma_mm;
 };
 
-NoiseEstimate estimate_noise_components(const std::vector<TcpObservation>& observations,
-                                        const TcpPointProblem& problem, const TcpPointState& state) {
+NoiseEstimate estimate_noise_components(const std::vector<TcpObservation>& observations, const TcpPointProblem& problem,
+                                        const TcpPointState& state) {
   NoiseEstimate estimate{problem.sensor_sigma_mm, problem.robot_translation_sigma_mm};
   const std::vector<double> residuals = corrected_residuals_mm(observations, state);
   const double points = static_cast<double>(residuals.size());
@@ -563,9 +581,9 @@ NoiseEstimate estimate_noise_components(const std::vector<TcpObservation>& obser
   const double low = std::log(kNoiseFloorMm), high = std::log(100.0);
   constexpr int kGrid = 61;
   const auto grid = [&](int k) { return low + (high - low) * k / (kGrid - 1); };
-  int best = std::clamp(static_cast<int>(std::lround((std::log(problem.robot_translation_sigma_mm) - low) /
-                                                     (high - low) * (kGrid - 1))),
-                        0, kGrid - 1);
+  int best = std::clamp(
+      static_cast<int>(std::lround((std::log(problem.robot_translation_sigma_mm) - low) / (high - low) * (kGrid - 1))),
+      0, kGrid - 1);
   double best_value = log_likelihood(grid(best));
   for (const int direction : {1, -1}) {
     bool moved = false;
@@ -634,17 +652,19 @@ void compute_covariances(const std::vector<TcpObservation>& observations, const 
   const Eigen::MatrixXd naive = variance * plain.ldlt().solve(Eigen::MatrixXd::Identity(n, n));
   report->covariance = sandwich.topLeftCorner<6, 6>();
   report->naive_covariance = naive.topLeftCorner<6, 6>();
-  report->rotation_sigma_deg = geometry::degrees_from_radians(std::sqrt(report->covariance.topLeftCorner<3, 3>().trace()));
+  report->rotation_sigma_deg =
+      geometry::degrees_from_radians(std::sqrt(report->covariance.topLeftCorner<3, 3>().trace()));
   report->translation_sigma_mm = std::sqrt(report->covariance.bottomRightCorner<3, 3>().trace());
   report->radius_sigma_mm = problem.estimate_radius ? std::sqrt(std::max(sandwich(9, 9), 0.0)) : 0.0;
 }
 
-std::vector<double> point_residuals(const std::vector<TcpObservation>& observations, const Isometry3& flange_from_scanner,
-                                    const Vector3& centre, double radius) {
+std::vector<double> point_residuals(const std::vector<TcpObservation>& observations,
+                                    const Isometry3& flange_from_scanner, const Vector3& centre, double radius) {
   std::vector<double> residuals;
   for (const auto& observation : observations) {
     const Isometry3 base_from_scanner = observation.base_from_flange * flange_from_scanner;
-    for (const auto& p : observation.points_scanner_mm) residuals.push_back((base_from_scanner * p - centre).norm() - radius);
+    for (const auto& p : observation.points_scanner_mm)
+      residuals.push_back((base_from_scanner * p - centre).norm() - radius);
   }
   return residuals;
 }
@@ -855,7 +875,8 @@ double scanned_point_sigma_mm(const TcpCalibrationReport& report, const Vector3&
   if (!report.flange_from_scanner) return 0.0;
   const Vector3 rotated = report.flange_from_scanner->linear() * point_scanner_mm;
   Eigen::Matrix<double, 3, 6> jacobian;
-  jacobian.leftCols<3>() << 0.0, rotated.z(), -rotated.y(), -rotated.z(), 0.0, rotated.x(), rotated.y(), -rotated.x(), 0.0;
+  jacobian.leftCols<3>() << 0.0, rotated.z(), -rotated.y(), -rotated.z(), 0.0, rotated.x(), rotated.y(), -rotated.x(),
+      0.0;
   jacobian.rightCols<3>().setIdentity();
   return std::sqrt(std::max(0.0, (jacobian * report.covariance * jacobian.transpose()).trace()));
 }

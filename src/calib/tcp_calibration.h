@@ -63,7 +63,7 @@ struct ObservabilityOptions {
 
 struct ObservabilityReport {
   TcpStatus status = TcpStatus::kOk;
-  std::string message;                   // empty when ok, else why the pose set is refused
+  std::string message;  // empty when ok, else why the pose set is refused
   std::size_t num_usable_observations = 0;
   double rotation_spread_deg = 0.0;      // largest rotation of any pose relative to the first
   double off_axis_rotation_deg = 0.0;    // RMS of the rotation vectors off their principal axis
@@ -75,9 +75,8 @@ struct ObservabilityReport {
 // Pose-set checks (counts, rotation spread, single axis) and, at the given parameters, the conditioning of
 // the point residuals' Jacobian. The planner calls this on simulated profiles before any robot moves.
 ObservabilityReport assess_tcp_observability(const std::vector<TcpObservation>& observations,
-                                             const Isometry3& flange_from_scanner,
-                                             const Vector3& sphere_center_base_mm, double sphere_radius_mm,
-                                             const ObservabilityOptions& options);
+                                             const Isometry3& flange_from_scanner, const Vector3& sphere_center_base_mm,
+                                             double sphere_radius_mm, const ObservabilityOptions& options);
 
 // The pose-set checks alone (no Jacobian): counts, pure translation, single axis.
 ObservabilityReport assess_pose_rotations(const std::vector<TcpObservation>& observations,

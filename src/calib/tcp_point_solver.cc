@@ -44,7 +44,8 @@ class TcpPoseSphereDistanceCost final : public ceres::CostFunction {
     set_num_residuals(static_cast<int>(observation_->points_scanner_mm.size()));
     for (int size : {4, 3, 3, 3, 1}) mutable_parameter_block_sizes()->push_back(size);
   }
-  static ceres::CostFunction* Create(const TcpObservation* observation, double sensor_sigma_mm, double huber_threshold) {
+  static ceres::CostFunction* Create(const TcpObservation* observation, double sensor_sigma_mm,
+                                     double huber_threshold) {
     return new TcpPoseSphereDistanceCost(observation, sensor_sigma_mm, huber_threshold);
   }
 
@@ -117,12 +118,14 @@ double total_cost(const TcpPointProblem& problem, const TcpPointState& state, do
   for (std::size_t i = 0; i < observations.size(); ++i) {
     const Isometry3& pose = observations[i].base_from_flange;
     const Matrix3 base_rotation = pose.linear() * rotation;
-    const Vector3 offset = pose.linear() * state.translation_mm + pose.translation() + state.corrections_mm[i] - state.center_mm;
+    const Vector3 offset =
+        pose.linear() * state.translation_mm + pose.translation() + state.corrections_mm[i] - state.center_mm;
     const double scale = 8.0 * std::numeric_limits<double>::epsilon() * inverse_sigma *
                          (pose.translation().norm() + state.translation_mm.norm() + state.center_mm.norm());
     for (const auto& p : observations[i].points_scanner_mm) {
       double value, slope;
-      huberise(((base_rotation * p + offset).norm() - state.radius_mm) * inverse_sigma, problem.huber_threshold, &value, &slope);
+      huberise(((base_rotation * p + offset).norm() - state.radius_mm) * inverse_sigma, problem.huber_threshold, &value,
+               &slope);
       cost += 0.5 * value * value;
       error += value * value * scale * scale;
     }
@@ -140,8 +143,8 @@ PoseNormalEquations pose_normal_equations(const TcpObservation& observation, con
   const double inverse_sigma = 1.0 / sensor_sigma_mm;
   const Matrix3 rotation = state.rotation.toRotationMatrix();
   const Matrix3& flange_rotation = observation.base_from_flange.linear();
-  const Vector3 offset = flange_rotation * state.translation_mm + observation.base_from_flange.translation() + correction -
-                         state.center_mm;
+  const Vector3 offset = flange_rotation * state.translation_mm + observation.base_from_flange.translation() +
+                         correction - state.center_mm;
   Vector10 row;
   for (const auto& p : observation.points_scanner_mm) {
     const Vector3 rotated = rotation * p;
@@ -172,8 +175,8 @@ PoseNormalEquations pose_estimating_equations(const TcpObservation& observation,
   const double inverse_sigma = 1.0 / sensor_sigma_mm;
   const Matrix3 rotation = state.rotation.toRotationMatrix();
   const Matrix3& flange_rotation = observation.base_from_flange.linear();
-  const Vector3 offset = flange_rotation * state.translation_mm + observation.base_from_flange.translation() + correction -
-                         state.center_mm;
+  const Vector3 offset = flange_rotation * state.translation_mm + observation.base_from_flange.translation() +
+                         correction - state.center_mm;
   Vector10 row;
   for (const auto& p : observation.points_scanner_mm) {
     const Vector3 rotated = rotation * p;
@@ -203,8 +206,7 @@ TcpSolveResult solve_tcp_points_schur_lm(const TcpPointProblem& problem, TcpPoin
   const auto& observations = *problem.observations;
   const std::size_t poses = observations.size();
   state->corrections_mm.resize(poses, Vector3::Zero());
-  const double tau_information =
-      1.0 / (problem.robot_translation_sigma_mm * problem.robot_translation_sigma_mm);
+  const double tau_information = 1.0 / (problem.robot_translation_sigma_mm * problem.robot_translation_sigma_mm);
   const double translation_information =
       1.0 / (problem.translation_prior_sigma_mm * problem.translation_prior_sigma_mm);
   const ceres::EigenQuaternionManifold quaternion_manifold;
@@ -246,8 +248,9 @@ TcpSolveResult solve_tcp_points_schur_lm(const TcpPointProblem& problem, TcpPoin
     hessian.block<3, 3>(3, 3) += translation_information * Matrix3::Identity();
     gradient.segment<3>(3) += translation_information * (state->translation_mm - problem.translation_prior_mean_mm);
     if (problem.estimate_radius) {
-      const double information =
-          problem.radius_prior_sigma_mm > 0.0 ? 1.0 / (problem.radius_prior_sigma_mm * problem.radius_prior_sigma_mm) : 0.0;
+      const double information = problem.radius_prior_sigma_mm > 0.0
+                                     ? 1.0 / (problem.radius_prior_sigma_mm * problem.radius_prior_sigma_mm)
+                                     : 0.0;
       hessian(9, 9) += information;
       gradient(9) += information * (state->radius_mm - problem.radius_prior_mean_mm);
     } else {
@@ -339,12 +342,11 @@ TcpSolveResult solve_tcp_points_ceres(const TcpPointProblem& problem, TcpPointSt
   auto* ordering = new ceres::ParameterBlockOrdering;
   for (std::size_t i = 0; i < observations.size(); ++i) {
     ceres_problem.AddResidualBlock(
-        TcpPoseSphereDistanceCost::Create(&observations[i], problem.sensor_sigma_mm, problem.huber_threshold), nullptr, q,
-        state->translation_mm.data(), state->center_mm.data(), state->corrections_mm[i].data(), &state->radius_mm);
+        TcpPoseSphereDistanceCost::Create(&observations[i], problem.sensor_sigma_mm, problem.huber_threshold), nullptr,
+        q, state->translation_mm.data(), state->center_mm.data(), state->corrections_mm[i].data(), &state->radius_mm);
     if (problem.model_pose_error) {
-      ceres_problem.AddResidualBlock(
-          GaussianPriorCost<3>::Create(Vector3::Zero(), problem.robot_translation_sigma_mm), nullptr,
-          state->corrections_mm[i].data());
+      ceres_problem.AddResidualBlock(GaussianPriorCost<3>::Create(Vector3::Zero(), problem.robot_translation_sigma_mm),
+                                     nullptr, state->corrections_mm[i].data());
     } else {
       ceres_problem.SetParameterBlockConstant(state->corrections_mm[i].data());
     }
@@ -354,9 +356,10 @@ TcpSolveResult solve_tcp_points_ceres(const TcpPointProblem& problem, TcpPointSt
       GaussianPriorCost<3>::Create(problem.translation_prior_mean_mm, problem.translation_prior_sigma_mm), nullptr,
       state->translation_mm.data());
   if (problem.estimate_radius && problem.radius_prior_sigma_mm > 0.0) {
-    ceres_problem.AddResidualBlock(GaussianPriorCost<1>::Create(Eigen::Matrix<double, 1, 1>(problem.radius_prior_mean_mm),
-                                                                problem.radius_prior_sigma_mm),
-                                   nullptr, &state->radius_mm);
+    ceres_problem.AddResidualBlock(
+        GaussianPriorCost<1>::Create(Eigen::Matrix<double, 1, 1>(problem.radius_prior_mean_mm),
+                                     problem.radius_prior_sigma_mm),
+        nullptr, &state->radius_mm);
   } else if (!problem.estimate_radius) {
     ceres_problem.SetParameterBlockConstant(&state->radius_mm);
   }

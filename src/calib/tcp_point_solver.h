@@ -26,7 +26,7 @@ struct TcpPointProblem {
   const std::vector<TcpObservation>* observations = nullptr;
   double sensor_sigma_mm = 0.01;
   double robot_translation_sigma_mm = 0.02;
-  bool model_pose_error = true;          // τ_i free with its prior; else held at zero
+  bool model_pose_error = true;  // τ_i free with its prior; else held at zero
   bool estimate_radius = false;
   double radius_prior_mean_mm = 0.0;
   double radius_prior_sigma_mm = 0.05;

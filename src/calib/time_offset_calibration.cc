@@ -64,7 +64,8 @@ SphereCentreEstimate fit_pass_sphere(const TimeOffsetPass& pass, double sphere_r
 
 TimeOffsetPairEstimate estimate_time_offset_pair(const TimeOffsetPass& forward, const TimeOffsetPass& backward,
                                                  const Vector3& direction, double sphere_radius_mm) {
-  if (!(std::abs(direction.norm() - 1.0) < 1e-6)) throw std::invalid_argument("the pass direction must be a unit vector");
+  if (!(std::abs(direction.norm() - 1.0) < 1e-6))
+    throw std::invalid_argument("the pass direction must be a unit vector");
   const double speed_sum = forward.speed_mm_s + backward.speed_mm_s;
   if (!(speed_sum > 0.0)) throw std::invalid_argument("the passes' speeds must be positive");
   TimeOffsetPairEstimate pair;
@@ -97,7 +98,8 @@ TimeOffsetEstimate combine_time_offset_pairs(const std::vector<TimeOffsetPairEst
   const double n = static_cast<double>(pairs.size());
   estimate.offset_s /= n;
   estimate.sigma_s = std::sqrt(variance) / n;
-  for (const auto& pair : pairs) estimate.spread_s = std::max(estimate.spread_s, std::abs(pair.offset_s - estimate.offset_s));
+  for (const auto& pair : pairs)
+    estimate.spread_s = std::max(estimate.spread_s, std::abs(pair.offset_s - estimate.offset_s));
   return estimate;
 }
 

@@ -62,7 +62,8 @@ std::size_t angle_index(const std::vector<double>& angles, double angle_rad) {
   return static_cast<std::size_t>(it - angles.begin());
 }
 
-GroupedScans group_scans(const std::vector<TurntableObservation>& observations, const TurntableCalibrationOptions& options) {
+GroupedScans group_scans(const std::vector<TurntableObservation>& observations,
+                         const TurntableCalibrationOptions& options) {
   options.Check();
   if (observations.empty()) throw std::invalid_argument("turntable calibration: no observations");
   GroupedScans scans;
@@ -121,9 +122,8 @@ double rms_of_model(const GroupedScans& scans, const Vector3& axis_point, const 
   std::size_t count = 0;
   for (const auto& [sphere, by_angle] : scans.points) {
     for (const auto& [k, points] : by_angle) {
-      const Vector3 centre =
-          rotate_about_axis(spheres_at_zero[static_cast<std::size_t>(sphere)], axis_point, axis,
-                            scans.angles_rad[k] + offsets_rad[k]);
+      const Vector3 centre = rotate_about_axis(spheres_at_zero[static_cast<std::size_t>(sphere)], axis_point, axis,
+                                               scans.angles_rad[k] + offsets_rad[k]);
       for (const auto& p : points) {
         const double r = (p - centre).norm() - radius;
         sum += r * r;
@@ -147,7 +147,8 @@ void TurntableCalibrationOptions::Check() const {
   if (!(angle_offset_prior_sigma_deg > 0.0)) {
     throw std::invalid_argument("turntable calibration: angle_offset_prior_sigma_deg must be > 0");
   }
-  if (!(huber_threshold_sigmas >= 0.0)) throw std::invalid_argument("turntable calibration: huber_threshold_sigmas must be >= 0");
+  if (!(huber_threshold_sigmas >= 0.0))
+    throw std::invalid_argument("turntable calibration: huber_threshold_sigmas must be >= 0");
   if (max_iterations < 1) throw std::invalid_argument("turntable calibration: max_iterations must be >= 1");
 }
 
@@ -265,11 +266,12 @@ void estimate_axis_uncertainty(ceres::Problem& problem, double* line, std::vecto
   int parameters = 0;
   for (double* block : blocks) parameters += problem.ParameterBlockTangentSize(block);
   std::map<std::size_t, int> cluster_of;
-  for (const std::size_t observation : point_observations) cluster_of.emplace(observation, static_cast<int>(cluster_of.size()));
+  for (const std::size_t observation : point_observations)
+    cluster_of.emplace(observation, static_cast<int>(cluster_of.size()));
   const int clusters = static_cast<int>(cluster_of.size());
   if (clusters < parameters + 2) {
-    report.uncertainty_note = "too few observations (" + std::to_string(clusters) + ") for a pose-clustered 1 sigma of " +
-                              std::to_string(parameters) + " parameters";
+    report.uncertainty_note = "too few observations (" + std::to_string(clusters) +
+                              ") for a pose-clustered 1 sigma of " + std::to_string(parameters) + " parameters";
     return;
   }
   const auto evaluate = [&](const std::vector<ceres::ResidualBlockId>& residual_blocks, std::vector<double>& residuals,
@@ -301,7 +303,8 @@ void estimate_axis_uncertainty(ceres::Problem& problem, double* line, std::vecto
   Eigen::MatrixXd bread = jacobian.transpose() * jacobian / scale_squared;
   Eigen::MatrixXd scores = Eigen::MatrixXd::Zero(parameters, clusters);
   for (Eigen::Index i = 0; i < r.size(); ++i) {
-    scores.col(cluster_of.at(point_observations[static_cast<std::size_t>(i)])) += jacobian.row(i).transpose() * r(i) / scale_squared;
+    scores.col(cluster_of.at(point_observations[static_cast<std::size_t>(i)])) +=
+        jacobian.row(i).transpose() * r(i) / scale_squared;
   }
   Eigen::MatrixXd meat = scores * scores.transpose() * (static_cast<double>(clusters) / (clusters - 1));
   if (!prior_blocks.empty()) {
@@ -414,8 +417,9 @@ TurntableCalibrationReport calibrate_turntable_joint(const std::vector<Turntable
     const Vector3 axis = Vector3(line[3], line[4], line[5]).normalized();
     for (const auto& [sphere, by_angle] : scans.points) {
       for (const auto& [k, points] : by_angle) {
-        const Vector3 centre = rotate_about_axis(spheres[static_cast<std::size_t>(sphere)], Vector3(line[0], line[1], line[2]),
-                                                 axis, scans.angles_rad[k] + offsets[k]);
+        const Vector3 centre =
+            rotate_about_axis(spheres[static_cast<std::size_t>(sphere)], Vector3(line[0], line[1], line[2]), axis,
+                              scans.angles_rad[k] + offsets[k]);
         for (const auto& p : points) residuals.push_back((p - centre).norm() - options.sphere_radius_mm);
       }
     }
@@ -433,8 +437,10 @@ TurntableCalibrationReport calibrate_turntable_joint(const std::vector<Turntable
   report.sphere_centers_at_zero_base_mm = spheres;
   report.commanded_angles_deg = initial.commanded_angles_deg;
   for (double offset : offsets) report.angle_offsets_deg.push_back(geometry::degrees_from_radians(offset));
-  report.rms_residual_mm = rms_of_model(scans, point, axis, spheres, offsets, options.sphere_radius_mm, &report.num_points);
-  estimate_axis_uncertainty(*problem_kept, line, spheres, offsets, point_blocks, point_observations, prior_blocks, report);
+  report.rms_residual_mm =
+      rms_of_model(scans, point, axis, spheres, offsets, options.sphere_radius_mm, &report.num_points);
+  estimate_axis_uncertainty(*problem_kept, line, spheres, offsets, point_blocks, point_observations, prior_blocks,
+                            report);
   return report;
 }
 

@@ -31,8 +31,8 @@ struct TurntableObservation {
 };
 
 struct TurntableCalibrationOptions {
-  double sphere_radius_mm = 0.0;                              // required, > 0
-  Isometry3 flange_from_scanner = Isometry3::Identity();      // from the TCP calibration
+  double sphere_radius_mm = 0.0;                          // required, > 0
+  Isometry3 flange_from_scanner = Isometry3::Identity();  // from the TCP calibration
   // Joint method: estimate one angle offset per distinct commanded angle (a cheap table's step error), with a
   // Gaussian prior of this sigma; the first angle's offset is held at 0 (it is a gauge of the sphere positions).
   bool estimate_angle_offsets = false;

@@ -135,7 +135,8 @@ nlohmann::json to_json(const DaemonConfig& config) {
                 {"console_directory", config.web.console_directory}}},
               {"state_directory", config.state_directory},
               {"log_level", config.log_level},
-              {"cell", [&] {
+              {"cell",
+               [&] {
                  Json cell = config.cell;
                  cell["name"] = config.cell_name;
                  return cell;

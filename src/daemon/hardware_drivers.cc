@@ -10,7 +10,8 @@ namespace scancell::daemon {
 
 void register_hardware_drivers(drivers::DriverRegistry& registry) {
   registry.add_camera_driver("aravis", [](const std::string& name, const nlohmann::json& settings) {
-    return std::make_unique<drivers::aravis::AravisCamera>(name, drivers::aravis::AravisCameraOptions::from_json(settings));
+    return std::make_unique<drivers::aravis::AravisCamera>(name,
+                                                           drivers::aravis::AravisCameraOptions::from_json(settings));
   });
   registry.add_robot_driver("abb", [](const std::string& name, const nlohmann::json& settings) {
     return std::make_unique<drivers::abb::AbbRobot>(name, drivers::abb::AbbRobotOptions::from_json(settings));

@@ -6,9 +6,9 @@
 
 #include <fcntl.h>
 #include <malloc.h>
-#include <unistd.h>
 #include <sys/stat.h>
 #include <systemd/sd-daemon.h>
+#include <unistd.h>
 
 #include <chrono>
 #include <cstdio>
@@ -18,11 +18,11 @@
 #include <optional>
 #include <string>
 
+#include <spdlog/sinks/stdout_color_sinks.h>
+#include <spdlog/spdlog.h>
 #include <CLI/CLI.hpp>
 #include <boost/asio/io_context.hpp>
 #include <boost/asio/signal_set.hpp>
-#include <spdlog/sinks/stdout_color_sinks.h>
-#include <spdlog/spdlog.h>
 
 #include <boost/asio/post.hpp>
 #include <boost/asio/steady_timer.hpp>
@@ -37,10 +37,10 @@
 #include "jobs/calibration_jobs.h"
 #include "jobs/cell_devices.h"
 #include "jobs/cell_setup.h"
-#include "jobs/scan_jobs.h"
 #include "jobs/device_supervisor.h"
 #include "jobs/job_runner.h"
 #include "jobs/safety_limits.h"
+#include "jobs/scan_jobs.h"
 #include "simulators/in_process_devices.h"
 #include "store/cell_store.h"
 
@@ -71,7 +71,8 @@ std::optional<CommandLine> parse_command_line(int argc, char** argv, int& exit_c
   app.add_option("--port", command_line.port, "override api.port (0 = any free port)")
       ->option_text("N")
       ->check(CLI::Range(0u, 65535u));
-  app.add_option("--port-file", command_line.port_file, "write the bound port to FILE once listening")->option_text("FILE");
+  app.add_option("--port-file", command_line.port_file, "write the bound port to FILE once listening")
+      ->option_text("FILE");
   app.add_option("--state-dir", command_line.state_directory, "override state_directory")->option_text("DIR");
   app.add_option("--log-level", command_line.log_level, "override log_level")
       ->option_text("LEVEL")
@@ -102,20 +103,24 @@ std::string read_or_create_token(const std::string& path) {
     }
     const std::string line = token + "\n";
     const int descriptor = random ? ::open(path.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0600) : -1;
-    const bool written = descriptor >= 0 && ::write(descriptor, line.data(), line.size()) ==
-                                                static_cast<ssize_t>(line.size());
+    const bool written =
+        descriptor >= 0 && ::write(descriptor, line.data(), line.size()) == static_cast<ssize_t>(line.size());
     if (descriptor >= 0 && (::close(descriptor) != 0 || !written)) ::unlink(path.c_str());
     if (!written) {
-      spdlog::warn("no token file at {} and it cannot be created: methods that move hardware or change state "
-                   "are refused (write a token into it, mode 0600)", path);
+      spdlog::warn(
+          "no token file at {} and it cannot be created: methods that move hardware or change state "
+          "are refused (write a token into it, mode 0600)",
+          path);
       return {};
     }
     spdlog::info("created the API token file {} (mode 0600)", path);
     return token;
   }
   if ((info.st_mode & 007) != 0) {
-    spdlog::warn("token file {} is readable by others (mode {:o}): methods that move hardware or change state "
-                 "are refused until it is mode 0600 (chmod 600 {})", path, info.st_mode & 0777, path);
+    spdlog::warn(
+        "token file {} is readable by others (mode {:o}): methods that move hardware or change state "
+        "are refused until it is mode 0600 (chmod 600 {})",
+        path, info.st_mode & 0777, path);
     return {};
   }
   if ((info.st_mode & 070) != 0) spdlog::warn("token file {} is open to its group: make it mode 0600", path);
@@ -159,7 +164,8 @@ scancell::jobs::CellDevices make_devices(const scancell::daemon::DaemonConfig& c
     devices.robot = wrap("robot", [&] { return registry.make_robot("robot", device_json(config.robot)); });
   }
   if (config.turntable.driver != "none") {
-    devices.turntable = wrap("turntable", [&] { return registry.make_axis("turntable", device_json(config.turntable)); });
+    devices.turntable =
+        wrap("turntable", [&] { return registry.make_axis("turntable", device_json(config.turntable)); });
   }
   if (config.stage.driver != "none") {
     devices.stage = wrap("stage", [&] { return registry.make_axis("stage", device_json(config.stage)); });
@@ -214,7 +220,9 @@ scancell::api::CellInfo cell_info(const scancell::daemon::DaemonConfig& config, 
   scancell::api::CellInfo info;
   info.cell_name = config.cell_name;
   info.version = kVersion;
-  info.uptime_s = [started] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count(); };
+  info.uptime_s = [started] {
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+  };
   // Called on the API's worker threads: the devices' state() and state_detail() are thread-safe.
   info.device_status = [&devices, &config] {
     Json status = devices.status();
@@ -335,7 +343,8 @@ int main(int argc, char** argv) {
     Json summary = scancell::store::to_json(job);
     summary.erase("request");
     boost::asio::post(io, [&server_for_notifications, summary = std::move(summary)] {
-      if (server_for_notifications) server_for_notifications->broadcast(scancell::api::kJobChangedNotification, summary);
+      if (server_for_notifications)
+        server_for_notifications->broadcast(scancell::api::kJobChangedNotification, summary);
     });
   });
 

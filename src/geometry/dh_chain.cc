@@ -18,7 +18,8 @@ Isometry3 forward_kinematics(std::span<const DhLink> links, std::span<const doub
                                 std::to_string(links.size()) + " links");
   }
   Isometry3 base_from_link = Isometry3::Identity();
-  for (std::size_t i = 0; i < links.size(); ++i) base_from_link = base_from_link * dh_link_transform(links[i], joints_rad[i]);
+  for (std::size_t i = 0; i < links.size(); ++i)
+    base_from_link = base_from_link * dh_link_transform(links[i], joints_rad[i]);
   return base_from_link;
 }
 

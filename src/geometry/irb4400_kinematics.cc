@@ -9,13 +9,11 @@
 
 namespace scancell::geometry {
 
-
 Irb4400Model Irb4400Model::nominal() {
   const double deg = kPi / 180.0;
   Irb4400Model model;
-  model.links = {DhLink{680, 200, -90 * deg, 0}, DhLink{0, 890, 0, -90 * deg},
-                 DhLink{0, 150, -90 * deg, 0},   DhLink{880, 0, 90 * deg, 0},
-                 DhLink{0, 0, -90 * deg, 0},     DhLink{140, 0, 0, 180 * deg}};
+  model.links = {DhLink{680, 200, -90 * deg, 0}, DhLink{0, 890, 0, -90 * deg}, DhLink{0, 150, -90 * deg, 0},
+                 DhLink{880, 0, 90 * deg, 0},    DhLink{0, 0, -90 * deg, 0},   DhLink{140, 0, 0, 180 * deg}};
   model.limits = {JointLimit{-165, 165}, JointLimit{-70, 96},   JointLimit{-60, 65},
                   JointLimit{-200, 200}, JointLimit{-120, 120}, JointLimit{-400, 400}};
   return model;
@@ -119,7 +117,7 @@ std::vector<JointsDeg> Irb4400Model::inverse_all(const Isometry3& base_from_flan
           }
         }
         const std::array<double, 6> serial{wrap_pi(theta1), wrap_pi(theta2), wrap_pi(theta3),
-                                           wrap_pi(a), wrap_pi(-b), wrap_pi(c - links[5].theta_offset_rad)};
+                                           wrap_pi(a),      wrap_pi(-b),     wrap_pi(c - links[5].theta_offset_rad)};
         JointsDeg joints = controller_from_serial(serial);
         joints[2] = degrees_from_radians(wrap_pi(radians_from_degrees(joints[2])));
         solutions.push_back(joints);

@@ -60,9 +60,9 @@ struct Irb4400Model {
 // controller plans it: joints solved at small steps, each step continuing from the last. It fails where no
 // solution is within limits or the joints jump (a wrist singularity or a configuration change on the way).
 struct LinearPathOptions {
-  double step_mm = 5.0;                  // path length between checked points
-  double max_joint_step_deg = 5.0;       // a larger jump between two checked points is a discontinuity
-  double rotation_length_mm = 300.0;     // path length one radian of reorientation counts for
+  double step_mm = 5.0;               // path length between checked points
+  double max_joint_step_deg = 5.0;    // a larger jump between two checked points is a discontinuity
+  double rotation_length_mm = 300.0;  // path length one radian of reorientation counts for
   int max_points = 20000;
 };
 struct LinearPathPlan {

@@ -13,8 +13,7 @@ Isometry3 interpolate_pose(const Isometry3& from, const Isometry3& to, double fr
   return make_isometry(rotation, translation);
 }
 
-std::optional<Isometry3> interpolate_pose_at(const std::vector<TimedPose>& samples, double time_s,
-                                             double max_gap_s) {
+std::optional<Isometry3> interpolate_pose_at(const std::vector<TimedPose>& samples, double time_s, double max_gap_s) {
   if (samples.empty() || time_s < samples.front().time_s || time_s > samples.back().time_s) {
     return std::nullopt;
   }

@@ -20,7 +20,6 @@ struct TimedPose {
 // The pose at `time_s` from samples sorted by strictly increasing time. Empty when time_s lies outside the
 // samples, or when the two samples around it are more than `max_gap_s` apart (a gap in the stream must not
 // be bridged by a straight line through a curve the robot may have driven).
-std::optional<Isometry3> interpolate_pose_at(const std::vector<TimedPose>& samples, double time_s,
-                                             double max_gap_s);
+std::optional<Isometry3> interpolate_pose_at(const std::vector<TimedPose>& samples, double time_s, double max_gap_s);
 
 }  // namespace scancell::geometry

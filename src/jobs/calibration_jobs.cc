@@ -12,8 +12,8 @@
 #include "calib/dataset_json.h"
 #include "calib/sphere_fit.h"
 #include "calib/sphere_pose_planner.h"
-#include "calib/time_offset_calibration.h"
 #include "calib/tcp_calibration.h"
+#include "calib/time_offset_calibration.h"
 #include "calib/turntable_calibration.h"
 #include "drivers/device_error.h"
 #include "jobs/job_limits.h"
@@ -65,7 +65,8 @@ Isometry3 nominal_flange_from_scanner(const store::CellStore& store, const Calib
     const auto record = store.calibration(*in_use.scanner_id);
     if (record && record->data.contains("taken_at")) {
       const Json& taken = record->data["taken_at"];
-      const Isometry3 base_from_flange = calib::pose_from_json(taken.at("base_from_flange"), "taken_at.base_from_flange");
+      const Isometry3 base_from_flange =
+          calib::pose_from_json(taken.at("base_from_flange"), "taken_at.base_from_flange");
       const Isometry3 base_from_block = calib::pose_from_json(taken.at("base_from_block"), "taken_at.base_from_block");
       return base_from_flange.inverse() * base_from_block;
     }
@@ -109,7 +110,8 @@ class CalibrateScannerJob final : public JobKind {
   void validate(const Json& request) const override {
     check_request_keys(request, {"stage_positions_mm", "camera_model"});
     const auto positions = stage_positions(request);
-    for (const double position : positions) cell_.safety.check_stage_move(position, cell_.setup.stage_speed_mm_s, "stage");
+    for (const double position : positions)
+      cell_.safety.check_stage_move(position, cell_.setup.stage_speed_mm_s, "stage");
     cell_.safety.check_flange_position(cell_.setup.scanner_calibration_base_from_flange.translation(), "taught pose");
     model(request);
   }
@@ -188,20 +190,20 @@ class CalibrateScannerJob final : public JobKind {
                         {"base_from_block", calib::pose_to_json(cell_.setup.base_from_block)}};
     const std::int64_t id = store_calibration(store_, job, "scanner", data, request);
     Json result = {{"calibration_id", id},
-            {"reprojection_rms_px", report.reprojection.rms_px},
-            {"dlt_only_reprojection_rms_px", report.dlt_reprojection.rms_px},
-            {"d_n_mm", report.laser.d_n_mm},
-            {"d_z_mm", report.laser.d_z_mm},
-            {"fx_px", report.camera->intrinsics().fx_px},
-            {"fy_px", report.camera->intrinsics().fy_px},
-            {"activated", wants_activation(request)}};
+                   {"reprojection_rms_px", report.reprojection.rms_px},
+                   {"dlt_only_reprojection_rms_px", report.dlt_reprojection.rms_px},
+                   {"d_n_mm", report.laser.d_n_mm},
+                   {"d_z_mm", report.laser.d_z_mm},
+                   {"fx_px", report.camera->intrinsics().fx_px},
+                   {"fy_px", report.camera->intrinsics().fy_px},
+                   {"activated", wants_activation(request)}};
     // The 1σ of every calibrated number is in the calibration's data (uncertainty_1sigma); the result
     // carries what a person checks first: how uncertain a scanned point is, at the centre and the corners.
     if (data.contains("uncertainty_1sigma") && data["uncertainty_1sigma"].contains("scanned_point")) {
       result["scanned_point_sigma_mm"] = data["uncertainty_1sigma"]["scanned_point"];
     }
-    result["pictures"] = scanner_calibration_pictures(store_, job.job_id(), report, targets, lasers, options.hole_pitch_mm,
-                                                      laser_frames, cell_.setup.stripe);
+    result["pictures"] = scanner_calibration_pictures(store_, job.job_id(), report, targets, lasers,
+                                                      options.hole_pitch_mm, laser_frames, cell_.setup.stripe);
     return result;
   }
 
@@ -279,7 +281,8 @@ class CalibrateTcpJob final : public JobKind {
       dataset.observations.push_back(std::move(observation));
     }
     camera.stop();
-    const std::string dataset_path = write_recording(store_, job, "tcp-dataset.json", calib::tcp_dataset_to_json(dataset));
+    const std::string dataset_path =
+        write_recording(store_, job, "tcp-dataset.json", calib::tcp_dataset_to_json(dataset));
     job.report_progress(0.92, "solving");
     calib::TcpCalibrationOptions options;
     options.sphere_radius_mm = cell_.setup.sphere_radius_mm;
@@ -336,20 +339,23 @@ class CalibrateTcpJob final : public JobKind {
 
  private:
   double speed_mm_s(const Json& request) const {
-    return limits::speed_field(request, "speed_mm_s", cell_.safety.max_linear_speed_mm_s, cell_.setup.travel_speed_mm_s);
+    return limits::speed_field(request, "speed_mm_s", cell_.safety.max_linear_speed_mm_s,
+                               cell_.setup.travel_speed_mm_s);
   }
   std::int64_t profiles_per_pose(const Json& request) const {
-    return limits::integer_field(request, "profiles_per_pose", limits::kTcpProfilesPerPose, cell_.setup.tcp_profiles_per_pose);
+    return limits::integer_field(request, "profiles_per_pose", limits::kTcpProfilesPerPose,
+                                 cell_.setup.tcp_profiles_per_pose);
   }
   calib::TcpPosePlan make_plan(const Json& request, const CalibrationsInUse& in_use) const {
     calib::TcpPosePlanOptions options;
     // At least 30 (DESIGN.md §2.3); at most what the planner and the ordering below do in a few ms.
-    options.num_poses = static_cast<std::size_t>(limits::integer_field(request, "poses", limits::kTcpPoses, cell_.setup.tcp_poses));
+    options.num_poses =
+        static_cast<std::size_t>(limits::integer_field(request, "poses", limits::kTcpPoses, cell_.setup.tcp_poses));
     options.base_from_scanner_nominal_rotation = scanner_rotation_for_yaw(cell_.setup.tcp_scanner_yaw_deg);
     const calib::SyntheticScannerModel scanner = planning_scanner_model(*in_use.scanner, cell_.setup.depth_of_field_mm);
-    calib::TcpPosePlan plan = calib::plan_tcp_poses(cell_.setup.tcp_sphere_center_base_mm, cell_.setup.sphere_radius_mm,
-                                                    nominal_flange_from_scanner(store_, in_use, cell_.setup), scanner,
-                                                    options);
+    calib::TcpPosePlan plan =
+        calib::plan_tcp_poses(cell_.setup.tcp_sphere_center_base_mm, cell_.setup.sphere_radius_mm,
+                              nominal_flange_from_scanner(store_, in_use, cell_.setup), scanner, options);
     if (!plan.ok) throw InvalidJob("the TCP pose plan is refused before any move: " + plan.message);
     plan.base_from_flange = order_for_small_moves(plan.base_from_flange);
     return plan;
@@ -406,8 +412,8 @@ class CalibrateTurntableJob final : public JobKind {
       camera.start(cell_.setup.camera);
       for (const double angle : angles) {
         job.report_progress(0.9 * double(step++) / steps, "sphere " + std::to_string(sphere + 1) + " of " +
-                                                               std::to_string(spheres) + ", table " +
-                                                               std::to_string(static_cast<int>(angle)) + "°");
+                                                              std::to_string(spheres) + ", table " +
+                                                              std::to_string(static_cast<int>(angle)) + "°");
         move_table(job, cell_, angle);
         const Vector3 expected_center = expected_center_base(sphere, angle);
         for (const Isometry3& pose : sweep(in_use, scanner, sphere, angle)) {
@@ -433,7 +439,8 @@ class CalibrateTurntableJob final : public JobKind {
     options.sphere_radius_mm = cell_.setup.sphere_radius_mm;
     options.flange_from_scanner = *in_use.flange_from_scanner;
     options.estimate_angle_offsets = request.value("estimate_angle_offsets", false);
-    const calib::TurntableCalibrationReport two_circles = calib::calibrate_turntable_two_circles(dataset.observations, options);
+    const calib::TurntableCalibrationReport two_circles =
+        calib::calibrate_turntable_two_circles(dataset.observations, options);
     const calib::TurntableCalibrationReport joint = calib::calibrate_turntable_joint(dataset.observations, options);
     Json centers = Json::array();
     for (const auto& c : joint.sphere_centers_at_zero_base_mm) centers.push_back(vector_json(c));
@@ -479,7 +486,8 @@ class CalibrateTurntableJob final : public JobKind {
         .value_or(cell_.setup.turntable_angles_deg);
   }
   double speed_mm_s(const Json& request) const {
-    return limits::speed_field(request, "speed_mm_s", cell_.safety.max_linear_speed_mm_s, cell_.setup.travel_speed_mm_s);
+    return limits::speed_field(request, "speed_mm_s", cell_.safety.max_linear_speed_mm_s,
+                               cell_.setup.travel_speed_mm_s);
   }
   // The scanner's yaw at a table angle: the configured one for that angle, else the nearest configured.
   double yaw_for(double angle_deg) const {
@@ -492,7 +500,8 @@ class CalibrateTurntableJob final : public JobKind {
   }
   // Where a table sphere is expected at a table angle (the nominal table pose).
   Vector3 expected_center_base(std::size_t sphere, double angle_deg) const {
-    return geometry::base_from_turned_table(cell_.setup.nominal_base_from_table, geometry::radians_from_degrees(angle_deg)) *
+    return geometry::base_from_turned_table(cell_.setup.nominal_base_from_table,
+                                            geometry::radians_from_degrees(angle_deg)) *
            cell_.setup.table_spheres_table_mm[sphere];
   }
   std::vector<Isometry3> sweep(const CalibrationsInUse& in_use, const calib::SyntheticScannerModel& scanner,
@@ -537,7 +546,8 @@ class CalibrateTimeOffsetJob final : public JobKind {
     } catch (const std::invalid_argument& error) {
       throw InvalidJob(std::string("no pass over the fixed sphere can be planned: ") + error.what());
     }
-    cell_.safety.check_linear_move(pass.start.translation(), pass.end.translation(), speed(request), "time-offset pass");
+    cell_.safety.check_linear_move(pass.start.translation(), pass.end.translation(), speed(request),
+                                   "time-offset pass");
   }
 
   Json calibrations_used(const Json& request) const override {
@@ -593,11 +603,9 @@ class CalibrateTimeOffsetJob final : public JobKind {
     const Json report = {{"passes", passes}, {"speed_mm_s", speed_mm_s}, {"spread_s", spread_s}};
     // The 1σ: each pass's sphere centre clustered by profile (calib/time_offset_calibration.h).
     const Json uncertainty = {{"camera_to_robot_time_offset_s", combined.sigma_s}};
-    const std::int64_t id = store_calibration(store_, job, "time_offset",
-                                              {{"camera_to_robot_time_offset_s", mean_s},
-                                               {"uncertainty_1sigma", uncertainty},
-                                               {"report", report}},
-                                              request);
+    const std::int64_t id = store_calibration(
+        store_, job, "time_offset",
+        {{"camera_to_robot_time_offset_s", mean_s}, {"uncertainty_1sigma", uncertainty}, {"report", report}}, request);
     return {{"calibration_id", id},
             {"camera_to_robot_time_offset_s", mean_s},
             {"camera_to_robot_time_offset_sigma_s", combined.sigma_s},
@@ -630,10 +638,10 @@ class CalibrateTimeOffsetJob final : public JobKind {
         pass.sphere_center_base_mm = calib::point_from_json(report["sphere_center_base_mm"], "sphere_center_base_mm");
       }
     }
-    const auto poses = calib::plan_sphere_sweep(pass.sphere_center_base_mm, cell_.setup.sphere_radius_mm,
-                                                *in_use.flange_from_scanner,
-                                                planning_scanner_model(*in_use.scanner, cell_.setup.depth_of_field_mm),
-                                                2, scanner_rotation_for_yaw(cell_.setup.tcp_scanner_yaw_deg), 0.9);
+    const auto poses =
+        calib::plan_sphere_sweep(pass.sphere_center_base_mm, cell_.setup.sphere_radius_mm, *in_use.flange_from_scanner,
+                                 planning_scanner_model(*in_use.scanner, cell_.setup.depth_of_field_mm), 2,
+                                 scanner_rotation_for_yaw(cell_.setup.tcp_scanner_yaw_deg), 0.9);
     // From 0.9 r before the centre to 0.9 r after it; run in and out as far again, so the robot is at speed
     // over the sphere.
     const Vector3 run_in = poses.back().translation() - poses.front().translation();
@@ -657,8 +665,8 @@ class CalibrateTimeOffsetJob final : public JobKind {
     std::vector<Profile> profiles;
     std::vector<optics::StripePoint> stripe;
     const double started_s = drivers::host_monotonic_s();
-    cell_.safety.check_linear_move(robot.get_pose(drivers::deadline_in(kDeviceRequest)).base_from_flange.translation(), to.translation(),
-                                   speed_mm_s, "time-offset pass");
+    cell_.safety.check_linear_move(robot.get_pose(drivers::deadline_in(kDeviceRequest)).base_from_flange.translation(),
+                                   to.translation(), speed_mm_s, "time-offset pass");
     continuous_pass(job, robot, camera, to, speed_mm_s, [&](drivers::Frame& frame) {
       extractor.extract(image_view(frame), stripe);
       to_sensor_pixels(stripe, frame);
@@ -720,7 +728,8 @@ void check_request_keys(const Json& request, std::initializer_list<const char*> 
   }
 }
 
-calib::SyntheticScannerModel planning_scanner_model(const calib::ScannerCalibration& scanner, double depth_of_field_mm) {
+calib::SyntheticScannerModel planning_scanner_model(const calib::ScannerCalibration& scanner,
+                                                    double depth_of_field_mm) {
   const scan::MeasuringField field = scan::measuring_field(*scanner.camera, scanner.laser_plane, depth_of_field_mm);
   calib::SyntheticScannerModel model;
   model.laser_plane_point_mm = field.center_mm;
@@ -728,8 +737,8 @@ calib::SyntheticScannerModel planning_scanner_model(const calib::ScannerCalibrat
   model.camera_center_mm = scanner.camera->camera_centre_scanner_mm();
   // The laser's source is not calibrated; for planning, which side of a sphere is lit matters only
   // roughly: take the camera centre's foot on the plane (the laser sits beside the camera).
-  model.laser_source_mm = model.camera_center_mm - scanner.laser_plane.signed_distance_mm(model.camera_center_mm) *
-                                                       scanner.laser_plane.normal;
+  model.laser_source_mm = model.camera_center_mm -
+                          scanner.laser_plane.signed_distance_mm(model.camera_center_mm) * scanner.laser_plane.normal;
   model.field_center_mm = field.center_mm;
   // SyntheticScannerModel's depth direction is normal × width, towards the camera: the measuring field's
   // width runs the other way round (width = normal × depth).

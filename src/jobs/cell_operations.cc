@@ -71,7 +71,8 @@ CalibrationsInUse load_calibrations(const store::CellStore& store, const Json& r
   if (const auto record = find(store, request, "scanner")) {
     in_use.scanner_id = record->id;
     try {
-      in_use.scanner = std::make_shared<calib::ScannerCalibration>(calib::scanner_calibration_from_json(record->data.dump()));
+      in_use.scanner =
+          std::make_shared<calib::ScannerCalibration>(calib::scanner_calibration_from_json(record->data.dump()));
     } catch (const std::exception& error) {
       throw InvalidJob("scanner calibration " + std::to_string(record->id) + " is unreadable: " + error.what());
     }
@@ -297,7 +298,8 @@ void continuous_pass(JobContext& job, drivers::Robot& robot, drivers::Camera& ca
   const drivers::MoveId move = robot.move_linear(to, speed_mm_s, drivers::deadline_in(kDeviceRequest));
   const auto budget = seconds_to_ms(2.0 * length_mm / speed_mm_s + kMoveMarginS);
   // The move is waited for on its own thread while this one takes the frames.
-  auto done = std::async(std::launch::async, [&robot, move, budget] { return robot.wait_move(move, drivers::deadline_in(budget)); });
+  auto done = std::async(std::launch::async,
+                         [&robot, move, budget] { return robot.wait_move(move, drivers::deadline_in(budget)); });
   try {
     while (done.wait_for(std::chrono::milliseconds(0)) != std::future_status::ready) {
       if (job.cancel_requested()) robot.stop(drivers::deadline_in(kDeviceRequest));
@@ -362,8 +364,8 @@ optics::ImageView image_view(const drivers::Frame& frame) {
   view.data = frame.pixels.data();
   view.width_px = frame.width;
   view.height_px = frame.height;
-  view.format = frame.pixel_format == drivers::PixelFormat::mono8 ? optics::PixelFormat::kMono8
-                                                                   : optics::PixelFormat::kMono16;
+  view.format =
+      frame.pixel_format == drivers::PixelFormat::mono8 ? optics::PixelFormat::kMono8 : optics::PixelFormat::kMono16;
   view.stride_bytes = static_cast<std::ptrdiff_t>(frame.width) * view.bytes_per_pixel();
   return view;
 }

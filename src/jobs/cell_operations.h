@@ -141,8 +141,8 @@ class ProfileCamera {
   // One frame, its stripe and its points (scanner frame).
   struct Profile {
     double mid_exposure_time_s = 0.0;
-    std::vector<optics::StripePoint> stripe;   // every line, valid or not
-    std::vector<Vector3> points_scanner_mm;    // the valid ones, triangulated
+    std::vector<optics::StripePoint> stripe;  // every line, valid or not
+    std::vector<Vector3> points_scanner_mm;   // the valid ones, triangulated
   };
   Profile take();
   // Laser off, stream stopped (best effort, never throws).

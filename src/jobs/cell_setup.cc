@@ -114,8 +114,8 @@ CellSetup parse_cell_setup(const Json& cell) {
   setup.nominal_base_from_table = geometry::make_isometry(geometry::Matrix3::Identity(), Vector3(1400.0, 800.0, 400.0));
   // Over the reference cell's hole block (stage at (1100, −700, 300)): the camera straight down, the block
   // at the far end of the depth of field at stage position 0.
-  setup.scanner_calibration_base_from_flange = geometry::make_isometry(
-      geometry::Matrix3::Identity(), Vector3(1100.0, -700.0, 900.0));
+  setup.scanner_calibration_base_from_flange =
+      geometry::make_isometry(geometry::Matrix3::Identity(), Vector3(1100.0, -700.0, 900.0));
   setup.camera.exposure_us = 2000.0;
   setup.base_from_block = geometry::make_isometry(geometry::Matrix3::Identity(), Vector3(1100.0, -700.0, 300.0));
   setup.hole_grid.anchor_column = 4;  // the 9 × 9 block's centre hole is nearest the image centre

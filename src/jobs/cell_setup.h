@@ -36,7 +36,7 @@ struct CellSetup {
   // "square": the stage moves the block along its normal (mounted square, as in the paper); "estimate":
   // the calibration estimates the stage's tilt (a stage known not to be square to the block).
   std::string stage_direction = "square";
-  std::string camera_model = "dlt";  // dlt or opencv
+  std::string camera_model = "dlt";           // dlt or opencv
   optics::HoleGridDetectorOptions hole_grid;  // image directions of the block's axes, the anchor hole
   // The block frame at stage position 0 (origin at hole (0, 0), X along columns, Y along rows) in base, as
   // installed (nominal). With the taught pose it gives the nominal flange_from_scanner for planning the TCP
@@ -85,7 +85,7 @@ struct CellSetup {
   // straight path from where the arm stands is approached by a joint move), or "none" (straight moves only).
   std::string robot_kinematics = "irb4400";
   double transit_joint_speed_percent = 10.0;  // joint moves between work zones
-  double settle_s = 0.1;             // after a move, before the pose is read and the frame taken
+  double settle_s = 0.1;                      // after a move, before the pose is read and the frame taken
   double table_speed_deg_s = 20.0;
   double stage_speed_mm_s = 5.0;
   // Scans: the robot's reach (a sphere about the base origin) for planning.

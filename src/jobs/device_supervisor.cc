@@ -15,7 +15,9 @@ DeviceSupervisor::DeviceSupervisor(CellDevices& devices, MayReconnect may_reconn
 
 DeviceSupervisor::~DeviceSupervisor() { stop(); }
 
-void DeviceSupervisor::start() { thread_ = std::thread([this] { loop(); }); }
+void DeviceSupervisor::start() {
+  thread_ = std::thread([this] { loop(); });
+}
 
 void DeviceSupervisor::stop() {
   {

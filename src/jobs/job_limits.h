@@ -54,20 +54,20 @@ inline constexpr IntegerRange kTimeOffsetPairs{1, 20};
 inline constexpr CountRange kValidationAngles{1, 36};
 
 // scan.
-inline constexpr CountRange kScanPasses{1, 200};      // given, or planned from a box (every candidate)
+inline constexpr CountRange kScanPasses{1, 200};  // given, or planned from a box (every candidate)
 // A box's candidate passes, summed (the planner checks the arm's reach along each; bench/RESULTS.md times
 // the largest).
 inline constexpr double kMaxPlannedPassLengthMm = 150'000.0;
 inline constexpr CountRange kScanTableAngles{1, 36};  // a box's table angles
 inline constexpr CountRange kScanYaws{1, 36};         // scanner_yaw_deg as a list: one, or one per angle
 inline constexpr NumberRange kScannerYawDeg{-360.0, 360.0};
-inline constexpr NumberRange kOverlap{0.0, 0.8};      // of the line's width and the depth of field
+inline constexpr NumberRange kOverlap{0.0, 0.8};  // of the line's width and the depth of field
 inline constexpr NumberRange kRunInMm{0.0, 200.0};
-inline constexpr NumberRange kStepMm{0.05, 50.0};     // stop-and-go
+inline constexpr NumberRange kStepMm{0.05, 50.0};            // stop-and-go
 inline constexpr NumberRange kProfileSpacingMm{0.01, 50.0};  // continuous
-inline constexpr double kMaxFrameRateHz = 1000.0;     // the pipeline's sustained rate (bench/RESULTS.md)
-inline constexpr std::size_t kMaxScanFrames = 2'000'000;      // continuous: frames over all passes
-inline constexpr std::size_t kMaxStopAndGoFrames = 100'000;   // stop-and-go: stops over all passes
+inline constexpr double kMaxFrameRateHz = 1000.0;            // the pipeline's sustained rate (bench/RESULTS.md)
+inline constexpr std::size_t kMaxScanFrames = 2'000'000;     // continuous: frames over all passes
+inline constexpr std::size_t kMaxStopAndGoFrames = 100'000;  // stop-and-go: stops over all passes
 inline constexpr std::size_t kMaxLabelCharacters = 200;
 
 // Readers of one field of a request (a JSON object). Each throws InvalidJob naming the field (`where`
@@ -77,8 +77,8 @@ inline constexpr std::size_t kMaxLabelCharacters = 200;
 double number_value(const nlohmann::json& value, const std::string& name, NumberRange range, const char* unit);
 double number_field(const nlohmann::json& request, const char* field, NumberRange range, double fallback,
                     const char* unit, const std::string& where = {});
-std::int64_t integer_field(const nlohmann::json& request, const char* field, IntegerRange range,
-                           std::int64_t fallback, const std::string& where = {});
+std::int64_t integer_field(const nlohmann::json& request, const char* field, IntegerRange range, std::int64_t fallback,
+                           const std::string& where = {});
 // A list of numbers, each in `range`, of a length in `count`.
 std::optional<std::vector<double>> number_list_field(const nlohmann::json& request, const char* field, CountRange count,
                                                      NumberRange range, const char* unit);

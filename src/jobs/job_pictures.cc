@@ -35,8 +35,12 @@ Json save(const store::CellStore& store, std::int64_t job_id, const std::string&
     const report::Picture picture = render();
     report::write_picture(store.state_directory() / relative, picture);
     const std::string_view png(reinterpret_cast<const char*>(picture.png.data()), picture.png.size());
-    return {{"name", name}, {"path", relative}, {"bytes", picture.png.size()}, {"crc32", base::crc32_hex(png)},
-            {"width_px", picture.width_px}, {"height_px", picture.height_px}};
+    return {{"name", name},
+            {"path", relative},
+            {"bytes", picture.png.size()},
+            {"crc32", base::crc32_hex(png)},
+            {"width_px", picture.width_px},
+            {"height_px", picture.height_px}};
   } catch (const std::exception& error) {
     spdlog::warn("job {}: the {} picture was not made: {}", job_id, name, error.what());
     return {{"name", name}, {"error", error.what()}};
@@ -148,7 +152,8 @@ Json scanner_calibration_pictures(const store::CellStore& store, std::int64_t jo
                                   const FrameSampler& frames, const optics::StripeExtractorOptions& stripe) {
   return calibration_pictures(store, job_id, frames, stripe, [&](report::CalibrationReportData& data) {
     const optics::CameraModel& camera = *report.camera;
-    data.title = "Scanner calibration, job " + std::to_string(job_id) + " (" + calib::to_string(report.model) + " model)";
+    data.title =
+        "Scanner calibration, job " + std::to_string(job_id) + " (" + calib::to_string(report.model) + " model)";
     data.summary_lines = {
         "reprojection RMS " + number_text(report.reprojection.rms_px, 4) + " px over " +
             std::to_string(report.reprojection.points) + " holes (DLT alone " +
@@ -184,34 +189,39 @@ Json scanner_calibration_pictures(const store::CellStore& store, std::int64_t jo
     }
     const auto& k = camera.intrinsics();
     const Vector3& n = report.laser.plane.normal;
-    const auto sigma = [&](int i) { return report.uncertainty_estimated ? report.intrinsics_sigma_px(i) : std::nan(""); };
+    const auto sigma = [&](int i) {
+      return report.uncertainty_estimated ? report.intrinsics_sigma_px(i) : std::nan("");
+    };
     const auto plane_sigma = [&](double value) { return report.uncertainty_estimated ? value : std::nan(""); };
     const double to_deg = 180.0 / M_PI;
     // The plane by its normal's angles (how a person reads a tilt) and its offset at the laser points'
     // centroid, which is what the 1σ is of.
     const double normal_azimuth_deg = std::atan2(n.y(), n.x()) * to_deg;
     const double normal_elevation_deg = std::asin(std::clamp(n.z(), -1.0, 1.0)) * to_deg;
-    data.parameters = {{"fx", k.fx_px, sigma(0), "px"},
-                       {"fy", k.fy_px, sigma(1), "px"},
-                       {"x0", k.cx_px, sigma(2), "px"},
-                       {"y0", k.cy_px, sigma(3), "px"},
-                       {"plane azim", normal_azimuth_deg, plane_sigma(report.laser_plane_tilt_sigma_rad * to_deg), "deg"},
-                       {"plane elev", normal_elevation_deg, plane_sigma(report.laser_plane_tilt_sigma_rad * to_deg), "deg"},
-                       {"plane d", report.laser.plane.offset_mm, plane_sigma(report.laser_plane_offset_sigma_mm), "mm"},
-                       {"stage dir x", report.stage_direction.x(), std::nan(""), ""},
-                       {"stage dir y", report.stage_direction.y(), std::nan(""), ""}};
+    data.parameters = {
+        {"fx", k.fx_px, sigma(0), "px"},
+        {"fy", k.fy_px, sigma(1), "px"},
+        {"x0", k.cx_px, sigma(2), "px"},
+        {"y0", k.cy_px, sigma(3), "px"},
+        {"plane azim", normal_azimuth_deg, plane_sigma(report.laser_plane_tilt_sigma_rad * to_deg), "deg"},
+        {"plane elev", normal_elevation_deg, plane_sigma(report.laser_plane_tilt_sigma_rad * to_deg), "deg"},
+        {"plane d", report.laser.plane.offset_mm, plane_sigma(report.laser_plane_offset_sigma_mm), "mm"},
+        {"stage dir x", report.stage_direction.x(), std::nan(""), ""},
+        {"stage dir y", report.stage_direction.y(), std::nan(""), ""}};
     if (report.uncertainty_estimated) {
       std::string points;
       for (const auto& point : report.point_sigma) {
-        if (point.where == "centre") points = "; a scanned point " + number_text(point.sigma_mm * 1000.0, 3) + " um at the centre";
+        if (point.where == "centre")
+          points = "; a scanned point " + number_text(point.sigma_mm * 1000.0, 3) + " um at the centre";
       }
       double corner = 0.0;
       for (const auto& point : report.point_sigma) {
         if (point.where != "centre") corner = std::max(corner, point.sigma_mm);
       }
       if (corner > 0.0) points += ", up to " + number_text(corner * 1000.0, 3) + " um at the corners";
-      data.parameter_note = "plane tilt sigma is of the normal's whole tilt, d's at the laser points' centroid; stage tilt " +
-                            number_text(report.stage_tilt_sigma_rad * to_deg, 4) + " deg" + points;
+      data.parameter_note =
+          "plane tilt sigma is of the normal's whole tilt, d's at the laser points' centroid; stage tilt " +
+          number_text(report.stage_tilt_sigma_rad * to_deg, 4) + " deg" + points;
     } else if (!report.uncertainty_note.empty()) {
       data.parameter_note = "1 sigma not estimated: " + report.uncertainty_note;
     } else {
@@ -221,27 +231,29 @@ Json scanner_calibration_pictures(const store::CellStore& store, std::int64_t jo
 }
 
 // ---------------------------------------------------------------------------------------------------------
-report::CalibrationReportData tcp_report_data(std::int64_t job_id, const std::vector<calib::TcpObservation>& observations,
-                                             const calib::TcpCalibrationReport& report,
-                                             const calib::ScannerCalibration& scanner) {
+report::CalibrationReportData tcp_report_data(std::int64_t job_id,
+                                              const std::vector<calib::TcpObservation>& observations,
+                                              const calib::TcpCalibrationReport& report,
+                                              const calib::ScannerCalibration& scanner) {
   report::CalibrationReportData data;
   if (!report.flange_from_scanner) throw std::runtime_error("the TCP calibration has no result");
   const Isometry3& flange_from_scanner = *report.flange_from_scanner;
   data.title = "TCP calibration, job " + std::to_string(job_id);
-  add_sphere_residuals(observations, scanner,
-                       [&](const calib::TcpObservation& o, const Vector3& p) {
-                         return (o.base_from_flange * flange_from_scanner * p - report.sphere_center_base_mm).norm() -
-                                report.sphere_radius_mm;
-                       },
-                       data);
-  data.summary_lines = {
-      "residual |base_from_flange * X * p - c| - r: RMS " + number_text(rms_of(data.residuals), 4) + " mm over " +
-          std::to_string(data.residuals.size()) + " points, " + std::to_string(observations.size()) +
-          " poses (solver's RMS " + number_text(report.rms_residual_mm, 4) + " mm)",
-      "1 sigma: translation " + number_text(report.translation_sigma_mm, 4) + " mm, rotation " +
-          number_text(report.rotation_sigma_deg, 4) + " deg (pose-clustered); Jacobian condition " +
-          number_text(report.observability.condition_number, 1),
-      "a small residual does not prove X right (DESIGN.md 2.3): judge it by validation"};
+  add_sphere_residuals(
+      observations, scanner,
+      [&](const calib::TcpObservation& o, const Vector3& p) {
+        return (o.base_from_flange * flange_from_scanner * p - report.sphere_center_base_mm).norm() -
+               report.sphere_radius_mm;
+      },
+      data);
+  data.summary_lines = {"residual |base_from_flange * X * p - c| - r: RMS " + number_text(rms_of(data.residuals), 4) +
+                            " mm over " + std::to_string(data.residuals.size()) + " points, " +
+                            std::to_string(observations.size()) + " poses (solver's RMS " +
+                            number_text(report.rms_residual_mm, 4) + " mm)",
+                        "1 sigma: translation " + number_text(report.translation_sigma_mm, 4) + " mm, rotation " +
+                            number_text(report.rotation_sigma_deg, 4) + " deg (pose-clustered); Jacobian condition " +
+                            number_text(report.observability.condition_number, 1),
+                        "a small residual does not prove X right (DESIGN.md 2.3): judge it by validation"};
   const Vector3 t = flange_from_scanner.translation();
   const Eigen::AngleAxisd rotation(flange_from_scanner.rotation());
   const Vector3 rotation_vector_deg = geometry::degrees_from_radians(rotation.angle()) * rotation.axis();
@@ -269,10 +281,10 @@ Json tcp_calibration_pictures(const store::CellStore& store, std::int64_t job_id
 
 // ---------------------------------------------------------------------------------------------------------
 report::CalibrationReportData turntable_report_data(std::int64_t job_id,
-                                                   const std::vector<calib::TurntableObservation>& observations,
-                                                   const calib::TurntableCalibrationReport& report,
-                                                   const calib::TurntableCalibrationOptions& options,
-                                                   const calib::ScannerCalibration& scanner) {
+                                                    const std::vector<calib::TurntableObservation>& observations,
+                                                    const calib::TurntableCalibrationReport& report,
+                                                    const calib::TurntableCalibrationOptions& options,
+                                                    const calib::ScannerCalibration& scanner) {
   report::CalibrationReportData data;
   data.title = "Turntable calibration, job " + std::to_string(job_id);
   scan::CellCalibration cell;
@@ -287,10 +299,13 @@ report::CalibrationReportData turntable_report_data(std::int64_t job_id,
       observations, scanner,
       [&](const calib::TurntableObservation& o, const Vector3& p) {
         double angle_deg = geometry::degrees_from_radians(o.table_angle_rad);
-        if (const auto it = offset_deg.find(std::lround(angle_deg * 1000.0)); it != offset_deg.end()) angle_deg += it->second;
+        if (const auto it = offset_deg.find(std::lround(angle_deg * 1000.0)); it != offset_deg.end())
+          angle_deg += it->second;
         // The point carried back to θ = 0 by equation (15), against its sphere's centre at θ = 0.
-        const Vector3 at_zero = scan::output_from_scanner(cell, o.base_from_flange, geometry::radians_from_degrees(angle_deg),
-                                                          scan::OutputFrame::kBaseAtZero) * p;
+        const Vector3 at_zero =
+            scan::output_from_scanner(cell, o.base_from_flange, geometry::radians_from_degrees(angle_deg),
+                                      scan::OutputFrame::kBaseAtZero) *
+            p;
         const auto sphere = static_cast<std::size_t>(o.sphere);
         if (sphere >= report.sphere_centers_at_zero_base_mm.size()) return std::nan("");
         return (at_zero - report.sphere_centers_at_zero_base_mm[sphere]).norm() - options.sphere_radius_mm;
@@ -312,11 +327,12 @@ report::CalibrationReportData turntable_report_data(std::int64_t job_id,
       "axis direction (" + number_text(report.axis_direction_base.x(), 5) + ", " +
           number_text(report.axis_direction_base.y(), 5) + ", " + number_text(report.axis_direction_base.z(), 5) +
           ") through (" + number_text(report.axis_point_base_mm.x(), 2) + ", " +
-          number_text(report.axis_point_base_mm.y(), 2) + ", " + number_text(report.axis_point_base_mm.z(), 2) + ") mm, base frame"};
+          number_text(report.axis_point_base_mm.y(), 2) + ", " + number_text(report.axis_point_base_mm.z(), 2) +
+          ") mm, base frame"};
   const Vector3& a = report.axis_direction_base;
   const Vector3& o = report.axis_point_base_mm;
-  data.parameters = {{"axis x", a.x(), std::nan(""), ""},  {"axis y", a.y(), std::nan(""), ""},
-                     {"axis z", a.z(), std::nan(""), ""},  {"point x", o.x(), std::nan(""), "mm"},
+  data.parameters = {{"axis x", a.x(), std::nan(""), ""},    {"axis y", a.y(), std::nan(""), ""},
+                     {"axis z", a.z(), std::nan(""), ""},    {"point x", o.x(), std::nan(""), "mm"},
                      {"point y", o.y(), std::nan(""), "mm"}, {"point z", o.z(), std::nan(""), "mm"}};
   for (std::size_t i = 0; i < report.commanded_angles_deg.size() && i < report.angle_offsets_deg.size(); ++i) {
     data.parameters.push_back({"offset at " + number_text(report.commanded_angles_deg[i], 0) + " deg",
@@ -327,8 +343,9 @@ report::CalibrationReportData turntable_report_data(std::int64_t job_id,
     data.parameters.push_back({"axis tilt", 0.0, report.axis_direction_sigma_rad * to_deg, "deg"});
     data.parameters.push_back({"axis across", 0.0, report.axis_position_sigma_mm, "mm"});
     data.parameter_note = "1 sigma (pose-clustered, given the TCP): the axis direction's tilt " +
-                          number_text(report.axis_direction_sigma_rad * to_deg, 5) + " deg, the axis position across it " +
-                          number_text(report.axis_position_sigma_mm, 4) + " mm at sphere 0's height";
+                          number_text(report.axis_direction_sigma_rad * to_deg, 5) +
+                          " deg, the axis position across it " + number_text(report.axis_position_sigma_mm, 4) +
+                          " mm at sphere 0's height";
   } else {
     data.parameter_note = "1 sigma not estimated: " + report.uncertainty_note;
   }

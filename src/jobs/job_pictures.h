@@ -70,14 +70,15 @@ nlohmann::json tcp_calibration_pictures(const store::CellStore& store, std::int6
                                         const optics::StripeExtractorOptions& stripe);
 
 // The numbers of those two reports (the pictures draw them; tests check them against the solvers' own RMS).
-report::CalibrationReportData tcp_report_data(std::int64_t job_id, const std::vector<calib::TcpObservation>& observations,
-                                             const calib::TcpCalibrationReport& report,
-                                             const calib::ScannerCalibration& scanner);
+report::CalibrationReportData tcp_report_data(std::int64_t job_id,
+                                              const std::vector<calib::TcpObservation>& observations,
+                                              const calib::TcpCalibrationReport& report,
+                                              const calib::ScannerCalibration& scanner);
 report::CalibrationReportData turntable_report_data(std::int64_t job_id,
-                                                   const std::vector<calib::TurntableObservation>& observations,
-                                                   const calib::TurntableCalibrationReport& report,
-                                                   const calib::TurntableCalibrationOptions& options,
-                                                   const calib::ScannerCalibration& scanner);
+                                                    const std::vector<calib::TurntableObservation>& observations,
+                                                    const calib::TurntableCalibrationReport& report,
+                                                    const calib::TurntableCalibrationOptions& options,
+                                                    const calib::ScannerCalibration& scanner);
 
 // The report of calibrate_turntable: the distance of each point to its sphere turned by the table (the
 // joint method's model), per pose, over the image, and the axis.

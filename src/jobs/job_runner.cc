@@ -37,7 +37,10 @@ struct JobRunner::Lane {
 
 JobContext::JobContext(JobRunner& runner, store::CellStore& store, std::int64_t job_id,
                        std::shared_ptr<std::atomic<bool>> cancel_requested)
-    : runner_(runner), store_(store), job_id_(job_id), cancel_requested_(std::move(cancel_requested)),
+    : runner_(runner),
+      store_(store),
+      job_id_(job_id),
+      cancel_requested_(std::move(cancel_requested)),
       started_(Clock::now()) {}
 
 void JobContext::report_progress(double fraction, const std::string& stage) {
@@ -63,7 +66,9 @@ void JobContext::check_cancelled() const {
 void JobContext::wait_for_operator(const std::string& message) { runner_.wait_for_operator(job_id_, message); }
 
 JobRunner::JobRunner(store::CellStore& store, Listener listener)
-    : store_(store), listener_(std::move(listener)), hardware_lane_(std::make_unique<Lane>()),
+    : store_(store),
+      listener_(std::move(listener)),
+      hardware_lane_(std::make_unique<Lane>()),
       offline_lane_(std::make_unique<Lane>()) {
   hardware_lane_->name = "hardware";
   offline_lane_->name = "offline";
@@ -102,7 +107,8 @@ void JobRunner::stop(const std::string& reason) {
     // The devices of the jobs that run (the queued ones are in active_ too, and have moved nothing).
     for (const Lane* lane : {hardware_lane_.get(), offline_lane_.get()}) {
       if (!lane->running) continue;
-      if (const auto running = active_.find(*lane->running); running != active_.end()) to_stop.push_back(running->second.kind);
+      if (const auto running = active_.find(*lane->running); running != active_.end())
+        to_stop.push_back(running->second.kind);
     }
   }
   changed_.notify_all();
@@ -206,7 +212,8 @@ std::optional<std::int64_t> JobRunner::running_hardware_job() const {
 }
 
 bool JobRunner::healthy(Clock::duration max_silence) const {
-  const std::int64_t oldest_allowed = now_ns() - std::chrono::duration_cast<std::chrono::nanoseconds>(max_silence).count();
+  const std::int64_t oldest_allowed =
+      now_ns() - std::chrono::duration_cast<std::chrono::nanoseconds>(max_silence).count();
   std::lock_guard lock(mutex_);
   for (const Lane* lane : {hardware_lane_.get(), offline_lane_.get()}) {
     if (!lane->thread.joinable() || lane->heartbeat_ns.load() < oldest_allowed) return false;

@@ -29,7 +29,8 @@ std::string number(double value) {
 
 std::string SafetyLimits::Check() const {
   for (int i = 0; i < 3; ++i) {
-    if (!(workspace_min_mm[i] < workspace_max_mm[i])) return "safety.workspace_min_mm: must be below safety.workspace_max_mm on every axis";
+    if (!(workspace_min_mm[i] < workspace_max_mm[i]))
+      return "safety.workspace_min_mm: must be below safety.workspace_max_mm on every axis";
   }
   if (!(max_linear_speed_mm_s > 0)) return "safety.max_linear_speed_mm_s: must be positive";
   if (!(max_joint_speed_percent > 0 && max_joint_speed_percent <= 100)) {
@@ -70,8 +71,8 @@ void SafetyLimits::check_joint_speed(double speed_percent, const std::string& wh
 
 void SafetyLimits::check_table_move(double angle_deg, double speed_deg_s, const std::string& what) const {
   if (!std::isfinite(angle_deg) || angle_deg < table_min_deg || angle_deg > table_max_deg) {
-    throw UnsafeMotion(what + ": table angle " + number(angle_deg) + "° is outside [" + number(table_min_deg) +
-                       ", " + number(table_max_deg) + "]°");
+    throw UnsafeMotion(what + ": table angle " + number(angle_deg) + "° is outside [" + number(table_min_deg) + ", " +
+                       number(table_max_deg) + "]°");
   }
   if (!(speed_deg_s > 0) || speed_deg_s > max_table_speed_deg_s) {
     throw UnsafeMotion(what + ": table speed " + number(speed_deg_s) + " °/s is outside (0, " +
@@ -81,8 +82,8 @@ void SafetyLimits::check_table_move(double angle_deg, double speed_deg_s, const 
 
 void SafetyLimits::check_stage_move(double position_mm, double speed_mm_s, const std::string& what) const {
   if (!std::isfinite(position_mm) || position_mm < stage_min_mm || position_mm > stage_max_mm) {
-    throw UnsafeMotion(what + ": stage position " + number(position_mm) + " mm is outside [" +
-                       number(stage_min_mm) + ", " + number(stage_max_mm) + "] mm");
+    throw UnsafeMotion(what + ": stage position " + number(position_mm) + " mm is outside [" + number(stage_min_mm) +
+                       ", " + number(stage_max_mm) + "] mm");
   }
   if (!(speed_mm_s > 0) || speed_mm_s > max_stage_speed_mm_s) {
     throw UnsafeMotion(what + ": stage speed " + number(speed_mm_s) + " mm/s is outside (0, " +

@@ -1,6 +1,5 @@
 #include "jobs/scan_jobs.h"
 
-
 #include <algorithm>
 #include <cstdio>
 #include <fstream>
@@ -146,8 +145,11 @@ class CloudOutput {
     std::lock_guard lock(mutex_);
     recording_.close();
     const std::string crc = cloud_.finish();
-    return {{"cloud_id", cloud_.cloud_id()}, {"points", cloud_.point_count()}, {"path", cloud_.path()},
-            {"recording", recording_path_}, {"crc32", crc}};
+    return {{"cloud_id", cloud_.cloud_id()},
+            {"points", cloud_.point_count()},
+            {"path", cloud_.path()},
+            {"recording", recording_path_},
+            {"crc32", crc}};
   }
 
   std::int64_t cloud_id() const {
@@ -220,7 +222,8 @@ class ScanJob final : public JobKind {
     check_request_keys(request, {"mode", "frame", "passes", "box", "table_angles_deg", "overlap", "speed_mm_s",
                                  "step_mm", "run_in_mm", "scanner_yaw_deg", "profile_spacing_mm", "label"});
     const std::string mode = request.value("mode", "continuous");
-    if (mode != "continuous" && mode != "stop_and_go") throw InvalidJob("mode: is \"" + mode + "\"; it must be \"continuous\" or \"stop_and_go\"");
+    if (mode != "continuous" && mode != "stop_and_go")
+      throw InvalidJob("mode: is \"" + mode + "\"; it must be \"continuous\" or \"stop_and_go\"");
     try {
       scan::output_frame_from_string(request.value("frame", "base"));
     } catch (const std::exception&) {
@@ -229,10 +232,12 @@ class ScanJob final : public JobKind {
     const double speed = speed_mm_s(request);
     const double step = step_mm(request);
     if (const auto rate_hz = spaced_frame_rate_hz(request); rate_hz && *rate_hz > kMaxFrameRateHz) {
-      throw InvalidJob("profile_spacing_mm: asks " + std::to_string(*rate_hz) + " frames/s at " + std::to_string(speed) +
-                       " mm/s; at most " + std::to_string(kMaxFrameRateHz) + " (slow down or space the profiles further)");
+      throw InvalidJob("profile_spacing_mm: asks " + std::to_string(*rate_hz) + " frames/s at " +
+                       std::to_string(speed) + " mm/s; at most " + std::to_string(kMaxFrameRateHz) +
+                       " (slow down or space the profiles further)");
     }
-    const PassPlan plan = make_plan(request, load_calibrations(store_, request, kNeedScanner | kNeedTcp | kNeedTurntable));
+    const PassPlan plan =
+        make_plan(request, load_calibrations(store_, request, kNeedScanner | kNeedTcp | kNeedTurntable));
     if (plan.passes.empty()) throw InvalidJob("the plan has no pass within reach");
     for (const auto& pass : plan.passes) {
       cell_.safety.check_table_move(pass.table_angle_deg, cell_.setup.table_speed_deg_s, pass.label);
@@ -245,15 +250,18 @@ class ScanJob final : public JobKind {
     const double rate_hz = spaced_frame_rate_hz(request).value_or(
         cell_.setup.camera.frame_rate_hz > 0 ? cell_.setup.camera.frame_rate_hz : kMaxFrameRateHz);
     for (const auto& pass : plan.passes) {
-      const double length_mm = (pass.end_base_from_flange.translation() - pass.start_base_from_flange.translation()).norm();
+      const double length_mm =
+          (pass.end_base_from_flange.translation() - pass.start_base_from_flange.translation()).norm();
       frames += continuous ? length_mm / pass.speed_mm_s * rate_hz : std::ceil(length_mm / step) + 1.0;
     }
     const double max_frames = static_cast<double>(continuous ? limits::kMaxScanFrames : limits::kMaxStopAndGoFrames);
     if (frames > max_frames) {
-      throw InvalidJob(std::string(request.contains("passes") ? "passes" : "box") + ": the scan would take " + std::to_string(static_cast<std::int64_t>(frames)) + " frames over " +
+      throw InvalidJob(std::string(request.contains("passes") ? "passes" : "box") + ": the scan would take " +
+                       std::to_string(static_cast<std::int64_t>(frames)) + " frames over " +
                        std::to_string(plan.passes.size()) + " passes; at most " +
                        std::to_string(static_cast<std::int64_t>(max_frames)) +
-                       (continuous ? " (space the profiles further or scan a smaller box)" : " (take longer steps or scan a smaller box)"));
+                       (continuous ? " (space the profiles further or scan a smaller box)"
+                                   : " (take longer steps or scan a smaller box)"));
     }
   }
 
@@ -276,7 +284,8 @@ class ScanJob final : public JobKind {
     scan::ProfilePipelineOptions options;
     options.stripe = cell_.setup.stripe;
     options.frame = frame;
-    options.field = scan::measuring_field(*in_use.scanner->camera, in_use.scanner->laser_plane, cell_.setup.depth_of_field_mm);
+    options.field =
+        scan::measuring_field(*in_use.scanner->camera, in_use.scanner->laser_plane, cell_.setup.depth_of_field_mm);
     options.worker_threads = std::max(1u, std::min(2u, std::thread::hardware_concurrency()));
     // The camera's settings for the scan: a region of interest around the measuring field unless the cell
     // gives its own, free-run at the frame rate that spaces the profiles as asked (continuous).
@@ -297,7 +306,8 @@ class ScanJob final : public JobKind {
         *in_use.scanner->camera, in_use.scanner->laser_plane, cell_calibration(in_use), options,
         [&robot](double robot_time_s) -> std::optional<Isometry3> {
           // The stream's sample after this time may still be on its way: wait for it, briefly.
-          if (!robot.wait_for_sample_after(robot_time_s, drivers::deadline_in(kPoseSampleForFrame))) return std::nullopt;
+          if (!robot.wait_for_sample_after(robot_time_s, drivers::deadline_in(kPoseSampleForFrame)))
+            return std::nullopt;
           const auto samples = drivers::timed_poses(robot.pose_samples(robot_time_s - 0.05, robot_time_s + 0.05));
           return geometry::interpolate_pose_at(samples, robot_time_s, 0.05);
         },
@@ -337,8 +347,10 @@ class ScanJob final : public JobKind {
     const auto camera_after = camera.statistics();
     Json result = output.finish();
     result["passes"] = plan.passes.size();
-    result["camera_region"] = {{"offset_x", settings.offset_x}, {"offset_y", settings.offset_y},
-                               {"width", settings.width}, {"height", settings.height}};
+    result["camera_region"] = {{"offset_x", settings.offset_x},
+                               {"offset_y", settings.offset_y},
+                               {"width", settings.width},
+                               {"height", settings.height}};
     result["frames"] = statistics.frames_in;
     result["frames_dropped_by_pipeline"] = statistics.frames_dropped;
     result["frames_without_pose"] = statistics.frames_without_pose;
@@ -347,18 +359,20 @@ class ScanJob final : public JobKind {
     const std::uint64_t incomplete = camera_after.frames_incomplete - camera_before.frames_incomplete;
     const std::uint64_t dropped = camera_after.frames_dropped - camera_before.frames_dropped;
     result["frames_lost_by_camera"] = missing + incomplete + dropped;
-    result["camera_losses"] = {{"frame_ids_missing", missing},
-                               {"frames_incomplete", incomplete},
-                               {"frames_dropped_by_driver_queue", dropped}};
+    result["camera_losses"] = {
+        {"frame_ids_missing", missing}, {"frames_incomplete", incomplete}, {"frames_dropped_by_driver_queue", dropped}};
     result["kept_length_fraction"] = plan.kept_length_fraction;
     // Where each pass's field swept, in the table frame at θ = 0: what the plan could see of the object.
     Json footprint = Json::array();
     for (const auto& pass : plan.passes) {
       const Isometry3 table_from_base =
-          geometry::base_from_turned_table(*in_use.base_from_table, geometry::radians_from_degrees(pass.table_angle_deg))
+          geometry::base_from_turned_table(*in_use.base_from_table,
+                                           geometry::radians_from_degrees(pass.table_angle_deg))
               .inverse();
-      const Vector3 from = table_from_base * (pass.start_base_from_flange * *in_use.flange_from_scanner * options.field->center_mm);
-      const Vector3 to = table_from_base * (pass.end_base_from_flange * *in_use.flange_from_scanner * options.field->center_mm);
+      const Vector3 from =
+          table_from_base * (pass.start_base_from_flange * *in_use.flange_from_scanner * options.field->center_mm);
+      const Vector3 to =
+          table_from_base * (pass.end_base_from_flange * *in_use.flange_from_scanner * options.field->center_mm);
       footprint.push_back({{"table_angle_deg", pass.table_angle_deg},
                            {"from_table_mm", vector_json(from)},
                            {"to_table_mm", vector_json(to)},
@@ -367,8 +381,8 @@ class ScanJob final : public JobKind {
     }
     result["footprint"] = footprint;
     result["plan_notes"] = plan.notes;
-    result["pictures"] = scan_pictures(store_, job.job_id(), "Scan, job " + std::to_string(job.job_id()), result["path"],
-                                       scan::to_string(frame), &frames_, cell_.setup.stripe);
+    result["pictures"] = scan_pictures(store_, job.job_id(), "Scan, job " + std::to_string(job.job_id()),
+                                       result["path"], scan::to_string(frame), &frames_, cell_.setup.stripe);
     return result;
   }
 
@@ -420,8 +434,8 @@ class ScanJob final : public JobKind {
     input.height_px = frame.height;
     input.offset_x_px = frame.offset_x;
     input.offset_y_px = frame.offset_y;
-    input.format = frame.pixel_format == drivers::PixelFormat::mono8 ? optics::PixelFormat::kMono8
-                                                                      : optics::PixelFormat::kMono16;
+    input.format =
+        frame.pixel_format == drivers::PixelFormat::mono8 ? optics::PixelFormat::kMono8 : optics::PixelFormat::kMono16;
     input.mid_exposure_time_s = frame.mid_exposure_time_s;
     input.table_angle_rad = angle_rad;
     return input;
@@ -430,11 +444,14 @@ class ScanJob final : public JobKind {
   double speed_mm_s(const Json& request, const std::string& where = {}) const {
     return limits::speed_field(request, "speed_mm_s", cell_.safety.max_linear_speed_mm_s, 20.0, where);
   }
-  double step_mm(const Json& request) const { return limits::number_field(request, "step_mm", limits::kStepMm, 1.0, "mm"); }
+  double step_mm(const Json& request) const {
+    return limits::number_field(request, "step_mm", limits::kStepMm, 1.0, "mm");
+  }
   // The frame rate a continuous scan's profile spacing asks (speed / spacing), when it gives one.
   std::optional<double> spaced_frame_rate_hz(const Json& request) const {
     if (!request.contains("profile_spacing_mm")) return std::nullopt;
-    return speed_mm_s(request) / limits::number_field(request, "profile_spacing_mm", limits::kProfileSpacingMm, 1.0, "mm");
+    return speed_mm_s(request) /
+           limits::number_field(request, "profile_spacing_mm", limits::kProfileSpacingMm, 1.0, "mm");
   }
   limits::NumberRange table_range() const { return {cell_.safety.table_min_deg, cell_.safety.table_max_deg}; }
 
@@ -454,7 +471,8 @@ class ScanJob final : public JobKind {
         if (!item.is_object()) throw InvalidJob(where + ": must be {table_angle_deg, start, end, speed_mm_s}");
         for (const auto& [key, unused] : item.items()) {
           if (key != "table_angle_deg" && key != "start" && key != "end" && key != "speed_mm_s") {
-            throw InvalidJob(where + "." + key + ": unknown key (a pass takes: table_angle_deg, start, end, speed_mm_s)");
+            throw InvalidJob(where + "." + key +
+                             ": unknown key (a pass takes: table_angle_deg, start, end, speed_mm_s)");
           }
         }
         scan::ScanPass pass;
@@ -473,7 +491,8 @@ class ScanJob final : public JobKind {
       }
       return plan;
     }
-    if (!request.contains("box")) throw InvalidJob("box: is missing; a scan needs passes or a box {min_table_mm, max_table_mm}");
+    if (!request.contains("box"))
+      throw InvalidJob("box: is missing; a scan needs passes or a box {min_table_mm, max_table_mm}");
     scan::ScanPlanOptions options;
     const Json& box = request["box"];
     if (!box.is_object() || box.size() != 2 || !box.contains("min_table_mm") || !box.contains("max_table_mm")) {
@@ -486,11 +505,13 @@ class ScanJob final : public JobKind {
     for (int c = 0; c < 2; ++c) {
       const Json& value = box[corner_names[c]];
       if (!value.is_array() || value.size() != 3) {
-        throw InvalidJob(std::string("box.") + corner_names[c] + ": is " + limits::shown(value) + "; it must be [x, y, z] in mm");
+        throw InvalidJob(std::string("box.") + corner_names[c] + ": is " + limits::shown(value) +
+                         "; it must be [x, y, z] in mm");
       }
       for (int k = 0; k < 3; ++k) {
-        (*corners[c])[k] = limits::number_value(value[k], std::string("box.") + corner_names[c] + "[" + std::to_string(k) + "]",
-                                                box_range, "mm (the robot's reach)");
+        (*corners[c])[k] =
+            limits::number_value(value[k], std::string("box.") + corner_names[c] + "[" + std::to_string(k) + "]",
+                                 box_range, "mm (the robot's reach)");
       }
     }
     for (int k = 0; k < 3; ++k) {
@@ -498,7 +519,8 @@ class ScanJob final : public JobKind {
         throw InvalidJob(std::string("box.min_table_mm: must be below box.max_table_mm on ") + "xyz"[k]);
       }
     }
-    if (const auto angles = limits::number_list_field(request, "table_angles_deg", limits::kScanTableAngles, table_range(), "°")) {
+    if (const auto angles =
+            limits::number_list_field(request, "table_angles_deg", limits::kScanTableAngles, table_range(), "°")) {
       options.table_angles_deg = *angles;
     }
     if (request.contains("scanner_yaw_deg")) {
@@ -509,8 +531,8 @@ class ScanJob final : public JobKind {
         options.scanner_yaws_deg = {limits::number_field(request, "scanner_yaw_deg", limits::kScannerYawDeg, 0.0, "°")};
       }
       if (options.scanner_yaws_deg.size() != 1 && options.scanner_yaws_deg.size() != options.table_angles_deg.size()) {
-        throw InvalidJob("scanner_yaw_deg: lists " + std::to_string(options.scanner_yaws_deg.size()) +
-                         " yaws for " + std::to_string(options.table_angles_deg.size()) + " table angles: give one, or one per angle");
+        throw InvalidJob("scanner_yaw_deg: lists " + std::to_string(options.scanner_yaws_deg.size()) + " yaws for " +
+                         std::to_string(options.table_angles_deg.size()) + " table angles: give one, or one per angle");
       }
     } else if (cell_.setup.scan_scanner_yaw_deg) {
       options.scanner_yaws_deg = {*cell_.setup.scan_scanner_yaw_deg};
@@ -528,17 +550,20 @@ class ScanJob final : public JobKind {
       // The planner checks the arm's kinematics along every candidate pass: count them first.
       const CandidatePasses candidates = candidate_passes(options, field, *in_use.base_from_table);
       if (candidates.count > static_cast<double>(limits::kScanPasses.max)) {
-        throw InvalidJob("box: needs up to " + std::to_string(static_cast<std::int64_t>(candidates.count)) + " passes at " +
-                         std::to_string(options.table_angles_deg.size()) + " table angles; at most " +
-                         std::to_string(limits::kScanPasses.max) + " (scan a smaller box, from fewer angles, or with less overlap)");
+        throw InvalidJob("box: needs up to " + std::to_string(static_cast<std::int64_t>(candidates.count)) +
+                         " passes at " + std::to_string(options.table_angles_deg.size()) + " table angles; at most " +
+                         std::to_string(limits::kScanPasses.max) +
+                         " (scan a smaller box, from fewer angles, or with less overlap)");
       }
       if (candidates.length_mm > limits::kMaxPlannedPassLengthMm) {
-        throw InvalidJob("box: needs up to " + std::to_string(static_cast<std::int64_t>(candidates.length_mm / 1000.0)) +
-                         " m of passes at " + std::to_string(options.table_angles_deg.size()) + " table angles; at most " +
+        throw InvalidJob("box: needs up to " +
+                         std::to_string(static_cast<std::int64_t>(candidates.length_mm / 1000.0)) + " m of passes at " +
+                         std::to_string(options.table_angles_deg.size()) + " table angles; at most " +
                          std::to_string(static_cast<std::int64_t>(limits::kMaxPlannedPassLengthMm / 1000.0)) +
                          " m (scan a smaller box, from fewer angles, or with a shorter run-in)");
       }
-      const scan::ScanPlan planned = scan::plan_scan(options, field, *in_use.base_from_table, *in_use.flange_from_scanner);
+      const scan::ScanPlan planned =
+          scan::plan_scan(options, field, *in_use.base_from_table, *in_use.flange_from_scanner);
       plan.passes = planned.passes;
       plan.kept_length_fraction = planned.kept_length_fraction;
       plan.notes = planned.notes;
@@ -565,7 +590,8 @@ class ValidateJob final : public JobKind {
     speed_mm_s(request);
     const auto table_angles = angles(request);
     load_calibrations(store_, request, kNeedScanner | kNeedTcp | kNeedTurntable);
-    for (const double angle : table_angles) cell_.safety.check_table_move(angle, cell_.setup.table_speed_deg_s, "table");
+    for (const double angle : table_angles)
+      cell_.safety.check_table_move(angle, cell_.setup.table_speed_deg_s, "table");
   }
 
   Json calibrations_used(const Json& request) const override {
@@ -590,22 +616,25 @@ class ValidateJob final : public JobKind {
     const double search_radius_mm = cell_.setup.sphere_radius_mm + cell_.setup.sphere_search_margin_mm;
     for (std::size_t a = 0; a < table_angles.size(); ++a) {
       const double angle = table_angles[a];
-      const double yaw = a < cell_.setup.validation_scanner_yaws_deg.size() ? cell_.setup.validation_scanner_yaws_deg[a]
-                                                                            : cell_.setup.validation_scanner_yaws_deg.back();
-      job.report_progress(0.9 * double(step++) / steps, "sphere at table " + std::to_string(static_cast<int>(angle)) + "°");
+      const double yaw = a < cell_.setup.validation_scanner_yaws_deg.size()
+                             ? cell_.setup.validation_scanner_yaws_deg[a]
+                             : cell_.setup.validation_scanner_yaws_deg.back();
+      job.report_progress(0.9 * double(step++) / steps,
+                          "sphere at table " + std::to_string(static_cast<int>(angle)) + "°");
       move_table(job, cell_, angle);
       const double angle_rad = geometry::radians_from_degrees(angle);
       const Vector3 center =
           geometry::base_from_turned_table(*in_use.base_from_table, angle_rad) * cell_.setup.validation_sphere_table_mm;
-      for (const auto& pose : calib::plan_sphere_sweep(center, cell_.setup.sphere_radius_mm, calibration.flange_from_scanner,
-                                                       scanner, static_cast<std::size_t>(cell_.setup.sweep_profiles),
-                                                       scanner_rotation_for_yaw(yaw))) {
+      for (const auto& pose : calib::plan_sphere_sweep(
+               center, cell_.setup.sphere_radius_mm, calibration.flange_from_scanner, scanner,
+               static_cast<std::size_t>(cell_.setup.sweep_profiles), scanner_rotation_for_yaw(yaw))) {
         const auto reached = move_robot_or_skip(job, cell_, pose, speed);
         if (!reached) continue;
         const Isometry3 out = scan::output_from_scanner(calibration, reached->base_from_flange, angle_rad,
                                                         scan::OutputFrame::kBaseAtZero);
         const Isometry3 base_from_scanner = reached->base_from_flange * calibration.flange_from_scanner;
-        for (const auto& p : points_near(camera.take().points_scanner_mm, base_from_scanner, center, search_radius_mm)) {
+        for (const auto& p :
+             points_near(camera.take().points_scanner_mm, base_from_scanner, center, search_radius_mm)) {
           merged.push_back(out * p);
         }
       }
@@ -622,9 +651,10 @@ class ValidateJob final : public JobKind {
       std::vector<Vector3> bar_points;
       for (const Vector3& ball : {cell_.setup.ball_bar_a_base_mm, cell_.setup.ball_bar_b_base_mm}) {
         job.report_progress(0.9 * double(step++) / steps, "ball bar");
-        for (const auto& pose : calib::plan_sphere_sweep(ball, cell_.setup.ball_radius_mm, calibration.flange_from_scanner,
-                                                         scanner, static_cast<std::size_t>(cell_.setup.sweep_profiles),
-                                                         scanner_rotation_for_yaw(cell_.setup.ball_bar_scanner_yaw_deg))) {
+        for (const auto& pose :
+             calib::plan_sphere_sweep(ball, cell_.setup.ball_radius_mm, calibration.flange_from_scanner, scanner,
+                                      static_cast<std::size_t>(cell_.setup.sweep_profiles),
+                                      scanner_rotation_for_yaw(cell_.setup.ball_bar_scanner_yaw_deg))) {
           const auto reached = move_robot_or_skip(job, cell_, pose, speed);
           if (!reached) continue;
           const Isometry3 base_from_scanner = reached->base_from_flange * calibration.flange_from_scanner;
@@ -648,8 +678,9 @@ class ValidateJob final : public JobKind {
     cloud.add(merged);
     result["crc32"] = cloud.finish();
     result["cloud_id"] = cloud.cloud_id();
-    result["pictures"] = scan_pictures(store_, job.job_id(), "Validation, job " + std::to_string(job.job_id()) + ": the merged sphere",
-                                       cloud.path(), "base", &frames, cell_.setup.stripe);
+    result["pictures"] =
+        scan_pictures(store_, job.job_id(), "Validation, job " + std::to_string(job.job_id()) + ": the merged sphere",
+                      cloud.path(), "base", &frames, cell_.setup.stripe);
     return result;
   }
 
@@ -662,7 +693,8 @@ class ValidateJob final : public JobKind {
         .value_or(cell_.setup.validation_angles_deg);
   }
   double speed_mm_s(const Json& request) const {
-    return limits::speed_field(request, "speed_mm_s", cell_.safety.max_linear_speed_mm_s, cell_.setup.travel_speed_mm_s);
+    return limits::speed_field(request, "speed_mm_s", cell_.safety.max_linear_speed_mm_s,
+                               cell_.setup.travel_speed_mm_s);
   }
 
   CellContext cell_;
@@ -678,10 +710,12 @@ class ReprocessJob final : public JobKind {
 
   void validate(const Json& request) const override {
     check_request_keys(request, {"scan_job_id", "frame"});
-    if (!request.contains("scan_job_id")) throw InvalidJob("scan_job_id: is missing; it must name the scan job whose profiles to reprocess");
+    if (!request.contains("scan_job_id"))
+      throw InvalidJob("scan_job_id: is missing; it must name the scan job whose profiles to reprocess");
     const std::int64_t scan_job_id = limits::integer_field(request, "scan_job_id", limits::kId, 0);
     const auto job = store_.job(scan_job_id);
-    if (!job || job->kind != "scan") throw InvalidJob("scan_job_id: job " + std::to_string(scan_job_id) + " is not a scan job");
+    if (!job || job->kind != "scan")
+      throw InvalidJob("scan_job_id: job " + std::to_string(scan_job_id) + " is not a scan job");
     if (!std::filesystem::exists(recording_path(job->id))) {
       throw InvalidJob("scan_job_id: scan job " + std::to_string(job->id) + " has no recording");
     }
@@ -709,10 +743,13 @@ class ReprocessJob final : public JobKind {
     const std::size_t pixels_missing_the_plane = scan::triangulate_recording(*in_use.scanner, &recording);
     const scan::CellCalibration calibration = cell_calibration(in_use);
     calibration.Check();
-    const bool measured_poses = std::any_of(recording.profiles.begin(), recording.profiles.end(),
-                                            [](const scan::RecordedProfile& profile) { return profile.base_from_flange.has_value(); });
+    const bool measured_poses =
+        std::any_of(recording.profiles.begin(), recording.profiles.end(),
+                    [](const scan::RecordedProfile& profile) { return profile.base_from_flange.has_value(); });
     CloudOutput output(store_, job.job_id(), frame, measured_poses,
-                       {{"job_id", job.job_id()}, {"reprocessed_from_job", source}, {"calibrations", in_use.ids()},
+                       {{"job_id", job.job_id()},
+                        {"reprocessed_from_job", source},
+                        {"calibrations", in_use.ids()},
                         {"camera_to_robot_time_offset_s", in_use.camera_to_robot_time_offset_s}});
     // The stream goes into the new recording too, so a reprocessed scan can be reprocessed again.
     output.add_pose_samples(recording.pose_stream);
@@ -727,7 +764,8 @@ class ReprocessJob final : public JobKind {
       scan::ProcessedProfile out;
       out.mid_exposure_time_s = profile.mid_exposure_time_s;
       out.table_angle_rad = profile.table_angle_rad;
-      out.base_from_flange = scan::flange_pose_of(profile, recording.pose_stream, calibration, chain_options.max_pose_gap_s);
+      out.base_from_flange =
+          scan::flange_pose_of(profile, recording.pose_stream, calibration, chain_options.max_pose_gap_s);
       for (const auto& pixel : profile.stripe_pixels) out.stripe_pixels.emplace_back(pixel.cast<float>());
       if (!out.base_from_flange) {
         ++skipped;
@@ -743,8 +781,9 @@ class ReprocessJob final : public JobKind {
     result["profiles_without_pose"] = skipped;
     result["stripe_points_missing_the_laser_plane"] = pixels_missing_the_plane;
     result["recording_cut_short"] = recording.cut_short;
-    result["pictures"] = scan_pictures(store_, job.job_id(), "Reprocessed scan, job " + std::to_string(job.job_id()),
-                                       result["path"], scan::to_string(frame), nullptr, optics::StripeExtractorOptions{});
+    result["pictures"] =
+        scan_pictures(store_, job.job_id(), "Reprocessed scan, job " + std::to_string(job.job_id()), result["path"],
+                      scan::to_string(frame), nullptr, optics::StripeExtractorOptions{});
     return result;
   }
 
@@ -763,8 +802,6 @@ std::unique_ptr<JobKind> make_scan_job(CellContext cell, store::CellStore& store
 std::unique_ptr<JobKind> make_validate_job(CellContext cell, store::CellStore& store) {
   return std::make_unique<ValidateJob>(cell, store);
 }
-std::unique_ptr<JobKind> make_reprocess_job(store::CellStore& store) {
-  return std::make_unique<ReprocessJob>(store);
-}
+std::unique_ptr<JobKind> make_reprocess_job(store::CellStore& store) { return std::make_unique<ReprocessJob>(store); }
 
 }  // namespace scancell::jobs

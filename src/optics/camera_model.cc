@@ -25,8 +25,8 @@ PinholeIntrinsics PinholeIntrinsics::from_matrix(const Eigen::Matrix3d& camera_m
 }
 
 void PinholeIntrinsics::Check() const {
-  const bool finite = std::isfinite(fx_px) && std::isfinite(fy_px) && std::isfinite(cx_px) &&
-                      std::isfinite(cy_px) && std::isfinite(skew);
+  const bool finite = std::isfinite(fx_px) && std::isfinite(fy_px) && std::isfinite(cx_px) && std::isfinite(cy_px) &&
+                      std::isfinite(skew);
   if (!finite || fx_px <= 0.0 || fy_px <= 0.0) {
     throw std::invalid_argument("camera intrinsics: focal lengths must be positive and all values finite");
   }
@@ -81,8 +81,12 @@ Eigen::Vector2d CameraModel::undistort_pixel(const Eigen::Vector2d& distorted_pi
     const Eigen::Vector2d error = distort_pixel(ideal) - distorted_pixel;
     if (error.norm() < 1e-11) break;
     Eigen::Matrix2d jacobian;
-    jacobian.col(0) = (distort_pixel(ideal + Eigen::Vector2d(kStep, 0)) - distort_pixel(ideal - Eigen::Vector2d(kStep, 0))) / (2 * kStep);
-    jacobian.col(1) = (distort_pixel(ideal + Eigen::Vector2d(0, kStep)) - distort_pixel(ideal - Eigen::Vector2d(0, kStep))) / (2 * kStep);
+    jacobian.col(0) =
+        (distort_pixel(ideal + Eigen::Vector2d(kStep, 0)) - distort_pixel(ideal - Eigen::Vector2d(kStep, 0))) /
+        (2 * kStep);
+    jacobian.col(1) =
+        (distort_pixel(ideal + Eigen::Vector2d(0, kStep)) - distort_pixel(ideal - Eigen::Vector2d(0, kStep))) /
+        (2 * kStep);
     const double determinant = jacobian.determinant();
     if (!(std::abs(determinant) > 1e-12)) break;  // distortion folds over: leave the best value so far
     ideal -= jacobian.inverse() * error;

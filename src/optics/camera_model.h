@@ -33,7 +33,7 @@ struct PinholeIntrinsics {
   double fy_px = 0.0;
   double cx_px = 0.0;  // principal point (the paper's x0, y0)
   double cy_px = 0.0;
-  double skew = 0.0;   // K(0,1); zero for real cameras, kept so a general DLT decomposes exactly
+  double skew = 0.0;  // K(0,1); zero for real cameras, kept so a general DLT decomposes exactly
 
   Eigen::Matrix3d matrix() const;
   static PinholeIntrinsics from_matrix(const Eigen::Matrix3d& camera_matrix);

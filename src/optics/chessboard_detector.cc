@@ -13,7 +13,8 @@ void ChessboardOptions::Check() const {
   }
 }
 
-std::optional<std::vector<Eigen::Vector2d>> detect_chessboard(const ImageView& image, const ChessboardOptions& options) {
+std::optional<std::vector<Eigen::Vector2d>> detect_chessboard(const ImageView& image,
+                                                              const ChessboardOptions& options) {
   image.Check();
   options.Check();
   cv::Mat gray;

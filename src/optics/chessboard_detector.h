@@ -12,10 +12,10 @@
 namespace scancell::optics {
 
 struct ChessboardOptions {
-  int inner_columns = 9;  // inner corners per row
-  int inner_rows = 6;     // inner corners per column
+  int inner_columns = 9;      // inner corners per row
+  int inner_rows = 6;         // inner corners per column
   int refine_window_px = 11;  // cornerSubPix half-window (squares here are ~100 px wide)
-  void Check() const;  // throws std::invalid_argument
+  void Check() const;         // throws std::invalid_argument
 };
 
 // The corners, or nullopt when the board is not found whole in the image.

@@ -33,15 +33,15 @@ double median(std::vector<double> values) {
 }  // namespace
 
 void HoleGridDetectorOptions::Check() const {
-  if (threshold < 0 || threshold > 255 || !(min_area_px > 0.0) || !(max_area_px > min_area_px) ||
-      !(area_ratio > 1.0) || !(x_axis_in_image.norm() > 0.0) || !(y_axis_in_image.norm() > 0.0) ||
-      mono16_shift < 0 || mono16_shift > 8) {
+  if (threshold < 0 || threshold > 255 || !(min_area_px > 0.0) || !(max_area_px > min_area_px) || !(area_ratio > 1.0) ||
+      !(x_axis_in_image.norm() > 0.0) || !(y_axis_in_image.norm() > 0.0) || mono16_shift < 0 || mono16_shift > 8) {
     throw std::invalid_argument(
         "hole grid options: threshold in [0, 255], 0 < min_area_px < max_area_px, area_ratio > 1, non-zero axis "
         "directions, mono16_shift in [0, 8]");
   }
   const double cosine = x_axis_in_image.normalized().dot(y_axis_in_image.normalized());
-  if (std::abs(cosine) > 0.5) throw std::invalid_argument("hole grid options: the X and Y image directions are not distinct");
+  if (std::abs(cosine) > 0.5)
+    throw std::invalid_argument("hole grid options: the X and Y image directions are not distinct");
 }
 
 HoleGridDetection detect_hole_grid(const ImageView& image, const HoleGridDetectorOptions& options) {
@@ -53,7 +53,8 @@ HoleGridDetection detect_hole_grid(const ImageView& image, const HoleGridDetecto
   // Threshold: holes become foreground (255).
   cv::Mat mask;
   const int type = options.dark_holes ? cv::THRESH_BINARY_INV : cv::THRESH_BINARY;
-  const double level = cv::threshold(gray, mask, options.threshold, 255, type | (options.threshold == 0 ? cv::THRESH_OTSU : 0));
+  const double level =
+      cv::threshold(gray, mask, options.threshold, 255, type | (options.threshold == 0 ? cv::THRESH_OTSU : 0));
   result.threshold = static_cast<int>(level);
   cv::Mat labels, stats, centroids;
   const int count = cv::connectedComponentsWithStats(mask, labels, stats, centroids, 8, CV_32S);
@@ -94,7 +95,9 @@ HoleGridDetection detect_hole_grid(const ImageView& image, const HoleGridDetecto
     if (sum <= 0.0) continue;
     blobs.push_back({Eigen::Vector2d(sum_u / sum, sum_v / sum), area});
   }
-  if (blobs.size() < 4) throw std::runtime_error("hole grid: fewer than 4 holes found (threshold " + std::to_string(result.threshold) + ")");
+  if (blobs.size() < 4)
+    throw std::runtime_error("hole grid: fewer than 4 holes found (threshold " + std::to_string(result.threshold) +
+                             ")");
   std::vector<double> areas;
   for (const auto& blob : blobs) areas.push_back(blob.area);
   const double median_area = median(areas);

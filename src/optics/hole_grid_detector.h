@@ -48,8 +48,8 @@ struct HoleGridDetection {
   int blobs = 0;                    // connected components considered
   int rejected_border = 0;          // touching the image border (cut holes)
   int rejected_area = 0;
-  int unassigned = 0;               // holes not reached by unit grid steps from the anchor, or id clashes
-  int threshold = 0;                // the level used
+  int unassigned = 0;  // holes not reached by unit grid steps from the anchor, or id clashes
+  int threshold = 0;   // the level used
   Eigen::Vector2d step_x_px = Eigen::Vector2d::Zero();  // one column in the image
   Eigen::Vector2d step_y_px = Eigen::Vector2d::Zero();  // one row
 };

@@ -16,7 +16,7 @@ PinholeIntrinsics reference_intrinsics() {
 ImageSize reference_image_size() { return {1280, 1024}; }
 
 Eigen::Isometry3d reference_camera_from_scanner() {
-  Eigen::Matrix3d rotation;  // the paper's R_w ...
+  Eigen::Matrix3d rotation;              // the paper's R_w ...
   rotation << -0.9998, 0.0124, -0.0128,  //
       -0.0112, -0.9996, -0.0265,         //
       0.0132, 0.02630, -0.9996;

@@ -17,7 +17,7 @@ using detail::StripeLineFit;
 
 // Thresholds in DN of the image being processed.
 struct LineParameters {
-  int window;             // half-width
+  int window;  // half-width
   int background_samples;
   float min_peak_height;
   float double_peak_ratio;
@@ -70,7 +70,8 @@ bool side_mean(const Pixel* line, int n, int first, int last, float& mean, float
 // [centre - window, centre + window] on each side, joined by a line (one side alone where the other is
 // cut off by the line's end). Returns the background as offset + slope * (x - centre).
 template <typename Pixel>
-[[gnu::always_inline]] inline void local_background(const Pixel* line, int n, int centre, const LineParameters& p, float& offset, float& slope) {
+[[gnu::always_inline]] inline void local_background(const Pixel* line, int n, int centre, const LineParameters& p,
+                                                    float& offset, float& slope) {
   const int left_first = centre - p.window - p.background_samples, right_first = centre + p.window + 1;
   if (left_first >= 0 && right_first + p.background_samples <= n) {
     // Both sides inside the line (nearly every line): the two means are symmetric about the centre.
@@ -86,8 +87,10 @@ template <typename Pixel>
     return;
   }
   float left = 0, left_x = 0, right = 0, right_x = 0;
-  const bool has_left = side_mean(line, n, centre - p.window - p.background_samples, centre - p.window - 1, left, left_x);
-  const bool has_right = side_mean(line, n, centre + p.window + 1, centre + p.window + p.background_samples, right, right_x);
+  const bool has_left =
+      side_mean(line, n, centre - p.window - p.background_samples, centre - p.window - 1, left, left_x);
+  const bool has_right =
+      side_mean(line, n, centre + p.window + 1, centre + p.window + p.background_samples, right, right_x);
   slope = 0.0f;
   if (has_left && has_right) {
     slope = (right - left) / (right_x - left_x);
@@ -134,9 +137,9 @@ inline float fast_exp(float x) {
 
 // The weighted log-parabola ln I ≈ a + b x + c x² from its normal equations (the moments of the fit
 // window); the Gaussian's centre is at −b / 2c, σ² = −1 / 2c.
-inline bool solve_log_parabola(float s0, float s1, float s2, float s3, float s4, float t0, float t1, float t2,
-                               float t3, int centre, const LineParameters& p, double& position, double& amplitude,
-                               double& sigma, double& residual) {
+inline bool solve_log_parabola(float s0, float s1, float s2, float s3, float s4, float t0, float t1, float t2, float t3,
+                               int centre, const LineParameters& p, double& position, double& amplitude, double& sigma,
+                               double& residual) {
   // Solve [s0 s1 s2; s1 s2 s3; s2 s3 s4] [a b c]ᵀ = [t0 t1 t2]ᵀ by Cramer's rule (3x3, symmetric), in
   // double: a = Da/D, b = Db/D, c = Dc/D. The centre −b/2c = −Db/2Dc and σ² = −D/2Dc need one reciprocal,
   // the amplitude the other; the two are independent, so their latencies overlap (this chain of
@@ -187,7 +190,9 @@ static_assert(__BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__, "first_lane assumes lit
 // finish_line, cost at most a few per cent (bench/RESULTS.md has the A/B; the machine's noise is larger).
 typedef char Bytes16 __attribute__((vector_size(16)));
 typedef char Bytes32 __attribute__((vector_size(32)));
-inline std::uint32_t byte_mask_x86(Bytes16 mask) { return static_cast<std::uint32_t>(__builtin_ia32_pmovmskb128(mask)); }
+inline std::uint32_t byte_mask_x86(Bytes16 mask) {
+  return static_cast<std::uint32_t>(__builtin_ia32_pmovmskb128(mask));
+}
 inline std::uint32_t byte_mask_x86(Bytes32 mask) {
   Bytes16 low, high;
   std::memcpy(&low, &mask, sizeof low);
@@ -241,7 +246,8 @@ template <typename Pixel>
   constexpr int kRounds = 3, kIterations = 4;
   constexpr double kMaxSigma = kMaxRefineWindow / kRefineSigmas;
   // Unknown noise (0): plain least squares, any positive variance will do.
-  const double noise_variance = std::max(static_cast<double>(p.noise_sigma) * p.noise_sigma, double(p.min_noise_sigma) * p.min_noise_sigma);
+  const double noise_variance =
+      std::max(static_cast<double>(p.noise_sigma) * p.noise_sigma, double(p.min_noise_sigma) * p.min_noise_sigma);
   double x0 = position, a = amplitude, s = std::clamp(sigma, 0.5, kMaxSigma);
   double values[2 * kMaxRefineWindow + 1];
   bool use[2 * kMaxRefineWindow + 1];
@@ -309,7 +315,8 @@ template <typename Pixel>
       sum_r2 += (values[k] - mu) * (values[k] - mu);
       sum_mu2 += mu * mu;
     }
-    if (contrast_squared > 0.0) contrast_squared = std::max(0.0, (sum_r2 - (usable - 3) * noise_variance) / std::max(1e-30, sum_mu2));
+    if (contrast_squared > 0.0)
+      contrast_squared = std::max(0.0, (sum_r2 - (usable - 3) * noise_variance) / std::max(1e-30, sum_mu2));
   }
   position = x0;
   amplitude = a;
@@ -321,19 +328,19 @@ template <typename Pixel>
 struct LineBatch {
   const std::uint8_t* origin;
   std::ptrdiff_t stride_bytes;
-  int lines, length;          // number of lines, pixels per line
+  int lines, length;               // number of lines, pixels per line
   int first_line, first_position;  // image coordinates of the batch's first line and first pixel
   bool per_row;
   const LineParameters* p;
-  std::uint8_t* chunk_maxima;  // (length / kChunk + 1) * kWidestVectorBytes bytes
-  StripePoint* points;         // `lines` of them
-  StripeLineFit* fits;         // `lines` of them
-  float* noise_samples;        // lines / kNoiseSampleEvery + 1 of them
-  float* noise_sigma;          // out: the measured sensor noise
-  int* refined_lines;          // out: how many lines refine_line located
+  std::uint8_t* chunk_maxima;              // (length / kChunk + 1) * kWidestVectorBytes bytes
+  StripePoint* points;                     // `lines` of them
+  StripeLineFit* fits;                     // `lines` of them
+  float* noise_samples;                    // lines / kNoiseSampleEvery + 1 of them
+  float* noise_sigma;                      // out: the measured sensor noise
+  int* refined_lines;                      // out: how many lines refine_line located
   detail::StripeRefineStart* refine_list;  // `lines` of them: scratch, the lines for refine_line
-  float* continuity;           // 2 * `lines` of them: scratch for smooth_along_stripe
-  int* smoothed_lines;         // out: how many lines smooth_along_stripe moved
+  float* continuity;                       // 2 * `lines` of them: scratch for smooth_along_stripe
+  int* smoothed_lines;                     // out: how many lines smooth_along_stripe moved
 };
 
 // The continuity of the stripe across lines, for the lines located under speckle (issue 16). Speckle is a
@@ -359,7 +366,7 @@ struct LineBatch {
 // smoothed. `count` lines of batch.refine_list are the speckled ones. Returns how many lines moved.
 [[gnu::noinline]] int continuity_pass(const LineBatch& batch, int count) {
   constexpr float kNan = std::numeric_limits<float>::quiet_NaN();
-  float* const along = batch.continuity;  // the lines' positions before this pass (NaN: no point)
+  float* const along = batch.continuity;                 // the lines' positions before this pass (NaN: no point)
   float* const result = batch.continuity + batch.lines;  // each speckled line's new position (NaN: rejected)
   for (int l = 0; l < batch.lines; ++l) {
     const StripePoint& point = batch.points[l];
@@ -490,7 +497,9 @@ struct LineKernel {
     std::memcpy(&v, chunks + c * sizeof(Vector), sizeof v);
     return v;
   }
-  static void store_chunk(std::uint8_t* chunks, int c, Vector v) { std::memcpy(chunks + c * sizeof(Vector), &v, sizeof v); }
+  static void store_chunk(std::uint8_t* chunks, int c, Vector v) {
+    std::memcpy(chunks + c * sizeof(Vector), &v, sizeof v);
+  }
   // Every lane `value`: lane 0 set, then broadcast by a shuffle (one vpbroadcastb). GCC 12 builds
   // `Vector{} + value` lane by lane, 32 vpinsrb for AVX2 bytes, on find_maximum's path on every line.
   template <size_t... I>
@@ -551,7 +560,9 @@ struct LineKernel {
   // `v` with its lanes [first, end) zeroed (clipped to the vector).
   static Vector outside(Vector v, int first, int end) { return v & (lanes_below(first) | ~lanes_below(end)); }
   // Whether some lane of `v` is >= value.
-  static bool reaches(Vector v, int value) { return any(reinterpret_cast<Vector>(v >= splat(static_cast<Pixel>(value)))); }
+  static bool reaches(Vector v, int value) {
+    return any(reinterpret_cast<Vector>(v >= splat(static_cast<Pixel>(value))));
+  }
   // Lane-wise maximum of line[first, last) by whole vectors, the remainder (< kLanes pixels) into `tail`.
   static Vector partial(const Pixel* line, int first, int last, int& tail) {
     Vector best{};
@@ -602,8 +613,8 @@ struct LineKernel {
   // by pixel.
   // `prefix` is the lane-wise maximum of the chunks [0, prefix_chunks) (find_maximum passed them on the
   // way to the peak), so only the chunks from there to the zone are read again on its left.
-  static int max_outside(const Pixel* line, int n, const std::uint8_t* chunks, int zone_first, int zone_end, Vector prefix,
-                         int prefix_chunks) {
+  static int max_outside(const Pixel* line, int n, const std::uint8_t* chunks, int zone_first, int zone_end,
+                         Vector prefix, int prefix_chunks) {
     const int full = n / kChunk;
     const int zone_first_chunk = std::min(full, zone_first / kChunk);
     const int zone_end_chunk = std::min(full, (zone_end + kChunk - 1) / kChunk);
@@ -640,7 +651,8 @@ struct LineKernel {
   // On the way it keeps the lane-wise maximum of the chunks before the one ahead of the peak's, `prefix` of
   // `prefix_chunks` chunks, for max_outside: the competitor's search then reads only the chunks to the peak's
   // right again (the stripe's zone reaches at most one chunk to the left of the peak's).
-  static int find_maximum(const Pixel* line, int n, const std::uint8_t* chunks, int value, Vector& prefix, int& prefix_chunks) {
+  static int find_maximum(const Pixel* line, int n, const std::uint8_t* chunks, int value, Vector& prefix,
+                          int& prefix_chunks) {
     const int entries = (n + kChunk - 1) / kChunk;  // the whole chunks and the partial one
     const Vector target = splat(static_cast<Pixel>(value));
     Vector before{}, previous{};  // chunks [0, c - 1), chunk c - 1
@@ -722,7 +734,8 @@ struct LineKernel {
       return reinterpret_cast<Floats>(reinterpret_cast<Ints>(raw) & (lane_indices() < remaining));
     }
     Floats raw{};
-    for (int k = 0; k < std::min({remaining, n - begin, kFloatLanes}); ++k) raw[k] = static_cast<float>(line[begin + k]);
+    for (int k = 0; k < std::min({remaining, n - begin, kFloatLanes}); ++k)
+      raw[k] = static_cast<float>(line[begin + k]);
     return raw;
   }
 
@@ -771,13 +784,15 @@ struct LineKernel {
   // count of pixels in the fit: two reductions of their own, the count's lane by lane, cost 3 % per frame).
   static void two_sums(Floats a, Floats b, float& sum_a, float& sum_b) {
     if constexpr (kFloatLanes == 4) {
-      const Floats pairs = pair_sums(a, b, std::make_index_sequence<4>{});    // [a01, a23, b01, b23]
+      const Floats pairs = pair_sums(a, b, std::make_index_sequence<4>{});          // [a01, a23, b01, b23]
       const Floats total = pair_sums(pairs, pairs, std::make_index_sequence<4>{});  // [Σa, Σb, Σa, Σb]
       sum_a = total[0];
       sum_b = total[1];
     } else {
-      const Floats pairs = __builtin_shufflevector(a, b, 0, 2, 8, 10, 4, 6, 12, 14) + __builtin_shufflevector(a, b, 1, 3, 9, 11, 5, 7, 13, 15);
-      const Floats quads = __builtin_shufflevector(pairs, pairs, 0, 2, 0, 2, 4, 6, 4, 6) + __builtin_shufflevector(pairs, pairs, 1, 3, 1, 3, 5, 7, 5, 7);
+      const Floats pairs = __builtin_shufflevector(a, b, 0, 2, 8, 10, 4, 6, 12, 14) +
+                           __builtin_shufflevector(a, b, 1, 3, 9, 11, 5, 7, 13, 15);
+      const Floats quads = __builtin_shufflevector(pairs, pairs, 0, 2, 0, 2, 4, 6, 4, 6) +
+                           __builtin_shufflevector(pairs, pairs, 1, 3, 1, 3, 5, 7, 5, 7);
       sum_a = quads[0] + quads[4];  // [Σa low, Σb low, ., . | Σa high, Σb high, ., .]
       sum_b = quads[1] + quads[5];
     }
@@ -794,7 +809,8 @@ struct LineKernel {
     if constexpr (kFloatLanes == 4) {
       // [a0+a1, a2+a3, b0+b1, b2+b3], then [Σa, Σb, Σc, Σd]: shufps and adds.
       Floats level[4];
-      for (int k = 0; k < 4; ++k) level[k] = pair_sums(vectors[2 * k], vectors[2 * k + 1], std::make_index_sequence<4>{});
+      for (int k = 0; k < 4; ++k)
+        level[k] = pair_sums(vectors[2 * k], vectors[2 * k + 1], std::make_index_sequence<4>{});
       const Floats first = pair_sums(level[0], level[1], std::make_index_sequence<4>{});
       const Floats second = pair_sums(level[2], level[3], std::make_index_sequence<4>{});
       std::memcpy(sums, &first, sizeof first);
@@ -803,7 +819,8 @@ struct LineKernel {
       // Pair sums within each 16-byte half (in-lane shuffles, vshufps), twice, then the two halves added:
       // shuffles across the halves cost an index vector and a permute each.
       const auto in_halves = [](Floats a, Floats b) {
-        return __builtin_shufflevector(a, b, 0, 2, 8, 10, 4, 6, 12, 14) + __builtin_shufflevector(a, b, 1, 3, 9, 11, 5, 7, 13, 15);
+        return __builtin_shufflevector(a, b, 0, 2, 8, 10, 4, 6, 12, 14) +
+               __builtin_shufflevector(a, b, 1, 3, 9, 11, 5, 7, 13, 15);
       };
       Floats level[4];
       for (int k = 0; k < 4; ++k) level[k] = in_halves(vectors[2 * k], vectors[2 * k + 1]);
@@ -815,11 +832,11 @@ struct LineKernel {
     }
   }
 
-  static bool solve(const StripeLineFit& fit, const LineParameters& p, double& position, double& amplitude, double& sigma,
-                    double& residual) {
+  static bool solve(const StripeLineFit& fit, const LineParameters& p, double& position, double& amplitude,
+                    double& sigma, double& residual) {
     const float* m = fit.moments;
-    if (!(fit.usable && solve_log_parabola(m[0], m[1], m[2], m[3], m[4], m[5], m[6], m[7], fit.log_squares, fit.centre, p,
-                                           position, amplitude, sigma, residual))) {
+    if (!(fit.usable && solve_log_parabola(m[0], m[1], m[2], m[3], m[4], m[5], m[6], m[7], fit.log_squares, fit.centre,
+                                           p, position, amplitude, sigma, residual))) {
       return false;
     }
     amplitude *= fit.height;  // the fit is of ln(I / height)
@@ -916,7 +933,7 @@ struct LineKernel {
       refine.position = static_cast<float>(solved ? position : fit.peak);  // else from the maximum, ...
       refine.amplitude = static_cast<float>(solved ? amplitude : height);
       refine.sigma = static_cast<float>(solved ? sigma : p.window / kWideSigmas);  // ... as wide as the window allows
-      refine.residual = static_cast<float>(rough ? residual : 0.0);  // 0: no speckle seen
+      refine.residual = static_cast<float>(rough ? residual : 0.0);                // 0: no speckle seen
     }
     return accept(n, p, solved, position, amplitude, sigma, point);
   }
@@ -952,13 +969,16 @@ struct LineKernel {
     LineParameters p = *batch.p;
     int samples = 0;
     for (int l = 0; l < batch.lines; ++l) {
-      if (l + kPrefetchLines < batch.lines) prefetch_line(batch.origin + (l + kPrefetchLines) * batch.stride_bytes, line_bytes);
+      if (l + kPrefetchLines < batch.lines)
+        prefetch_line(batch.origin + (l + kPrefetchLines) * batch.stride_bytes, line_bytes);
       search_line(line_at(l), batch.length, p, batch.chunk_maxima, batch.points[l], batch.fits[l]);
-      if (l % kNoiseSampleEvery == 0) batch.noise_samples[samples++] = sample_noise(line_at(l), batch.length, p, batch.fits[l].peak);
+      if (l % kNoiseSampleEvery == 0)
+        batch.noise_samples[samples++] = sample_noise(line_at(l), batch.length, p, batch.fits[l].peak);
     }
     // The noise: the median of the sampled lines' variances (a line whose background holds a reflection
     // or the stripe's tail does not move it).
-    float* const samples_end = std::remove_if(batch.noise_samples, batch.noise_samples + samples, [](float v) { return v < 0.0f; });
+    float* const samples_end =
+        std::remove_if(batch.noise_samples, batch.noise_samples + samples, [](float v) { return v < 0.0f; });
     // No background to measure it on (clipped at 0, or no room beside the stripe): 0, and only the width
     // decides which lines the adaptive fit takes (a guessed noise would make up low SNR or speckle).
     p.noise_sigma = 0.0f;
@@ -980,7 +1000,8 @@ struct LineKernel {
       StripeLineFit& fit = batch.fits[l];
       bool needs_refine = false;
       detail::StripeRefineStart& refine = batch.refine_list[to_refine];
-      place(l, fit.pending ? finish_line(line_at(l), batch.length, p, fit, batch.points[l], refine, needs_refine) : 0.0f);
+      place(l,
+            fit.pending ? finish_line(line_at(l), batch.length, p, fit, batch.points[l], refine, needs_refine) : 0.0f);
       refine.line = l;
       to_refine += needs_refine;
     }
@@ -999,10 +1020,12 @@ struct LineKernel {
       // 0, and a contrast made up from that would down-weight the bright pixels that carry the position).
       const double noise_variance = static_cast<double>(p.noise_sigma) * p.noise_sigma;
       double contrast_squared =
-          start.residual > 0.0f ? std::max(0.0, (start.residual - fit.used * noise_variance / (double(fit.height) * fit.height)) /
-                                                    std::max(1e-30f, fit.moments[0]))
-                                : 0.0;
-      const bool solved = refine_line(line_at(l), batch.length, p, contrast_squared, position, amplitude, sigma, point.background);
+          start.residual > 0.0f
+              ? std::max(0.0, (start.residual - fit.used * noise_variance / (double(fit.height) * fit.height)) /
+                                  std::max(1e-30f, fit.moments[0]))
+              : 0.0;
+      const bool solved =
+          refine_line(line_at(l), batch.length, p, contrast_squared, position, amplitude, sigma, point.background);
       refined += solved;
       point.refined = solved;
       place(l, accept(batch.length, p, solved, position, amplitude, sigma, point));
@@ -1012,7 +1035,6 @@ struct LineKernel {
     *batch.refined_lines = refined;
     *batch.smoothed_lines = speckled >= kMinContinuityLines ? continuity_pass(batch, speckled) : 0;
   }
-
 };
 
 // One entry point per instruction set; flatten inlines the whole kernel into each, so all of it is
@@ -1032,9 +1054,11 @@ template <typename Pixel>
 void extract_lines(StripeInstructionSet instructions, const LineBatch& batch) {
   switch (instructions) {
 #if defined(__x86_64__)
-    case StripeInstructionSet::kAvx2: return extract_lines_avx2<Pixel>(batch);
+    case StripeInstructionSet::kAvx2:
+      return extract_lines_avx2<Pixel>(batch);
 #endif
-    default: return extract_lines_baseline<Pixel>(batch);
+    default:
+      return extract_lines_baseline<Pixel>(batch);
   }
 }
 
@@ -1052,21 +1076,30 @@ void transpose(const ImageView& image, const StripeRoi& roi, std::vector<std::ui
 
 const char* to_string(StripeRejection rejection) {
   switch (rejection) {
-    case StripeRejection::kNone: return "none";
-    case StripeRejection::kTooDim: return "too_dim";
-    case StripeRejection::kDoublePeak: return "double_peak";
-    case StripeRejection::kBadWidth: return "bad_width";
-    case StripeRejection::kFitFailed: return "fit_failed";
-    case StripeRejection::kOffStripe: return "off_stripe";
+    case StripeRejection::kNone:
+      return "none";
+    case StripeRejection::kTooDim:
+      return "too_dim";
+    case StripeRejection::kDoublePeak:
+      return "double_peak";
+    case StripeRejection::kBadWidth:
+      return "bad_width";
+    case StripeRejection::kFitFailed:
+      return "fit_failed";
+    case StripeRejection::kOffStripe:
+      return "off_stripe";
   }
   return "unknown";
 }
 
 const char* to_string(StripeInstructionSet instructions) {
   switch (instructions) {
-    case StripeInstructionSet::kAuto: return "auto";
-    case StripeInstructionSet::kBaseline: return "baseline";
-    case StripeInstructionSet::kAvx2: return "avx2";
+    case StripeInstructionSet::kAuto:
+      return "auto";
+    case StripeInstructionSet::kBaseline:
+      return "baseline";
+    case StripeInstructionSet::kAvx2:
+      return "avx2";
   }
   return "unknown";
 }
@@ -1074,15 +1107,19 @@ const char* to_string(StripeInstructionSet instructions) {
 bool is_supported(StripeInstructionSet instructions) {
   switch (instructions) {
     case StripeInstructionSet::kAuto:
-    case StripeInstructionSet::kBaseline: return true;
+    case StripeInstructionSet::kBaseline:
+      return true;
 #if defined(__x86_64__) && defined(__clang__)
     // clang 14 knows no "x86-64-v3" here: its AVX2, FMA and BMI parts (f16c, lzcnt, movbe it cannot ask).
-    case StripeInstructionSet::kAvx2: return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma") &&
-                                             __builtin_cpu_supports("bmi") && __builtin_cpu_supports("bmi2");
+    case StripeInstructionSet::kAvx2:
+      return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma") && __builtin_cpu_supports("bmi") &&
+             __builtin_cpu_supports("bmi2");
 #elif defined(__x86_64__)
-    case StripeInstructionSet::kAvx2: return __builtin_cpu_supports("x86-64-v3");
+    case StripeInstructionSet::kAvx2:
+      return __builtin_cpu_supports("x86-64-v3");
 #else
-    case StripeInstructionSet::kAvx2: return false;
+    case StripeInstructionSet::kAvx2:
+      return false;
 #endif
   }
   return false;
@@ -1151,7 +1188,7 @@ Mono16Depth detect_mono16_depth(const ImageView& image, StripeRoi roi, double mo
 StripeExtractor::StripeExtractor(const StripeExtractorOptions& options) : options_(options) {
   options_.Check();
   instructions_ = options_.instruction_set == StripeInstructionSet::kAuto ? widest_supported_instruction_set()
-                                                                           : options_.instruction_set;
+                                                                          : options_.instruction_set;
 }
 
 void StripeExtractor::extract(const ImageView& image, std::vector<StripePoint>& points) {
@@ -1171,7 +1208,8 @@ void StripeExtractor::extract(const ImageView& image, std::vector<StripePoint>& 
     mono16_depth_ = detect_mono16_depth(image, roi, options_.mono16_scale);
     scale = mono16_depth_.scale;
     const int bits = mono16_depth_.bits;
-    if (options_.saturation_level == 0) saturation_level = mono16_depth_.high_aligned ? 65536 - (1 << (16 - bits)) : (1 << bits) - 1;
+    if (options_.saturation_level == 0)
+      saturation_level = mono16_depth_.high_aligned ? 65536 - (1 << (16 - bits)) : (1 << bits) - 1;
   }
   LineParameters p;
   p.window = options_.window_half_width_px;

@@ -56,24 +56,24 @@ enum class StripeScan {
 // Why a line has no valid point (kNone for a valid one).
 enum class StripeRejection : std::uint8_t {
   kNone = 0,
-  kTooDim,       // peak height above the local background below min_peak_height
-  kDoublePeak,   // a second peak elsewhere on the line is at least double_peak_ratio of the main one
-  kBadWidth,     // the fitted width (FWHM) outside [min_width_px, max_width_px]
-  kFitFailed,    // the Gaussian fit found no maximum (not concave), moved off the window or off the line
-  kOffStripe,    // under speckle: off the line its neighbouring lines agree on (an outlier of the speckle)
+  kTooDim,      // peak height above the local background below min_peak_height
+  kDoublePeak,  // a second peak elsewhere on the line is at least double_peak_ratio of the main one
+  kBadWidth,    // the fitted width (FWHM) outside [min_width_px, max_width_px]
+  kFitFailed,   // the Gaussian fit found no maximum (not concave), moved off the window or off the line
+  kOffStripe,   // under speckle: off the line its neighbouring lines agree on (an outlier of the speckle)
 };
 const char* to_string(StripeRejection rejection);
 
 struct StripePoint {
-  float u_px = 0.0f;  // column; sub-pixel for kPerRow (pixel convention of camera_model.h)
-  float v_px = 0.0f;  // row; sub-pixel for kPerColumn
+  float u_px = 0.0f;         // column; sub-pixel for kPerRow (pixel convention of camera_model.h)
+  float v_px = 0.0f;         // row; sub-pixel for kPerColumn
   float peak_height = 0.0f;  // fitted Gaussian amplitude above the local background, in DN of the image
   float width_px = 0.0f;     // full width at half maximum of the fitted Gaussian, along the line
   float background = 0.0f;   // local background under the peak, DN
   bool valid = false;
-  bool saturated = false;    // the peak reached saturation_level and was located from its flanks
-  bool refined = false;      // located by the adaptive fit (the first fit looked poor: wide, dim or rough)
-  bool smoothed = false;     // under speckle: fitted with its neighbouring lines' centres (continuity)
+  bool saturated = false;  // the peak reached saturation_level and was located from its flanks
+  bool refined = false;    // located by the adaptive fit (the first fit looked poor: wide, dim or rough)
+  bool smoothed = false;   // under speckle: fitted with its neighbouring lines' centres (continuity)
   StripeRejection rejection = StripeRejection::kTooDim;
 };
 
@@ -189,12 +189,12 @@ class StripeExtractor {
  private:
   StripeExtractorOptions options_;
   StripeInstructionSet instructions_ = StripeInstructionSet::kBaseline;
-  std::vector<std::uint8_t> chunk_maxima_;  // per-line scratch: one vector per 64-pixel chunk, reused
-  std::vector<detail::StripeLineFit> line_fits_;  // reused across frames
-  std::vector<std::uint8_t> transposed_;  // per-column scan: the ROI transposed, reused across frames
-  std::vector<float> noise_samples_;      // one per sampled line, reused across frames
+  std::vector<std::uint8_t> chunk_maxima_;              // per-line scratch: one vector per 64-pixel chunk, reused
+  std::vector<detail::StripeLineFit> line_fits_;        // reused across frames
+  std::vector<std::uint8_t> transposed_;                // per-column scan: the ROI transposed, reused across frames
+  std::vector<float> noise_samples_;                    // one per sampled line, reused across frames
   std::vector<detail::StripeRefineStart> refine_list_;  // the lines for the adaptive fit, reused across frames
-  std::vector<float> continuity_;  // the continuity pass's scratch, reused across frames
+  std::vector<float> continuity_;                       // the continuity pass's scratch, reused across frames
   Mono16Depth mono16_depth_;
   float noise_sigma_ = 0.0f;
   int refined_lines_ = 0;

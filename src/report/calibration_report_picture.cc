@@ -42,8 +42,10 @@ void draw_histogram(cv::Mat& canvas, const PicturePanel& panel, const Calibratio
   for (const double r : data.residuals) {
     const int bin = static_cast<int>(std::floor((r - lo) / (hi - lo) * kBins));
     if (bin < 0 || bin >= kBins) {
-      if (r == hi) ++counts[kBins - 1];
-      else ++outside;
+      if (r == hi)
+        ++counts[kBins - 1];
+      else
+        ++outside;
       continue;
     }
     ++counts[bin];
@@ -58,15 +60,16 @@ void draw_histogram(cv::Mat& canvas, const PicturePanel& panel, const Calibratio
     if (bar == 0) continue;
     const int x0 = plot.x + static_cast<int>(b * bin_width) + 1;
     const int x1 = plot.x + static_cast<int>((b + 1) * bin_width) - 1;
-    cv::rectangle(canvas, cv::Point(x0, plot.y + plot.height - bar), cv::Point(std::max(x0, x1), plot.y + plot.height - 1),
-                  kBarColour, cv::FILLED);
+    cv::rectangle(canvas, cv::Point(x0, plot.y + plot.height - bar),
+                  cv::Point(std::max(x0, x1), plot.y + plot.height - 1), kBarColour, cv::FILLED);
   }
   if (lo < 0.0 && hi > 0.0) {  // the zero line
     const int x = plot.x + static_cast<int>(std::lround(-lo / (hi - lo) * plot.width));
     cv::line(canvas, {x, plot.y}, {x, plot.y + plot.height}, kInk, 1, cv::LINE_4);
   }
   put_text(canvas, format_number(lo), plot.x - 10, plot.y + plot.height + 16, 0.4);
-  put_text(canvas, format_number(hi) + " " + data.residual_unit, plot.x + plot.width - 70, plot.y + plot.height + 16, 0.4);
+  put_text(canvas, format_number(hi) + " " + data.residual_unit, plot.x + plot.width - 70, plot.y + plot.height + 16,
+           0.4);
   put_text(canvas, std::to_string(max_count), panel.x_px + 6, plot.y + 10, 0.4);
   std::string note = "RMS " + format_number(rms_of(data.residuals)) + " " + data.residual_unit;
   if (outside) note += ", " + std::to_string(outside) + " outside the range shown";
@@ -90,8 +93,8 @@ void draw_per_pose(cv::Mat& canvas, const PicturePanel& panel, const Calibration
     const int x0 = plot.x + static_cast<int>(i * slot) + 1;
     const int x1 = plot.x + static_cast<int>((i + 1) * slot) - 1;
     if (bar > 0) {
-      cv::rectangle(canvas, cv::Point(x0, plot.y + plot.height - bar), cv::Point(std::max(x0, x1), plot.y + plot.height - 1),
-                    kPoseColour, cv::FILLED);
+      cv::rectangle(canvas, cv::Point(x0, plot.y + plot.height - bar),
+                    cv::Point(std::max(x0, x1), plot.y + plot.height - 1), kPoseColour, cv::FILLED);
     }
     if (i % label_every == 0) put_text(canvas, data.per_pose[i].label, x0, plot.y + plot.height + 14, 0.35);
   }
@@ -106,8 +109,8 @@ void draw_image_residuals(cv::Mat& canvas, const PicturePanel& panel, const Cali
     return draw_empty_note(canvas, panel, "no stripe points with an image position");
   }
   // The image rectangle, scaled to fit the panel with room for the colour bar.
-  const double scale = std::min(double(panel.width_px - 110) / data.image_width_px,
-                                double(panel.height_px - 30) / data.image_height_px);
+  const double scale =
+      std::min(double(panel.width_px - 110) / data.image_width_px, double(panel.height_px - 30) / data.image_height_px);
   const cv::Rect image(panel.x_px + 10, panel.y_px + 10, static_cast<int>(data.image_width_px * scale),
                        static_cast<int>(data.image_height_px * scale));
   cv::rectangle(canvas, image, cv::Scalar(235, 235, 235), cv::FILLED);
@@ -128,8 +131,8 @@ void draw_image_residuals(cv::Mat& canvas, const PicturePanel& panel, const Cali
     cv::rectangle(canvas, cv::Point(x - 1, y - 1), cv::Point(x + 1, y + 1), cv::Scalar(c[0], c[1], c[2]), cv::FILLED);
   }
   draw_colour_bar(canvas, {image.x + image.width + 20, image.y, 16, image.height}, lo, hi, data.image_residual_unit);
-  put_text(canvas, std::to_string(data.image_width_px) + " x " + std::to_string(data.image_height_px) + " px",
-           image.x, image.y + image.height + 16, 0.4);
+  put_text(canvas, std::to_string(data.image_width_px) + " x " + std::to_string(data.image_height_px) + " px", image.x,
+           image.y + image.height + 16, 0.4);
 }
 
 void draw_parameters(cv::Mat& canvas, const PicturePanel& panel, const CalibrationReportData& data) {
@@ -158,7 +161,8 @@ void draw_parameters(cv::Mat& canvas, const PicturePanel& panel, const Calibrati
       if (q.unit == p.unit && std::isfinite(q.sigma)) largest = std::max(largest, q.sigma);
     }
     const int length = largest > 0.0 ? std::max(1, static_cast<int>(std::lround(p.sigma / largest * bar_width))) : 1;
-    cv::rectangle(canvas, cv::Point(x_bar, y - row_height + 6), cv::Point(x_bar + length, y - 2), kSigmaColour, cv::FILLED);
+    cv::rectangle(canvas, cv::Point(x_bar, y - row_height + 6), cv::Point(x_bar + length, y - 2), kSigmaColour,
+                  cv::FILLED);
   }
   if (!data.parameter_note.empty()) {
     put_text(canvas, data.parameter_note, x_name, panel.y_px + panel.height_px - 10, 0.4, cv::Scalar(90, 90, 90));

@@ -25,10 +25,10 @@ struct ImageResidual {
 };
 
 struct ParameterUncertainty {
-  std::string name;   // "tx", "fx", "axis tilt", …
+  std::string name;  // "tx", "fx", "axis tilt", …
   double value = 0.0;
   double sigma = std::numeric_limits<double>::quiet_NaN();  // 1σ; NaN: not estimated (drawn as "not estimated")
-  std::string unit;   // "mm", "deg", "px"
+  std::string unit;                                         // "mm", "deg", "px"
 };
 
 struct CalibrationReportData {

@@ -70,7 +70,8 @@ std::string format_number(double value, int significant) {
   } else {
     // Decimals so that `significant` digits show: 3293 -> "3293", 0.02134 -> "0.0213".
     const int digits_before = magnitude >= 1.0 ? static_cast<int>(std::floor(std::log10(magnitude))) + 1 : 0;
-    const int leading_zeros = magnitude > 0.0 && magnitude < 1.0 ? -static_cast<int>(std::floor(std::log10(magnitude))) - 1 : 0;
+    const int leading_zeros =
+        magnitude > 0.0 && magnitude < 1.0 ? -static_cast<int>(std::floor(std::log10(magnitude))) - 1 : 0;
     const int decimals = std::max(0, significant - digits_before + leading_zeros);
     std::snprintf(text, sizeof text, "%.*f", decimals, value);
   }

@@ -11,7 +11,7 @@
 
 namespace scancell::report::drawing {
 
-inline const cv::Scalar kInk{40, 40, 40};        // text and axes (BGR)
+inline const cv::Scalar kInk{40, 40, 40};  // text and axes (BGR)
 inline const cv::Scalar kGrid{215, 215, 215};
 inline const cv::Scalar kBackground{255, 255, 255};
 

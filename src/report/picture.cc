@@ -23,7 +23,8 @@ void write_picture(const std::filesystem::path& path, const Picture& picture) {
   }
   std::error_code error;
   std::filesystem::rename(temporary, path, error);
-  if (error) throw std::runtime_error("cannot rename " + temporary.string() + " to " + path.string() + ": " + error.message());
+  if (error)
+    throw std::runtime_error("cannot rename " + temporary.string() + " to " + path.string() + ": " + error.message());
 }
 
 }  // namespace scancell::report

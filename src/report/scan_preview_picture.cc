@@ -44,7 +44,8 @@ void render_view(cv::Mat& canvas, const PicturePanel& panel, const ViewAxes& axe
   const int margin = 14, scale_bar_strip = 26;
   const double span = std::max({max_r - min_r, max_u - min_u, 1e-6});
   const double area_w = panel.width_px - 2.0 * margin, area_h = panel.height_px - 2.0 * margin - scale_bar_strip;
-  const double scale = std::min(area_w / std::max(max_r - min_r, span * 1e-3), area_h / std::max(max_u - min_u, span * 1e-3));
+  const double scale =
+      std::min(area_w / std::max(max_r - min_r, span * 1e-3), area_h / std::max(max_u - min_u, span * 1e-3));
   const int w = panel.width_px, h = panel.height_px;
   std::vector<float> depth(static_cast<std::size_t>(w) * h, -std::numeric_limits<float>::infinity());
   std::vector<cv::Vec3b> colour(depth.size(), cv::Vec3b(255, 255, 255));
@@ -108,7 +109,8 @@ Picture render_scan_preview(const ScanPreviewData& data) {
                                 " distances for " + std::to_string(data.points_mm.size()) + " points");
   }
   // Thin evenly to at most max_points, dropping non-finite points.
-  const std::size_t stride = std::max<std::size_t>(1, (data.points_mm.size() + data.max_points - 1) / std::max<std::size_t>(1, data.max_points));
+  const std::size_t stride = std::max<std::size_t>(
+      1, (data.points_mm.size() + data.max_points - 1) / std::max<std::size_t>(1, data.max_points));
   std::vector<Vector3> points;
   std::vector<double> values;
   for (std::size_t i = 0; i < data.points_mm.size(); i += stride) {

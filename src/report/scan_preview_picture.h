@@ -13,12 +13,12 @@
 namespace scancell::report {
 
 struct ScanPreviewData {
-  std::string title;                       // "scan, job 14"
+  std::string title;  // "scan, job 14"
   std::vector<std::string> summary_lines;
   std::vector<geometry::Vector3> points_mm;
   // Per point, the distance to the true surface (mm), same order as points_mm; empty: colour by height.
   std::vector<double> distance_to_truth_mm;
-  std::string frame = "base";              // the cloud's frame, for the axis labels
+  std::string frame = "base";  // the cloud's frame, for the axis labels
   // At most this many points are drawn (evenly thinned, so a preview of millions of points stays fast).
   std::size_t max_points = 400000;
 };

@@ -48,7 +48,8 @@ Picture render_stripe_overlay(const StripeOverlayData& data) {
     ++rejected;
     // The line's index across the image: its row (per row) or its column (per column).
     const int across = static_cast<int>(std::lround(per_row ? point.v_px : point.u_px));
-    const cv::Rect tick = per_row ? cv::Rect(0, y0 + across, kTickStrip, 1) : cv::Rect(x0 + across, kTitleBand, 1, kTickStrip);
+    const cv::Rect tick =
+        per_row ? cv::Rect(0, y0 + across, kTickStrip, 1) : cv::Rect(x0 + across, kTitleBand, 1, kTickStrip);
     if ((tick & cv::Rect(0, 0, canvas.cols, canvas.rows)) == tick) canvas(tick).setTo(cv::Scalar(0, 0, 255));
   }
   put_text(canvas, data.title, 10, 24, 0.65, kInk, 2);

@@ -16,7 +16,7 @@ namespace scancell::report {
 struct StripeOverlayData {
   std::string title;  // drawn in a band above the frame, e.g. "job 12, frame 340"
   optics::ImageView image;
-  std::vector<optics::StripePoint> stripe;  // as StripeExtractor::extract gives it, one per line
+  std::vector<optics::StripePoint> stripe;                // as StripeExtractor::extract gives it, one per line
   optics::StripeScan scan = optics::StripeScan::kPerRow;  // the extractor's: which way its lines run
   // Mono16 to 8-bit display: value / the scale of the data's bit depth as the extractor detects it
   // (optics::detect_mono16_depth: 12-bit data in the low bits / 16, in the high bits / 256), so a frame of

@@ -44,11 +44,12 @@ void ReconstructionOptions::Check() const {
   if (!(max_pose_gap_s > 0.0)) throw std::invalid_argument("reconstruction: max_pose_gap_s must be > 0");
 }
 
-std::optional<Isometry3> flange_pose_of(const RecordedProfile& profile, const std::vector<geometry::TimedPose>& pose_stream,
+std::optional<Isometry3> flange_pose_of(const RecordedProfile& profile,
+                                        const std::vector<geometry::TimedPose>& pose_stream,
                                         const CellCalibration& calibration, double max_pose_gap_s) {
   if (profile.base_from_flange) return profile.base_from_flange;
-  return geometry::interpolate_pose_at(pose_stream, profile.mid_exposure_time_s - calibration.camera_to_robot_time_offset_s,
-                                       max_pose_gap_s);
+  return geometry::interpolate_pose_at(
+      pose_stream, profile.mid_exposure_time_s - calibration.camera_to_robot_time_offset_s, max_pose_gap_s);
 }
 
 ReconstructionReport reconstruct(const std::vector<RecordedProfile>& profiles,
@@ -68,7 +69,8 @@ ReconstructionReport reconstruct(const std::vector<RecordedProfile>& profiles,
       report.skipped_profiles.push_back(i);
       continue;
     }
-    const Isometry3 transform = output_from_scanner(calibration, *base_from_flange, profile.table_angle_rad, options.frame);
+    const Isometry3 transform =
+        output_from_scanner(calibration, *base_from_flange, profile.table_angle_rad, options.frame);
     for (const auto& p : profile.points_scanner_mm) report.points_mm.push_back(transform * p);
     ++report.profiles_used;
   }

@@ -67,7 +67,8 @@ struct ReconstructionReport {
 // The flange pose of one profile: its own (measured at the frame), else interpolated from the pose stream at
 // its mid-exposure time minus the calibration's time offset (§2.6); nothing outside the stream or across a
 // gap longer than max_pose_gap_s.
-std::optional<Isometry3> flange_pose_of(const RecordedProfile& profile, const std::vector<geometry::TimedPose>& pose_stream,
+std::optional<Isometry3> flange_pose_of(const RecordedProfile& profile,
+                                        const std::vector<geometry::TimedPose>& pose_stream,
                                         const CellCalibration& calibration, double max_pose_gap_s);
 
 // Maps every profile through the chain. `pose_stream` (sorted by time, host clock) serves the profiles that

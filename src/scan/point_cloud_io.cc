@@ -16,7 +16,8 @@ std::string lower_extension(const std::string& path) {
   const auto dot = path.find_last_of('.');
   if (dot == std::string::npos) return "";
   std::string extension = path.substr(dot + 1);
-  std::transform(extension.begin(), extension.end(), extension.begin(), [](unsigned char c) { return std::tolower(c); });
+  std::transform(extension.begin(), extension.end(), extension.begin(),
+                 [](unsigned char c) { return std::tolower(c); });
   return extension;
 }
 
@@ -79,7 +80,8 @@ void write_point_cloud(const std::string& path, const std::vector<Vector3>& poin
       break;
     }
     case CloudFormat::kPcd: {
-      out << "# .PCD v0.7 - scancell, millimetres\nVERSION 0.7\nFIELDS x y z\nSIZE 8 8 8\nTYPE F F F\nCOUNT 1 1 1\nWIDTH "
+      out << "# .PCD v0.7 - scancell, millimetres\nVERSION 0.7\nFIELDS x y z\nSIZE 8 8 8\nTYPE F F F\nCOUNT 1 1 "
+             "1\nWIDTH "
           << points_mm.size() << "\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS " << points_mm.size() << "\nDATA ascii\n";
       out.precision(10);
       for (const auto& p : points_mm) out << p.x() << ' ' << p.y() << ' ' << p.z() << '\n';

@@ -13,8 +13,12 @@ void ProfilePipelineOptions::Check() const {
 ProfilePipeline::ProfilePipeline(const optics::CameraModel& camera, const optics::LaserPlane& plane,
                                  const CellCalibration& calibration, const ProfilePipelineOptions& options,
                                  PoseLookup pose_lookup, Sink sink)
-    : camera_(camera), plane_(plane), calibration_(calibration), options_(options),
-      pose_lookup_(std::move(pose_lookup)), sink_(std::move(sink)) {
+    : camera_(camera),
+      plane_(plane),
+      calibration_(calibration),
+      options_(options),
+      pose_lookup_(std::move(pose_lookup)),
+      sink_(std::move(sink)) {
   options_.Check();
   calibration_.Check();
   for (int i = 0; i < options_.worker_threads; ++i) workers_.emplace_back([this] { work(); });
@@ -88,9 +92,9 @@ void ProfilePipeline::work() {
       profile.stripe_pixels.clear();
       profile.points_out_mm.clear();
       const Isometry3 output_from_scanner =
-          base_from_flange ? scan::output_from_scanner(calibration_, *base_from_flange, frame.table_angle_rad,
-                                                       options_.frame)
-                           : Isometry3::Identity();
+          base_from_flange
+              ? scan::output_from_scanner(calibration_, *base_from_flange, frame.table_angle_rad, options_.frame)
+              : Isometry3::Identity();
       std::uint64_t outside_field = 0;
       for (auto& point : stripe) {
         if (!point.valid) continue;

@@ -43,7 +43,7 @@ struct PipelineFrame {
 struct ProcessedProfile {
   double mid_exposure_time_s = 0.0;
   double table_angle_rad = 0.0;
-  std::optional<Isometry3> base_from_flange;  // the pose used (looked up or given)
+  std::optional<Isometry3> base_from_flange;   // the pose used (looked up or given)
   std::vector<Eigen::Vector2f> stripe_pixels;  // valid sub-pixel stripe points (distorted, as measured)
   std::vector<Vector3> points_out_mm;          // in the output frame
 };
@@ -62,8 +62,8 @@ struct ProfilePipelineOptions {
 
 struct ProfilePipelineStatistics {
   std::uint64_t frames_in = 0;
-  std::uint64_t frames_dropped = 0;      // the queue was full
-  std::uint64_t frames_without_pose = 0; // no pose for the frame's time (outside the stream or across a gap)
+  std::uint64_t frames_dropped = 0;       // the queue was full
+  std::uint64_t frames_without_pose = 0;  // no pose for the frame's time (outside the stream or across a gap)
   std::uint64_t profiles = 0;
   std::uint64_t points = 0;
   std::uint64_t points_outside_field = 0;
@@ -76,8 +76,9 @@ class ProfilePipeline {
   // Receives each profile, serialised (one call at a time), in completion order.
   using Sink = std::function<void(const ProcessedProfile&)>;
 
-  ProfilePipeline(const optics::CameraModel& camera, const optics::LaserPlane& plane, const CellCalibration& calibration,
-                  const ProfilePipelineOptions& options, PoseLookup pose_lookup, Sink sink);
+  ProfilePipeline(const optics::CameraModel& camera, const optics::LaserPlane& plane,
+                  const CellCalibration& calibration, const ProfilePipelineOptions& options, PoseLookup pose_lookup,
+                  Sink sink);
   ~ProfilePipeline();  // finishes
   ProfilePipeline(const ProfilePipeline&) = delete;
   ProfilePipeline& operator=(const ProfilePipeline&) = delete;

@@ -103,8 +103,12 @@ constexpr double kReachCheckStepMm = 10.0;
 // Joints to seed the inverse kinematics with: facing the target, elbow up, wrist bent (the configuration a
 // scan is taught in), so that every pass starts in the same configuration family.
 geometry::JointsDeg seed_joints_for(const Vector3& flange_position_mm) {
-  return {geometry::degrees_from_radians(std::atan2(flange_position_mm.y(), flange_position_mm.x())), 20.0, 10.0, 0.0,
-          60.0, 0.0};
+  return {geometry::degrees_from_radians(std::atan2(flange_position_mm.y(), flange_position_mm.x())),
+          20.0,
+          10.0,
+          0.0,
+          60.0,
+          0.0};
 }
 
 // Trims the straight pass [start, end] to the longest part the arm can drive: reachable points (sampled)
@@ -236,7 +240,8 @@ AnglePlan plan_at_angle(const ScanPlanOptions& options, const MeasuringField& fi
       pass.start_base_from_flange.translation() = start.translation() + t0 * (end.translation() - start.translation());
       pass.end_base_from_flange.translation() = start.translation() + t1 * (end.translation() - start.translation());
       if (options.kinematics) {
-        const auto trim = trim_to_kinematics(*options.kinematics, pass.start_base_from_flange, pass.end_base_from_flange);
+        const auto trim =
+            trim_to_kinematics(*options.kinematics, pass.start_base_from_flange, pass.end_base_from_flange);
         if (!trim || (trim->t1 - trim->t0) * (t1 - t0) * length < options.min_pass_mm) {
           plan.notes.push_back(label + ": the arm cannot drive it, dropped");
           continue;
@@ -264,7 +269,8 @@ double yaw_across_longer_side(const ScanPlanOptions& options, const Isometry3& b
   const Isometry3 base_from_turned_table =
       geometry::base_from_turned_table(base_from_table, geometry::radians_from_degrees(angle_deg));
   // The longer side's direction in base (projected onto the horizontal).
-  const Vector3 long_side = base_from_turned_table.linear() * (size.x() >= size.y() ? Vector3::UnitX() : Vector3::UnitY());
+  const Vector3 long_side =
+      base_from_turned_table.linear() * (size.x() >= size.y() ? Vector3::UnitX() : Vector3::UnitY());
   // The line across it: 90° on.
   return geometry::degrees_from_radians(std::atan2(long_side.y(), long_side.x())) + 90.0;
 }
@@ -285,8 +291,8 @@ ScanPlan plan_scan(const ScanPlanOptions& options, const MeasuringField& field, 
     } else {
       const double yaw = yaw_across_longer_side(options, base_from_table, angle_deg);
       best = plan_at_angle(options, field, base_from_table, flange_from_scanner, angle_deg, yaw);
-      AnglePlan opposite =
-          plan_at_angle(options, field, base_from_table, flange_from_scanner, angle_deg, std::remainder(yaw + 180.0, 360.0));
+      AnglePlan opposite = plan_at_angle(options, field, base_from_table, flange_from_scanner, angle_deg,
+                                         std::remainder(yaw + 180.0, 360.0));
       if (opposite.kept_mm > best.kept_mm) best = std::move(opposite);
     }
     intended_mm += best.intended_mm;

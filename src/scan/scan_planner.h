@@ -25,7 +25,7 @@ using geometry::Vector3;
 
 // The scanner's measuring field: a rectangle in the laser plane (scanner frame).
 struct MeasuringField {
-  Vector3 center_mm = Vector3::Zero();      // where the optical axis meets the laser plane
+  Vector3 center_mm = Vector3::Zero();         // where the optical axis meets the laser plane
   Vector3 width_direction = Vector3::UnitY();  // along the laser line (unit)
   Vector3 depth_direction = Vector3::UnitZ();  // in the plane, perpendicular to the line, towards the camera
   Vector3 sweep_direction = Vector3::UnitX();  // the laser plane's normal: the direction a pass moves

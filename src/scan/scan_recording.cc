@@ -15,9 +15,10 @@ RecordedProfile profile_from(const nlohmann::json& profile, const std::string& w
   if (!profile.is_object()) throw std::runtime_error(where + ": expected an object");
   RecordedProfile parsed;
   parsed.mid_exposure_time_s = calib::number_from_json(profile, "time_s", where);
-  parsed.table_angle_rad = profile.contains("table_angle_deg")
-                               ? geometry::radians_from_degrees(calib::number_from_json(profile, "table_angle_deg", where))
-                               : 0.0;
+  parsed.table_angle_rad =
+      profile.contains("table_angle_deg")
+          ? geometry::radians_from_degrees(calib::number_from_json(profile, "table_angle_deg", where))
+          : 0.0;
   // "flange_pose" in the tool's format, "base_from_flange" in the daemon's.
   for (const char* key : {"flange_pose", "base_from_flange"}) {
     if (profile.contains(key)) parsed.base_from_flange = calib::pose_from_json(profile.at(key), where + "." + key);
@@ -63,7 +64,8 @@ ScanRecording recording_from_lines(std::istream& in, const std::string& path) {
       throw std::runtime_error(where + ": not valid JSON (" + error.what() + ")");
     }
     if (value.contains("format")) {
-      if (value.at("format") != kScanRecordingFormat) throw std::runtime_error(where + ": not a scancell scan recording");
+      if (value.at("format") != kScanRecordingFormat)
+        throw std::runtime_error(where + ": not a scancell scan recording");
       const auto& given = value.value("version", nlohmann::json(1));
       if (!given.is_number_integer() || given.get<int>() < 1 || given.get<int>() > kScanRecordingVersion) {
         throw std::runtime_error(where + ": recording version " + given.dump() + " is not one this build reads (1 to " +
@@ -91,7 +93,8 @@ ScanRecording recording_from_lines(std::istream& in, const std::string& path) {
   for (const auto& sample : recording.pose_stream) {
     if (!unique.empty() && sample.time_s == unique.back().time_s) {
       if (!sample.base_from_flange.isApprox(unique.back().base_from_flange, 1e-12)) {
-        throw std::runtime_error(path + ": two different pose samples at the same time (" + std::to_string(sample.time_s) + " s)");
+        throw std::runtime_error(path + ": two different pose samples at the same time (" +
+                                 std::to_string(sample.time_s) + " s)");
       }
       continue;
     }
@@ -253,7 +256,8 @@ CellCalibrationFiles read_cell_calibration(const std::vector<std::string>& paths
     const nlohmann::json root = calib::read_json_file(path);
     if (!root.is_object()) throw std::runtime_error(path + ": expected a JSON object");
     if (root.contains("flange_from_scanner")) {
-      files.calibration.flange_from_scanner = calib::pose_from_json(root.at("flange_from_scanner"), path + ": flange_from_scanner");
+      files.calibration.flange_from_scanner =
+          calib::pose_from_json(root.at("flange_from_scanner"), path + ": flange_from_scanner");
       has_flange_from_scanner = true;
     }
     if (root.contains("base_from_table")) {
@@ -261,7 +265,8 @@ CellCalibrationFiles read_cell_calibration(const std::vector<std::string>& paths
       files.has_base_from_table = true;
     }
     if (root.contains("camera_to_robot_time_offset_s")) {
-      files.calibration.camera_to_robot_time_offset_s = calib::number_from_json(root, "camera_to_robot_time_offset_s", path);
+      files.calibration.camera_to_robot_time_offset_s =
+          calib::number_from_json(root, "camera_to_robot_time_offset_s", path);
     }
   }
   if (!has_flange_from_scanner) throw std::runtime_error("no calibration file holds flange_from_scanner");
@@ -273,8 +278,9 @@ ReconstructionReport reconstruct_recording(const ScanRecording& recording, const
   const bool turned = std::any_of(recording.profiles.begin(), recording.profiles.end(),
                                   [](const RecordedProfile& profile) { return profile.table_angle_rad != 0.0; });
   if ((turned || options.frame == OutputFrame::kTable) && !calibration.has_base_from_table) {
-    throw std::runtime_error("the recording turns the table (or asks for the table frame) but no calibration file "
-                             "holds base_from_table");
+    throw std::runtime_error(
+        "the recording turns the table (or asks for the table frame) but no calibration file "
+        "holds base_from_table");
   }
   try {
     return reconstruct(recording.profiles, recording.pose_stream, calibration.calibration, options);

@@ -46,7 +46,8 @@ class ScanRecordingWriter {
   ScanRecordingWriter(const std::filesystem::path& path, const nlohmann::json& header);
   // measured_base_from_flange: the flange pose read at this frame (stop-and-go), or nothing when the pose
   // comes from the pose stream (continuous).
-  void add_profile(double mid_exposure_time_s, double table_angle_rad, const std::vector<Eigen::Vector2f>& stripe_pixels,
+  void add_profile(double mid_exposure_time_s, double table_angle_rad,
+                   const std::vector<Eigen::Vector2f>& stripe_pixels,
                    const std::optional<Isometry3>& measured_base_from_flange);
   // Samples at or before the last one written are skipped (passes hand over overlapping windows).
   void add_pose(const geometry::TimedPose& sample);

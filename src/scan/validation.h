@@ -14,9 +14,9 @@ namespace scancell::scan {
 using geometry::Vector3;
 
 struct MergedSphereValidation {
-  calib::SphereFitReport fit;   // free radius, robust
-  double d_system_mm = 0.0;     // the paper's figure: RMS distance of the merged points to the fitted sphere
-  double radius_error_mm = 0.0; // fitted − certified (0 when no certified radius is given)
+  calib::SphereFitReport fit;    // free radius, robust
+  double d_system_mm = 0.0;      // the paper's figure: RMS distance of the merged points to the fitted sphere
+  double radius_error_mm = 0.0;  // fitted − certified (0 when no certified radius is given)
 };
 
 // Fits a sphere (free radius) to the merged points. Throws std::invalid_argument for too few points.

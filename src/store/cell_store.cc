@@ -113,10 +113,10 @@ bool is_finished(const std::string& state) {
 
 // A complete cloud always carries its checksum (api/PROTOCOL.md, cloud.read and the HTTP ETag rely on it).
 void check_complete_has_crc(bool complete, const std::string& crc32_hex) {
-  const bool hex = crc32_hex.size() == 8 &&
-                   crc32_hex.find_first_not_of("0123456789abcdef") == std::string::npos;
+  const bool hex = crc32_hex.size() == 8 && crc32_hex.find_first_not_of("0123456789abcdef") == std::string::npos;
   if (complete && !hex) {
-    throw std::invalid_argument("a complete cloud needs its CRC-32 as 8 lower-case hex digits, got '" + crc32_hex + "'");
+    throw std::invalid_argument("a complete cloud needs its CRC-32 as 8 lower-case hex digits, got '" + crc32_hex +
+                                "'");
   }
 }
 
@@ -162,9 +162,10 @@ std::vector<std::int64_t> CellStore::interrupt_unfinished_jobs() {
     while (select.step()) ids.push_back(select.column_int(0));
   }
   for (const std::int64_t id : ids) {
-    database_->prepare(
-                 "UPDATE jobs SET state = 'interrupted', error = 'the daemon stopped while the job was unfinished', "
-                 "finished_unix_s = ? WHERE id = ?")
+    database_
+        ->prepare(
+            "UPDATE jobs SET state = 'interrupted', error = 'the daemon stopped while the job was unfinished', "
+            "finished_unix_s = ? WHERE id = ?")
         .bind(1, now_unix_s())
         .bind(2, id)
         .run();
@@ -193,7 +194,8 @@ std::vector<std::int64_t> CellStore::interrupt_unfinished_jobs() {
 
 std::int64_t CellStore::create_job(const std::string& kind, const Json& request, const Json& calibrations) {
   std::lock_guard lock(mutex_);
-  database_->prepare("INSERT INTO jobs (kind, state, request, calibrations, created_unix_s) VALUES (?, 'queued', ?, ?, ?)")
+  database_
+      ->prepare("INSERT INTO jobs (kind, state, request, calibrations, created_unix_s) VALUES (?, 'queued', ?, ?, ?)")
       .bind(1, kind)
       .bind(2, request.dump())
       .bind(3, calibrations.dump())
@@ -275,7 +277,8 @@ void CellStore::activate_calibration(std::int64_t id) {
 
 std::optional<CalibrationRecord> CellStore::calibration(std::int64_t id) const {
   std::lock_guard lock(mutex_);
-  Statement select = database_->prepare(std::string("SELECT ") + kCalibrationColumns + " FROM calibrations WHERE id = ?");
+  Statement select =
+      database_->prepare(std::string("SELECT ") + kCalibrationColumns + " FROM calibrations WHERE id = ?");
   select.bind(1, id);
   if (!select.step()) return std::nullopt;
   return read_calibration(select);
@@ -303,8 +306,10 @@ std::vector<CalibrationRecord> CellStore::calibrations(const std::string& kind) 
 std::int64_t CellStore::add_cloud(const CloudRecord& cloud) {
   check_complete_has_crc(cloud.complete, cloud.crc32_hex);
   std::lock_guard lock(mutex_);
-  database_->prepare("INSERT INTO clouds (job_id, path, format, frame, point_count, size_bytes, complete, "
-                     "created_unix_s, crc32_hex) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)")
+  database_
+      ->prepare(
+          "INSERT INTO clouds (job_id, path, format, frame, point_count, size_bytes, complete, "
+          "created_unix_s, crc32_hex) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)")
       .bind(1, cloud.job_id)
       .bind(2, cloud.path)
       .bind(3, cloud.format)
@@ -351,9 +356,14 @@ std::vector<CloudRecord> CellStore::clouds(std::optional<std::int64_t> job_id) c
 }
 
 Json to_json(const JobRecord& job) {
-  Json out = {{"id", job.id},           {"kind", job.kind},       {"state", job.state},
-              {"request", job.request}, {"progress", job.progress}, {"result", job.result},
-              {"calibrations", job.calibrations}, {"created_unix_s", job.created_unix_s}};
+  Json out = {{"id", job.id},
+              {"kind", job.kind},
+              {"state", job.state},
+              {"request", job.request},
+              {"progress", job.progress},
+              {"result", job.result},
+              {"calibrations", job.calibrations},
+              {"created_unix_s", job.created_unix_s}};
   // Absent fields are left out rather than null (DESIGN.md §6).
   if (!job.error.empty()) out["error"] = job.error;
   if (!job.message.empty()) out["message"] = job.message;
@@ -363,8 +373,10 @@ Json to_json(const JobRecord& job) {
 }
 
 Json to_json(const CalibrationRecord& calibration, bool with_data) {
-  Json out = {{"id", calibration.id},         {"kind", calibration.kind},
-              {"version", calibration.version}, {"active", calibration.active},
+  Json out = {{"id", calibration.id},
+              {"kind", calibration.kind},
+              {"version", calibration.version},
+              {"active", calibration.active},
               {"created_unix_s", calibration.created_unix_s}};
   if (calibration.job_id) out["job_id"] = *calibration.job_id;
   if (with_data) out["data"] = calibration.data;

@@ -22,14 +22,14 @@ class Database;
 
 struct JobRecord {
   std::int64_t id = 0;
-  std::string kind;               // calibrate_scanner, calibrate_tcp, calibrate_turntable, validate, scan, reprocess
-  std::string state;              // queued, running, waiting_for_operator, succeeded, failed, cancelled, interrupted
-  nlohmann::json request;         // the job's parameters as submitted
-  nlohmann::json progress;        // {fraction, stage, eta_s, ...}
-  nlohmann::json result;          // what the job produced (ids of calibrations and clouds, figures)
-  std::string error;              // why it failed, empty otherwise
-  std::string message;            // for waiting_for_operator: what the operator must do
-  nlohmann::json calibrations;    // the calibration ids the job used, by kind
+  std::string kind;             // calibrate_scanner, calibrate_tcp, calibrate_turntable, validate, scan, reprocess
+  std::string state;            // queued, running, waiting_for_operator, succeeded, failed, cancelled, interrupted
+  nlohmann::json request;       // the job's parameters as submitted
+  nlohmann::json progress;      // {fraction, stage, eta_s, ...}
+  nlohmann::json result;        // what the job produced (ids of calibrations and clouds, figures)
+  std::string error;            // why it failed, empty otherwise
+  std::string message;          // for waiting_for_operator: what the operator must do
+  nlohmann::json calibrations;  // the calibration ids the job used, by kind
   double created_unix_s = 0.0;
   std::optional<double> started_unix_s;
   std::optional<double> finished_unix_s;
@@ -48,13 +48,13 @@ struct CalibrationRecord {
 struct CloudRecord {
   std::int64_t id = 0;
   std::optional<std::int64_t> job_id;
-  std::string path;        // relative to the state directory
-  std::string format;      // ply, pcd, xyz
-  std::string frame;       // base or table
+  std::string path;    // relative to the state directory
+  std::string format;  // ply, pcd, xyz
+  std::string frame;   // base or table
   std::int64_t point_count = 0;
   std::int64_t size_bytes = 0;
-  bool complete = false;   // false while written, and for a job that was interrupted
-  std::string crc32_hex;   // CRC-32 (zlib) of the whole file once complete, 8 hex digits
+  bool complete = false;  // false while written, and for a job that was interrupted
+  std::string crc32_hex;  // CRC-32 (zlib) of the whole file once complete, 8 hex digits
   double created_unix_s = 0.0;
 };
 

@@ -44,8 +44,10 @@ optics::HoleGridDetectorOptions target_options_from_json(const nlohmann::json& j
   options.threshold = json.value("threshold", options.threshold);
   options.min_area_px = json.value("min_area_px", options.min_area_px);
   options.area_ratio = json.value("area_ratio", options.area_ratio);
-  if (json.contains("x_axis_in_image")) options.x_axis_in_image = vector2(json.at("x_axis_in_image"), "x_axis_in_image");
-  if (json.contains("y_axis_in_image")) options.y_axis_in_image = vector2(json.at("y_axis_in_image"), "y_axis_in_image");
+  if (json.contains("x_axis_in_image"))
+    options.x_axis_in_image = vector2(json.at("x_axis_in_image"), "x_axis_in_image");
+  if (json.contains("y_axis_in_image"))
+    options.y_axis_in_image = vector2(json.at("y_axis_in_image"), "y_axis_in_image");
   if (json.contains("anchor_pixel")) options.anchor_pixel = vector2(json.at("anchor_pixel"), "anchor_pixel");
   options.anchor_column = json.value("anchor_column", options.anchor_column);
   options.anchor_row = json.value("anchor_row", options.anchor_row);
@@ -131,7 +133,7 @@ int calibrate_with_chessboard(const nlohmann::json& dataset, const std::filesyst
 
 int run_calibrate_scanner(const std::vector<std::string>& arguments) {
   const Arguments args(arguments, {{"--output", "write the result to FILE (default: standard output)"},
-                                        {"--model", "camera model: dlt (the paper's) or opencv (default: the dataset's)"}});
+                                   {"--model", "camera model: dlt (the paper's) or opencv (default: the dataset's)"}});
   if (args.positional().size() != 1) throw UsageError("expected one dataset JSON file");
   const std::filesystem::path dataset_path = args.positional()[0];
   const nlohmann::json dataset = calib::read_json_file(dataset_path.string());

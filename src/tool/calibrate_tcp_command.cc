@@ -23,24 +23,27 @@ nlohmann::json matrix_to_json(const Eigen::Matrix<double, 6, 6>& matrix) {
 }  // namespace
 
 int run_calibrate_tcp(const std::vector<std::string>& arguments) {
-  const Arguments args(arguments,
-                       {{"--output", "write the result to FILE (default: standard output)"},
-                        {"--sensor-sigma-mm", "the scanner's 1 sigma per point in mm (default: the dataset's)"},
-                        {"--robot-sigma-mm", "the robot's pose repeatability, 1 sigma in mm"},
-                        {"--max-condition", "refuse a pose set whose condition number is above this"},
-                        {"--radius-prior-sigma-mm", "with --estimate-radius: prior 1 sigma of the radius in mm"},
-                        {"--max-residual-ratio", "fail when the RMS residual is this many times the stated noise"}},
-                       {{"--paper", "the paper's formulation, eq. (14) (Euler angles, no per-pose model), for comparison"},
-                        {"--estimate-radius", "estimate the sphere's radius too"},
-                        {"--fixed-noise", "keep the stated noise instead of estimating it from the residuals"}});
+  const Arguments args(
+      arguments,
+      {{"--output", "write the result to FILE (default: standard output)"},
+       {"--sensor-sigma-mm", "the scanner's 1 sigma per point in mm (default: the dataset's)"},
+       {"--robot-sigma-mm", "the robot's pose repeatability, 1 sigma in mm"},
+       {"--max-condition", "refuse a pose set whose condition number is above this"},
+       {"--radius-prior-sigma-mm", "with --estimate-radius: prior 1 sigma of the radius in mm"},
+       {"--max-residual-ratio", "fail when the RMS residual is this many times the stated noise"}},
+      {{"--paper", "the paper's formulation, eq. (14) (Euler angles, no per-pose model), for comparison"},
+       {"--estimate-radius", "estimate the sphere's radius too"},
+       {"--fixed-noise", "keep the stated noise instead of estimating it from the residuals"}});
   if (args.positional().size() != 1) throw UsageError("expected one dataset file");
   const calib::TcpDataset dataset = calib::read_tcp_dataset(args.positional()[0]);
   calib::TcpCalibrationOptions options;
   options.sphere_radius_mm = dataset.sphere_radius_mm;
   options.estimate_radius = args.flag("--estimate-radius");
   // --estimate-radius alone frees the radius (no prior): the dataset's radius is only the start.
-  if (options.estimate_radius) options.radius_prior_sigma_mm = args.number("--radius-prior-sigma-mm", 0.0);
-  else if (args.value("--radius-prior-sigma-mm")) throw UsageError("--radius-prior-sigma-mm needs --estimate-radius");
+  if (options.estimate_radius)
+    options.radius_prior_sigma_mm = args.number("--radius-prior-sigma-mm", 0.0);
+  else if (args.value("--radius-prior-sigma-mm"))
+    throw UsageError("--radius-prior-sigma-mm needs --estimate-radius");
   options.estimate_noise = !args.flag("--fixed-noise");
   options.max_residual_noise_ratio = args.number("--max-residual-ratio", options.max_residual_noise_ratio);
   options.sensor_sigma_mm = args.number("--sensor-sigma-mm", dataset.sensor_sigma_mm.value_or(options.sensor_sigma_mm));
@@ -54,8 +57,8 @@ int run_calibrate_tcp(const std::vector<std::string>& arguments) {
     throw UsageError(error.what());
   }
   const bool paper = args.flag("--paper");
-  const calib::TcpCalibrationReport report =
-      paper ? calib::calibrate_tcp_paper(dataset.observations, options) : calib::calibrate_tcp(dataset.observations, options);
+  const calib::TcpCalibrationReport report = paper ? calib::calibrate_tcp_paper(dataset.observations, options)
+                                                   : calib::calibrate_tcp(dataset.observations, options);
   const auto& observability = report.observability;
   nlohmann::json out;
   out["method"] = paper ? "paper-eq14" : "errors-in-variables";

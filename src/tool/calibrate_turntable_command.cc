@@ -38,10 +38,13 @@ int run_calibrate_turntable(const std::vector<std::string>& arguments) {
   nlohmann::json out;
   out["method"] = method;
   out["base_from_table"] = calib::pose_to_json(report.base_from_table);
-  out["axis_direction_base"] = {report.axis_direction_base.x(), report.axis_direction_base.y(), report.axis_direction_base.z()};
-  out["axis_point_base_mm"] = {report.axis_point_base_mm.x(), report.axis_point_base_mm.y(), report.axis_point_base_mm.z()};
+  out["axis_direction_base"] = {report.axis_direction_base.x(), report.axis_direction_base.y(),
+                                report.axis_direction_base.z()};
+  out["axis_point_base_mm"] = {report.axis_point_base_mm.x(), report.axis_point_base_mm.y(),
+                               report.axis_point_base_mm.z()};
   out["sphere_centers_at_zero_base_mm"] = nlohmann::json::array();
-  for (const auto& c : report.sphere_centers_at_zero_base_mm) out["sphere_centers_at_zero_base_mm"].push_back({c.x(), c.y(), c.z()});
+  for (const auto& c : report.sphere_centers_at_zero_base_mm)
+    out["sphere_centers_at_zero_base_mm"].push_back({c.x(), c.y(), c.z()});
   if (!report.circle_centers_base_mm.empty()) {
     out["circle_centers_base_mm"] = nlohmann::json::array();
     for (const auto& c : report.circle_centers_base_mm) out["circle_centers_base_mm"].push_back({c.x(), c.y(), c.z()});

@@ -9,7 +9,8 @@
 namespace scancell::tool {
 
 int run_fit_sphere(const std::vector<std::string>& arguments) {
-  const Arguments args(arguments, {{"--output", "write the result to FILE (default: standard output)"}, {"--radius-mm", "the sphere's known radius in mm (default: fitted)"}});
+  const Arguments args(arguments, {{"--output", "write the result to FILE (default: standard output)"},
+                                   {"--radius-mm", "the sphere's known radius in mm (default: fitted)"}});
   if (args.positional().size() != 1) throw UsageError("expected one cloud file (.ply or .xyz)");
   calib::SphereFitOptions options;
   if (args.value("--radius-mm")) options.known_radius_mm = args.number("--radius-mm", 0.0);

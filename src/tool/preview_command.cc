@@ -24,10 +24,10 @@ geometry::Vector3 parse_point(const std::string& text, const char* option) {
 
 int run_preview(const std::vector<std::string>& arguments) {
   const Arguments args(arguments, {{"--output", "the picture to write (PNG)"},
-                                        {"--title", "the picture's title"},
-                                        {"--frame", "the name of the cloud's frame, shown on the axes"},
-                                        {"--sphere-center", "X,Y,Z of a sphere in mm: colour by distance to it"},
-                                        {"--sphere-radius-mm", "that sphere's radius in mm"}});
+                                   {"--title", "the picture's title"},
+                                   {"--frame", "the name of the cloud's frame, shown on the axes"},
+                                   {"--sphere-center", "X,Y,Z of a sphere in mm: colour by distance to it"},
+                                   {"--sphere-radius-mm", "that sphere's radius in mm"}});
   if (args.positional().size() != 1) throw UsageError("expected one cloud file (.ply or .xyz)");
   const std::string output = args.required("--output");
   report::ScanPreviewData data;

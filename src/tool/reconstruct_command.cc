@@ -8,13 +8,16 @@
 namespace scancell::tool {
 
 int run_reconstruct(const std::vector<std::string>& arguments) {
-  const Arguments args(arguments, {{"--tcp", "the TCP calibration (flange_from_scanner) file"},
-                                        {"--turntable", "the turntable calibration file (needed for --frame table)"},
-                                        {"--scanner", "the scanner calibration, for recordings of stripe pixels"},
-                                        {"--output", "the cloud to write (.ply, .xyz or .pcd)"},
-                                        {"--frame", "base or table: the frame of the cloud"},
-                                        {"--time-offset-s", "camera-to-robot time offset in s (default: the calibration files')"},
-                                        {"--max-pose-gap-s", "leave out a profile whose robot poses around it are further apart than this, in s (default 0.05)"}});
+  const Arguments args(
+      arguments,
+      {{"--tcp", "the TCP calibration (flange_from_scanner) file"},
+       {"--turntable", "the turntable calibration file (needed for --frame table)"},
+       {"--scanner", "the scanner calibration, for recordings of stripe pixels"},
+       {"--output", "the cloud to write (.ply, .xyz or .pcd)"},
+       {"--frame", "base or table: the frame of the cloud"},
+       {"--time-offset-s", "camera-to-robot time offset in s (default: the calibration files')"},
+       {"--max-pose-gap-s",
+        "leave out a profile whose robot poses around it are further apart than this, in s (default 0.05)"}});
   if (args.positional().size() != 1) throw UsageError("expected one recording file");
   const std::string output = args.required("--output");
   scan::ReconstructionOptions options;

@@ -87,8 +87,9 @@ int run_stripe(const std::vector<std::string>& arguments) {
   std::cerr << "stripe: " << valid << " of " << points.size() << " lines with a valid point\n";
   const auto& depth = extractor.mono16_depth();
   if (image.view.format == optics::PixelFormat::kMono16 && options.mono16_detect_depth && depth.bits < 16) {
-    std::cerr << "stripe: Mono16 image with " << depth.bits << "-bit data in its " << (depth.high_aligned ? "high" : "low")
-              << " bits: thresholds scaled by " << depth.scale << " (give --mono16-scale to set it yourself)\n";
+    std::cerr << "stripe: Mono16 image with " << depth.bits << "-bit data in its "
+              << (depth.high_aligned ? "high" : "low") << " bits: thresholds scaled by " << depth.scale
+              << " (give --mono16-scale to set it yourself)\n";
   }
 
   const std::string output = args.value("--output").value_or("-");
@@ -96,7 +97,7 @@ int run_stripe(const std::vector<std::string>& arguments) {
     nlohmann::json list = nlohmann::json::array();
     for (const auto& point : points) {
       if (!all && !point.valid) continue;
-      nlohmann::json entry = {{"u_px", point.u_px}, {"v_px", point.v_px}, {"peak_height", point.peak_height},
+      nlohmann::json entry = {{"u_px", point.u_px},         {"v_px", point.v_px},   {"peak_height", point.peak_height},
                               {"width_px", point.width_px}, {"valid", point.valid}, {"saturated", point.saturated}};
       if (!point.valid) entry["rejection"] = optics::to_string(point.rejection);
       list.push_back(entry);
@@ -110,7 +111,8 @@ int run_stripe(const std::vector<std::string>& arguments) {
   for (const auto& point : points) {
     if (!all && !point.valid) continue;
     csv << point.u_px << "," << point.v_px << "," << point.peak_height << "," << point.width_px << ","
-        << (point.valid ? 1 : 0) << "," << (point.saturated ? 1 : 0) << "," << optics::to_string(point.rejection) << "\n";
+        << (point.valid ? 1 : 0) << "," << (point.saturated ? 1 : 0) << "," << optics::to_string(point.rejection)
+        << "\n";
   }
   write_text_output(output, csv.str());
   return 0;

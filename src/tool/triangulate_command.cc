@@ -66,7 +66,9 @@ std::vector<Eigen::Vector2d> read_stripe_points(const std::string& path) {
 }  // namespace
 
 int run_triangulate(const std::vector<std::string>& arguments) {
-  const Arguments args(arguments, {{"--calibration", "the scanner calibration file"}, {"--output", "write the result to FILE (default: standard output)"}, {"--format", "csv or json"}});
+  const Arguments args(arguments, {{"--calibration", "the scanner calibration file"},
+                                   {"--output", "write the result to FILE (default: standard output)"},
+                                   {"--format", "csv or json"}});
   if (args.positional().size() != 1) throw UsageError("expected one stripe-points file (CSV or JSON)");
   const std::string format = args.value("--format").value_or("csv");
   if (format != "csv" && format != "json") throw UsageError("--format is csv or json");
@@ -74,13 +76,15 @@ int run_triangulate(const std::vector<std::string>& arguments) {
   const auto pixels = read_stripe_points(args.positional()[0]);
   std::vector<Eigen::Vector3d> points;
   for (const auto& pixel : pixels) {
-    if (const auto point = optics::triangulate(*calibration.camera, calibration.laser_plane, pixel)) points.push_back(*point);
+    if (const auto point = optics::triangulate(*calibration.camera, calibration.laser_plane, pixel))
+      points.push_back(*point);
   }
   std::cerr << "triangulate: " << points.size() << " of " << pixels.size() << " stripe points\n";
   const std::string output = args.value("--output").value_or("-");
   if (format == "json") {
-    calib::write_json_file(output, {{"format", "scancell.scanner_points"}, {"frame", "scanner"},
-                                    {"points_mm", calib::points_to_json(points)}});
+    calib::write_json_file(
+        output,
+        {{"format", "scancell.scanner_points"}, {"frame", "scanner"}, {"points_mm", calib::points_to_json(points)}});
     return 0;
   }
   std::ostringstream csv;

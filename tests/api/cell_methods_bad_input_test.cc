@@ -110,7 +110,8 @@ class CellMethodsBadInput : public ::testing::Test {
     const Json before = snapshot();
     for (const auto& bad : calls) {
       const Json reply = call(bad.method, bad.params);
-      ASSERT_TRUE(reply.contains("error")) << bad.method << " " << bad.params.dump() << " was accepted: " << reply.dump();
+      ASSERT_TRUE(reply.contains("error"))
+          << bad.method << " " << bad.params.dump() << " was accepted: " << reply.dump();
       EXPECT_EQ(reply["error"]["code"], bad.code) << bad.method << " " << bad.params.dump() << ": " << reply.dump();
       EXPECT_FALSE(reply["error"]["message"].get<std::string>().empty()) << bad.method << " " << bad.params.dump();
       EXPECT_EQ(snapshot(), before) << bad.method << " " << bad.params.dump() << " changed something";
@@ -138,8 +139,8 @@ TEST_F(CellMethodsBadInput, TokenMethodsRefuseAMissingWrongOrMistypedToken) {
   };
   std::vector<BadCall> calls;
   for (const auto& [method, params] : token_methods) {
-    for (const Json& token : {Json(), Json("wrong"), Json(""), Json(12345), Json::array({kToken}),
-                              Json(std::string(kToken) + " ")}) {
+    for (const Json& token :
+         {Json(), Json("wrong"), Json(""), Json(12345), Json::array({kToken}), Json(std::string(kToken) + " ")}) {
       Json p = params;
       if (!token.is_null()) p["token"] = token;
       calls.push_back({method, p, error_code::kUnauthorised});
@@ -181,7 +182,8 @@ TEST_F(CellMethodsBadInput, EveryMethodRefusesUnknownParametersAndNonObjectParam
 }
 
 TEST_F(CellMethodsBadInput, JobMethodsRefuseBadTypesRangesAndStates) {
-  const std::vector<Json> bad_ids = {Json("1"), Json(0), Json(-3), Json(1.5), Json(1e30), Json(true),
+  const std::vector<Json> bad_ids = {Json("1"),        Json(0),       Json(-3),
+                                     Json(1.5),        Json(1e30),    Json(true),
                                      Json::array({1}), Json(nullptr), Json(9223372036854775808ull)};
   std::vector<BadCall> calls;
   for (const Json& id : bad_ids) {
@@ -208,7 +210,8 @@ TEST_F(CellMethodsBadInput, JobMethodsRefuseBadTypesRangesAndStates) {
     if (!kind.is_null()) job["kind"] = kind;
     calls.push_back({"job.submit", with_token({{"job", job}}), error_code::kInvalidParams});
   }
-  calls.push_back({"job.submit", with_token({{"job", {{"kind", "operator_step"}, {"speed", 5}}}}), error_code::kInvalidParams});
+  calls.push_back(
+      {"job.submit", with_token({{"job", {{"kind", "operator_step"}, {"speed", 5}}}}), error_code::kInvalidParams});
   // job.list: the state filter and the limit.
   for (const Json& state : {Json(5), Json("sleeping"), Json::array()}) {
     calls.push_back({"job.list", {{"state", state}}, error_code::kInvalidParams});
@@ -255,7 +258,8 @@ TEST_F(CellMethodsBadInput, CloudMethodsRefuseBadIdsRangesAndPaths) {
   calls.push_back({"cloud.read", Json::object(), error_code::kInvalidParams});
   calls.push_back({"cloud.info", {{"id", 555}}, error_code::kNotFound});
   calls.push_back({"cloud.read", {{"id", 555}}, error_code::kNotFound});
-  calls.push_back({"cloud.export", with_token({{"id", 555}, {"path", (directory / "o.ply").string()}}), error_code::kNotFound});
+  calls.push_back(
+      {"cloud.export", with_token({{"id", 555}, {"path", (directory / "o.ply").string()}}), error_code::kNotFound});
   for (const Json& offset : {Json(-1), Json("0"), Json(0.5), Json(1001), Json(9223372036854775808ull)}) {
     calls.push_back({"cloud.read", {{"id", cloud}, {"offset", offset}}, error_code::kInvalidParams});
   }
@@ -263,8 +267,8 @@ TEST_F(CellMethodsBadInput, CloudMethodsRefuseBadIdsRangesAndPaths) {
     calls.push_back({"cloud.read", {{"id", cloud}, {"length", length}}, error_code::kInvalidParams});
   }
   const std::string existing = (directory / "existing.ply").string();
-  for (const Json& path : {Json(), Json(""), Json("relative.ply"), Json(5), Json((directory / "no" / "such.ply").string()),
-                           Json(existing)}) {
+  for (const Json& path : {Json(), Json(""), Json("relative.ply"), Json(5),
+                           Json((directory / "no" / "such.ply").string()), Json(existing)}) {
     Json params = with_token({{"id", cloud}});
     if (!path.is_null()) params["path"] = path;
     calls.push_back({"cloud.export", params, error_code::kInvalidParams});
@@ -293,9 +297,11 @@ TEST_F(CellMethodsBadInput, OversizeLineWithAValidSubmitIsRefusedAndSubmitsNothi
     testing::LineClient client("127.0.0.1", server.port());
     ASSERT_TRUE(client.read_json());  // server.hello
     // A well-formed job.submit with the right token, padded past the limit by a long (refused) field.
-    const Json request = {{"jsonrpc", "2.0"}, {"id", 1}, {"method", "job.submit"},
-                          {"params", {{"token", kToken}, {"job", {{"kind", "operator_step"}}},
-                                      {"padding", std::string(8000, 'x')}}}};
+    const Json request = {
+        {"jsonrpc", "2.0"},
+        {"id", 1},
+        {"method", "job.submit"},
+        {"params", {{"token", kToken}, {"job", {{"kind", "operator_step"}}}, {"padding", std::string(8000, 'x')}}}};
     client.send_line(request.dump());
     const auto refusal = client.read_json();
     ASSERT_TRUE(refusal);

@@ -24,7 +24,8 @@ class SleepJob : public jobs::JobKind {
     for (const auto& [key, value] : request.items()) {
       if (key != "ms") throw jobs::InvalidJob("unknown field '" + key + "' in a sleep job");
     }
-    if (!request.contains("ms") || !request["ms"].is_number_integer()) throw jobs::InvalidJob("'ms' must be an integer");
+    if (!request.contains("ms") || !request["ms"].is_number_integer())
+      throw jobs::InvalidJob("'ms' must be an integer");
     if (request["ms"] > 60000) throw jobs::UnsafeMotion("a sleep of more than a minute is unsafe");
   }
   Json run(jobs::JobContext& context, const Json& request) override {
@@ -40,16 +41,18 @@ class SleepJob : public jobs::JobKind {
 // whose path leaves reports/ (as a hand-edited database could have it).
 class PictureJob : public jobs::JobKind {
  public:
-  explicit PictureJob(std::filesystem::path state, std::string content) : state_(std::move(state)), content_(std::move(content)) {}
+  explicit PictureJob(std::filesystem::path state, std::string content)
+      : state_(std::move(state)), content_(std::move(content)) {}
   std::string name() const override { return "pictures"; }
   bool uses_hardware() const override { return false; }
   void validate(const Json&) const override {}
   Json run(jobs::JobContext& context, const Json&) override {
     const std::string path = "reports/job-" + std::to_string(context.job_id()) + "-report.png";
     std::ofstream(state_ / path, std::ios::binary) << content_;
-    return {{"pictures", {{{"name", "report"}, {"path", path}, {"bytes", content_.size()}},
-                          {{"name", "stripe"}, {"error", "the job kept no camera frame"}},
-                          {{"name", "outside"}, {"path", "clouds/c.ply"}}}}};
+    return {{"pictures",
+             {{{"name", "report"}, {"path", path}, {"bytes", content_.size()}},
+              {{"name", "stripe"}, {"error", "the job kept no camera frame"}},
+              {{"name", "outside"}, {"path", "clouds/c.ply"}}}}};
   }
 
  private:
@@ -159,7 +162,8 @@ TEST_F(CellMethodsTest, SubmitGetListCancel) {
 
 TEST_F(CellMethodsTest, BadInputGetsClearErrorsAndChangesNothing) {
   EXPECT_EQ(error_code_of(call("job.submit", {{"job", {{"kind", "sleep"}, {"ms", 1}}}})), error_code::kUnauthorised);
-  EXPECT_EQ(error_code_of(call("job.submit", {{"job", {{"kind", "sleep"}, {"ms", "1"}}}}, true)), error_code::kInvalidParams);
+  EXPECT_EQ(error_code_of(call("job.submit", {{"job", {{"kind", "sleep"}, {"ms", "1"}}}}, true)),
+            error_code::kInvalidParams);
   EXPECT_EQ(error_code_of(call("job.submit", {{"job", {{"kind", "sleep"}, {"ms", 1}, {"msx", 1}}}}, true)),
             error_code::kInvalidParams);
   EXPECT_EQ(error_code_of(call("job.submit", {{"job", {{"kind", "sleep"}, {"ms", 100000}}}}, true)),
@@ -209,7 +213,8 @@ TEST_F(CellMethodsTest, CloudReadInChunksWithChecksums) {
   EXPECT_EQ(error_code_of(call("cloud.read", {{"id", id}, {"offset", 99'000'000}})), error_code::kInvalidParams);
 
   const std::string target = (directory / "exported.ply").string();
-  EXPECT_EQ(error_code_of(call("cloud.export", {{"id", id}, {"path", "relative.ply"}}, true)), error_code::kInvalidParams);
+  EXPECT_EQ(error_code_of(call("cloud.export", {{"id", id}, {"path", "relative.ply"}}, true)),
+            error_code::kInvalidParams);
   EXPECT_EQ(call("cloud.export", {{"id", id}, {"path", target}}, true)["result"]["bytes"], content.size());
   EXPECT_EQ(error_code_of(call("cloud.export", {{"id", id}, {"path", target}}, true)), error_code::kInvalidParams);
   EXPECT_TRUE(call("cloud.export", {{"id", id}, {"path", target}, {"overwrite", true}}, true).contains("result"));
@@ -254,7 +259,8 @@ TEST_F(CellMethodsTest, PictureMethodsRefuseBadInputClearly) {
   EXPECT_EQ(error_code_of(call("picture.read", {{"job_id", id}, {"name", "report"}, {"length", 10'000'000}})),
             error_code::kInvalidParams);
   // A job without pictures lists none; a deleted file is reported missing.
-  const auto sleep_id = call("job.submit", {{"job", {{"kind", "sleep"}, {"ms", 0}}}}, true)["result"]["id"].get<std::int64_t>();
+  const auto sleep_id =
+      call("job.submit", {{"job", {{"kind", "sleep"}, {"ms", 0}}}}, true)["result"]["id"].get<std::int64_t>();
   EXPECT_TRUE(call("picture.list", {{"job_id", sleep_id}})["result"]["pictures"].empty());
   std::filesystem::remove(directory / ("reports/job-" + std::to_string(id) + "-report.png"));
   EXPECT_EQ(call("picture.list", {{"job_id", id}})["result"]["pictures"][0]["error"], "the file is missing");

@@ -135,8 +135,9 @@ TEST_F(ServerFixture, ASlowMethodDoesNotStallAnotherClient) {
 TEST_F(ServerFixture, RepliesKeepTheOrderOfTheRequests) {
   testing::LineClient client("127.0.0.1", server->port());
   client.read_json();
-  client.send_raw("{\"jsonrpc\":\"2.0\",\"id\":1,\"method\":\"slow.method\"}\n"
-                  "{\"jsonrpc\":\"2.0\",\"id\":2,\"method\":\"server.ping\"}\n");
+  client.send_raw(
+      "{\"jsonrpc\":\"2.0\",\"id\":1,\"method\":\"slow.method\"}\n"
+      "{\"jsonrpc\":\"2.0\",\"id\":2,\"method\":\"server.ping\"}\n");
   EXPECT_EQ((*client.read_json())["id"], 1);
   EXPECT_EQ((*client.read_json())["id"], 2);
 }

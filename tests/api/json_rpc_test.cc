@@ -93,22 +93,24 @@ TEST_F(MethodTableTest, BatchesAnswerEachRequest) {
 TEST_F(MethodTableTest, DeepNestingIsRefusedWhileParsing) {
   for (const std::string& line :
        {R"({"jsonrpc":"2.0","id":1,"method":"math.add","params":)" + nested_arrays(400000) + "}",
-        R"({"jsonrpc":"2.0","id":)" + nested_arrays(400000) + R"(,"method":"math.add"})",
-        nested_arrays(400000), std::string(400000, '[')}) {
+        R"({"jsonrpc":"2.0","id":)" + nested_arrays(400000) + R"(,"method":"math.add"})", nested_arrays(400000),
+        std::string(400000, '[')}) {
     const Json reply = call(line);
     EXPECT_EQ(reply["error"]["code"], error_code::kInvalidRequest) << reply.dump();
     EXPECT_NE(reply["error"]["message"].get<std::string>().find("nested deeper than 64 levels"), std::string::npos)
         << reply.dump();
   }
   // At the limit it parses (and is then refused for what it is, not for its depth).
-  const Json at_limit = call(R"({"jsonrpc":"2.0","id":1,"method":"math.add","params":{"a":)" + nested_arrays(62) + "}}");
+  const Json at_limit =
+      call(R"({"jsonrpc":"2.0","id":1,"method":"math.add","params":{"a":)" + nested_arrays(62) + "}}");
   EXPECT_EQ(at_limit["error"]["code"], error_code::kInvalidParams) << at_limit.dump();
 }
 
 TEST_F(MethodTableTest, ABatchIsLimitedInEntries) {
   limits.max_batch_entries = 3;
   std::string batch = "[";
-  for (int i = 0; i < 4; ++i) batch += std::string(i ? "," : "") + R"({"jsonrpc":"2.0","id":1,"method":"math.add","params":{"a":1,"b":1}})";
+  for (int i = 0; i < 4; ++i)
+    batch += std::string(i ? "," : "") + R"({"jsonrpc":"2.0","id":1,"method":"math.add","params":{"a":1,"b":1}})";
   const Json reply = call(batch + "]");
   EXPECT_EQ(reply["error"]["code"], error_code::kInvalidRequest);
   EXPECT_NE(reply["error"]["message"].get<std::string>().find("more than the maximum of 3"), std::string::npos);

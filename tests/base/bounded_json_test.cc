@@ -29,8 +29,7 @@ TEST(BoundedJson, RefusesDepthAtTheFirstLevelTooManyWhereverItIs) {
   // 4 levels are allowed; the fifth is refused, in an object, an array or a value position.
   EXPECT_NO_THROW(parse_json("[[[[1]]]]", {1024, 4}, "input"));
   EXPECT_EQ(message_of("[[[[[1]]]]]", {1024, 4}), "input: at [0][0][0][0]: nested deeper than 4 levels");
-  EXPECT_EQ(message_of(R"({"a": {"b": [{"c": {}}]}})", {1024, 4}),
-            "input: at a.b[0].c: nested deeper than 4 levels");
+  EXPECT_EQ(message_of(R"({"a": {"b": [{"c": {}}]}})", {1024, 4}), "input: at a.b[0].c: nested deeper than 4 levels");
   // Unclosed brackets are refused for their depth before the end of the text is reached.
   const std::string deep(400000, '[');
   EXPECT_NE(message_of(deep, {1 << 20, 64}).find("nested deeper than 64 levels"), std::string::npos);

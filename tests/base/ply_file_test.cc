@@ -78,25 +78,33 @@ TEST(PlyFile, HostileOrBrokenFilesAreRefusedWithTheReasonAndNothingHuge) {
   const std::string head = "ply\nformat binary_little_endian 1.0\n";
   // A count no file of this size can hold: refused before anything is allocated.
   EXPECT_NE(refusal(write_file(directory / "a.ply", head + "element vertex 1000000000000\nproperty float x\n"
-                                                          "property float y\nproperty float z\nend_header\n")).find("cannot hold"),
+                                                           "property float y\nproperty float z\nend_header\n"))
+                .find("cannot hold"),
             std::string::npos);
-  EXPECT_NE(refusal(write_file(directory / "b.ply", head + "element vertex 2\nproperty float x\nproperty float y\n"
-                                                          "property float z\nend_header\n" + std::string(12, '\0'))).find("cannot hold"),
+  EXPECT_NE(refusal(write_file(directory / "b.ply", head +
+                                                        "element vertex 2\nproperty float x\nproperty float y\n"
+                                                        "property float z\nend_header\n" +
+                                                        std::string(12, '\0')))
+                .find("cannot hold"),
             std::string::npos);
-  EXPECT_NE(refusal(write_file(directory / "b2.ply", "ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\n"
-                                                      "property float y\nproperty float z\nend_header\n1 2 3\n4 5\n      \n"))
+  EXPECT_NE(refusal(write_file(directory / "b2.ply",
+                               "ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\n"
+                               "property float y\nproperty float z\nend_header\n1 2 3\n4 5\n      \n"))
                 .find("truncated"),
             std::string::npos);
   EXPECT_NE(refusal(write_file(directory / "c.ply", "PLY\n")).find("not a PLY file"), std::string::npos);
-  EXPECT_NE(refusal(write_file(directory / "d.ply", head + "element vertex 1\nproperty float x\nend_header\n" +
-                                                        std::string(4, '\0'))).find("no x, y, z"),
+  EXPECT_NE(refusal(write_file(directory / "d.ply",
+                               head + "element vertex 1\nproperty float x\nend_header\n" + std::string(4, '\0')))
+                .find("no x, y, z"),
             std::string::npos);
-  EXPECT_NE(refusal(write_file(directory / "e.ply", "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\n"
-                                                     "property float y\nproperty float z\nelement face 1\n"
-                                                     "property list uchar int vertex_indices\nend_header\n0 0 0\n3 0 0 9\n"))
+  EXPECT_NE(refusal(write_file(directory / "e.ply",
+                               "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\n"
+                               "property float y\nproperty float z\nelement face 1\n"
+                               "property list uchar int vertex_indices\nend_header\n0 0 0\n3 0 0 9\n"))
                 .find("refers to vertex 9"),
             std::string::npos);
-  EXPECT_NE(refusal(write_file(directory / "f.ply", "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\n")).find("end_header"),
+  EXPECT_NE(refusal(write_file(directory / "f.ply", "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\n"))
+                .find("end_header"),
             std::string::npos);
   EXPECT_NE(refusal((directory / "missing.ply").string()).find("cannot open"), std::string::npos);
 }

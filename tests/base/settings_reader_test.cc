@@ -19,8 +19,8 @@ std::string refusal(Read read) {
 }
 
 TEST(SettingsReader, ReadsEachTypeAndLeavesAbsentKeysAlone) {
-  const Json settings = {{"host", "192.0.2.1"}, {"port", 5000}, {"fast", true}, {"speed_mm_s", 12.5},
-                         {"at_mm", {1, 2, 3}}, {"angles_deg", {0, 90}}, {"mode", "row"}};
+  const Json settings = {{"host", "192.0.2.1"}, {"port", 5000},          {"fast", true}, {"speed_mm_s", 12.5},
+                         {"at_mm", {1, 2, 3}},  {"angles_deg", {0, 90}}, {"mode", "row"}};
   SettingsReader reader(settings, "devices.robot");
   std::string host, mode = "column";
   std::uint16_t port = 1;
@@ -48,7 +48,7 @@ TEST(SettingsReader, ReadsEachTypeAndLeavesAbsentKeysAlone) {
 }
 
 TEST(SettingsReader, EveryRefusalIsWhereColonWhat) {
-  const Json settings = {{"port", "7450"},  {"speed_mm_s", 1e308}, {"mode", "diagonal"},
+  const Json settings = {{"port", "7450"},  {"speed_mm_s", 1e308},    {"mode", "diagonal"},
                          {"at_mm", {1, 2}}, {"angles_deg", {0, 1e6}}, {"inner", {{"gain", -1}}}};
   SettingsReader reader(settings, "devices.robot");
   std::uint16_t port = 0;
@@ -56,17 +56,27 @@ TEST(SettingsReader, EveryRefusalIsWhereColonWhat) {
   std::string mode;
   std::array<double, 3> at{};
   std::vector<double> angles;
-  EXPECT_EQ(refusal([&] { reader.port("port", port); }), "devices.robot.port: is \"7450\"; it must be an integer in 1 … 65535");
-  EXPECT_EQ(refusal([&] { reader.number("speed_mm_s", speed, {0, 100}, "mm/s"); }),
+  EXPECT_EQ(refusal([&] { reader.port("port", port); }),
+            "devices.robot.port: is \"7450\"; it must be an integer in 1 … 65535");
+  EXPECT_EQ(refusal([&] {
+              reader.number("speed_mm_s", speed, {0, 100}, "mm/s");
+            }),
             "devices.robot.speed_mm_s: is 1e+308; it must be a number in 0 … 100 mm/s");
-  EXPECT_EQ(refusal([&] { reader.choice("mode", mode, {"row", "column"}); }),
+  EXPECT_EQ(refusal([&] {
+              reader.choice("mode", mode, {"row", "column"});
+            }),
             "devices.robot.mode: is \"diagonal\"; it must be one of \"row\", \"column\"");
   EXPECT_EQ(refusal([&] { reader.vector3("at_mm", at); }).rfind("devices.robot.at_mm: is [1,2]", 0), 0u);
-  EXPECT_EQ(refusal([&] { reader.numbers("angles_deg", angles, {1, 4}, {-360, 360}, "°"); }),
+  EXPECT_EQ(refusal([&] {
+              reader.numbers("angles_deg", angles, {1, 4}, {-360, 360}, "°");
+            }),
             "devices.robot.angles_deg[1]: is 1000000.0; it must be a number in -360 … 360 °");
   auto inner = reader.object("inner");
   ASSERT_TRUE(inner);
-  EXPECT_EQ(refusal([&] { inner->number("gain", gain, {0, 10}); }), "devices.robot.inner.gain: is -1; it must be a number in 0 … 10");
+  EXPECT_EQ(refusal([&] {
+              inner->number("gain", gain, {0, 10});
+            }),
+            "devices.robot.inner.gain: is -1; it must be a number in 0 … 10");
   // Nothing was changed by a refusal.
   EXPECT_EQ(port, 0);
   EXPECT_EQ(speed, 0);
@@ -82,7 +92,8 @@ TEST(SettingsReader, IntegersRefuseFloatsHugeAndNegativeValues) {
   for (const char* key : {"a", "b", "c"}) {
     EXPECT_NE(refusal([&] { reader.integer(key, value, {0, 1000}); }), "") << key;
   }
-  EXPECT_EQ(refusal([&] { reader.unsigned_integer("d", unsigned_value, 0, 10); }), "d: is -1; it must be an integer in 0 … 10");
+  EXPECT_EQ(refusal([&] { reader.unsigned_integer("d", unsigned_value, 0, 10); }),
+            "d: is -1; it must be an integer in 0 … 10");
   reader.integer("e", value, {0, 10});
   EXPECT_EQ(value, 3);
 }

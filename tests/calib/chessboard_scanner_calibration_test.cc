@@ -20,15 +20,16 @@ TEST(ChessboardScannerCalibration, RecoversTheCameraAndTheLaserPlane) {
   ChessboardCalibrationOptions options;  // 9 x 6 inner corners, 4 mm squares
   std::mt19937 random(61);
   std::normal_distribution<double> corner_noise(0.0, 0.05), stripe_noise(0.0, 0.2);
-  const double tilts_deg[][3] = {{0, 0, 0}, {20, 0, -8}, {-20, 0, 8}, {0, 20, 4}, {0, -20, -4}, {15, 15, 0}, {-15, 15, 10},
-                                 {15, -15, -10}, {-12, -18, 6}, {25, 5, 0}};
+  const double tilts_deg[][3] = {{0, 0, 0},   {20, 0, -8},   {-20, 0, 8},    {0, 20, 4},    {0, -20, -4},
+                                 {15, 15, 0}, {-15, 15, 10}, {15, -15, -10}, {-12, -18, 6}, {25, 5, 0}};
   std::vector<ChessboardView> views;
   std::vector<Eigen::Isometry3d> scanner_from_board;
   for (const auto& tilt : tilts_deg) {
     // Board centre on the optical axis region, rotated about its centre.
-    const Eigen::Matrix3d rotation = (Eigen::AngleAxisd(geometry::radians_from_degrees(tilt[0]), Eigen::Vector3d::UnitX()) *
-                                      Eigen::AngleAxisd(geometry::radians_from_degrees(tilt[1]), Eigen::Vector3d::UnitY()))
-                                         .toRotationMatrix();
+    const Eigen::Matrix3d rotation =
+        (Eigen::AngleAxisd(geometry::radians_from_degrees(tilt[0]), Eigen::Vector3d::UnitX()) *
+         Eigen::AngleAxisd(geometry::radians_from_degrees(tilt[1]), Eigen::Vector3d::UnitY()))
+            .toRotationMatrix();
     const Eigen::Vector3d centre(0.0, 0.0, tilt[2]);
     const Eigen::Vector3d board_centre(16.0, 10.0, 0.0);  // middle of the 9 x 6 corners at 4 mm
     const Eigen::Isometry3d pose = geometry::make_isometry(rotation, centre - rotation * board_centre);
@@ -58,8 +59,8 @@ TEST(ChessboardScannerCalibration, RecoversTheCameraAndTheLaserPlane) {
   }
   const auto report = calibrate_scanner_chessboard(views, truth.image_size(), options);
   const auto& k = report.camera->intrinsics();
-  std::printf("chessboard: fx %.3f fy %.3f x0 %.3f y0 %.3f RMS %.4f px, d_n %.4f d_z %.4f mm, %d laser points\n", k.fx_px,
-              k.fy_px, k.cx_px, k.cy_px, report.reprojection.rms_px, report.laser.d_n_mm, report.laser.d_z_mm,
+  std::printf("chessboard: fx %.3f fy %.3f x0 %.3f y0 %.3f RMS %.4f px, d_n %.4f d_z %.4f mm, %d laser points\n",
+              k.fx_px, k.fy_px, k.cx_px, k.cy_px, report.reprojection.rms_px, report.laser.d_n_mm, report.laser.d_z_mm,
               report.laser.points);
   EXPECT_NEAR(k.fx_px / 3293.8, 1.0, 5e-3);
   EXPECT_NEAR(k.fy_px / 3291.5, 1.0, 5e-3);

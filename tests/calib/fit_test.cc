@@ -96,7 +96,8 @@ TEST(CircleFit, TwoDimensionalAndThreeDimensional) {
   // Three points: the exact circumcircle.
   const Circle3d three = fit_circle_3d({centre + 5.0 * u, centre + 5.0 * v, centre - 5.0 * u});
   EXPECT_LT((three.center_mm - centre).norm(), 1e-9);
-  EXPECT_THROW(fit_circle_3d({Vector3(0, 0, 0), Vector3(1, 1, 1), Vector3(2, 2, 2), Vector3(3, 3, 3)}), std::invalid_argument);
+  EXPECT_THROW(fit_circle_3d({Vector3(0, 0, 0), Vector3(1, 1, 1), Vector3(2, 2, 2), Vector3(3, 3, 3)}),
+               std::invalid_argument);
 }
 
 TEST(CircleFit, SingleProfileGivesTheSphereCentreUpToItsSide) {

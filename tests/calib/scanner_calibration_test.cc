@@ -23,7 +23,8 @@ double plane_error_mm(const optics::LaserPlane& fitted, const optics::LaserPlane
   double worst = 0.0;
   for (double y : {-20.0, 20.0}) {
     for (double z : {-12.0, 12.0}) {
-      const Eigen::Vector3d on_truth(-(truth.normal.y() * y + truth.normal.z() * z + truth.offset_mm) / truth.normal.x(), y, z);
+      const Eigen::Vector3d on_truth(
+          -(truth.normal.y() * y + truth.normal.z() * z + truth.offset_mm) / truth.normal.x(), y, z);
       worst = std::max(worst, std::abs(fitted.signed_distance_mm(on_truth)));
     }
   }
@@ -83,11 +84,12 @@ double d_z_noise_floor_mm(const optics::CameraModel& true_camera, const optics::
 void print_report(const char* title, const ScannerCalibrationReport& report) {
   const auto& k = report.camera->intrinsics();
   const auto& d = report.dlt_camera->intrinsics();
-  std::printf("%s\n  refined: fx %.3f fy %.3f x0 %.3f y0 %.3f  RMS %.4f px  d_n %.4f mm  d_z %.4f mm  (%d iterations)\n"
-              "  DLT only: fx %.3f fy %.3f x0 %.3f y0 %.3f  RMS %.4f px  d_n %.4f mm  d_z %.4f mm\n",
-              title, k.fx_px, k.fy_px, k.cx_px, k.cy_px, report.reprojection.rms_px, report.laser.d_n_mm,
-              report.laser.d_z_mm, report.iterations, d.fx_px, d.fy_px, d.cx_px, d.cy_px, report.dlt_reprojection.rms_px,
-              report.dlt_laser.d_n_mm, report.dlt_laser.d_z_mm);
+  std::printf(
+      "%s\n  refined: fx %.3f fy %.3f x0 %.3f y0 %.3f  RMS %.4f px  d_n %.4f mm  d_z %.4f mm  (%d iterations)\n"
+      "  DLT only: fx %.3f fy %.3f x0 %.3f y0 %.3f  RMS %.4f px  d_n %.4f mm  d_z %.4f mm\n",
+      title, k.fx_px, k.fy_px, k.cx_px, k.cy_px, report.reprojection.rms_px, report.laser.d_n_mm, report.laser.d_z_mm,
+      report.iterations, d.fx_px, d.fy_px, d.cx_px, d.cy_px, report.dlt_reprojection.rms_px, report.dlt_laser.d_n_mm,
+      report.dlt_laser.d_z_mm);
   if (report.uncertainty_estimated) {
     const auto& sigma = report.intrinsics_sigma_px;
     std::printf("  1 sigma: fx %.3f fy %.3f x0 %.3f y0 %.3f px, stage tilt %.5f deg\n", sigma(0), sigma(1), sigma(2),

@@ -20,7 +20,7 @@ struct SyntheticScannerSpec {
   double stripe_noise_px = 0.2;  // along the row (the extraction's coordinate)
   int stripe_samples = 300;      // per laser image, over the block's height
   Eigen::Vector3d stage_direction = Eigen::Vector3d(0.004, -0.003, 1.0).normalized();
-  double border_px = 8.0;        // holes closer to the image border are not detected
+  double border_px = 8.0;  // holes closer to the image border are not detected
   unsigned seed = 1;
 };
 
@@ -55,7 +55,8 @@ inline void make_views(const optics::CameraModel& camera, const optics::LaserPla
     const double z = stage * spec.stage_direction.z();
     for (int i = 0; i < spec.stripe_samples; ++i) {
       const double y = -22.0 + 44.0 * i / (spec.stripe_samples - 1);
-      const Eigen::Vector3d point(-(plane.normal.y() * y + plane.normal.z() * z + plane.offset_mm) / plane.normal.x(), y, z);
+      const Eigen::Vector3d point(-(plane.normal.y() * y + plane.normal.z() * z + plane.offset_mm) / plane.normal.x(),
+                                  y, z);
       const auto pixel = camera.project(point);
       if (!pixel || !inside(*pixel, size, spec.border_px)) continue;
       laser.stripe_pixels.push_back(*pixel + Eigen::Vector2d(stripe_noise(random), 0.0));

@@ -106,12 +106,13 @@ TEST(TcpCalibration, MonteCarloAgainstTruth) {
   const double sigma_t = std::sqrt(sum_sigma_t2 / kTrials);
   const double sigma_r = std::sqrt(sum_sigma_r2 / kTrials);
   const double naive_t = std::sqrt(sum_naive_t2 / kTrials);
-  std::printf("TCP Monte Carlo (%d trials): translation RMS %.4f mm, rotation RMS %.4f deg, field point RMS %.4f mm\n"
-              "  paper formulation translation RMS %.4f mm (ratio %.2f)\n"
-              "  reported 1 sigma: translation %.4f mm (MC/reported %.2f), rotation %.4f deg (MC/reported %.2f); "
-              "naive per-point sigma %.4f mm\n",
-              kTrials, rms_t, rms_r_deg, rms_field, rms_paper_t, rms_t / rms_paper_t, sigma_t, rms_t / sigma_t, sigma_r,
-              rms_r_deg / sigma_r, naive_t);
+  std::printf(
+      "TCP Monte Carlo (%d trials): translation RMS %.4f mm, rotation RMS %.4f deg, field point RMS %.4f mm\n"
+      "  paper formulation translation RMS %.4f mm (ratio %.2f)\n"
+      "  reported 1 sigma: translation %.4f mm (MC/reported %.2f), rotation %.4f deg (MC/reported %.2f); "
+      "naive per-point sigma %.4f mm\n",
+      kTrials, rms_t, rms_r_deg, rms_field, rms_paper_t, rms_t / rms_paper_t, sigma_t, rms_t / sigma_t, sigma_r,
+      rms_r_deg / sigma_r, naive_t);
   EXPECT_LE(rms_t, 0.08);
   EXPECT_LE(rms_r_deg, 0.05);
   EXPECT_LE(rms_field, 0.03);
@@ -361,11 +362,11 @@ TEST(TcpCalibration, ReportedSigmaMatchesTheActualErrorInEveryNoiseRegime) {
     const bool sensor_only = regime.noise.robot_translation_sigma_mm == 0.0;
     const SigmaCheck check = check_reported_sigma(regime.noise, runs, seed, default_options(), sensor_only);
     seed += 1000;
-    std::printf("%-24s %d runs: translation RMS %.5f mm / sigma %.5f mm = %.2f; rotation RMS %.5f deg / sigma %.5f deg "
-                "= %.2f",
-                regime.name, runs, check.rms_translation_error_mm, check.rms_translation_sigma_mm,
-                check.translation_ratio(), check.rms_rotation_error_deg, check.rms_rotation_sigma_deg,
-                check.rotation_ratio());
+    std::printf(
+        "%-24s %d runs: translation RMS %.5f mm / sigma %.5f mm = %.2f; rotation RMS %.5f deg / sigma %.5f deg "
+        "= %.2f",
+        regime.name, runs, check.rms_translation_error_mm, check.rms_translation_sigma_mm, check.translation_ratio(),
+        check.rms_rotation_error_deg, check.rms_rotation_sigma_deg, check.rotation_ratio());
     if (sensor_only) std::printf("; paper eq. 14 translation RMS %.5f mm", check.rms_paper_translation_error_mm);
     std::printf("; a field point RMS %.5f mm / sigma %.5f mm = %.2f\n", check.rms_point_error_mm,
                 check.rms_point_sigma_mm, check.point_ratio());
@@ -401,7 +402,8 @@ TEST(TcpCalibration, ReportedSigmaDoesNotDependOnTheStatedRobotNoise) {
     const auto report = calibrate_tcp(observations, options);
     ASSERT_EQ(report.status, TcpStatus::kOk) << report.message;
     EXPECT_NEAR(report.estimated_robot_translation_sigma_mm, 0.02, 0.005) << "stated " << stated;
-    EXPECT_NEAR(report.estimated_sensor_sigma_mm, 0.0071, 0.001) << "stated " << stated;  // in-plane 0.01 → ~0.7 along the normal
+    EXPECT_NEAR(report.estimated_sensor_sigma_mm, 0.0071, 0.001)
+        << "stated " << stated;  // in-plane 0.01 → ~0.7 along the normal
     sigmas.push_back(report.translation_sigma_mm);
   }
   const auto [smallest, largest] = std::minmax_element(sigmas.begin(), sigmas.end());

@@ -11,9 +11,9 @@ namespace scancell::calib {
 namespace {
 
 struct PassNoise {
-  double sensor_mm = 0.0;         // per point, in the laser plane
-  double pose_mm = 0.0;           // per profile, per axis: the robot's pose error, shared by its points
-  double frame_jitter_s = 0.0;    // per profile: the frame's stamp error, a shift along the pass
+  double sensor_mm = 0.0;       // per point, in the laser plane
+  double pose_mm = 0.0;         // per profile, per axis: the robot's pose error, shared by its points
+  double frame_jitter_s = 0.0;  // per profile: the frame's stamp error, a shift along the pass
 };
 
 constexpr double kRadiusMm = 15.38;
@@ -61,7 +61,8 @@ TEST(TimeOffsetCalibration, UncertaintyMatchesTheSpreadOverSeeds) {
   const struct {
     const char* name;
     PassNoise noise;
-  } regimes[] = {{"pose and jitter", {0.0, 0.02, 0.0002}}, {"sensor only", {0.01, 0.0, 0.0}}, {"all", {0.01, 0.02, 0.0002}}};
+  } regimes[] = {
+      {"pose and jitter", {0.0, 0.02, 0.0002}}, {"sensor only", {0.01, 0.0, 0.0}}, {"all", {0.01, 0.02, 0.0002}}};
   for (const auto& regime : regimes) {
     double sum = 0.0, error_sum = 0.0, sigma_sum = 0.0;
     for (int trial = 0; trial < kTrials; ++trial) {
@@ -79,8 +80,9 @@ TEST(TimeOffsetCalibration, UncertaintyMatchesTheSpreadOverSeeds) {
       sigma_sum += estimate.sigma_s * estimate.sigma_s;
     }
     const double ratio = std::sqrt(sum / kTrials);
-    std::printf("time offset, %-16s %d trials of 2 pairs: RMS error %.2f us, RMS 1 sigma %.2f us, RMS error / 1 sigma %.2f\n",
-                regime.name, kTrials, 1e6 * std::sqrt(error_sum / kTrials), 1e6 * std::sqrt(sigma_sum / kTrials), ratio);
+    std::printf(
+        "time offset, %-16s %d trials of 2 pairs: RMS error %.2f us, RMS 1 sigma %.2f us, RMS error / 1 sigma %.2f\n",
+        regime.name, kTrials, 1e6 * std::sqrt(error_sum / kTrials), 1e6 * std::sqrt(sigma_sum / kTrials), ratio);
     EXPECT_GT(ratio, 0.8) << regime.name;
     EXPECT_LT(ratio, 1.25) << regime.name;
   }

@@ -75,8 +75,8 @@ TEST(TurntableCalibration, AlignedFrameKeepsTheAxisAndTakesTheNominalOriginAndX)
   // nominal frame is 6 mm off, its x turned 30° about z.
   const Vector3 axis = Vector3(0.004, -0.003, 1.0).normalized();
   const Isometry3 fitted = base_from_table_from_axis(Vector3(1400.3, 799.7, 480.0), axis);
-  const Isometry3 nominal =
-      geometry::make_isometry(geometry::rotation_about_z(radians_from_degrees(30.0)).linear(), Vector3(1404.0, 796.0, 400.0));
+  const Isometry3 nominal = geometry::make_isometry(geometry::rotation_about_z(radians_from_degrees(30.0)).linear(),
+                                                    Vector3(1404.0, 796.0, 400.0));
   const Isometry3 aligned = align_table_frame_to_nominal(fitted, nominal);
   EXPECT_LT((aligned.linear().col(2) - axis).norm(), 1e-12);
   // Still on the fitted axis, at the nominal origin's height along it.
@@ -146,10 +146,11 @@ TEST(TurntableCalibration, MonteCarloJointBeatsTwoCircleAtThreeAngles) {
     merge_joint += std::pow(merge_error_mm(joint, scene), 2);
   }
   const double rms_two = std::sqrt(sum_two / kTrials), rms_joint = std::sqrt(sum_joint / kTrials);
-  std::printf("turntable, 3 angles, %d trials: axis RMS two-circle %.3g mrad, joint %.3g mrad (ratio %.2f); "
-              "merge RMS %.4f vs %.4f mm\n",
-              kTrials, 1e3 * rms_two, 1e3 * rms_joint, rms_joint / rms_two, std::sqrt(merge_two / kTrials),
-              std::sqrt(merge_joint / kTrials));
+  std::printf(
+      "turntable, 3 angles, %d trials: axis RMS two-circle %.3g mrad, joint %.3g mrad (ratio %.2f); "
+      "merge RMS %.4f vs %.4f mm\n",
+      kTrials, 1e3 * rms_two, 1e3 * rms_joint, rms_joint / rms_two, std::sqrt(merge_two / kTrials),
+      std::sqrt(merge_joint / kTrials));
   EXPECT_LE(rms_joint, 0.6 * rms_two);
   EXPECT_LT(std::sqrt(merge_joint / kTrials), std::sqrt(merge_two / kTrials));
 }
@@ -162,19 +163,20 @@ double axis_position_error_mm(const TurntableCalibrationReport& report, const Sy
 }
 
 // The reported 1σ against the truth (issue 16): over seeded trials, RMS of error ÷ 1σ within 0.8–1.25 for
-// the axis direction and the axis position, at 3 angles (60 trials) and at 12 (40), with robot noise shared by each pose's
-// points (which a per-point covariance would not see).
+// the axis direction and the axis position, at 3 angles (60 trials) and at 12 (40), with robot noise shared by each
+// pose's points (which a per-point covariance would not see).
 TEST(TurntableCalibration, UncertaintyMatchesTheSpreadOverSeeds) {
-  for (const auto& angles : {std::vector<double>{0.0, 120.0, 240.0},
-                             std::vector<double>{0.0, 30.0, 60.0, 90.0, 120.0, 150.0, 180.0, 210.0, 240.0, 270.0, 300.0, 330.0}}) {
+  for (const auto& angles :
+       {std::vector<double>{0.0, 120.0, 240.0},
+        std::vector<double>{0.0, 30.0, 60.0, 90.0, 120.0, 150.0, 180.0, 210.0, 240.0, 270.0, 300.0, 330.0}}) {
     const auto scene = paper_table(angles, false);
     const SphereScanNoise noise{0.01, 0.02, 0.0};
     const int kTrials = angles.size() > 3 ? 40 : 60;  // the 12-angle case costs 4x a trial
     double direction = 0.0, position = 0.0, position_error = 0.0, position_sigma = 0.0;
     for (int trial = 0; trial < kTrials; ++trial) {
       std::mt19937_64 rng(900 + trial);
-      const auto observations =
-          simulate_turntable_scan(SyntheticScannerModel::paper_like(), paper_flange_from_scanner(), scene, 9, noise, rng);
+      const auto observations = simulate_turntable_scan(SyntheticScannerModel::paper_like(),
+                                                        paper_flange_from_scanner(), scene, 9, noise, rng);
       const auto report = calibrate_turntable_joint(observations, options_for(scene));
       ASSERT_TRUE(report.uncertainty_estimated) << report.uncertainty_note;
       direction += std::pow(axis_error_rad(report, scene) / report.axis_direction_sigma_rad, 2);
@@ -183,10 +185,11 @@ TEST(TurntableCalibration, UncertaintyMatchesTheSpreadOverSeeds) {
       position_sigma += std::pow(report.axis_position_sigma_mm, 2);
     }
     const double direction_ratio = std::sqrt(direction / kTrials), position_ratio = std::sqrt(position / kTrials);
-    std::printf("turntable, %zu angles, %d trials: RMS error / 1 sigma: axis direction %.2f, axis position %.2f "
-                "(RMS position error %.4f mm, RMS 1 sigma %.4f mm)\n",
-                angles.size(), kTrials, direction_ratio, position_ratio, std::sqrt(position_error / kTrials),
-                std::sqrt(position_sigma / kTrials));
+    std::printf(
+        "turntable, %zu angles, %d trials: RMS error / 1 sigma: axis direction %.2f, axis position %.2f "
+        "(RMS position error %.4f mm, RMS 1 sigma %.4f mm)\n",
+        angles.size(), kTrials, direction_ratio, position_ratio, std::sqrt(position_error / kTrials),
+        std::sqrt(position_sigma / kTrials));
     EXPECT_GT(direction_ratio, 0.8);
     EXPECT_LT(direction_ratio, 1.25);
     EXPECT_GT(position_ratio, 0.8);
@@ -197,8 +200,12 @@ TEST(TurntableCalibration, UncertaintyMatchesTheSpreadOverSeeds) {
 TEST(TurntableCalibration, RaisedSingleSphereAndAngleOffsets) {
   // One sphere raised between two passes; the table misses its steps by up to ±0.08°.
   auto scene = paper_table({0.0, 60.0, 120.0, 180.0, 240.0, 300.0}, true);
-  scene.angle_errors_rad = {0.0, radians_from_degrees(0.05), radians_from_degrees(-0.08), radians_from_degrees(0.03),
-                            radians_from_degrees(0.06), radians_from_degrees(-0.04)};
+  scene.angle_errors_rad = {0.0,
+                            radians_from_degrees(0.05),
+                            radians_from_degrees(-0.08),
+                            radians_from_degrees(0.03),
+                            radians_from_degrees(0.06),
+                            radians_from_degrees(-0.04)};
   std::mt19937_64 rng(6);
   SphereScanNoise noise{0.01, 0.02, 0.0};
   const auto observations =
@@ -210,7 +217,8 @@ TEST(TurntableCalibration, RaisedSingleSphereAndAngleOffsets) {
   const auto with_offsets = calibrate_turntable_joint(observations, options);
   ASSERT_EQ(with_offsets.angle_offsets_deg.size(), 6u);
   for (std::size_t k = 0; k < 6; ++k) {
-    EXPECT_NEAR(with_offsets.angle_offsets_deg[k], geometry::degrees_from_radians(scene.angle_errors_rad[k]), 0.01) << k;
+    EXPECT_NEAR(with_offsets.angle_offsets_deg[k], geometry::degrees_from_radians(scene.angle_errors_rad[k]), 0.01)
+        << k;
   }
   EXPECT_LT(with_offsets.rms_residual_mm, without_offsets.rms_residual_mm);
   EXPECT_LT(axis_error_rad(with_offsets, scene), 1e-3);

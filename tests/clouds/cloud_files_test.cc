@@ -18,7 +18,8 @@ std::vector<Vector3> seeded_points(std::size_t count) {
   std::mt19937 random(88);
   std::uniform_real_distribution<double> coordinate(-800.0, 800.0);
   std::vector<Vector3> points;
-  for (std::size_t i = 0; i < count; ++i) points.emplace_back(coordinate(random), coordinate(random), coordinate(random));
+  for (std::size_t i = 0; i < count; ++i)
+    points.emplace_back(coordinate(random), coordinate(random), coordinate(random));
   return points;
 }
 

@@ -44,8 +44,7 @@ TEST(DaemonConfig, WrongTypesAndRangesNameTheKey) {
   EXPECT_NE(message({{"api", {{"port", -1}}}}).find("api.port:"), std::string::npos);
   EXPECT_NE(message({{"api", 5}}).find("api:"), std::string::npos);
   EXPECT_NE(message({{"log_level", "loud"}}).find("log_level:"), std::string::npos);
-  EXPECT_NE(message({{"devices", {{"robot", {{"driver", "kuka"}}}}}}).find("devices.robot.driver:"),
-            std::string::npos);
+  EXPECT_NE(message({{"devices", {{"robot", {{"driver", "kuka"}}}}}}).find("devices.robot.driver:"), std::string::npos);
   EXPECT_NE(message(Json::array()).find("JSON object"), std::string::npos);
 }
 

@@ -25,8 +25,11 @@ class ScancelldTest : public ::testing::Test {
   virtual Json api_overrides() const { return Json::object(); }
 
   void SetUp() override {
-    Json config = {{"api", {{"host", "127.0.0.1"}, {"port", 0}, {"max_line_bytes", kMaxLineBytes},
-                            {"token_file", (directory / "token").string()}}},
+    Json config = {{"api",
+                    {{"host", "127.0.0.1"},
+                     {"port", 0},
+                     {"max_line_bytes", kMaxLineBytes},
+                     {"token_file", (directory / "token").string()}}},
                    {"state_directory", (directory / "state").string()},
                    {"cell", {{"name", "test cell"}}}};
     config["api"].update(api_overrides());
@@ -114,7 +117,8 @@ TEST_F(ScancelldTest, ABatchIsLimitedInLength) {
   testing::LineClient client("127.0.0.1", port);
   client.read_json();
   std::string batch = "[";
-  for (int i = 0; i < 150; ++i) batch += std::string(i ? "," : "") + R"({"jsonrpc":"2.0","id":1,"method":"cloud.read","params":{"id":1}})";
+  for (int i = 0; i < 150; ++i)
+    batch += std::string(i ? "," : "") + R"({"jsonrpc":"2.0","id":1,"method":"cloud.read","params":{"id":1}})";
   client.send_line(batch + "]");
   const auto refusal = client.read_json(10s);
   ASSERT_TRUE(refusal);
@@ -194,7 +198,8 @@ TEST(ScancelldConfig, BadConfigFileStopsWithAClearMessage) {
   std::ifstream file(directory / "log");
   std::stringstream text;
   text << file.rdbuf();
-  EXPECT_NE(text.str().find("api.port: is \"seven\"; it must be an integer in 0 … 65535"), std::string::npos) << text.str();
+  EXPECT_NE(text.str().find("api.port: is \"seven\"; it must be an integer in 0 … 65535"), std::string::npos)
+      << text.str();
 }
 
 }  // namespace

@@ -181,7 +181,10 @@ TEST(AbbRobot, ControllerGoneGivesLinkLostThenComesBack) {
   EXPECT_EQ(kind, DeviceErrorKind::link_lost);
   EXPECT_LT(HostClock::now() - start, 1s);
   EXPECT_NE(robot.state(), DeviceState::ready);
-  EXPECT_EQ(kind_of([&] { robot.move_joints({0, 0, 0, 0, 0, 0}, 10.0, deadline_in(200ms)); }), DeviceErrorKind::link_lost);
+  EXPECT_EQ(kind_of([&] {
+              robot.move_joints({0, 0, 0, 0, 0, 0}, 10.0, deadline_in(200ms));
+            }),
+            DeviceErrorKind::link_lost);
   controller.set_offline(false);
   const auto back = HostClock::now() + 3s;
   while (robot.state() != DeviceState::ready && HostClock::now() < back) std::this_thread::sleep_for(10ms);
@@ -222,7 +225,8 @@ TEST(AbbRobot, DisconnectStopsARunningMove) {
 TEST(AbbRobotOptions, FromJsonChecksKeys) {
   EXPECT_THROW(AbbRobotOptions::from_json(nlohmann::json({{"command_port", 5000}})), std::invalid_argument);  // no host
   EXPECT_THROW(AbbRobotOptions::from_json(nlohmann::json({{"host", "10.0.0.5"}, {"hots", 1}})), std::invalid_argument);
-  EXPECT_THROW(AbbRobotOptions::from_json(nlohmann::json({{"host", "10.0.0.5"}, {"stream_port", 70000}})), std::invalid_argument);
+  EXPECT_THROW(AbbRobotOptions::from_json(nlohmann::json({{"host", "10.0.0.5"}, {"stream_port", 70000}})),
+               std::invalid_argument);
   const auto options = AbbRobotOptions::from_json(nlohmann::json({{"host", "10.0.0.5"}, {"max_speed_mm_s", 200}}));
   EXPECT_EQ(options.command_port, 5000);
   EXPECT_DOUBLE_EQ(options.max_speed_mm_s, 200.0);

@@ -7,8 +7,8 @@
 
 #include <cstdlib>
 #include <iostream>
-#include <thread>
 #include <memory>
+#include <thread>
 #include <vector>
 
 #include <gtest/gtest.h>
@@ -38,7 +38,6 @@ class AravisCameraSimulator : public ::testing::Test {
 };
 
 TEST_F(AravisCameraSimulator, StreamsWithMidExposureTimesTrueToTheWorldAndSwitchesOutputs) {
-
   AravisCameraOptions options;
   options.camera = "127.0.0.1";
   options.laser = {"UserOutputSelector", "UserOutput0", "UserOutputValue", true, false};
@@ -46,8 +45,13 @@ TEST_F(AravisCameraSimulator, StreamsWithMidExposureTimesTrueToTheWorldAndSwitch
   options.timestamp_mark = TimestampMark::exposure_start;
   AravisCamera camera("camera", options);
   camera.connect(deadline_in(5s));
-  const CameraSettings settings{.width = 320, .height = 256, .offset_x = 480, .offset_y = 384,
-                                .exposure_us = 3000.0, .gain = 2.0, .frame_rate_hz = 25.0};
+  const CameraSettings settings{.width = 320,
+                                .height = 256,
+                                .offset_x = 480,
+                                .offset_y = 384,
+                                .exposure_us = 3000.0,
+                                .gain = 2.0,
+                                .frame_rate_hz = 25.0};
   const CameraConfigureReport report = camera.configure(settings, deadline_in(5s));
   for (const auto& warning : report.warnings) ADD_FAILURE() << "unexpected warning: " << warning;
   EXPECT_NEAR(report.applied.gain, 2.0, 0.01);
@@ -61,7 +65,8 @@ TEST_F(AravisCameraSimulator, StreamsWithMidExposureTimesTrueToTheWorldAndSwitch
   while (errors_s.size() < 20) {
     // SCANCELL_TEST_TIME_SCALE (scripts/sanitize.sh sets it): a sanitizer build renders several times slower.
     const char* scale = std::getenv("SCANCELL_TEST_TIME_SCALE");
-    const auto wait = std::chrono::milliseconds(static_cast<long>(2000 * (scale ? std::max(1.0, std::atof(scale)) : 1.0)));
+    const auto wait =
+        std::chrono::milliseconds(static_cast<long>(2000 * (scale ? std::max(1.0, std::atof(scale)) : 1.0)));
     auto frame = camera.wait_frame(deadline_in(wait));
     ASSERT_TRUE(frame) << "no frame within " << wait.count() << " ms";
     EXPECT_EQ(frame->pixels.size(), 320u * 256u);

@@ -133,7 +133,8 @@ TEST_F(FakeCameraTest, StreamsFramesWithCountersAndMidExposureHostTimes) {
   EXPECT_LE(host_span_s, camera_span_s + 1e-4);
   EXPECT_GT(host_span_s, camera_span_s - 0.1);
   // 50 Hz on the camera's clock over the run.
-  EXPECT_NEAR(camera_span_s / static_cast<double>(frames.back().camera_frame_id - frames.front().camera_frame_id), 0.020, 0.004);
+  EXPECT_NEAR(camera_span_s / static_cast<double>(frames.back().camera_frame_id - frames.front().camera_frame_id),
+              0.020, 0.004);
   EXPECT_EQ(frames[0].width, 640);
   EXPECT_EQ(frames[0].height, 480);
   EXPECT_EQ(frames[0].pixels.size(), 640u * 480u);
@@ -247,13 +248,20 @@ TEST(AravisCameraOptions, FromJsonChecksKeys) {
   EXPECT_THROW(AravisCameraOptions::from_json(nlohmann::json{{"camera", "x"}, {"buffers", 3}}), std::invalid_argument);
   const auto options = AravisCameraOptions::from_json(nlohmann::json{
       {"camera", "192.168.1.20"},
-      {"laser_output", {{"selector_feature", "LineSelector"}, {"selector_value", "Line1"}, {"feature", "LineSource"}, {"on", "UserOutput1"}, {"off", "Off"}}},
+      {"laser_output",
+       {{"selector_feature", "LineSelector"},
+        {"selector_value", "Line1"},
+        {"feature", "LineSource"},
+        {"on", "UserOutput1"},
+        {"off", "Off"}}},
       {"settings", {{"width", 1280}, {"height", 1024}, {"exposure_us", 500}, {"trigger_mode", "software"}}}});
   EXPECT_EQ(options.laser.selector_feature, "LineSelector");
   EXPECT_EQ(options.laser.on_value, "UserOutput1");
   ASSERT_TRUE(options.settings);
   EXPECT_EQ(options.settings->trigger_mode, TriggerMode::software);
-  EXPECT_THROW(AravisCameraOptions::from_json(nlohmann::json{{"camera", "x"}, {"settings", {{"pixel_format", "RGB8"}}}}), std::invalid_argument);
+  EXPECT_THROW(
+      AravisCameraOptions::from_json(nlohmann::json{{"camera", "x"}, {"settings", {{"pixel_format", "RGB8"}}}}),
+      std::invalid_argument);
 }
 
 }  // namespace

@@ -80,7 +80,8 @@ TEST(CameraFramePath, MidExposureIsTheMappedStampPlusHalfTheExposureOnTheCameras
   for (int i = 0; i < 20; ++i) {
     const double start_camera_s = 1000.0 + 0.04 * i;
     const double delay_s = i == 5 ? 0.0004 : 0.0003;
-    path.deliver(Received(static_cast<std::uint64_t>(i + 1), start_camera_s, start_camera_s - 1000.0 + 0.002 + delay_s).frame);
+    path.deliver(
+        Received(static_cast<std::uint64_t>(i + 1), start_camera_s, start_camera_s - 1000.0 + 0.002 + delay_s).frame);
   }
   for (int i = 0; i < 20; ++i) {
     const Frame frame = *path.wait(deadline_in(0ms));

@@ -138,7 +138,8 @@ TEST(ModbusAxisPymodbusTcp, PulsesPerRevolutionMismatchRefusesEveryMove) {
   axis.connect(deadline_in(2s));
   EXPECT_EQ(axis.state(), DeviceState::fault);
   EXPECT_NE(axis.state_detail().find("20000 pulses per revolution"), std::string::npos) << axis.state_detail();
-  EXPECT_EQ(device_error_of([&] { axis.start_move(10.0, 90.0, deadline_in(1s)); }).kind(), DeviceErrorKind::configuration);
+  EXPECT_EQ(device_error_of([&] { axis.start_move(10.0, 90.0, deadline_in(1s)); }).kind(),
+            DeviceErrorKind::configuration);
 }
 
 TEST(ModbusAxisPymodbusTcp, AlarmDuringMoveStopsWithItsMeaningAndNeedsHomingAfterClear) {
@@ -302,12 +303,14 @@ TEST(AxisProfile, BuiltInProfilesRoundTripThroughJson) {
     const AxisProfile back = profile_from_json(profile_to_json(profile));
     EXPECT_EQ(profile_to_json(back), profile_to_json(profile)) << profile.name;
   }
-  const AxisProfile custom = profile_from_json(nlohmann::json{{"name", "mine"}, {"unit_id", 3}, {"word_order", "low_first"}});
+  const AxisProfile custom =
+      profile_from_json(nlohmann::json{{"name", "mine"}, {"unit_id", 3}, {"word_order", "low_first"}});
   EXPECT_EQ(custom.unit_id, 3);
   EXPECT_EQ(custom.word_order, WordOrder::low_first);
   EXPECT_EQ(custom.target.address, 0x6201);  // the rest from the default
   EXPECT_THROW(profile_from_json(nlohmann::json{{"done_bit", -1}}), std::invalid_argument);
-  EXPECT_THROW(profile_from_json(nlohmann::json{{"target", {{"address", 0x6201}, {"words", 1}}}}), std::invalid_argument);
+  EXPECT_THROW(profile_from_json(nlohmann::json{{"target", {{"address", 0x6201}, {"words", 1}}}}),
+               std::invalid_argument);
   EXPECT_THROW(builtin_profile("acme"), std::invalid_argument);
 }
 
@@ -337,7 +340,8 @@ TEST(ModbusAxisOptions, ConversionsFollowGearDirectionAndZero) {
   EXPECT_NEAR(axis.trapezoid_time_s(10000, 60.0), 1.012, 1e-9);
   EXPECT_THROW(ModbusAxisOptions::from_json(nlohmann::json{{"transport", "rtu"}}), std::invalid_argument);
   EXPECT_THROW(ModbusAxisOptions::from_json(nlohmann::json{{"host", "h"}, {"gear", 3}}), std::invalid_argument);
-  const auto parsed = ModbusAxisOptions::from_json(nlohmann::json{{"host", "h"}, {"profile", "oriental_az"}, {"kind", "linear"}});
+  const auto parsed =
+      ModbusAxisOptions::from_json(nlohmann::json{{"host", "h"}, {"profile", "oriental_az"}, {"kind", "linear"}});
   EXPECT_EQ(parsed.profile.name, "oriental_az");
   EXPECT_EQ(parsed.kind, AxisKind::linear);
 }

@@ -150,7 +150,9 @@ void ScriptedAbbController::finish_move(std::int32_t end_status) {
   if (!moving_) return;
   moving_ = false;
   last_move_status_ = end_status == status::ok ? 0 : end_status;
-  if (command_fd_ >= 0) send(command_fd_, static_cast<std::uint16_t>(MessageType::motion_done), move_sequence_, end_status, time_and_pose(false));
+  if (command_fd_ >= 0)
+    send(command_fd_, static_cast<std::uint16_t>(MessageType::motion_done), move_sequence_, end_status,
+         time_and_pose(false));
 }
 
 void ScriptedAbbController::handle(int fd, bool command, std::uint16_t type, std::uint32_t sequence,
@@ -163,7 +165,8 @@ void ScriptedAbbController::handle(int fd, bool command, std::uint16_t type, std
       return;
     case MessageType::info: {
       const std::string text = "robot_type=scripted;serial=0;robotware=none;module=test";
-      send(fd, type, sequence, moving_ ? status::busy : 0, moving_ ? std::vector<std::uint8_t>{} : std::vector<std::uint8_t>(text.begin(), text.end()));
+      send(fd, type, sequence, moving_ ? status::busy : 0,
+           moving_ ? std::vector<std::uint8_t>{} : std::vector<std::uint8_t>(text.begin(), text.end()));
       return;
     }
     case MessageType::status: {
@@ -183,7 +186,8 @@ void ScriptedAbbController::handle(int fd, bool command, std::uint16_t type, std
       return;
     case MessageType::move_l:
     case MessageType::move_j: {
-      const std::size_t expected = static_cast<MessageType>(type) == MessageType::move_l ? kMoveLRequestBytes : kMoveJRequestBytes;
+      const std::size_t expected =
+          static_cast<MessageType>(type) == MessageType::move_l ? kMoveLRequestBytes : kMoveJRequestBytes;
       if (payload.size() != expected) return send(fd, type, sequence, status::bad_message, {});
       if (moving_) return send(fd, type, sequence, status::busy, {});
       if (refuse_moves_unreachable) return send(fd, type, sequence, status::unreachable, {});
@@ -200,7 +204,8 @@ void ScriptedAbbController::handle(int fd, bool command, std::uint16_t type, std
       const int duration_ms = move_duration_ms;
       move_threads_.emplace_back([this, generation, duration_ms] {
         std::unique_lock move_lock(mutex_);
-        changed_.wait_for(move_lock, std::chrono::milliseconds(duration_ms), [&] { return !running_ || move_generation_ != generation || !moving_; });
+        changed_.wait_for(move_lock, std::chrono::milliseconds(duration_ms),
+                          [&] { return !running_ || move_generation_ != generation || !moving_; });
         if (move_generation_ == generation) finish_move(status::ok);
       });
       return;

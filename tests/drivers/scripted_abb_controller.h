@@ -40,8 +40,10 @@ class ScriptedAbbController {
 
  private:
   void serve(int listen_fd, bool command);
-  void handle(int fd, bool command, std::uint16_t type, std::uint32_t sequence, const std::vector<std::uint8_t>& payload);
-  void send(int fd, std::uint16_t type, std::uint32_t sequence, std::int32_t status, const std::vector<std::uint8_t>& payload);
+  void handle(int fd, bool command, std::uint16_t type, std::uint32_t sequence,
+              const std::vector<std::uint8_t>& payload);
+  void send(int fd, std::uint16_t type, std::uint32_t sequence, std::int32_t status,
+            const std::vector<std::uint8_t>& payload);
   void stream_loop();
   void finish_move(std::int32_t status);
   std::vector<std::uint8_t> time_and_pose(bool with_joints);

@@ -12,8 +12,8 @@ namespace {
 // The IRB 4400/60 table of abb-link.md (d, a, α, θ offset).
 std::array<DhLink, 6> irb4400_links() {
   const double deg = kPi / 180.0;
-  return {DhLink{680, 200, -90 * deg, 0},  DhLink{0, 890, 0, -90 * deg},  DhLink{0, 150, -90 * deg, 0},
-          DhLink{880, 0, 90 * deg, 0},     DhLink{0, 0, -90 * deg, 0},    DhLink{140, 0, 0, 180 * deg}};
+  return {DhLink{680, 200, -90 * deg, 0}, DhLink{0, 890, 0, -90 * deg}, DhLink{0, 150, -90 * deg, 0},
+          DhLink{880, 0, 90 * deg, 0},    DhLink{0, 0, -90 * deg, 0},   DhLink{140, 0, 0, 180 * deg}};
 }
 
 // The controller's J3 is measured against the horizontal: serial θ3 = J3 − J2 (abb-link.md).

@@ -9,7 +9,6 @@
 namespace scancell::geometry {
 namespace {
 
-
 TEST(Irb4400Kinematics, ForwardGivesTheValuesOfAbbLink) {
   const Irb4400Model model = Irb4400Model::nominal();
   const AbbPose zero = abb_pose_from_isometry(model.forward({0, 0, 0, 0, 0, 0}));

@@ -8,7 +8,8 @@ namespace scancell::geometry {
 namespace {
 
 TEST(RigidTransform, ComposesInAFromBOrder) {
-  const Isometry3 base_from_flange = make_isometry(Matrix3(Eigen::AngleAxisd(0.3, Vector3::UnitZ())), Vector3(100, 0, 50));
+  const Isometry3 base_from_flange =
+      make_isometry(Matrix3(Eigen::AngleAxisd(0.3, Vector3::UnitZ())), Vector3(100, 0, 50));
   const Isometry3 flange_from_scanner = make_isometry(Matrix3::Identity(), Vector3(0, 0, 200));
   const Isometry3 base_from_scanner = base_from_flange * flange_from_scanner;
   // The scanner origin lies 200 mm along the flange's z, which the rotation about z leaves alone.

@@ -78,12 +78,14 @@ TEST(JobPictures, TurntableReportResidualsAreTheJointFitsWithAndWithoutAngleOffs
     std::mt19937_64 rng(13);
     const auto model = calib::SyntheticScannerModel::paper_like();
     calib::SyntheticTurntableScene scene;
-    scene.base_from_table = calib::base_from_table_from_axis(Vector3(256.5, 1532.3, 694.3), Vector3(-0.0695, -0.1533, 0.9857).normalized());
+    scene.base_from_table =
+        calib::base_from_table_from_axis(Vector3(256.5, 1532.3, 694.3), Vector3(-0.0695, -0.1533, 0.9857).normalized());
     scene.sphere_centers_table_mm = {Vector3(80.0, 0.0, 20.0), Vector3(-35.0, 55.0, 121.2)};
-    for (const double angle : {0.0, 90.0, 180.0, 270.0}) scene.commanded_angles_rad.push_back(geometry::radians_from_degrees(angle));
+    for (const double angle : {0.0, 90.0, 180.0, 270.0})
+      scene.commanded_angles_rad.push_back(geometry::radians_from_degrees(angle));
     if (offsets) scene.angle_errors_rad = {0.0, 0.002, -0.0015, 0.001};
-    const auto observations = calib::simulate_turntable_scan(model, calib::paper_flange_from_scanner(), scene, 12,
-                                                             {0.01, 0.0, 0.0}, rng);
+    const auto observations =
+        calib::simulate_turntable_scan(model, calib::paper_flange_from_scanner(), scene, 12, {0.01, 0.0, 0.0}, rng);
     calib::TurntableCalibrationOptions options;
     options.sphere_radius_mm = scene.sphere_radius_mm;
     options.flange_from_scanner = calib::paper_flange_from_scanner();
@@ -122,7 +124,8 @@ TEST(JobPictures, PicturesAreWrittenToReportsAndAMissingFrameIsListedWithItsReas
   EXPECT_EQ(pictures[0]["width_px"], 1280);
   EXPECT_EQ(pictures[0]["crc32"].get<std::string>().size(), 8u);
   EXPECT_TRUE(is_png(directory.path() / "reports/job-21-report.png"));
-  EXPECT_EQ(std::filesystem::file_size(directory.path() / "reports/job-21-report.png"), pictures[0]["bytes"].get<std::size_t>());
+  EXPECT_EQ(std::filesystem::file_size(directory.path() / "reports/job-21-report.png"),
+            pictures[0]["bytes"].get<std::size_t>());
   EXPECT_EQ(pictures[1]["name"], "stripe");
   EXPECT_FALSE(pictures[1].contains("path"));
   EXPECT_EQ(pictures[1]["error"], "the job kept no camera frame");
@@ -141,7 +144,8 @@ drivers::Frame frame_with_stripe(std::uint64_t index, bool stripe) {
   if (stripe) {
     for (int v = 0; v < 120; ++v) {
       for (int u = 95; u <= 105; ++u) {
-        frame.pixels[v * 200 + u] = static_cast<std::uint8_t>(10 + 200 * std::exp(-0.5 * std::pow((u - 100.0) / 1.5, 2)));
+        frame.pixels[v * 200 + u] =
+            static_cast<std::uint8_t>(10 + 200 * std::exp(-0.5 * std::pow((u - 100.0) / 1.5, 2)));
       }
     }
   }

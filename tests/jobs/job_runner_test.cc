@@ -16,7 +16,8 @@ using namespace std::chrono_literals;
 // A job that counts `steps` steps of `step_ms`, optionally pausing for the operator halfway.
 class CountingJob : public JobKind {
  public:
-  explicit CountingJob(bool hardware = true, std::string name = "count") : hardware_(hardware), name_(std::move(name)) {}
+  explicit CountingJob(bool hardware = true, std::string name = "count")
+      : hardware_(hardware), name_(std::move(name)) {}
   std::string name() const override { return name_; }
   bool uses_hardware() const override { return hardware_; }
   void validate(const Json& request) const override {
@@ -30,7 +31,8 @@ class CountingJob : public JobKind {
     for (int i = 0; i < steps; ++i) {
       context.check_cancelled();
       if (request.value("fail_at", -1) == i) throw std::runtime_error("robot: link lost during move");
-      if (request.value("fail_when_stopped", false) && stops.load() > 0) throw std::runtime_error("robot: move stopped");
+      if (request.value("fail_when_stopped", false) && stops.load() > 0)
+        throw std::runtime_error("robot: move stopped");
       if (request.value("operator_at", -1) == i) context.wait_for_operator("raise the sphere to the upper mount");
       std::this_thread::sleep_for(std::chrono::milliseconds(request.value("step_ms", 5)));
       context.report_progress(double(i + 1) / steps, "step " + std::to_string(i + 1));
@@ -54,7 +56,8 @@ class JobRunnerTest : public ::testing::Test {
     runner.add_kind(std::make_unique<CountingJob>(false, "offline_count"));
     runner.start();
   }
-  std::string wait_for_state(std::int64_t id, const std::set<std::string>& states, std::chrono::milliseconds timeout = 10s) {
+  std::string wait_for_state(std::int64_t id, const std::set<std::string>& states,
+                             std::chrono::milliseconds timeout = 10s) {
     const auto deadline = std::chrono::steady_clock::now() + timeout;
     while (std::chrono::steady_clock::now() < deadline) {
       const std::string state = store.job(id)->state;

@@ -44,8 +44,8 @@ class JobValidationBounds : public ::testing::Test {
           << kind << ": the refusal does not name '" << where << "': " << error.what();
       EXPECT_NE(std::string(error.what()).find(also), std::string::npos) << kind << ": " << error.what();
     } catch (const std::exception& error) {
-      ADD_FAILURE() << kind << " refused " << request.dump().substr(0, 200) << " with something else than InvalidJob: "
-                    << error.what();
+      ADD_FAILURE() << kind << " refused " << request.dump().substr(0, 200)
+                    << " with something else than InvalidJob: " << error.what();
     }
     EXPECT_LT(std::chrono::duration<double>(Clock::now() - started).count(), kRefusalBudgetS)
         << kind << ": " << request.dump().substr(0, 200);
@@ -74,14 +74,14 @@ const Json kMouldBox = {{"min_table_mm", {-250.0, -300.0, 100.0}}, {"max_table_m
 
 TEST_F(JobValidationBounds, IntegersRefuseHugeFloatUnsignedAndFractionalValues) {
   // nlohmann keeps 1e308 and 2^64 as floats, 2^64 − 1 as unsigned: none is a pose count.
-  for (const char* text : {R"({"poses": 1e308})", R"({"poses": 18446744073709551616})",
-                           R"({"poses": 18446744073709551615})", R"({"poses": 9223372036854775807})",
-                           R"({"poses": 30.5})", R"({"poses": 29})", R"({"poses": 121})", R"({"poses": -30})",
-                           R"({"poses": "many"})", R"({"poses": null})"}) {
+  for (const char* text :
+       {R"({"poses": 1e308})", R"({"poses": 18446744073709551616})", R"({"poses": 18446744073709551615})",
+        R"({"poses": 9223372036854775807})", R"({"poses": 30.5})", R"({"poses": 29})", R"({"poses": 121})",
+        R"({"poses": -30})", R"({"poses": "many"})", R"({"poses": null})"}) {
     expect_refused("calibrate_tcp", Json::parse(text), "'poses'");
   }
-  for (const char* text : {R"({"profiles_per_pose": 0})", R"({"profiles_per_pose": 21})",
-                           R"({"profiles_per_pose": 1e308})"}) {
+  for (const char* text :
+       {R"({"profiles_per_pose": 0})", R"({"profiles_per_pose": 21})", R"({"profiles_per_pose": 1e308})"}) {
     expect_refused("calibrate_tcp", Json::parse(text), "'profiles_per_pose'");
   }
   for (const char* text : {R"({"pairs": 0})", R"({"pairs": 21})", R"({"pairs": 2.5})", R"({"pairs": 1e308})",
@@ -131,7 +131,8 @@ TEST_F(JobValidationBounds, ScanFieldsAndPlansAreBounded) {
   // Fewer passes, but metres long each (the planner samples each along its length).
   const Json wide_box = {{"min_table_mm", {-950.0, -950.0, 0.0}}, {"max_table_mm", {950.0, 950.0, 24.0}}};
   expect_refused("scan", {{"box", wide_box}, {"table_angles_deg", {0}}, {"run_in_mm", 200}}, "'box'", "m of passes");
-  expect_refused("scan", {{"box", {{"min_table_mm", {0, 0, 0}}, {"max_table_mm", {10, 10, 1e308}}}}}, "'box.max_table_mm[2]'");
+  expect_refused("scan", {{"box", {{"min_table_mm", {0, 0, 0}}, {"max_table_mm", {10, 10, 1e308}}}}},
+                 "'box.max_table_mm[2]'");
   expect_refused("scan", {{"box", {{"min_table_mm", {0, 0}}, {"max_table_mm", {10, 10, 10}}}}}, "'box.min_table_mm'");
   expect_refused("scan", {{"box", kMouldBox}, {"overlap", 0.95}}, "'overlap'");
   expect_refused("scan", {{"box", kMouldBox}, {"overlap", -0.1}}, "'overlap'");
@@ -143,9 +144,10 @@ TEST_F(JobValidationBounds, ScanFieldsAndPlansAreBounded) {
   expect_refused("scan", {{"box", kMouldBox}, {"mode", "stop_and_go"}, {"step_mm", 1e-300}}, "'step_mm'");
   expect_refused("scan", {{"box", kMouldBox}, {"label", std::string(201, 'x')}}, "'label'");
   // Stop-and-go at the finest step over the whole mould patch from six angles: too many stops.
-  expect_refused("scan", {{"box", kMouldBox}, {"table_angles_deg", list(6, 0.0, 60.0)}, {"mode", "stop_and_go"},
-                          {"step_mm", 0.05}},
-                 "'box'", "frames");
+  expect_refused(
+      "scan",
+      {{"box", kMouldBox}, {"table_angles_deg", list(6, 0.0, 60.0)}, {"mode", "stop_and_go"}, {"step_mm", 0.05}},
+      "'box'", "frames");
   // Explicit passes: their count, and each pass's own fields.
   const Json pose = {{"x", 1100.0}, {"y", -300.0}, {"z", 1000.0}, {"qw", 0.0}, {"qx", 0.0}, {"qy", 1.0}, {"qz", 0.0}};
   const Json pass = {{"table_angle_deg", 0.0}, {"start", pose}, {"end", pose}};
@@ -170,11 +172,16 @@ TEST_F(JobValidationBounds, TheLargestAcceptedRequestOfEachKindValidates) {
   expect_accepted("calibrate_time_offset", {{"pairs", 20}, {"speed_mm_s", 250}});
   expect_accepted("calibrate_time_offset", {{"pairs", 1}, {"speed_mm_s", 1}});
   expect_accepted("validate", {{"angles_deg", list(36, -350.0, 20.0)}, {"speed_mm_s", 250}});
-  expect_accepted("scan", {{"box", kMouldBox}, {"table_angles_deg", list(6, 0.0, 60.0)}, {"speed_mm_s", 250},
-                           {"profile_spacing_mm", 0.25}, {"overlap", 0.25}, {"run_in_mm", 200}});
+  expect_accepted("scan", {{"box", kMouldBox},
+                           {"table_angles_deg", list(6, 0.0, 60.0)},
+                           {"speed_mm_s", 250},
+                           {"profile_spacing_mm", 0.25},
+                           {"overlap", 0.25},
+                           {"run_in_mm", 200}});
   expect_accepted("scan", {{"box", kMouldBox}, {"table_angles_deg", {0}}, {"mode", "stop_and_go"}, {"step_mm", 0.2}});
   const Json wide_box = {{"min_table_mm", {-430.0, -430.0, 0.0}}, {"max_table_mm", {430.0, 430.0, 24.0}}};
-  expect_accepted("scan", {{"box", wide_box}, {"table_angles_deg", {0}}, {"run_in_mm", 200}, {"profile_spacing_mm", 2.0}});
+  expect_accepted("scan",
+                  {{"box", wide_box}, {"table_angles_deg", {0}}, {"run_in_mm", 200}, {"profile_spacing_mm", 2.0}});
   const Json pose = {{"x", 1100.0}, {"y", -300.0}, {"z", 1000.0}, {"qw", 0.0}, {"qx", 0.0}, {"qy", 1.0}, {"qz", 0.0}};
   Json end = pose;
   end["y"] = 300.0;
@@ -188,7 +195,8 @@ TEST_F(JobValidationBounds, TheLargestAcceptedRequestOfEachKindValidates) {
 
 // The job files shipped in config/examples (the example scripts submit them) stay inside the ranges.
 TEST_F(JobValidationBounds, TheShippedExampleJobsValidate) {
-  for (const auto& entry : std::filesystem::directory_iterator(std::filesystem::path(SCANCELL_SOURCE_DIR) / "config" / "examples")) {
+  for (const auto& entry :
+       std::filesystem::directory_iterator(std::filesystem::path(SCANCELL_SOURCE_DIR) / "config" / "examples")) {
     if (entry.path().extension() != ".json") continue;
     std::ifstream file(entry.path());
     Json request = Json::parse(file);

@@ -8,9 +8,8 @@ namespace scancell::jobs {
 namespace {
 
 TEST(SafetyLimits, RefusesTargetsOutsideTheBoxAndSpeedsAboveTheLimits) {
-  SafetyLimits limits = parse_safety_limits({{"workspace_min_mm", {0, -500, 200}},
-                                             {"workspace_max_mm", {1500, 500, 1800}},
-                                             {"max_linear_speed_mm_s", 100}});
+  SafetyLimits limits = parse_safety_limits(
+      {{"workspace_min_mm", {0, -500, 200}}, {"workspace_max_mm", {1500, 500, 1800}}, {"max_linear_speed_mm_s", 100}});
   EXPECT_NO_THROW(limits.check_linear_move({1000, 0, 1000}, {1200, 100, 900}, 50, "pass 1"));
   try {
     limits.check_linear_move({1000, 0, 1000}, {1600, 0, 1000}, 50, "pass 2");

@@ -16,8 +16,8 @@
 #include "calib/dataset_json.h"
 #include "calib/scanner_calibration_file.h"
 #include "jobs/calibration_jobs.h"
-#include "jobs/scan_jobs.h"
 #include "jobs/device_supervisor.h"
+#include "jobs/scan_jobs.h"
 #include "optics/laser_plane.h"
 #include "simulators/in_process_devices.h"
 #include "support/temp_directory.h"
@@ -48,9 +48,10 @@ CellSetup simulated_cell_setup() {
 class SimulatedCellJobs : public ::testing::Test {
  protected:
   SimulatedCellJobs()
-      : cell(simulators::InProcessCell::create(
-            simulators::SceneConfig::load(std::filesystem::path(SCANCELL_SOURCE_DIR) / "config" / "simulated-scene.json"),
-            kTimeScale)) {
+      : cell(
+            simulators::InProcessCell::create(simulators::SceneConfig::load(std::filesystem::path(SCANCELL_SOURCE_DIR) /
+                                                                            "config" / "simulated-scene.json"),
+                                              kTimeScale)) {
     devices.camera = cell->make_camera("camera");
     devices.robot = cell->make_robot("robot");
     devices.turntable = cell->make_turntable("turntable");
@@ -100,14 +101,15 @@ class SimulatedCellJobs : public ::testing::Test {
   // several times slower, so its deadlines stretch by this factor.
   static std::chrono::milliseconds scaled(std::chrono::milliseconds timeout) {
     const char* scale = std::getenv("SCANCELL_TEST_TIME_SCALE");
-    return scale ? std::chrono::milliseconds(static_cast<long>(timeout.count() * std::max(1.0, std::atof(scale)))) : timeout;
+    return scale ? std::chrono::milliseconds(static_cast<long>(timeout.count() * std::max(1.0, std::atof(scale))))
+                 : timeout;
   }
 
   store::JobRecord wait_finished(std::int64_t id, std::chrono::milliseconds timeout = 120s) {
     timeout = scaled(timeout);
     const std::set<std::string> finished = {"succeeded", "failed", "cancelled", "interrupted"};
-    EXPECT_TRUE(wait_for([&] { return finished.count(store.job(id)->state) > 0; }, timeout)) << "job " << id << " still "
-                                                                                               << store.job(id)->state;
+    EXPECT_TRUE(wait_for([&] { return finished.count(store.job(id)->state) > 0; }, timeout))
+        << "job " << id << " still " << store.job(id)->state;
     return *store.job(id);
   }
 
@@ -126,14 +128,16 @@ class SimulatedCellJobs : public ::testing::Test {
     const simulators::SceneConfig& scene = cell->world().scene();
     const geometry::Isometry3 flange_from_scanner =
         scene.flange_from_scanner * scene.camera.camera_from_scanner.inverse() * scanner.camera->camera_from_scanner();
-    const std::int64_t id = store.add_calibration("tcp", tcp_calibration_data(flange_from_scanner, {{"source", "ground truth"}}));
+    const std::int64_t id =
+        store.add_calibration("tcp", tcp_calibration_data(flange_from_scanner, {{"source", "ground truth"}}));
     store.activate_calibration(id);
   }
 
   // The turntable's calibration from the world's truth (the table frame at motor zero), for scans.
   void store_true_turntable_calibration() {
     const std::int64_t id = store.add_calibration(
-        "turntable", turntable_calibration_data(cell->world().scene().turntable.base_from_table, {{"source", "ground truth"}}));
+        "turntable",
+        turntable_calibration_data(cell->world().scene().turntable.base_from_table, {{"source", "ground truth"}}));
     store.activate_calibration(id);
   }
 
@@ -150,8 +154,11 @@ class SimulatedCellJobs : public ::testing::Test {
     geometry::Isometry3 end = start;
     end.translation().x() += 40.0;
     return {{"mode", "continuous"},
-            {"passes", {{{"table_angle_deg", table_angle_deg}, {"start", calib::pose_to_json(start)},
-                         {"end", calib::pose_to_json(end)}, {"speed_mm_s", speed_mm_s}}}}};
+            {"passes",
+             {{{"table_angle_deg", table_angle_deg},
+               {"start", calib::pose_to_json(start)},
+               {"end", calib::pose_to_json(end)},
+               {"speed_mm_s", speed_mm_s}}}}};
   }
 
   std::int64_t calibrate_scanner_and_activate() {
@@ -177,7 +184,8 @@ TEST_F(SimulatedCellJobs, CalibrateScannerFindsTheWorldsCameraAndLaserPlane) {
   ASSERT_EQ(job.state, "succeeded") << job.error;
   const simulators::SceneConfig& scene = cell->world().scene();
   // The paper's camera (fx ≈ 3293 px): within 0.1 % of the truth, at the noise floor, the plane flat.
-  EXPECT_LT(std::abs(job.result["fx_px"].get<double>() / scene.camera.intrinsics.fx_px - 1.0), 1e-3) << job.result.dump();
+  EXPECT_LT(std::abs(job.result["fx_px"].get<double>() / scene.camera.intrinsics.fx_px - 1.0), 1e-3)
+      << job.result.dump();
   EXPECT_LT(std::abs(job.result["fy_px"].get<double>() / scene.camera.intrinsics.fy_px - 1.0), 1e-3);
   EXPECT_LT(job.result["reprojection_rms_px"].get<double>(), 0.1);
   EXPECT_LT(job.result["d_n_mm"].get<double>(), 0.015);
@@ -198,7 +206,8 @@ TEST_F(SimulatedCellJobs, CalibrateScannerFindsTheWorldsCameraAndLaserPlane) {
       const auto truth = optics::triangulate(true_camera, scene.laser_plane, {u, v});
       const auto calibrated = optics::triangulate(*scanner.camera, scanner.laser_plane, {u, v});
       if (!truth || !calibrated || std::abs(truth->z() - true_centre->z()) > 0.5 * setup.depth_of_field_mm) continue;
-      worst_mm = std::max(worst_mm, std::abs((*truth - *true_centre).norm() - (*calibrated - *calibrated_centre).norm()));
+      worst_mm =
+          std::max(worst_mm, std::abs((*truth - *true_centre).norm() - (*calibrated - *calibrated_centre).norm()));
       ++compared;
     }
   }
@@ -208,7 +217,9 @@ TEST_F(SimulatedCellJobs, CalibrateScannerFindsTheWorldsCameraAndLaserPlane) {
   EXPECT_LT(worst_mm, 0.1);
   // The world's robot really went to the taught pose, and the stage really moved through the positions.
   EXPECT_LT((cell->world().robot().true_base_from_flange(now()).translation() -
-             setup.scanner_calibration_base_from_flange.translation()).norm(), 0.5);
+             setup.scanner_calibration_base_from_flange.translation())
+                .norm(),
+            0.5);
   EXPECT_NEAR(cell->world().stage_position_mm(now()), setup.stage_positions_mm.back(), 0.01);
 }
 
@@ -252,7 +263,9 @@ struct DropCase {
   const char* kind;  // link_down, or disappear for the camera
 };
 
-void PrintTo(const DropCase& drop, std::ostream* out) { *out << drop.device << " " << drop.kind << " during " << drop.job; }
+void PrintTo(const DropCase& drop, std::ostream* out) {
+  *out << drop.device << " " << drop.kind << " during " << drop.job;
+}
 
 class DeviceDropDuringAJob : public SimulatedCellJobs, public ::testing::WithParamInterface<DropCase> {};
 
@@ -283,7 +296,8 @@ TEST_P(DeviceDropDuringAJob, FailsNamingTheDeviceStopsTheRobotAndTheNextJobWorks
   EXPECT_EQ(failed.error.rfind(device + ": ", 0), 0u) << failed.error;
   EXPECT_NE(failed.error.find("link_lost"), std::string::npos) << failed.error;
   EXPECT_LT(fail_s, 5.0);
-  std::cout << drop.device << " drop during " << drop.job << ": failed after " << fail_s << " s: " << failed.error << "\n";
+  std::cout << drop.device << " drop during " << drop.job << ": failed after " << fail_s << " s: " << failed.error
+            << "\n";
   // Nothing the job started is left moving: the robot stopped (by the controller, or by the job's stop on
   // failure), the table and the stage whose links hold stopped by the driver.
   EXPECT_TRUE(wait_for([&] { return !robot_moving(); }, 1s));
@@ -295,7 +309,8 @@ TEST_P(DeviceDropDuringAJob, FailsNamingTheDeviceStopsTheRobotAndTheNextJobWorks
   }
   const std::string state_after = devices.status()[device]["state"];
   // The robot's driver (drivers/abb) reconnects in the background: it shows "connecting" meanwhile.
-  EXPECT_TRUE(state_after == "fault" || state_after == "disconnected" || (device == "robot" && state_after == "connecting"))
+  EXPECT_TRUE(state_after == "fault" || state_after == "disconnected" ||
+              (device == "robot" && state_after == "connecting"))
       << devices.status().dump();
 
   // The device comes back; the supervisor reconnects it; the next job works.

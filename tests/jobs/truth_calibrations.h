@@ -28,8 +28,8 @@ struct ValidationCell {
   CellDevices devices;
   SafetyLimits safety;
   CellSetup setup;
-  std::unique_ptr<JobKind> calibrate_scanner, calibrate_tcp, calibrate_turntable, calibrate_time_offset, validate,
-      scan, reprocess;
+  std::unique_ptr<JobKind> calibrate_scanner, calibrate_tcp, calibrate_turntable, calibrate_time_offset, validate, scan,
+      reprocess;
   // By its name ("scan", …).
   const JobKind& kind(const std::string& name) const;
 };

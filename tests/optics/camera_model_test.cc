@@ -104,7 +104,8 @@ TEST(DltCameraModel, DltMatrixDecomposesBackToTheModel) {
   const DltCameraModel camera = reference_dlt_camera();
   const DltMatrix dlt = camera.dlt_matrix();
   EXPECT_DOUBLE_EQ(dlt(2, 3), 1.0);  // L12 = 1
-  const DltCameraModel decomposed = DltCameraModel::from_dlt_matrix(3.7 * dlt, camera.distortion(), camera.image_size());
+  const DltCameraModel decomposed =
+      DltCameraModel::from_dlt_matrix(3.7 * dlt, camera.distortion(), camera.image_size());
   EXPECT_NEAR(decomposed.intrinsics().fx_px, 3293.8, 1e-8);
   EXPECT_NEAR(decomposed.intrinsics().fy_px, 3291.5, 1e-8);
   EXPECT_NEAR(decomposed.intrinsics().cx_px, 615.11, 1e-8);

@@ -17,7 +17,8 @@ namespace {
 TEST(ChessboardDetector, FindsTheInnerCornersToSubPixel) {
   const OpenCvCameraModel camera(reference_intrinsics(), {}, reference_camera_from_scanner(), reference_image_size());
   const Eigen::Matrix3d rotation(Eigen::AngleAxisd(geometry::radians_from_degrees(15.0), Eigen::Vector3d::UnitY()));
-  const Eigen::Isometry3d scanner_from_board = geometry::make_isometry(rotation, -(rotation * Eigen::Vector3d(16, 10, 0)));
+  const Eigen::Isometry3d scanner_from_board =
+      geometry::make_isometry(rotation, -(rotation * Eigen::Vector3d(16, 10, 0)));
   const Eigen::Isometry3d board_from_scanner = scanner_from_board.inverse();
   std::vector<std::uint8_t> image(1280 * 1024);
   std::mt19937 random(71);
@@ -31,11 +32,13 @@ TEST(ChessboardDetector, FindsTheInnerCornersToSubPixel) {
         const Eigen::Vector3d direction = board_from_scanner.linear() * ray.direction;
         const Eigen::Vector3d hit = origin - origin.z() / direction.z() * direction;
         // Squares from (-4, -4) to (36, 24): 10 x 7, a white margin around.
-        const int i = static_cast<int>(std::floor((hit.x() + 4.0) / 4.0)), j = static_cast<int>(std::floor((hit.y() + 4.0) / 4.0));
+        const int i = static_cast<int>(std::floor((hit.x() + 4.0) / 4.0)),
+                  j = static_cast<int>(std::floor((hit.y() + 4.0) / 4.0));
         const bool on_board = i >= 0 && i < 10 && j >= 0 && j < 7;
         white += (!on_board || (i + j) % 2 == 1) ? 1.0 : 0.0;
       }
-      image[v * 1280 + u] = static_cast<std::uint8_t>(std::clamp(std::round(30.0 + 180.0 * white / 16.0 + noise(random)), 0.0, 255.0));
+      image[v * 1280 + u] =
+          static_cast<std::uint8_t>(std::clamp(std::round(30.0 + 180.0 * white / 16.0 + noise(random)), 0.0, 255.0));
     }
   }
   const ImageView view{image.data(), 1280, 1024, 1280, PixelFormat::kMono8};
@@ -56,7 +59,8 @@ TEST(ChessboardDetector, FindsTheInnerCornersToSubPixel) {
   std::printf("chessboard corners: RMS %.3f px against truth\n", rms);
   EXPECT_LT(rms, 0.2);  // OpenCV's cornerSubPix at 2 DN noise on a 15° tilted board (~0.12 px here)
   std::vector<std::uint8_t> blank(1280 * 1024, 128);
-  EXPECT_FALSE(detect_chessboard(ImageView{blank.data(), 1280, 1024, 1280, PixelFormat::kMono8}, ChessboardOptions{}).has_value());
+  EXPECT_FALSE(detect_chessboard(ImageView{blank.data(), 1280, 1024, 1280, PixelFormat::kMono8}, ChessboardOptions{})
+                   .has_value());
 }
 
 }  // namespace

@@ -45,7 +45,8 @@ std::vector<std::uint8_t> transposed_stripe(const StripeSpec& spec, std::mt19937
   const auto image = render_stripe<std::uint8_t>(spec, random);
   std::vector<std::uint8_t> transposed(image.size());
   for (int y = 0; y < spec.height_px; ++y) {
-    for (int x = 0; x < spec.width_px; ++x) transposed[static_cast<size_t>(x) * spec.height_px + y] = image[y * spec.width_px + x];
+    for (int x = 0; x < spec.width_px; ++x)
+      transposed[static_cast<size_t>(x) * spec.height_px + y] = image[y * spec.width_px + x];
   }
   return transposed;
 }
@@ -132,8 +133,8 @@ TEST_P(StripeExtractorTest, SubPixelAccuracyOnSyntheticStripes) {
     ASSERT_GT(bin_count[bin], 200);
     worst_bias = std::max(worst_bias, std::abs(bin_sum[bin] / bin_count[bin]));
   }
-  std::printf("stripe accuracy: RMS %.4f px, worst phase bias %.4f px over %d rows, %d refined\n", rms, worst_bias, valid,
-              refined);
+  std::printf("stripe accuracy: RMS %.4f px, worst phase bias %.4f px over %d rows, %d refined\n", rms, worst_bias,
+              valid, refined);
   EXPECT_LT(worst_bias, 0.01);
   EXPECT_LT(rms, 0.025);
 }
@@ -175,7 +176,8 @@ TEST_P(StripeExtractorTest, DoublePeakRowsAreRejected) {
   second.noise_sigma = 0.0;
   auto image = render_stripe<std::uint8_t>(first, random);
   const auto reflection = render_stripe<std::uint8_t>(second, random);
-  for (size_t i = 0; i < image.size(); ++i) image[i] = static_cast<std::uint8_t>(std::min(255, image[i] + reflection[i]));
+  for (size_t i = 0; i < image.size(); ++i)
+    image[i] = static_cast<std::uint8_t>(std::min(255, image[i] + reflection[i]));
   StripeExtractor extractor(base_options());
   std::vector<StripePoint> points;
   extractor.extract(view_of(image, first), points);
@@ -232,7 +234,8 @@ TEST_P(StripeExtractorTest, DoublePeakIsFoundInEveryChunkPosition) {
       scale == 1.0 ? extract(std::uint8_t{}) : extract(std::uint16_t{});
       for (const auto& point : points) {
         EXPECT_EQ(point.rejection, StripeRejection::kDoublePeak)
-            << "stripe " << c.stripe_px << ", reflection " << c.reflection_px << ", width " << c.width_px << ", scale " << scale;
+            << "stripe " << c.stripe_px << ", reflection " << c.reflection_px << ", width " << c.width_px << ", scale "
+            << scale;
       }
     }
   }
@@ -310,8 +313,8 @@ TEST_P(StripeExtractorTest, Mono16With12BitDataIsDetected) {
       spec.tilt_deg = 10.0;
       spec.background = 6.0;
       spec.peak = peak;
-      spec.scale = 16.0;                // 8-bit DN -> 12 bits
-      spec.max_value = 4095.0 / 16.0;   // clipped at the 12-bit maximum
+      spec.scale = 16.0;               // 8-bit DN -> 12 bits
+      spec.max_value = 4095.0 / 16.0;  // clipped at the 12-bit maximum
       std::mt19937 random(41);
       auto image = render_stripe<std::uint16_t>(spec, random);
       if (high) {
@@ -395,8 +398,8 @@ TEST_P(StripeExtractorTest, BadInputIsRefused) {
 // The kernels differ only in the order of the fit's sums and, on AVX2, fused multiply-adds: the same points
 // to float rounding, which an ill-conditioned fit (a clipped stripe cut by the line's end) magnifies to a
 // few 1e-3 px. `tolerance_px` is for positions and widths.
-int count_differences(StripeExtractor& baseline, StripeExtractor& extractor, const ImageView& view, const std::string& what,
-                      float tolerance_px) {
+int count_differences(StripeExtractor& baseline, StripeExtractor& extractor, const ImageView& view,
+                      const std::string& what, float tolerance_px) {
   std::vector<StripePoint> expected, points;
   baseline.extract(view, expected);
   extractor.extract(view, points);
@@ -409,7 +412,8 @@ int count_differences(StripeExtractor& baseline, StripeExtractor& extractor, con
     const StripePoint &a = points[i], &b = expected[i];
     const bool same = a.valid == b.valid && a.rejection == b.rejection && a.saturated == b.saturated &&
                       std::abs(a.u_px - b.u_px) < tolerance_px && std::abs(a.v_px - b.v_px) < tolerance_px &&
-                      std::abs(a.width_px - b.width_px) < tolerance_px && std::abs(a.background - b.background) < 1e-3 &&
+                      std::abs(a.width_px - b.width_px) < tolerance_px &&
+                      std::abs(a.background - b.background) < 1e-3 &&
                       std::abs(a.peak_height - b.peak_height) < 10 * tolerance_px * std::max(1.0f, b.peak_height);
     if (!same && differences++ == 0) {
       ADD_FAILURE() << what << ", line " << i << ": valid " << a.valid << "/" << b.valid << ", rejection "
@@ -500,7 +504,8 @@ std::array<double, kLags> speckle_correlation(const StripeSpec& spec) {
     int count = 0;
     for (int y = 0; y < spec.height_px; ++y) {
       for (int x = 0; x + lag < spec.width_px; ++x, ++count) {
-        sum += field[static_cast<size_t>(y) * spec.width_px + x] * field[static_cast<size_t>(y) * spec.width_px + x + lag];
+        sum +=
+            field[static_cast<size_t>(y) * spec.width_px + x] * field[static_cast<size_t>(y) * spec.width_px + x + lag];
       }
     }
     correlation[lag] = sum / count;
@@ -547,7 +552,8 @@ double cramer_rao_rms(const StripeSpec& spec) {
       for (int i = 0; i < count; ++i) {
         covariance(i, i) = model.noise_sigma * model.noise_sigma + 1.0 / 12.0;
         for (int j = std::max(0, i - kLags + 1); j < std::min(count, i + kLags); ++j) {
-          covariance(i, j) += contrast_squared * stripe(i) * stripe(j) * correlation[static_cast<size_t>(std::abs(i - j))];
+          covariance(i, j) +=
+              contrast_squared * stripe(i) * stripe(j) * correlation[static_cast<size_t>(std::abs(i - j))];
         }
       }
       return covariance;
@@ -556,14 +562,16 @@ double cramer_rao_rms(const StripeSpec& spec) {
     std::array<Eigen::MatrixXd, kParameters> covariance_derivative;
     for (int k = 0; k < kParameters; ++k) {
       const StripeSpec plus = with(k, steps[k]), minus = with(k, -steps[k]);
-      for (int i = 0; i < count; ++i) jacobian(i, k) = (stripe_mean(plus, first + i, y) - stripe_mean(minus, first + i, y)) / (2 * steps[k]);
+      for (int i = 0; i < count; ++i)
+        jacobian(i, k) = (stripe_mean(plus, first + i, y) - stripe_mean(minus, first + i, y)) / (2 * steps[k]);
       covariance_derivative[static_cast<size_t>(k)] = (covariance_of(plus) - covariance_of(minus)) / (2 * steps[k]);
     }
     const Eigen::LDLT<Eigen::MatrixXd> covariance(covariance_of(spec));
     Eigen::MatrixXd fisher = jacobian.transpose() * covariance.solve(jacobian);
     if (contrast_squared > 0.0) {
       std::array<Eigen::MatrixXd, kParameters> whitened;  // Σ⁻¹ ∂ₖΣ
-      for (int k = 0; k < kParameters; ++k) whitened[static_cast<size_t>(k)] = covariance.solve(covariance_derivative[static_cast<size_t>(k)]);
+      for (int k = 0; k < kParameters; ++k)
+        whitened[static_cast<size_t>(k)] = covariance.solve(covariance_derivative[static_cast<size_t>(k)]);
       for (int i = 0; i < kParameters; ++i) {
         for (int j = 0; j < kParameters; ++j) {
           fisher(i, j) += 0.5 * (whitened[static_cast<size_t>(i)] * whitened[static_cast<size_t>(j)]).trace();
@@ -585,7 +593,8 @@ struct AccuracyFigures {
   double worst_near_step = 0.0;  // largest |error| within 2 rows of the spec's step
 };
 
-AccuracyFigures measure_with_gross(const StripeSpec& spec, std::mt19937& random, const StripeExtractorOptions& options) {
+AccuracyFigures measure_with_gross(const StripeSpec& spec, std::mt19937& random,
+                                   const StripeExtractorOptions& options) {
   const auto image = render_stripe<std::uint8_t>(spec, random);
   StripeExtractor extractor(options);
   std::vector<StripePoint> points;
@@ -619,10 +628,11 @@ AccuracyFigures measure_with_gross(const StripeSpec& spec, std::mt19937& random,
 }
 
 void print_figures(const char* name, const AccuracyFigures& figures, double bound) {
-  std::printf("%-28s RMS %.4f px, per-line bound %.4f px (%.2fx), mean %+.4f, %d of %d rows, %d > 1 px off, "
-              "%d refined, %d smoothed, %d off the stripe\n",
-              name, figures.stats.rms, bound, figures.stats.rms / bound, figures.stats.mean, figures.stats.valid,
-              figures.stats.lines, figures.gross, figures.refined, figures.smoothed, figures.off_stripe);
+  std::printf(
+      "%-28s RMS %.4f px, per-line bound %.4f px (%.2fx), mean %+.4f, %d of %d rows, %d > 1 px off, "
+      "%d refined, %d smoothed, %d off the stripe\n",
+      name, figures.stats.rms, bound, figures.stats.rms / bound, figures.stats.mean, figures.stats.valid,
+      figures.stats.lines, figures.gross, figures.refined, figures.smoothed, figures.off_stripe);
 }
 
 // Issue 16's cases, 1024 rows each (320 px wide, tilted 3° so the centre's sub-pixel phase runs through
@@ -735,7 +745,8 @@ TEST(StripeExtractorContinuity, KeepsStepsCurvesAndGaps) {
     StripeSpec straight = spec;  // the bound without the step (which it does not model)
     straight.step_px = 0.0;
     print_figures(c.name, figures, cramer_rao_rms(straight));
-    if (c.step_px != 0.0) std::printf("%-28s worst error within 2 rows of the step %.3f px\n", "", figures.worst_near_step);
+    if (c.step_px != 0.0)
+      std::printf("%-28s worst error within 2 rows of the step %.3f px\n", "", figures.worst_near_step);
     EXPECT_LE(figures.gross, c.max_gross) << c.name;
     EXPECT_EQ(figures.false_rows, 0) << c.name;
     EXPECT_LE(figures.stats.rms, c.max_rms) << c.name;
@@ -794,7 +805,8 @@ TEST(StripeExtractorBounds, PerLineBoundUnderSpeckle) {
       for (int i = 0; i < count; ++i) {
         covariance(i, i) = spec.noise_sigma * spec.noise_sigma + 1.0 / 12.0;
         for (int j = std::max(0, i - kLags + 1); j < std::min(count, i + kLags); ++j) {
-          covariance(i, j) += contrast_squared * stripe(i) * stripe(j) * correlation[static_cast<size_t>(std::abs(i - j))];
+          covariance(i, j) +=
+              contrast_squared * stripe(i) * stripe(j) * correlation[static_cast<size_t>(std::abs(i - j))];
         }
       }
       const Eigen::LLT<Eigen::MatrixXd> cholesky(covariance);
@@ -824,7 +836,8 @@ TEST(StripeExtractorBounds, PerLineBoundUnderSpeckle) {
     sum_squares += error * error;
   }
   const double oracle = std::sqrt(sum_squares / spec.height_px), bound = cramer_rao_rms(spec);
-  std::printf("speckle 25 %%, grain 1 px, σ 2 px: the per-line oracle's RMS %.4f px, the per-line bound %.4f px\n", oracle, bound);
+  std::printf("speckle 25 %%, grain 1 px, σ 2 px: the per-line oracle's RMS %.4f px, the per-line bound %.4f px\n",
+              oracle, bound);
   EXPECT_GT(oracle, 0.11);
   EXPECT_NEAR(oracle, bound, 0.15 * bound);
 }

@@ -23,7 +23,8 @@ struct HoleImageSpec {
   double face = 190.0, hole = 25.0, noise_sigma = 2.0;
 };
 
-inline std::vector<std::uint8_t> render_holes(const CameraModel& camera, const HoleImageSpec& spec, std::mt19937& random) {
+inline std::vector<std::uint8_t> render_holes(const CameraModel& camera, const HoleImageSpec& spec,
+                                              std::mt19937& random) {
   const int width = camera.image_size().width_px, height = camera.image_size().height_px;
   std::vector<double> coverage(static_cast<size_t>(width) * height, 0.0);
   const Eigen::Vector3d shift = spec.stage_position_mm * spec.stage_direction;
@@ -41,13 +42,18 @@ inline std::vector<std::uint8_t> render_holes(const CameraModel& camera, const H
           const Eigen::Vector2d observed(u, v);
           const Eigen::Vector2d ideal = camera.undistort_pixel(observed);
           Eigen::Matrix2d jacobian;
-          jacobian.col(0) = (camera.distort_pixel(ideal + Eigen::Vector2d(1e-3, 0)) - camera.distort_pixel(ideal - Eigen::Vector2d(1e-3, 0))) / 2e-3;
-          jacobian.col(1) = (camera.distort_pixel(ideal + Eigen::Vector2d(0, 1e-3)) - camera.distort_pixel(ideal - Eigen::Vector2d(0, 1e-3))) / 2e-3;
+          jacobian.col(0) = (camera.distort_pixel(ideal + Eigen::Vector2d(1e-3, 0)) -
+                             camera.distort_pixel(ideal - Eigen::Vector2d(1e-3, 0))) /
+                            2e-3;
+          jacobian.col(1) = (camera.distort_pixel(ideal + Eigen::Vector2d(0, 1e-3)) -
+                             camera.distort_pixel(ideal - Eigen::Vector2d(0, 1e-3))) /
+                            2e-3;
           const Eigen::Matrix2d inverse = jacobian.inverse();
           int inside = 0;
           for (int sv = 0; sv < 4; ++sv) {
             for (int su = 0; su < 4; ++su) {
-              const Ray3 ray = camera.ray_from_ideal_pixel(ideal + inverse * Eigen::Vector2d(-0.375 + 0.25 * su, -0.375 + 0.25 * sv));
+              const Ray3 ray = camera.ray_from_ideal_pixel(
+                  ideal + inverse * Eigen::Vector2d(-0.375 + 0.25 * su, -0.375 + 0.25 * sv));
               const double t = (shift.z() - ray.origin_mm.z()) / ray.direction.z();
               const Eigen::Vector3d on_block = ray.point_at(t) - centre;
               if (on_block.head<2>().norm() < spec.hole_radius_mm) ++inside;

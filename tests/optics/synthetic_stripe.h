@@ -16,15 +16,15 @@ namespace scancell::optics::testing {
 struct StripeSpec {
   int width_px = 256;
   int height_px = 128;
-  double centre_px = 128.0;     // stripe centre (column) at the middle row
-  double tilt_deg = 0.0;        // from vertical
-  double sigma_px = 2.0;        // perpendicular to the stripe
-  double peak = 200.0;          // Gaussian amplitude above the background, DN
-  double background = 0.0;      // DN at column 0 ...
+  double centre_px = 128.0;       // stripe centre (column) at the middle row
+  double tilt_deg = 0.0;          // from vertical
+  double sigma_px = 2.0;          // perpendicular to the stripe
+  double peak = 200.0;            // Gaussian amplitude above the background, DN
+  double background = 0.0;        // DN at column 0 ...
   double background_slope = 0.0;  // ... plus this per column
-  double noise_sigma = 2.0;     // DN
-  double max_value = 255.0;     // clip level
-  double scale = 1.0;           // multiply everything (256 for Mono16)
+  double noise_sigma = 2.0;       // DN
+  double max_value = 255.0;       // clip level
+  double scale = 1.0;             // multiply everything (256 for Mono16)
   // Speckle: the stripe's intensity times (1 + speckle_contrast * s), s a zero-mean, unit-variance
   // random field per pixel, with the grain (FWHM of the field's autocorrelation before the pixel's area
   // average) speckle_grain_px. 0: none.
@@ -58,7 +58,8 @@ struct StripeSpec {
 inline double stripe_profile(const StripeSpec& spec, int x, int y) {
   if (spec.in_gap(y)) return 0.0;
   // The local tilt; a straight stripe's from tilt_deg as it is (the very same images as before curves).
-  const double tilt = spec.curvature_px != 0.0 ? std::atan(spec.slope_at(y)) : spec.tilt_deg * 3.14159265358979323846 / 180.0;
+  const double tilt =
+      spec.curvature_px != 0.0 ? std::atan(spec.slope_at(y)) : spec.tilt_deg * 3.14159265358979323846 / 180.0;
   const double sigma_row = spec.sigma_px / std::cos(tilt);
   const double reach = 10.0 * sigma_row + 2.0;
   if (!(std::abs(x - spec.centre_at(y)) < reach)) return 0.0;
@@ -92,7 +93,8 @@ inline std::vector<double> speckle_field(const StripeSpec& spec, std::mt19937& r
   const int radius = std::max(1, static_cast<int>(std::ceil(3.0 * sigma_sub)));
   std::vector<double> kernel(2 * radius + 1);
   double kernel_sum = 0.0;
-  for (int i = -radius; i <= radius; ++i) kernel_sum += kernel[i + radius] = std::exp(-0.5 * i * i / (sigma_sub * sigma_sub));
+  for (int i = -radius; i <= radius; ++i)
+    kernel_sum += kernel[i + radius] = std::exp(-0.5 * i * i / (sigma_sub * sigma_sub));
   for (double& k : kernel) k /= kernel_sum;
   std::normal_distribution<float> white(0.0f, 1.0f);
   std::vector<float> field(static_cast<size_t>(w) * h), smoothed(field.size());
@@ -100,14 +102,16 @@ inline std::vector<double> speckle_field(const StripeSpec& spec, std::mt19937& r
   for (int y = 0; y < h; ++y) {  // along rows, wrapping at the edges
     for (int x = 0; x < w; ++x) {
       double sum = 0.0;
-      for (int i = -radius; i <= radius; ++i) sum += kernel[i + radius] * field[static_cast<size_t>(y) * w + (x + i + w) % w];
+      for (int i = -radius; i <= radius; ++i)
+        sum += kernel[i + radius] * field[static_cast<size_t>(y) * w + (x + i + w) % w];
       smoothed[static_cast<size_t>(y) * w + x] = static_cast<float>(sum);
     }
   }
   for (int y = 0; y < h; ++y) {  // down columns
     for (int x = 0; x < w; ++x) {
       double sum = 0.0;
-      for (int i = -radius; i <= radius; ++i) sum += kernel[i + radius] * smoothed[static_cast<size_t>((y + i + h) % h) * w + x];
+      for (int i = -radius; i <= radius; ++i)
+        sum += kernel[i + radius] * smoothed[static_cast<size_t>((y + i + h) % h) * w + x];
       field[static_cast<size_t>(y) * w + x] = static_cast<float>(sum);
     }
   }

@@ -33,7 +33,9 @@ CalibrationReportData example_report() {
     }
     data.per_pose.push_back({std::to_string(pose + 1), std::sqrt(sum / 100)});
   }
-  data.parameters = {{"tx", 12.3, 0.05, "mm"}, {"ty", -4.0, 0.02, "mm"}, {"rx", 0.5, 0.01, "deg"},
+  data.parameters = {{"tx", 12.3, 0.05, "mm"},
+                     {"ty", -4.0, 0.02, "mm"},
+                     {"rx", 0.5, 0.01, "deg"},
                      {"sphere r", 12.7, std::numeric_limits<double>::quiet_NaN(), "mm"}};
   return data;
 }

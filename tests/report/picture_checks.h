@@ -19,7 +19,8 @@ namespace scancell::report::picture_checks {
 inline cv::Mat decode(const Picture& picture) {
   if (const char* folder = std::getenv("SCANCELL_PICTURE_DIR")) {
     const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-    write_picture(std::filesystem::path(folder) / (std::string(info->test_suite_name()) + "." + info->name() + ".png"), picture);
+    write_picture(std::filesystem::path(folder) / (std::string(info->test_suite_name()) + "." + info->name() + ".png"),
+                  picture);
   }
   EXPECT_GE(picture.png.size(), 8u);
   static const unsigned char kSignature[8] = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n'};
@@ -54,12 +55,16 @@ inline int count_colour(const cv::Mat& image, const cv::Vec3b& bgr, int toleranc
   for (int y = 0; y < image.rows; ++y) {
     for (int x = 0; x < image.cols; ++x) {
       const cv::Vec3b c = image.at<cv::Vec3b>(y, x);
-      if (std::abs(c[0] - bgr[0]) <= tolerance && std::abs(c[1] - bgr[1]) <= tolerance && std::abs(c[2] - bgr[2]) <= tolerance) ++count;
+      if (std::abs(c[0] - bgr[0]) <= tolerance && std::abs(c[1] - bgr[1]) <= tolerance &&
+          std::abs(c[2] - bgr[2]) <= tolerance)
+        ++count;
     }
   }
   return count;
 }
 
-inline int count_not_white(const cv::Mat& image) { return image.rows * image.cols - count_colour(image, {255, 255, 255}, 0); }
+inline int count_not_white(const cv::Mat& image) {
+  return image.rows * image.cols - count_colour(image, {255, 255, 255}, 0);
+}
 
 }  // namespace scancell::report::picture_checks

@@ -37,7 +37,8 @@ SyntheticFrame stripe_frame() {
     for (int u = 0; u < frame.width; ++u) {
       double value = 12.0 + 180.0 * std::exp(-0.5 * std::pow((u - centre) / 1.6, 2)) + noise(random);
       if (v >= 200 && v < 210) value += 180.0 * std::exp(-0.5 * std::pow((u - 250.0) / 1.6, 2));
-      frame.pixels[static_cast<std::size_t>(v) * frame.width + u] = static_cast<std::uint8_t>(std::clamp(value, 0.0, 255.0));
+      frame.pixels[static_cast<std::size_t>(v) * frame.width + u] =
+          static_cast<std::uint8_t>(std::clamp(value, 0.0, 255.0));
     }
   }
   return frame;
@@ -61,7 +62,8 @@ TEST(StripeOverlayPicture, DrawsTheDetectedStripeOnTheFrame) {
   for (const auto& point : data.stripe) {
     if (!point.valid) continue;
     ++valid;
-    const cv::Vec3b c = drawn.at<cv::Vec3b>(static_cast<int>(std::lround(point.v_px)), static_cast<int>(std::lround(point.u_px)));
+    const cv::Vec3b c =
+        drawn.at<cv::Vec3b>(static_cast<int>(std::lround(point.v_px)), static_cast<int>(std::lround(point.u_px)));
     green_on_stripe += c == cv::Vec3b(0, 255, 0);
     // Where the extractor found it is where the stripe was made.
     EXPECT_NEAR(point.u_px, 100.0 + 0.2 * point.v_px, 0.3);

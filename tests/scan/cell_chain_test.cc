@@ -47,7 +47,8 @@ CellCalibration calibrated_cell(std::mt19937_64& rng) {
 std::vector<RecordedProfile> stop_and_go_profiles(const std::vector<calib::TurntableObservation>& observations) {
   std::vector<RecordedProfile> profiles;
   for (const auto& observation : observations) {
-    profiles.push_back({0.0, observation.table_angle_rad, observation.base_from_flange, observation.points_scanner_mm, {}});
+    profiles.push_back(
+        {0.0, observation.table_angle_rad, observation.base_from_flange, observation.points_scanner_mm, {}});
   }
   return profiles;
 }
@@ -62,15 +63,17 @@ TEST(CellChain, OutputFramesAgree) {
   CellCalibration calibration;
   calibration.flange_from_scanner = calib::paper_flange_from_scanner();
   calibration.base_from_table = true_base_from_table();
-  const Isometry3 base_from_flange = geometry::make_isometry(geometry::rotation_from_euler_zyx(0.3, -0.2, 2.9),
-                                                             Vector3(900.0, 1200.0, 1300.0));
+  const Isometry3 base_from_flange =
+      geometry::make_isometry(geometry::rotation_from_euler_zyx(0.3, -0.2, 2.9), Vector3(900.0, 1200.0, 1300.0));
   const double angle = radians_from_degrees(75.0);
   const Isometry3 in_base = output_from_scanner(calibration, base_from_flange, angle, OutputFrame::kBaseAtZero);
   const Isometry3 in_table = output_from_scanner(calibration, base_from_flange, angle, OutputFrame::kTable);
   EXPECT_LT((in_base.matrix() - (calibration.base_from_table * in_table).matrix()).norm(), 1e-9);
   // At θ = 0 the chain is the plain hand-eye chain.
   EXPECT_LT((output_from_scanner(calibration, base_from_flange, 0.0, OutputFrame::kBaseAtZero).matrix() -
-             (base_from_flange * calibration.flange_from_scanner).matrix()).norm(), 1e-9);
+             (base_from_flange * calibration.flange_from_scanner).matrix())
+                .norm(),
+            1e-9);
   EXPECT_EQ(output_frame_from_string("table"), OutputFrame::kTable);
   EXPECT_THROW(output_frame_from_string("world"), std::invalid_argument);
 }
@@ -135,7 +138,8 @@ TEST(CellChain, MergedSphereFigureAndBallBar) {
   EXPECT_LT((figure.fit.center_mm - scene.base_from_table * first).norm(), 0.03);
 
   const auto cloud = reconstruct(stop_and_go_profiles(observations), {}, calibration).points_mm;
-  const auto bar = validate_ball_bar(cloud, scene.base_from_table * first, scene.base_from_table * second, kRadiusMm, 100.0);
+  const auto bar =
+      validate_ball_bar(cloud, scene.base_from_table * first, scene.base_from_table * second, kRadiusMm, 100.0);
   std::printf("ball bar 100 mm: length error %.4f mm\n", bar.length_error_mm);
   EXPECT_LT(std::abs(bar.length_error_mm), 0.03);
 }
@@ -148,7 +152,8 @@ TEST(CellChain, ContinuousPassNeedsTheTimeOffset) {
   const auto scanner = calib::SyntheticScannerModel::paper_like();
   const Isometry3 flange_from_scanner = calib::paper_flange_from_scanner();
   const Vector3 sphere_center(1100.0, -200.0, 350.0);
-  const auto ends = calib::plan_sphere_sweep(sphere_center, kRadiusMm, flange_from_scanner, scanner, 2, geometry::Matrix3::Identity(), 0.95);
+  const auto ends = calib::plan_sphere_sweep(sphere_center, kRadiusMm, flange_from_scanner, scanner, 2,
+                                             geometry::Matrix3::Identity(), 0.95);
   const Vector3 path = ends[1].translation() - ends[0].translation();
   const double duration_s = path.norm() / kSpeedMmS;
   std::vector<geometry::TimedPose> stream;

@@ -48,7 +48,8 @@ TEST(ProfilePipeline, PointsBeyondTheDepthOfFieldAreLeftOutAndCounted) {
     if (with_field) options.field = field;
     Collected collected;
     ProfilePipeline pipeline(
-        camera, plane, CellCalibration{}, options, [](double) { return std::optional<Isometry3>(Isometry3::Identity()); },
+        camera, plane, CellCalibration{}, options,
+        [](double) { return std::optional<Isometry3>(Isometry3::Identity()); },
         [&collected](const ProcessedProfile& profile) {
           std::lock_guard lock(collected.mutex);
           collected.profiles.push_back(profile);

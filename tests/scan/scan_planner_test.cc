@@ -112,8 +112,8 @@ TEST(ScanPlanner, WithoutAYawTheLineRunsAcrossTheLongerSideAtEachAngle) {
   ASSERT_EQ(plan.passes.size(), 6u);
   for (const ScanPass& pass : plan.passes) {
     const Vector3 sweep = (pass.end_base_from_flange.translation() - pass.start_base_from_flange.translation());
-    const Vector3 long_side = geometry::rotation_about_z(geometry::radians_from_degrees(pass.table_angle_deg)).linear() *
-                              Vector3::UnitX();
+    const Vector3 long_side =
+        geometry::rotation_about_z(geometry::radians_from_degrees(pass.table_angle_deg)).linear() * Vector3::UnitX();
     EXPECT_NEAR(std::abs(sweep.normalized().dot(long_side)), 1.0, 1e-9) << pass.label;
     EXPECT_NEAR(sweep.norm(), 400.0 + 2 * options.run_in_mm, 1e-6);
   }

@@ -78,7 +78,8 @@ TEST(ScanRecording, WrittenRecordingsReadBackAndContinuousPosesFollowTheTimeOffs
     // The stream: x grows 100 mm/s from t = 1 s.
     for (int k = 0; k <= 20; ++k) {
       const double t = 1.0 + 0.05 * k;
-      writer.add_pose({t, geometry::make_isometry(geometry::Quaternion::Identity(), Vector3(1000.0 + 100.0 * (t - 1.0), 0.0, 500.0))});
+      writer.add_pose({t, geometry::make_isometry(geometry::Quaternion::Identity(),
+                                                  Vector3(1000.0 + 100.0 * (t - 1.0), 0.0, 500.0))});
     }
     // A next pass hands over its window from before it began: the overlap is not written twice.
     for (int k = 15; k <= 20; ++k) writer.add_pose({1.0 + 0.05 * k, Isometry3::Identity()});
@@ -120,8 +121,13 @@ TEST(ScanRecording, VersionOneRecordingsTakeTheirPosesFromTheStreamAndUnknownVer
   const auto write = [&](const std::string& name, const nlohmann::json& header) {
     std::ofstream out(directory.path() / name);
     out << header.dump() << "\n";
-    out << nlohmann::json{{"profile", {{"time_s", 1.5}, {"table_angle_deg", 0.0}, {"stripe", {{1.0, 2.0}}},
-                                       {"base_from_flange", calib::pose_to_json(stored)}}}}.dump() << "\n";
+    out << nlohmann::json{{"profile",
+                           {{"time_s", 1.5},
+                            {"table_angle_deg", 0.0},
+                            {"stripe", {{1.0, 2.0}}},
+                            {"base_from_flange", calib::pose_to_json(stored)}}}}
+               .dump()
+        << "\n";
     nlohmann::json pose = calib::pose_to_json(stored);
     pose["time_s"] = 1.0;
     out << nlohmann::json{{"pose", pose}}.dump() << "\n";
@@ -135,9 +141,11 @@ TEST(ScanRecording, VersionOneRecordingsTakeTheirPosesFromTheStreamAndUnknownVer
     EXPECT_TRUE(cut.cut_short);
     EXPECT_EQ(cut.profiles.size(), 1u);
   }
-  const auto version_1 = read_scan_recording(write("v1.jsonl", {{"format", "scancell.scan_recording"}, {"version", 1}}));
+  const auto version_1 =
+      read_scan_recording(write("v1.jsonl", {{"format", "scancell.scan_recording"}, {"version", 1}}));
   EXPECT_FALSE(version_1.profiles[0].base_from_flange.has_value());
-  const auto version_2 = read_scan_recording(write("v2.jsonl", {{"format", "scancell.scan_recording"}, {"version", 2}}));
+  const auto version_2 =
+      read_scan_recording(write("v2.jsonl", {{"format", "scancell.scan_recording"}, {"version", 2}}));
   EXPECT_TRUE(version_2.profiles[0].base_from_flange.has_value());
   for (const auto& [name, header] : std::vector<std::pair<std::string, nlohmann::json>>{
            {"v9.jsonl", {{"format", "scancell.scan_recording"}, {"version", 9}}},
@@ -154,16 +162,16 @@ TEST(ScanRecording, VersionOneRecordingsTakeTheirPosesFromTheStreamAndUnknownVer
 TEST(ScanRecording, JsonRoundTripAndCalibrationFiles) {
   testing::TempDirectory directory;
   ScanRecording recording;
-  recording.profiles.push_back({0.25, geometry::radians_from_degrees(120.0), Isometry3::Identity(), {Vector3(1, 2, 3)}, {}});
-  {
-    std::ofstream(directory / "recording.json") << scan_recording_to_json(recording);
-  }
+  recording.profiles.push_back(
+      {0.25, geometry::radians_from_degrees(120.0), Isometry3::Identity(), {Vector3(1, 2, 3)}, {}});
+  { std::ofstream(directory / "recording.json") << scan_recording_to_json(recording); }
   const auto read = read_scan_recording((directory / "recording.json").string());
   ASSERT_EQ(read.profiles.size(), 1u);
   EXPECT_NEAR(read.profiles[0].table_angle_rad, geometry::radians_from_degrees(120.0), 1e-12);
   EXPECT_TRUE(read.profiles[0].base_from_flange.has_value());
   // A turned table without base_from_table is refused; the files' keys combine in order.
-  std::ofstream(directory / "tcp.json") << R"({"flange_from_scanner": {"x": 1, "y": 2, "z": 3, "qw": 1, "qx": 0, "qy": 0, "qz": 0}})";
+  std::ofstream(directory / "tcp.json")
+      << R"({"flange_from_scanner": {"x": 1, "y": 2, "z": 3, "qw": 1, "qx": 0, "qy": 0, "qz": 0}})";
   std::ofstream(directory / "table.json")
       << R"({"base_from_table": {"x": 0, "y": 0, "z": 0, "qw": 1, "qx": 0, "qy": 0, "qz": 0}, "camera_to_robot_time_offset_s": 0.004})";
   const auto tcp_only = read_cell_calibration({(directory / "tcp.json").string()});

@@ -16,7 +16,8 @@ using testing::AbbLinkTestClient;
 using testing::Frame;
 
 struct Cell {
-  explicit Cell(double time_scale = 1.0) : clock(time_scale), robot(options()), server(robot, clock, server_options()) {}
+  explicit Cell(double time_scale = 1.0)
+      : clock(time_scale), robot(options()), server(robot, clock, server_options()) {}
   static RobotOptions options() {
     RobotOptions robot_options;
     robot_options.repeatability_mm = 0.0;
@@ -165,20 +166,26 @@ TEST(AbbLinkServer, RefusesBadRequestsWithTheDocumentedStatus) {
   AbbLinkTestClient command(cell.server.command_port());
   // Unknown type, and a type not served on this port: −2.
   EXPECT_EQ(command.request(static_cast<link::MessageType>(77), 1)->header.status, abb_status::unknown_type);
-  EXPECT_EQ(command.request(link::MessageType::stream_start, 2, std::vector<std::uint8_t>(4, 0))->header.status, abb_status::unknown_type);
+  EXPECT_EQ(command.request(link::MessageType::stream_start, 2, std::vector<std::uint8_t>(4, 0))->header.status,
+            abb_status::unknown_type);
   // Wrong payload size: −1.
-  EXPECT_EQ(command.request(link::MessageType::move_l, 3, std::vector<std::uint8_t>(8, 0))->header.status, abb_status::bad_message);
+  EXPECT_EQ(command.request(link::MessageType::move_l, 3, std::vector<std::uint8_t>(8, 0))->header.status,
+            abb_status::bad_message);
   // A non-normalised quaternion, and a zero speed: −1.
   geometry::AbbPose pose = current_pose(command);
   geometry::AbbPose bad = pose;
   bad.q1 *= 1.1;
-  EXPECT_EQ(command.request(link::MessageType::move_l, 4, move_l_payload(bad, 100.0))->header.status, abb_status::bad_message);
-  EXPECT_EQ(command.request(link::MessageType::move_l, 5, move_l_payload(pose, 0.0))->header.status, abb_status::bad_message);
+  EXPECT_EQ(command.request(link::MessageType::move_l, 4, move_l_payload(bad, 100.0))->header.status,
+            abb_status::bad_message);
+  EXPECT_EQ(command.request(link::MessageType::move_l, 5, move_l_payload(pose, 0.0))->header.status,
+            abb_status::bad_message);
   // Unreachable: −4; above the maximum speed: −5.
   geometry::AbbPose far = pose;
   far.x_mm = 4000.0;
-  EXPECT_EQ(command.request(link::MessageType::move_l, 6, move_l_payload(far, 100.0))->header.status, abb_status::unreachable);
-  EXPECT_EQ(command.request(link::MessageType::move_l, 7, move_l_payload(pose, 1e6))->header.status, abb_status::outside_limits);
+  EXPECT_EQ(command.request(link::MessageType::move_l, 6, move_l_payload(far, 100.0))->header.status,
+            abb_status::unreachable);
+  EXPECT_EQ(command.request(link::MessageType::move_l, 7, move_l_payload(pose, 1e6))->header.status,
+            abb_status::outside_limits);
   // MOVE_J outside limits: −5; speed percent over 100: −1.
   link::PayloadWriter joints;
   joints.joints({0, 0, 80, 0, 0, 0});
@@ -193,10 +200,12 @@ TEST(AbbLinkServer, RefusesBadRequestsWithTheDocumentedStatus) {
   EXPECT_EQ(command.read()->header.status, abb_status::bad_message);
   // Injected unreachable target.
   cell.robot.refuse_next_move_unreachable();
-  EXPECT_EQ(command.request(link::MessageType::move_l, 11, move_l_payload(pose, 100.0))->header.status, abb_status::unreachable);
+  EXPECT_EQ(command.request(link::MessageType::move_l, 11, move_l_payload(pose, 100.0))->header.status,
+            abb_status::unreachable);
   // Motors off: −6.
   cell.robot.set_motors_on(false);
-  EXPECT_EQ(command.request(link::MessageType::move_l, 12, move_l_payload(pose, 100.0))->header.status, abb_status::motors_off);
+  EXPECT_EQ(command.request(link::MessageType::move_l, 12, move_l_payload(pose, 100.0))->header.status,
+            abb_status::motors_off);
 }
 
 TEST(AbbLinkServer, BadLengthIsAnsweredAndTheConnectionClosed) {

@@ -38,14 +38,17 @@ void AbbLinkTestClient::send_bytes(const std::vector<std::uint8_t>& bytes) {
   }
 }
 
-void AbbLinkTestClient::send(drivers::abb::MessageType type, std::uint32_t sequence, const std::vector<std::uint8_t>& payload) {
+void AbbLinkTestClient::send(drivers::abb::MessageType type, std::uint32_t sequence,
+                             const std::vector<std::uint8_t>& payload) {
   send_bytes(drivers::abb::encode_frame(type, sequence, 0, payload));
 }
 
-bool AbbLinkTestClient::read_exact(std::uint8_t* data, std::size_t size, std::chrono::steady_clock::time_point deadline) {
+bool AbbLinkTestClient::read_exact(std::uint8_t* data, std::size_t size,
+                                   std::chrono::steady_clock::time_point deadline) {
   std::size_t got = 0;
   while (got < size) {
-    const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now());
+    const auto left =
+        std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now());
     if (left.count() <= 0) return false;
     pollfd descriptor{fd_, POLLIN, 0};
     if (::poll(&descriptor, 1, static_cast<int>(left.count())) <= 0) return false;
@@ -81,7 +84,8 @@ std::optional<Frame> AbbLinkTestClient::request(drivers::abb::MessageType type, 
   std::vector<Frame> others;
   std::optional<Frame> found;
   while (!found) {
-    const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now());
+    const auto left =
+        std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now());
     if (left.count() <= 0) break;
     std::optional<Frame> frame;
     {

@@ -27,7 +27,8 @@ class AbbLinkTestClient {
   // The next frame, or nothing on timeout or when the peer closed.
   std::optional<Frame> read(std::chrono::milliseconds timeout = std::chrono::seconds(3));
   // Sends and returns the frame with the same type and sequence (other frames are kept for read()).
-  std::optional<Frame> request(drivers::abb::MessageType type, std::uint32_t sequence, const std::vector<std::uint8_t>& payload = {},
+  std::optional<Frame> request(drivers::abb::MessageType type, std::uint32_t sequence,
+                               const std::vector<std::uint8_t>& payload = {},
                                std::chrono::milliseconds timeout = std::chrono::seconds(3));
   bool closed_by_peer(std::chrono::milliseconds timeout);
 

@@ -48,7 +48,8 @@ TEST(SimulatedGigeCamera, DeliversStripeFramesThatTriangulateOntoTheSphere) {
     ASSERT_TRUE(testing::move_scanner_to_look_at(posing, setup_clock, centre, 0.45 * 15.38));
     const auto joints = posing.robot().sample(setup_clock.now_s()).joints_deg;
     ASSERT_EQ(world.robot().start_joint(joints, 100.0, 1, clock.now_s()), abb_status::ok);
-    std::this_thread::sleep_for(std::chrono::duration<double>(*world.robot().motion_end_s(clock.now_s()) - clock.now_s() + 0.05));
+    std::this_thread::sleep_for(
+        std::chrono::duration<double>(*world.robot().motion_end_s(clock.now_s()) - clock.now_s() + 0.05));
     ASSERT_FALSE(world.robot().moving(clock.now_s()));
   }
   SimulatedGigeCamera camera(world, GigeCameraOptions{});

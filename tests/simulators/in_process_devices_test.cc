@@ -75,7 +75,9 @@ TEST_F(InProcessCellTest, RobotMoveIsAnsweredAtOnceThenWaitedForAndEndsAtTheTarg
   EXPECT_FALSE(status.flags.moving);
   EXPECT_TRUE(status.flags.in_position);
   // The truth agrees (quiet scene: no repeatability error).
-  EXPECT_LT((cell->world().robot().true_base_from_flange(cell->clock().now_s()).translation() - target.translation()).norm(), 1e-6);
+  EXPECT_LT(
+      (cell->world().robot().true_base_from_flange(cell->clock().now_s()).translation() - target.translation()).norm(),
+      1e-6);
 }
 
 TEST(InProcessCell, RobotStopEndsTheMoveUnreachedAndTheStreamHasMonotonicSamplesAt250Hz) {
@@ -119,7 +121,8 @@ TEST_F(InProcessCellTest, RobotRefusalsCarryTheControllersStatus) {
   EXPECT_EQ(error.kind(), DeviceErrorKind::refused);
   EXPECT_EQ(error.code(), abb_status::unreachable);
   ASSERT_EQ(cell->apply_fault("robot", "motors_off"), "");
-  EXPECT_EQ(time_to_throw([&] { robot->move_linear(shifted(here, 10.0, 0.0), 100.0, soon()); }).second.code(), abb_status::motors_off);
+  EXPECT_EQ(time_to_throw([&] { robot->move_linear(shifted(here, 10.0, 0.0), 100.0, soon()); }).second.code(),
+            abb_status::motors_off);
   ASSERT_EQ(cell->apply_fault("robot", "motors_on"), "");
   EXPECT_EQ(time_to_throw([&] { robot->move_linear(here, 5000.0, soon()); }).second.kind(), DeviceErrorKind::refused);
   ASSERT_EQ(cell->apply_fault("robot", "controller_error", {{"rapid_error", 50024}}), "");
@@ -244,8 +247,9 @@ TEST_F(InProcessCellTest, TriggeredFrameIsTheWorldRenderedAtItsMidExposure) {
   robot->connect(soon());
   camera->connect(soon());
   World& world = cell->world();
-  const auto joints = world.joints_to_look_at(world.base_from_object(testing::object_index(world.scene(), "fixed_sphere"), 0.0).translation(),
-                                              5.0, -8.0, cell->clock().now_s());
+  const auto joints = world.joints_to_look_at(
+      world.base_from_object(testing::object_index(world.scene(), "fixed_sphere"), 0.0).translation(), 5.0, -8.0,
+      cell->clock().now_s());
   ASSERT_TRUE(joints);
   ASSERT_TRUE(robot->wait_move(robot->move_joints(*joints, 100.0, soon()), drivers::deadline_in(10s)).reached);
   drivers::CameraSettings settings;
@@ -428,9 +432,8 @@ TEST(InProcessDrivers, BehaveAsTheSocketDriversDoAgainstTheSimulatedCell) {
     fault.kind = kind;
     ASSERT_EQ(sockets.apply_fault(fault), "");
   });
-  const Outcome in_process = run(*robot, *table, [&](const char* device, const char* kind) {
-    ASSERT_EQ(cell->apply_fault(device, kind), "");
-  });
+  const Outcome in_process = run(
+      *robot, *table, [&](const char* device, const char* kind) { ASSERT_EQ(cell->apply_fault(device, kind), ""); });
   EXPECT_EQ(over_sockets.reached, in_process.reached);
   // The link carries poses as 32-bit floats.
   EXPECT_LT((over_sockets.end_mm - in_process.end_mm).norm(), 0.01);

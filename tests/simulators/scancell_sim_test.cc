@@ -64,12 +64,17 @@ json control(std::uint16_t port, const json& request) {
 
 struct Simulator {
   explicit Simulator(std::vector<std::string> extra = {}) : directory("scancell-sim-test") {
-    std::vector<std::string> argv{kSimulator, "--no-camera", "--abb-command-port", "0", "--abb-stream-port", "0",
-                                  "--turntable-port", "0", "--stage-port", "0", "--control-port", "0",
-                                  "--ports-file", (directory / "ports.json").string()};
+    std::vector<std::string> argv{kSimulator,           "--no-camera",
+                                  "--abb-command-port", "0",
+                                  "--abb-stream-port",  "0",
+                                  "--turntable-port",   "0",
+                                  "--stage-port",       "0",
+                                  "--control-port",     "0",
+                                  "--ports-file",       (directory / "ports.json").string()};
     argv.insert(argv.end(), extra.begin(), extra.end());
     process = std::make_unique<scancell::testing::ChildProcess>(argv, (directory / "log.txt").string());
-    const auto line = scancell::testing::wait_for_file_line((directory / "ports.json").string(), std::chrono::seconds(10));
+    const auto line =
+        scancell::testing::wait_for_file_line((directory / "ports.json").string(), std::chrono::seconds(10));
     if (line) ports = json::parse(*line);
   }
   scancell::testing::TempDirectory directory;
@@ -104,7 +109,8 @@ TEST(ScancellSim, FaultsThroughTheControlEndpointAreSeenByClients) {
   ASSERT_TRUE(simulator.ports.is_object());
   const auto control_port = simulator.ports["control"].get<std::uint16_t>();
   // Modbus exception 0x04 on the turntable.
-  EXPECT_TRUE(control(control_port, {{"device", "turntable"}, {"kind", "exception"}, {"code", 4}, {"count", 1}}).value("ok", false));
+  EXPECT_TRUE(control(control_port, {{"device", "turntable"}, {"kind", "exception"}, {"code", 4}, {"count", 1}})
+                  .value("ok", false));
   modbus_t* context = modbus_new_tcp("127.0.0.1", simulator.ports["turntable_modbus"].get<int>());
   ASSERT_EQ(modbus_connect(context), 0);
   std::uint16_t value = 0;
@@ -171,20 +177,22 @@ TEST(ScancellSim, DefaultPortsWithArvToolAndMbpollInItsOwnNetworkNamespace) {
   }
   scancell::testing::TempDirectory directory("scancell-sim-netns");
   const std::string script = directory.path().string() + "/run.sh";
-  std::ofstream(script) << "set -e\nip link set lo up\n"
-                        << kSimulator << " > " << directory.path().string() << "/out.txt 2>&1 &\n"
-                        << "pid=$!\n"
-                        << "for i in $(seq 50); do grep -q abb_command " << directory.path().string()
-                        << "/out.txt 2>/dev/null && break; sleep 0.1; done\n"
-                        << "cat " << directory.path().string() << "/out.txt\n"
-                        << "arv-tool-0.8\n"
-                        << "arv-tool-0.8 -a 127.0.0.1 control Width Height PixelFormat UserOutputSelector UserOutputValue\n"
-                        << "mbpoll -m tcp -p 1502 -a 1 -0 -B -1 -q -t 4:int -r 0 -c 1 127.0.0.1\n"
-                        << "mbpoll -m tcp -p 1502 -a 1 -0 -B -1 -q -t 4 -r 0x6203 127.0.0.1 300\n"
-                        << "mbpoll -m tcp -p 1502 -a 1 -0 -B -1 -q -t 4 -r 0x6203 -c 1 127.0.0.1\n"
-                        << "kill $pid; wait $pid || true\n";
+  std::ofstream(script)
+      << "set -e\nip link set lo up\n"
+      << kSimulator << " > " << directory.path().string() << "/out.txt 2>&1 &\n"
+      << "pid=$!\n"
+      << "for i in $(seq 50); do grep -q abb_command " << directory.path().string()
+      << "/out.txt 2>/dev/null && break; sleep 0.1; done\n"
+      << "cat " << directory.path().string() << "/out.txt\n"
+      << "arv-tool-0.8\n"
+      << "arv-tool-0.8 -a 127.0.0.1 control Width Height PixelFormat UserOutputSelector UserOutputValue\n"
+      << "mbpoll -m tcp -p 1502 -a 1 -0 -B -1 -q -t 4:int -r 0 -c 1 127.0.0.1\n"
+      << "mbpoll -m tcp -p 1502 -a 1 -0 -B -1 -q -t 4 -r 0x6203 127.0.0.1 300\n"
+      << "mbpoll -m tcp -p 1502 -a 1 -0 -B -1 -q -t 4 -r 0x6203 -c 1 127.0.0.1\n"
+      << "kill $pid; wait $pid || true\n";
   const std::string output = run("unshare -n bash " + script);
-  if (output.find("unshare failed") != std::string::npos || output.find("Operation not permitted") != std::string::npos) {
+  if (output.find("unshare failed") != std::string::npos ||
+      output.find("Operation not permitted") != std::string::npos) {
     GTEST_SKIP() << "unshare -n needs root: " << output;
   }
   EXPECT_NE(output.find("\"abb_command\":5000"), std::string::npos) << output;

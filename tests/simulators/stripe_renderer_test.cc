@@ -89,7 +89,8 @@ TEST(StripeRenderer, OccludedPartsOfTheStripeAreNotDrawn) {
   // the camera without being lit itself.
   const Vector3d to_camera = (rig.camera.camera_centre_scanner_mm() - centre_point).normalized();
   SphereShape blocker(centre_point + 40.0 * to_camera, 2.0);
-  const auto hidden = renderer.trace_stripe({PlacedShape{&wall, scanner_from_wall}, PlacedShape{&blocker, Eigen::Isometry3d::Identity(), 1.0, 1}});
+  const auto hidden = renderer.trace_stripe(
+      {PlacedShape{&wall, scanner_from_wall}, PlacedShape{&blocker, Eigen::Isometry3d::Identity(), 1.0, 1}});
   EXPECT_LT(hidden.size(), on_wall.size() - 20);
   for (const StripePoint& point : hidden) EXPECT_EQ(point.object_index, 0);
 }
@@ -103,7 +104,8 @@ TEST(StripeRenderer, RegionOfInterestAndSaturation) {
   std::vector<std::uint8_t> image(400 * 300);
   FrameExposure exposure;
   exposure.exposure_us = 20000;  // 20× the reference: saturated
-  const auto points = renderer.render({PlacedShape{&wall, scanner_from_wall}}, exposure, ImageView{image.data(), 400, 300, 500, 400});
+  const auto points =
+      renderer.render({PlacedShape{&wall, scanner_from_wall}}, exposure, ImageView{image.data(), 400, 300, 500, 400});
   EXPECT_GT(points.size(), 500u);
   EXPECT_EQ(*std::max_element(image.begin(), image.end()), 255);
   EXPECT_THROW(renderer.render({}, exposure, ImageView{image.data(), 400, 300, 1000, 900}), std::invalid_argument);
@@ -111,7 +113,8 @@ TEST(StripeRenderer, RegionOfInterestAndSaturation) {
 
 TEST(StripeRenderer, IlluminatedHoleBlockShowsHolesWhereTheyProject) {
   Rig rig;
-  StripeRenderer renderer(rig.camera, rig.plane, default_laser_origin(rig.camera, rig.plane), StripeOptions::noiseless());
+  StripeRenderer renderer(rig.camera, rig.plane, default_laser_origin(rig.camera, rig.plane),
+                          StripeOptions::noiseless());
   HoleGrid grid;
   HoleBlockShape block(grid);
   // The block's face across the field, its centre hole on the optical axis, facing the camera.

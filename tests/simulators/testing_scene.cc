@@ -3,7 +3,6 @@
 #include <algorithm>
 #include <stdexcept>
 
-
 namespace scancell::simulators::testing {
 
 SceneConfig quiet_scene() {

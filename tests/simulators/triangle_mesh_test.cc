@@ -23,7 +23,8 @@ TriangleMesh uv_sphere(double radius, int rings, int segments) {
     const double polar = pi * i / rings;
     for (int j = 0; j < segments; ++j) {
       const double azimuth = 2 * pi * j / segments;
-      mesh.vertices.push_back(radius * Eigen::Vector3d(std::sin(polar) * std::cos(azimuth), std::sin(polar) * std::sin(azimuth), std::cos(polar)));
+      mesh.vertices.push_back(radius * Eigen::Vector3d(std::sin(polar) * std::cos(azimuth),
+                                                       std::sin(polar) * std::sin(azimuth), std::cos(polar)));
     }
   }
   mesh.vertices.push_back({0, 0, -radius});
@@ -45,7 +46,9 @@ void write_ascii_stl(const TriangleMesh& mesh, const std::filesystem::path& path
   file << "solid test\n";
   for (const auto& t : mesh.triangles) {
     file << "facet normal 0 0 0\nouter loop\n";
-    for (auto index : t) file << "vertex " << mesh.vertices[index].x() << ' ' << mesh.vertices[index].y() << ' ' << mesh.vertices[index].z() << '\n';
+    for (auto index : t)
+      file << "vertex " << mesh.vertices[index].x() << ' ' << mesh.vertices[index].y() << ' '
+           << mesh.vertices[index].z() << '\n';
     file << "endloop\nendfacet\n";
   }
   file << "endsolid test\n";
@@ -89,14 +92,17 @@ TEST(TriangleMesh, LoadsAsciiStlAndAsciiPlyAndRefusesBadFiles) {
   {
     std::ofstream ply(directory / "square.ply");
     ply << "ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\nproperty float z\n"
-           "element face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n4 0 1 2 3\n";
+           "element face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n4 0 1 2 "
+           "3\n";
   }
   const TriangleMesh square = TriangleMesh::load(directory / "square.ply");
   EXPECT_EQ(square.triangles.size(), 2u);
   EXPECT_THROW(TriangleMesh::load(directory / "missing.stl"), std::invalid_argument);
   std::ofstream(directory / "bad.obj") << "v 0 0 0\n";
   EXPECT_THROW(TriangleMesh::load(directory / "bad.obj"), std::invalid_argument);
-  std::ofstream(directory / "bad.ply") << "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\nproperty float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n3 0 1 2\n";
+  std::ofstream(directory / "bad.ply")
+      << "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\nproperty float z\nelement face "
+         "1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n3 0 1 2\n";
   EXPECT_THROW(TriangleMesh::load(directory / "bad.ply"), std::invalid_argument);
 }
 
@@ -105,7 +111,8 @@ TEST(TriangleMesh, StripeOnAMeshLoadedFromTheSceneMatchesTheAnalyticPlane) {
   {
     std::ofstream ply(directory / "plate.ply");
     ply << "ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\nproperty float z\n"
-           "element face 1\nproperty list uchar int vertex_indices\nend_header\n-50 -50 0\n50 -50 0\n50 50 0\n-50 50 0\n4 0 1 2 3\n";
+           "element face 1\nproperty list uchar int vertex_indices\nend_header\n-50 -50 0\n50 -50 0\n50 50 0\n-50 50 "
+           "0\n4 0 1 2 3\n";
   }
   std::ofstream(directory / "scene.json") << R"({"objects": [{"name": "plate", "kind": "mesh", "file": "plate.ply"}]})";
   const SceneConfig scene = SceneConfig::load(directory / "scene.json");

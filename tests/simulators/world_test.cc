@@ -5,8 +5,8 @@
 #include <fstream>
 
 #include "optics/laser_plane.h"
-#include "testing_scene.h"
 #include "support/temp_directory.h"
+#include "testing_scene.h"
 
 namespace scancell::simulators {
 namespace {

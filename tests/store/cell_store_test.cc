@@ -1,11 +1,11 @@
 #include "store/cell_store.h"
 
 #include <gtest/gtest.h>
-#include <filesystem>
-#include <fstream>
 #include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
+#include <filesystem>
+#include <fstream>
 
 #include "scan/streaming_ply_writer.h"
 #include "store/sqlite_database.h"
@@ -138,7 +138,7 @@ TEST(CellStore, EveryCompleteCloudCarriesItsCrc32) {
   const auto partial = store.add_cloud(cloud_record(std::nullopt, "clouds/partial.ply", "base"));
   EXPECT_THROW(store.update_cloud(partial, 5, 60, true), std::invalid_argument);
   EXPECT_FALSE(store.cloud(partial)->complete);  // nothing changed
-  store.update_cloud(partial, 5, 60, false);    // an incomplete one needs none
+  store.update_cloud(partial, 5, 60, false);     // an incomplete one needs none
 }
 
 // Issue 14: a killed scan's record counted 263 571 points where its file held 329 107. At start-up the
@@ -188,7 +188,8 @@ TEST(CellStore, RecountLeavesForeignOrMissingFilesAlone) {
     foreign = store.add_cloud(cloud_record(job, "clouds/foreign.ply", "base"));
     store.update_cloud(missing, 7, 0, false);
     store.update_cloud(foreign, 9, 0, false);
-    std::ofstream(directory.path() / "clouds" / "foreign.ply") << "ply\nformat ascii 1.0\nelement vertex 3\nend_header\n";
+    std::ofstream(directory.path() / "clouds" / "foreign.ply")
+        << "ply\nformat ascii 1.0\nelement vertex 3\nend_header\n";
   }
   CellStore store(directory.path());
   store.interrupt_unfinished_jobs();

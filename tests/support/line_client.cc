@@ -45,7 +45,8 @@ std::optional<std::string> LineClient::read_line(std::chrono::milliseconds timeo
       buffer_.erase(0, newline + 1);
       return line;
     }
-    const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now());
+    const auto left =
+        std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now());
     if (left.count() <= 0) return std::nullopt;
     pollfd descriptor{fd_, POLLIN, 0};
     if (::poll(&descriptor, 1, static_cast<int>(left.count())) <= 0) return std::nullopt;

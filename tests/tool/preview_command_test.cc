@@ -36,7 +36,8 @@ TEST(PreviewCommand, RendersACloudFileByDistanceToASphere) {
   scan::write_point_cloud(cloud, points);
   const auto picture = (directory / "preview.png").string();
   ASSERT_EQ(run_preview({cloud, "--output", picture, "--sphere-center", "1250,150,450", "--sphere-radius-mm", "15.38"},
-                        directory), 0);
+                        directory),
+            0);
   const cv::Mat image = cv::imread(picture, cv::IMREAD_COLOR);
   ASSERT_FALSE(image.empty());
   EXPECT_EQ(image.cols, 1380);
@@ -48,9 +49,12 @@ TEST(PreviewCommand, RendersACloudFileByDistanceToASphere) {
   EXPECT_EQ(run_preview({cloud, "--output", (directory / "height.png").string()}, directory), 0);
   EXPECT_EQ(run_preview({cloud, "--output", (directory / "bad.png").string(), "--sphere-center", "1,2"}, directory), 2);
   EXPECT_EQ(run_preview({cloud, "--output", (directory / "bad.png").string(), "--sphere-center", "1,2,3",
-                         "--sphere-radius-mm", "-1"}, directory), 2);
+                         "--sphere-radius-mm", "-1"},
+                        directory),
+            2);
   EXPECT_FALSE(std::filesystem::exists(directory / "bad.png"));
-  EXPECT_EQ(run_preview({(directory / "missing.ply").string(), "--output", (directory / "bad.png").string()}, directory), 1);
+  EXPECT_EQ(
+      run_preview({(directory / "missing.ply").string(), "--output", (directory / "bad.png").string()}, directory), 1);
 }
 
 }  // namespace

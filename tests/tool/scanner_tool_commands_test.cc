@@ -36,8 +36,8 @@ std::vector<double> render_laser(const optics::CameraModel& camera, const optics
   std::vector<double> crossing(1024, std::nan(""));
   std::vector<Eigen::Vector2d> samples;
   for (double y = -30.0; y <= 30.0; y += 0.002) {
-    const Eigen::Vector3d point(-(plane.normal.y() * y + plane.normal.z() * stage_mm + plane.offset_mm) / plane.normal.x(), y,
-                                stage_mm);
+    const Eigen::Vector3d point(
+        -(plane.normal.y() * y + plane.normal.z() * stage_mm + plane.offset_mm) / plane.normal.x(), y, stage_mm);
     samples.push_back(*camera.project(point));
   }
   for (size_t i = 1; i < samples.size(); ++i) {
@@ -58,7 +58,8 @@ std::vector<double> render_laser(const optics::CameraModel& camera, const optics
         value += 200.0 * sigma * std::sqrt(3.14159265358979 / 2.0) *
                  (std::erf((u + 0.5 - crossing[v]) * k) - std::erf((u - 0.5 - crossing[v]) * k));
       }
-      image.at<std::uint8_t>(v, u) = static_cast<std::uint8_t>(std::clamp(std::round(value + noise(random)), 0.0, 255.0));
+      image.at<std::uint8_t>(v, u) =
+          static_cast<std::uint8_t>(std::clamp(std::round(value + noise(random)), 0.0, 255.0));
     }
   }
   return crossing;
@@ -77,7 +78,8 @@ TEST(ScannerToolCommands, CalibrateScannerStripeAndTriangulate) {
     spec.stage_position_mm = stage_mm;
     const auto pixels = optics::testing::render_holes(camera, spec, random);
     const std::string target = "target_" + std::to_string(static_cast<int>(stage_mm)) + ".png";
-    ASSERT_TRUE(cv::imwrite((directory / target).string(), cv::Mat(1024, 1280, CV_8UC1, const_cast<std::uint8_t*>(pixels.data()))));
+    ASSERT_TRUE(cv::imwrite((directory / target).string(),
+                            cv::Mat(1024, 1280, CV_8UC1, const_cast<std::uint8_t*>(pixels.data()))));
     cv::Mat laser;
     const auto truth = render_laser(camera, plane, stage_mm, random, laser);
     const std::string laser_file = "laser_" + std::to_string(static_cast<int>(stage_mm)) + ".png";
@@ -130,7 +132,8 @@ TEST(ScannerToolCommands, CalibrateScannerStripeAndTriangulate) {
   EXPECT_LT(std::sqrt(sum_squares / count), 0.02);  // depth error against the block, mm
 
   // Bad input: a missing image is a clear failure, not a crash; a bad option is a usage error.
-  std::ofstream(directory / "bad.json") << R"({"images": [{"file": "missing.png", "kind": "target", "stage_position_mm": 0}]})";
+  std::ofstream(directory / "bad.json")
+      << R"({"images": [{"file": "missing.png", "kind": "target", "stage_position_mm": 0}]})";
   EXPECT_EQ(run_tool({"calibrate-scanner", (directory / "bad.json").string()}, directory), 1);
   EXPECT_EQ(run_tool({"stripe", (directory / "laser_0.png").string(), "--format", "xml"}, directory), 2);
 }

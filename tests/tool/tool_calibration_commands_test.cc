@@ -54,7 +54,9 @@ TEST(ToolCalibrationCommands, TcpTurntableReconstructAndFitSphere) {
       calib::simulate_sphere_scan(scanner, truth, fixed_sphere, kRadiusMm, plan.base_from_flange, noise, 1, rng));
   write_text(directory / "tcp_dataset.json", calib::tcp_dataset_to_json(tcp));
   ASSERT_EQ(run_tool({"calibrate-tcp", (directory / "tcp_dataset.json").string(), "--output",
-                      (directory / "tcp.json").string()}, directory), 0);
+                      (directory / "tcp.json").string()},
+                     directory),
+            0);
   const auto tcp_result = read_json(directory / "tcp.json");
   EXPECT_EQ(tcp_result["status"], "ok");
   const Isometry3 calibrated = calib::pose_from_json(tcp_result["flange_from_scanner"], "tcp.json");
@@ -62,7 +64,8 @@ TEST(ToolCalibrationCommands, TcpTurntableReconstructAndFitSphere) {
 
   // 2. Turntable dataset (two-sphere fixture, 0/120/240°) with the calibrated TCP.
   calib::SyntheticTurntableScene table;
-  table.base_from_table = calib::base_from_table_from_axis(Vector3(256.478, 1532.271, 694.253), Vector3(-0.0695, -0.1533, 0.9857));
+  table.base_from_table =
+      calib::base_from_table_from_axis(Vector3(256.478, 1532.271, 694.253), Vector3(-0.0695, -0.1533, 0.9857));
   table.sphere_radius_mm = kRadiusMm;
   table.sphere_centers_table_mm = {Vector3(80.0, 0.0, 20.0), Vector3(-35.0, 55.0, 121.2)};
   table.commanded_angles_rad = {0.0, geometry::radians_from_degrees(120.0), geometry::radians_from_degrees(240.0)};
@@ -72,7 +75,9 @@ TEST(ToolCalibrationCommands, TcpTurntableReconstructAndFitSphere) {
   turntable.observations = calib::simulate_turntable_scan(scanner, truth, table, 9, noise, rng);
   write_text(directory / "table_dataset.json", calib::turntable_dataset_to_json(turntable));
   ASSERT_EQ(run_tool({"calibrate-turntable", (directory / "table_dataset.json").string(), "--output",
-                      (directory / "table.json").string()}, directory), 0);
+                      (directory / "table.json").string()},
+                     directory),
+            0);
   const auto table_result = read_json(directory / "table.json");
   const Vector3 axis(table_result["axis_direction_base"][0], table_result["axis_direction_base"][1],
                      table_result["axis_direction_base"][2]);
@@ -83,14 +88,19 @@ TEST(ToolCalibrationCommands, TcpTurntableReconstructAndFitSphere) {
   object.sphere_centers_table_mm = {Vector3(30.0, -40.0, 45.0)};
   scan::ScanRecording recording;
   for (const auto& observation : calib::simulate_turntable_scan(scanner, truth, object, 11, noise, rng)) {
-    recording.profiles.push_back({0.0, observation.table_angle_rad, observation.base_from_flange, observation.points_scanner_mm, {}});
+    recording.profiles.push_back(
+        {0.0, observation.table_angle_rad, observation.base_from_flange, observation.points_scanner_mm, {}});
   }
   write_text(directory / "recording.json", scan::scan_recording_to_json(recording));
-  ASSERT_EQ(run_tool({"reconstruct", (directory / "recording.json").string(), "--tcp", (directory / "tcp.json").string(),
-                      "--turntable", (directory / "table.json").string(), "--output", (directory / "cloud.ply").string()},
-                     directory), 0);
-  ASSERT_EQ(run_tool({"fit-sphere", (directory / "cloud.ply").string(), "--output", (directory / "sphere.json").string()},
-                     directory), 0);
+  ASSERT_EQ(
+      run_tool({"reconstruct", (directory / "recording.json").string(), "--tcp", (directory / "tcp.json").string(),
+                "--turntable", (directory / "table.json").string(), "--output", (directory / "cloud.ply").string()},
+               directory),
+      0);
+  ASSERT_EQ(
+      run_tool({"fit-sphere", (directory / "cloud.ply").string(), "--output", (directory / "sphere.json").string()},
+               directory),
+      0);
   const auto sphere = read_json(directory / "sphere.json");
   const Vector3 centre(sphere["center_mm"][0], sphere["center_mm"][1], sphere["center_mm"][2]);
   EXPECT_LT((centre - object.base_from_table * object.sphere_centers_table_mm[0]).norm(), 0.1);
@@ -115,7 +125,9 @@ TEST(ToolCalibrationCommands, RefusedPoseSetAndBadFilesExitWithOne) {
       calib::simulate_sphere_scan(scanner, truth, fixed_sphere, kRadiusMm, plan.base_from_flange, {}, 1, rng));
   write_text(directory / "degenerate.json", calib::tcp_dataset_to_json(tcp));
   EXPECT_EQ(run_tool({"calibrate-tcp", (directory / "degenerate.json").string(), "--output",
-                      (directory / "out.json").string()}, directory), 1);
+                      (directory / "out.json").string()},
+                     directory),
+            1);
   const auto refused = read_json(directory / "out.json");
   EXPECT_EQ(refused["status"], "pure translation");
   EXPECT_FALSE(refused.contains("flange_from_scanner"));
@@ -126,7 +138,8 @@ TEST(ToolCalibrationCommands, RefusedPoseSetAndBadFilesExitWithOne) {
   const std::string message((std::istreambuf_iterator<char>(log)), std::istreambuf_iterator<char>());
   EXPECT_NE(message.find("observations[0]"), std::string::npos) << message;
   EXPECT_EQ(run_tool({"fit-sphere"}, directory), 2);
-  EXPECT_EQ(run_tool({"reconstruct", (directory / "broken.json").string(), "--output", "x.obj", "--tcp", "t"}, directory), 2);
+  EXPECT_EQ(
+      run_tool({"reconstruct", (directory / "broken.json").string(), "--output", "x.obj", "--tcp", "t"}, directory), 2);
 }
 
 TEST(ToolCalibrationCommands, WrongSphereRadiusIsRefusedAndEstimateRadiusFindsIt) {
@@ -143,7 +156,9 @@ TEST(ToolCalibrationCommands, WrongSphereRadiusIsRefusedAndEstimateRadiusFindsIt
       scanner, truth, fixed_sphere, kRadiusMm, plan.base_from_flange, {0.01, 0.02, 0.0}, 1, rng));
   write_text(directory / "tcp_dataset.json", calib::tcp_dataset_to_json(tcp));
   EXPECT_EQ(run_tool({"calibrate-tcp", (directory / "tcp_dataset.json").string(), "--output",
-                      (directory / "refused.json").string()}, directory), 1);
+                      (directory / "refused.json").string()},
+                     directory),
+            1);
   const auto refused = read_json(directory / "refused.json");
   EXPECT_EQ(refused["status"], "residual too large");
   EXPECT_FALSE(refused.contains("flange_from_scanner"));
@@ -155,7 +170,9 @@ TEST(ToolCalibrationCommands, WrongSphereRadiusIsRefusedAndEstimateRadiusFindsIt
     EXPECT_NE(message.find("--estimate-radius"), std::string::npos) << message;
   }
   ASSERT_EQ(run_tool({"calibrate-tcp", (directory / "tcp_dataset.json").string(), "--estimate-radius", "--output",
-                      (directory / "tcp.json").string()}, directory), 0);
+                      (directory / "tcp.json").string()},
+                     directory),
+            0);
   const auto result = read_json(directory / "tcp.json");
   EXPECT_EQ(result["status"], "ok");
   EXPECT_EQ(result["radius_estimated"], true);
