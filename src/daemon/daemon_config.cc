@@ -52,6 +52,26 @@ LoadedConfig parse_daemon_config(const Json& document) {
     }
     warn_unknown(*api, loaded.warnings);
   }
+  if (auto web = root.object("web")) {
+    config.web.enabled = true;
+    web->flag("enabled", config.web.enabled);
+    web->text("host", config.web.host);
+    if (config.web.host.empty()) web->fail("host", "must not be empty");
+    web->unsigned_integer("port", config.web.port, 0, 65535);
+    if (const Json* hosts = web->raw("allowed_hosts")) {
+      if (!hosts->is_array()) web->fail("allowed_hosts", "must be an array of host names");
+      for (const Json& host : *hosts) {
+        if (!host.is_string() || host.get<std::string>().empty()) {
+          web->fail("allowed_hosts", "must hold non-empty strings");
+        }
+        config.web.allowed_hosts.push_back(host.get<std::string>());
+      }
+    }
+    web->unsigned_integer("max_header_bytes", config.web.max_header_bytes, 512, 1u << 20);
+    web->unsigned_integer("max_connections", config.web.max_connections, 1, 100000);
+    web->text("console_directory", config.web.console_directory);
+    warn_unknown(*web, loaded.warnings);
+  }
   root.text("state_directory", config.state_directory);
   if (config.state_directory.empty()) root.fail("state_directory", "must not be empty");
   root.choice("log_level", config.log_level, {"trace", "debug", "info", "warn", "error", "critical", "off"});
@@ -105,6 +125,14 @@ nlohmann::json to_json(const DaemonConfig& config) {
                 {"max_json_depth", config.api.max_json_depth},
                 {"idle_timeout_s", config.api.idle_timeout_s},
                 {"token_file", config.api.token_file}}},
+              {"web",
+               {{"enabled", config.web.enabled},
+                {"host", config.web.host},
+                {"port", config.web.port},
+                {"allowed_hosts", config.web.allowed_hosts},
+                {"max_header_bytes", config.web.max_header_bytes},
+                {"max_connections", config.web.max_connections},
+                {"console_directory", config.web.console_directory}}},
               {"state_directory", config.state_directory},
               {"log_level", config.log_level},
               {"cell",

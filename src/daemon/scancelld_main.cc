@@ -32,6 +32,7 @@
 #include "api/json_rpc_server.h"
 #include "daemon/daemon_config.h"
 #include "daemon/hardware_drivers.h"
+#include "daemon/web_console.h"
 #include "drivers/driver_registry.h"
 #include "jobs/calibration_jobs.h"
 #include "jobs/cell_devices.h"
@@ -354,11 +355,14 @@ int main(int argc, char** argv) {
   methods.set_token(read_or_create_token(config.api.token_file));
   scancell::api::register_cell_methods(methods, runner, *store, cell_info(config, devices, started));
 
-  const scancell::api::ServerOptions options = server_options(config.api);
+  scancell::api::ServerOptions options = server_options(config.api);  // start_web_console adds http_port to its hello
 
   std::optional<scancell::api::JsonRpcServer> server;
+  std::unique_ptr<scancell::web::WebServer> web;  // the browser console (config "web"), when configured
   try {
+    web = scancell::daemon::start_web_console(io, config, methods, options);
     server.emplace(io, options, methods);
+    if (web) scancell::daemon::forward_notifications(*server, *web);
   } catch (const std::exception& error) {
     spdlog::critical("{}", error.what());
     return 1;
@@ -386,6 +390,7 @@ int main(int argc, char** argv) {
     sd_notify(0, "STOPPING=1");
     server_for_notifications = nullptr;
     server->stop();
+    if (web) web->stop();
     io.stop();
   });
 
