@@ -85,6 +85,9 @@ std::size_t request_payload_bytes(std::uint16_t type) {
 
 void AbbLinkServerOptions::Check() const {
   if (address.empty()) throw std::invalid_argument("abb link: address is empty");
+  if (!std::isfinite(link_timeout_s) || link_timeout_s < 0.0) {
+    throw std::invalid_argument("abb link: link_timeout_s must be >= 0 (0: off)");
+  }
   if (listen && command_port != 0 && command_port == stream_port) {
     throw std::invalid_argument("abb link: command_port and stream_port must differ");
   }
@@ -118,15 +121,20 @@ struct AbbLinkServer::Impl : std::enable_shared_from_this<AbbLinkServer::Impl> {
   std::atomic<bool> link_down{false};
   std::atomic<double> reply_delay_ms{0.0};
   std::atomic<int> replies_to_drop{0};
+  std::atomic<bool> silent{false};
   bool stopped = false;
 };
 
 class Connection : public std::enable_shared_from_this<Connection> {
  public:
   Connection(AbbLinkServer::Impl& server, StreamSocket socket, ScanlinkPort port)
-      : server_(server), socket_(std::move(socket)), port_(port), stream_timer_(server.io) {}
+      : server_(server), socket_(std::move(socket)), port_(port), stream_timer_(server.io),
+        deadline_timer_(server.io) {}
 
-  void start() { read_header(); }
+  void start() {
+    arm_link_deadline();
+    read_header();
+  }
 
   void close() {
     if (closed_) return;
@@ -136,6 +144,7 @@ class Connection : public std::enable_shared_from_this<Connection> {
     socket_.shutdown(tcp::socket::shutdown_both, ignored);
     socket_.close(ignored);
     stream_timer_.cancel();
+    deadline_timer_.cancel();
     server_.connection_closed(this);
   }
 
@@ -149,13 +158,46 @@ class Connection : public std::enable_shared_from_this<Connection> {
     auto self = shared_from_this();
     boost::asio::async_read(socket_, boost::asio::buffer(header_bytes_),
                             [this, self](const boost::system::error_code& error, std::size_t) {
-                              if (error) return close();
+                              if (error) return read_failed();
                               on_header();
                             });
   }
 
+  // Half-open (silent): the client's FIN or RST never reaches the controller either; the connection stays
+  // until the link deadline takes it for dead. Otherwise a read error closes it.
+  void read_failed() {
+    if (server_.silent.load() && server_.options.link_timeout_s > 0.0) return;
+    close();
+  }
+
+  // The RAPID server's link deadline (ScanLinkCommon.sys SL_LINK_TIMEOUT_S): no frame for link_timeout_s
+  // wall seconds and the connection is taken for dead, its move stopped as for a drop (connection_closed).
+  void arm_link_deadline() {
+    if (server_.options.link_timeout_s <= 0.0) return;
+    deadline_timer_.expires_after(std::chrono::microseconds(static_cast<long long>(server_.options.link_timeout_s * 1e6)));
+    auto self = shared_from_this();
+    deadline_timer_.async_wait([this, self](const boost::system::error_code& error) {
+      if (!error && !closed_) close();
+    });
+  }
+
   void on_header() {
     const link::FrameHeader header = link::decode_header(header_bytes_.data());
+    if (server_.silent.load()) {
+      // Half-open: the frame never reached the controller. Skip it (its length is trusted here: the fault
+      // is on the way, not in the client), answer nothing, and leave the link deadline running.
+      if (!link::length_allowed(header.length)) return close();
+      payload_.resize(header.length - link::kMinLength);
+      if (payload_.empty()) return read_header();
+      auto self = shared_from_this();
+      boost::asio::async_read(socket_, boost::asio::buffer(payload_),
+                              [this, self](const boost::system::error_code& error, std::size_t) {
+                                if (error) return read_failed();
+                                read_header();
+                              });
+      return;
+    }
+    arm_link_deadline();
     if (!link::length_allowed(header.length)) {
       // Cannot be resynchronised: answer −1 with what the header said, then close (abb-link.md).
       reply(header, abb_status::bad_message, {}, true);
@@ -331,7 +373,7 @@ class Connection : public std::enable_shared_from_this<Connection> {
   }
 
   void enqueue(std::vector<std::uint8_t> frame) {
-    if (closed_) return;
+    if (closed_ || server_.silent.load()) return;  // half-open: nothing gets through to the client
     queued_bytes_ += frame.size();
     queue_.push_back(std::move(frame));
     if (queue_.size() == 1) write_next();
@@ -359,6 +401,7 @@ class Connection : public std::enable_shared_from_this<Connection> {
   bool closed_ = false;
   bool close_after_write_ = false;
   boost::asio::steady_timer stream_timer_;
+  boost::asio::steady_timer deadline_timer_;
   bool streaming_ = false;
   double stream_period_s_ = 0.004;
   double next_sample_world_s_ = 0.0;
@@ -396,7 +439,8 @@ void AbbLinkServer::Impl::accept(tcp::acceptor& acceptor, ScanlinkPort port) {
 }
 
 void AbbLinkServer::Impl::serve(StreamSocket socket, ScanlinkPort port) {
-  if (link_down.load() || stopped) {
+  // Silent (a pulled cable): a new connection does not get through either (here closed at once).
+  if (link_down.load() || silent.load() || stopped) {
     boost::system::error_code ignored;
     socket.close(ignored);
     return;
@@ -508,5 +552,17 @@ void AbbLinkServer::set_link_down(bool down) {
 void AbbLinkServer::set_reply_delay_ms(double delay_ms) { impl_->reply_delay_ms = std::max(0.0, delay_ms); }
 
 void AbbLinkServer::drop_next_replies(int count) { impl_->replies_to_drop = std::max(0, count); }
+
+void AbbLinkServer::restart_controller(double clock_offset_s) {
+  if (!std::isfinite(clock_offset_s) || clock_offset_s < 0 || clock_offset_s >= 4e9) {
+    throw std::invalid_argument("abb link: restart clock_offset_s must be in [0, 4e9) (u32 seconds)");
+  }
+  boost::asio::post(impl_->io, [impl = impl_, clock_offset_s] {
+    impl->robot.restart(impl->clock.now_s(), clock_offset_s);
+    impl->close_all();
+  });
+}
+
+void AbbLinkServer::set_silent(bool silent) { impl_->silent = silent; }
 
 }  // namespace scancell::simulators

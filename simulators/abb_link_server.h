@@ -25,6 +25,11 @@ struct AbbLinkServerOptions {
   std::uint16_t stream_port = 5001;
   // The `module=` field of the INFO reply.
   std::string module = "scanlink-sim 1";
+  // The RAPID server's link deadline (SL_LINK_TIMEOUT_S of drivers/abb/rapid/ScanLinkCommon.sys): a
+  // connection on which no frame arrives for this many wall seconds is taken for dead: a running move is
+  // stopped as for a dropped link and the connection closed. The client keeps it alive with a PING on an
+  // idle port (drivers/abb sends one every 0.5 s). 0: off.
+  double link_timeout_s = 2.0;
   // Throws std::invalid_argument when a field is unusable.
   void Check() const;
 };
@@ -58,6 +63,12 @@ class AbbLinkServer {
   void set_reply_delay_ms(double delay_ms);
   // the next `count` replies are never sent (the request is still carried out).
   void drop_next_replies(int count);
+  // the controller restarts: both connections drop, a move in progress ends without MOTION_DONE, and the
+  // controller clock starts again with `clock_offset_s` (SimulatedRobot::restart).
+  void restart_controller(double clock_offset_s);
+  // while set, nothing that arrives is answered and the connections stay open (a half-open link: a cable
+  // pulled between switch and controller, no FIN or RST); the link deadline (link_timeout_s) still runs.
+  void set_silent(bool silent);
 
   struct Impl;  // defined in abb_link_server.cc
 

@@ -45,7 +45,8 @@ void RobotOptions::Check() const {
 }
 
 SimulatedRobot::SimulatedRobot(const RobotOptions& options)
-    : options_(options), nominal_(geometry::Irb4400Model::nominal()), true_(nominal_), random_(options.seed) {
+    : options_(options), clock_offset_s_(options.clock_offset_s), nominal_(geometry::Irb4400Model::nominal()),
+      true_(nominal_), random_(options.seed) {
   options_.Check();
   if (options_.kinematic_error) {
     for (int i = 0; i < 6; ++i) {
@@ -60,7 +61,7 @@ SimulatedRobot::SimulatedRobot(const RobotOptions& options)
 }
 
 double SimulatedRobot::controller_time_s(double world_s) const {
-  return options_.clock_offset_s + (1.0 + options_.clock_drift_ppm * 1e-6) * world_s;
+  return clock_offset_s_.load() + (1.0 + options_.clock_drift_ppm * 1e-6) * world_s;
 }
 
 Vector6 SimulatedRobot::draw_error_locked() {
@@ -321,6 +322,14 @@ void SimulatedRobot::drop(double world_s) {
   stop(world_s);
   std::lock_guard lock(mutex_);
   if (!history_.empty()) history_.back().delivered = true;
+}
+
+void SimulatedRobot::restart(double world_s, double clock_offset_s) {
+  if (!std::isfinite(clock_offset_s) || clock_offset_s < 0 || clock_offset_s >= 4e9) {
+    throw std::invalid_argument("robot restart: clock_offset_s must be in [0, 4e9) (u32 seconds)");
+  }
+  drop(world_s);
+  clock_offset_s_ = clock_offset_s;
 }
 
 std::optional<MotionDone> SimulatedRobot::take_motion_done(double world_s) {

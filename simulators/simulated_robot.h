@@ -7,6 +7,7 @@
 // world time it refers to.
 
 #include <array>
+#include <atomic>
 #include <cstdint>
 #include <deque>
 #include <mutex>
@@ -93,6 +94,8 @@ class SimulatedRobot {
 
   // The controller's clock at world time t.
   double controller_time_s(double world_s) const;
+  // controller time = clock_offset_s() + (1 + drift) · world time; the options' offset until a restart.
+  double clock_offset_s() const { return clock_offset_s_.load(); }
 
   // What the controller reports at world time t (advances the robot to t).
   RobotSample sample(double world_s);
@@ -119,6 +122,10 @@ class SimulatedRobot {
   std::int32_t last_move_status();
 
   // Faults.
+  // The controller restarts: a move in progress ends as for a dropped link (no MOTION_DONE), and its clock
+  // starts again with this offset (a restarted IRC5's clock has nothing to do with the old one). The link
+  // server drops its connections (AbbLinkServer::restart_controller does both).
+  void restart(double world_s, double clock_offset_s);
   void set_motors_on(bool on);
   // The next accepted move target is refused −4 as if unreachable.
   void refuse_next_move_unreachable();
@@ -163,6 +170,7 @@ class SimulatedRobot {
   std::uint32_t flags_locked(double world_s);
 
   RobotOptions options_;
+  std::atomic<double> clock_offset_s_;
   geometry::Irb4400Model nominal_;
   geometry::Irb4400Model true_;
   std::mutex mutex_;

@@ -24,6 +24,28 @@ geometry::Isometry3 read_pose(PayloadReader& reader) {
   return geometry::isometry_from_abb_pose(reader.pose());  // throws std::invalid_argument on a bad quaternion
 }
 
+// Decodes a reply's payload with `read`, which must find exactly `expected_bytes` (or at most, for text):
+// a payload of another size or one the codec refuses (a field past the end, a quaternion that is no
+// rotation) is the device's protocol error, never std::out_of_range or std::invalid_argument (issue 15:
+// a 4-byte CLOCK reply made connect() throw std::out_of_range).
+template <typename Read>
+auto decode_reply(const std::string& device, const char* what, const std::vector<std::uint8_t>& payload,
+                  std::size_t expected_bytes, Read&& read, bool at_most = false) {
+  if (at_most ? payload.size() > expected_bytes : payload.size() != expected_bytes) {
+    throw DeviceError(device, DeviceErrorKind::protocol,
+                      std::string(what) + " reply of " + std::to_string(payload.size()) + " bytes, expected " +
+                          (at_most ? "at most " : "") + std::to_string(expected_bytes));
+  }
+  try {
+    PayloadReader reader(payload);
+    return read(reader);
+  } catch (const std::out_of_range& error) {
+    throw DeviceError(device, DeviceErrorKind::protocol, std::string(what) + " reply: " + error.what());
+  } catch (const std::invalid_argument& error) {
+    throw DeviceError(device, DeviceErrorKind::protocol, std::string(what) + " reply: " + error.what());
+  }
+}
+
 }  // namespace
 
 void AbbRobotOptions::Check() const {
@@ -38,6 +60,11 @@ void AbbRobotOptions::check_robot() const {
     throw std::invalid_argument("need 1 <= 'reconnect_initial_ms' <= 'reconnect_max_ms'");
   }
   if (history_samples < 1) throw std::invalid_argument("'history_samples' must be >= 1");
+  if (keepalive_interval_ms < 0) throw std::invalid_argument("'keepalive_interval_ms' must be >= 0 (0: off)");
+  if (keepalive_timeout_ms < 1) throw std::invalid_argument("'keepalive_timeout_ms' must be >= 1");
+  if (stop_attempt_ms < 1 || stop_budget_ms < stop_attempt_ms) {
+    throw std::invalid_argument("need 1 <= 'stop_attempt_ms' <= 'stop_budget_ms'");
+  }
   if (!(max_speed_mm_s > 0.0)) throw std::invalid_argument("'max_speed_mm_s' must be > 0");
   if (workspace_min_mm.has_value() != workspace_max_mm.has_value()) {
     throw std::invalid_argument("'workspace_min_mm' and 'workspace_max_mm' go together");
@@ -68,6 +95,10 @@ AbbRobotOptions AbbRobotOptions::from_json(const nlohmann::json& settings) {
   reader.vector3("workspace_max_mm", options.workspace_max_mm);
   reader.number("clock_window_s", options.clock.window_s, 1.0, 86400.0);
   reader.number("clock_max_drift_ppm", options.clock.max_drift_ppm, 0.0, 999999.0);
+  reader.integer("keepalive_interval_ms", options.keepalive_interval_ms, 0, 600000);
+  reader.integer("keepalive_timeout_ms", options.keepalive_timeout_ms, 1, 600000);
+  reader.integer("stop_attempt_ms", options.stop_attempt_ms, 1, 600000);
+  reader.integer("stop_budget_ms", options.stop_budget_ms, 1, 600000);
   reader.refuse_unknown();
   options.Check();
   return options;
@@ -92,6 +123,7 @@ AbbRobot::AbbRobot(std::string name, AbbRobotOptions options, std::unique_ptr<Sc
           [this](const std::string& why) { on_lost(why); }),
       clock_(options_.clock) {
   if (options_.reconnect) reconnect_thread_ = std::thread([this] { reconnect_loop(); });
+  if (options_.keepalive_interval_ms > 0) keepalive_thread_ = std::thread([this] { keepalive_loop(); });
 }
 
 AbbRobot::~AbbRobot() {
@@ -101,6 +133,7 @@ AbbRobot::~AbbRobot() {
     changed_.notify_all();
   }
   if (reconnect_thread_.joinable()) reconnect_thread_.join();
+  if (keepalive_thread_.joinable()) keepalive_thread_.join();
   disconnect();
 }
 
@@ -113,15 +146,29 @@ void AbbRobot::open_links(Deadline deadline) {
   require_ok(stream_link_.request(MessageType::ping, {}, deadline), "PING (stream port)");
   // The state again; a move the old link left is being stopped by the controller (it decelerates):
   // wait until the robot is still, so the first move after a reconnect starts from rest.
-  Reply status_reply;
+  bool owe_stop = false;
+  {
+    std::lock_guard lock(mutex_);
+    owe_stop = stop_pending_;
+  }
+  if (owe_stop) {
+    // A STOP no port acknowledged before the link went: first thing on the new one (the controller stops a
+    // move whose link dropped by itself; this is for the half-open link it could not see).
+    require_ok(stream_link_.request(MessageType::stop, {}, deadline), "STOP (owed from before the reconnect)");
+    std::lock_guard lock(mutex_);
+    stop_pending_ = false;
+  }
+  RobotStatus status_read;
   for (;;) {
-    status_reply = command_link_.request(MessageType::status, {}, deadline);
+    const Reply status_reply = command_link_.request(MessageType::status, {}, deadline);
     require_ok(status_reply, "STATUS");
-    if (status_reply.payload.size() != kStatusReplyBytes) {
-      throw DeviceError(name(), DeviceErrorKind::protocol, "STATUS reply of " + std::to_string(status_reply.payload.size()) + " bytes");
-    }
-    PayloadReader reader(status_reply.payload);
-    if (!RobotFlags::from_bits(reader.u32()).moving) break;
+    status_read = decode_reply(name(), "STATUS", status_reply.payload, kStatusReplyBytes, [](PayloadReader& reader) {
+      RobotStatus read;
+      read.flags = RobotFlags::from_bits(reader.u32());
+      read.last_move_status = reader.i32();
+      return read;
+    });
+    if (!status_read.flags.moving) break;
     if (HostClock::now() + kStillPollInterval >= deadline) {
       throw DeviceError(name(), DeviceErrorKind::timeout, "the robot is still moving after the reconnect");
     }
@@ -129,17 +176,25 @@ void AbbRobot::open_links(Deadline deadline) {
   }
   const Reply clock_reply = command_link_.request(MessageType::clock, {}, deadline);
   require_ok(clock_reply, "CLOCK");
-  PayloadReader clock_reader(clock_reply.payload);
-  const double controller_time_s = clock_reader.time();
+  const double controller_time_s =
+      decode_reply(name(), "CLOCK", clock_reply.payload, kTimeBytes, [](PayloadReader& reader) { return reader.time(); });
   std::string info;
   {
     const Reply info_reply = command_link_.request(MessageType::info, {}, deadline);
     // INFO is answered −3 while a move runs (the controller is stopping one the old link left).
-    if (info_reply.header.status == status::ok) info.assign(info_reply.payload.begin(), info_reply.payload.end());
+    if (info_reply.header.status == status::ok) {
+      decode_reply(name(), "INFO", info_reply.payload, kMaxInfoTextBytes, [](PayloadReader&) { return 0; }, true);
+      info.assign(info_reply.payload.begin(), info_reply.payload.end());
+    }
   }
   int period_ms = 0;
   {
     std::lock_guard lock(mutex_);
+    // A new connection is a new mapping (issue 15): the controller may have restarted, and its clock with
+    // it; an old mapping would stamp every new sample by the difference (4.8 s in the past, seen), and
+    // the backward-jump guard of the mapper catches only jumps backwards by more than a second.
+    clock_.reset();
+    ++clock_epoch_;
     clock_.observe(controller_time_s, clock_reply.receive_s);
     if (!info.empty()) info_ = info;
     period_ms = stream_period_ms_;
@@ -155,9 +210,8 @@ void AbbRobot::open_links(Deadline deadline) {
   state_read_ = true;
   wanted_connected_ = true;
   state_ = DeviceState::ready;
-  PayloadReader status_reader(status_reply.payload);
-  const RobotFlags flags = RobotFlags::from_bits(status_reader.u32());
-  const std::int32_t last_move_status = status_reader.i32();
+  const RobotFlags flags = status_read.flags;
+  const std::int32_t last_move_status = status_read.last_move_status;
   detail_ = info_ + (flags.motors_on ? "" : " [motors off]") + (flags.automatic ? "" : " [not automatic]") +
             (last_move_status != 0 ? " [last move: " + status_text(last_move_status) + "]" : "");
 }
@@ -233,7 +287,13 @@ void AbbRobot::on_lost(const std::string& why) {
   state_read_ = false;
   state_ = options_.reconnect ? DeviceState::connecting : DeviceState::fault;
   detail_ = "link lost: " + why;
-  if (move_ && !move_->ended) move_->link_lost = true;
+  if (move_ && !move_->ended) {
+    move_->link_lost = true;
+    // The controller stops a move whose link dropped, if it saw the drop; a half-open link (the keep-alive
+    // found it dead) it may not see: the driver owes it a STOP, over the other port now (reconnect_loop)
+    // or first thing after the reconnect (open_links).
+    stop_pending_ = true;
+  }
   changed_.notify_all();
 }
 
@@ -249,6 +309,19 @@ void AbbRobot::reconnect_loop() {
       std::string failure;
       {
         std::lock_guard connect_lock(connect_mutex_);
+        bool owe_stop = false;
+        {
+          std::lock_guard check(mutex_);
+          owe_stop = stop_pending_;
+        }
+        if (owe_stop && (command_link_.is_open() || stream_link_.is_open())) {
+          // One link dropped under a move, the other may still be up: STOP through it before closing.
+          std::optional<DeviceError> failure_ignored;
+          if (send_stop(deadline_in(std::chrono::milliseconds(options_.stop_attempt_ms * 2)), failure_ignored)) {
+            std::lock_guard check(mutex_);
+            stop_pending_ = false;
+          }
+        }
         command_link_.close();
         stream_link_.close();
         try {
@@ -306,7 +379,11 @@ void AbbRobot::on_frame(const Frame& frame, double receive_s) {
   try {
     PayloadReader reader(frame.payload);
     if (type == MessageType::pose_sample) {
-      if (frame.payload.size() != kPoseSampleBytes) return;
+      if (frame.payload.size() != kPoseSampleBytes) {
+        std::lock_guard lock(mutex_);
+        ++malformed_frames_;
+        return;
+      }
       RobotSample sample;
       sample.controller_time_s = reader.time();
       sample.base_from_flange = read_pose(reader);
@@ -315,27 +392,40 @@ void AbbRobot::on_frame(const Frame& frame, double receive_s) {
       sample.sequence = frame.header.sequence;
       std::lock_guard lock(mutex_);
       sample.time_s = map_controller_time(sample.controller_time_s, receive_s);
-      history_.push_back(sample);
+      history_.push_back(HistorySample{sample, clock_epoch_});
       while (history_.size() > static_cast<std::size_t>(options_.history_samples)) history_.pop_front();
       changed_.notify_all();
     } else if (type == MessageType::motion_done) {
       ActiveMove done;
       done.sequence = frame.header.sequence;
       done.end_status = frame.header.status;
-      if (frame.payload.size() >= kMotionDoneBytes) {
-        done.end.controller_time_s = reader.time();
-        done.end.base_from_flange = read_pose(reader);
-        if (done.end_status == status::controller_error && reader.remaining() >= 4) done.rapid_error = reader.i32();
+      // 36 bytes, 40 with status −8 (the RAPID error number): anything else breaks the protocol, and the
+      // move's end is then unknown (wait_move reports it as such and stops the robot).
+      const std::size_t expected = done.end_status == status::controller_error ? kMotionDoneBytes + 4 : kMotionDoneBytes;
+      if (frame.payload.size() != expected) {
+        done.malformed = true;
+        done.malformed_why = "MOTION_DONE of " + std::to_string(frame.payload.size()) + " bytes, expected " +
+                             std::to_string(expected);
+      } else {
+        try {
+          done.end.controller_time_s = reader.time();
+          done.end.base_from_flange = read_pose(reader);
+          if (done.end_status == status::controller_error) done.rapid_error = reader.i32();
+        } catch (const std::exception& error) {
+          done.malformed = true;
+          done.malformed_why = std::string("MOTION_DONE: ") + error.what();
+        }
       }
       std::lock_guard lock(mutex_);
-      if (frame.payload.size() >= kMotionDoneBytes) {
-        done.end.time_s = map_controller_time(done.end.controller_time_s, receive_s);
-      }
+      if (done.malformed) ++malformed_frames_;
+      else done.end.time_s = map_controller_time(done.end.controller_time_s, receive_s);
       if (move_ && !move_->ended && move_->sequence == done.sequence && move_->generation == generation_) {
         move_->ended = true;
         move_->end_status = done.end_status;
         move_->rapid_error = done.rapid_error;
         move_->end = done.end;
+        move_->malformed = done.malformed;
+        move_->malformed_why = done.malformed_why;
       } else {
         // The reply to the move may not have been processed yet: keep it for start_move().
         done.generation = generation_;
@@ -346,13 +436,16 @@ void AbbRobot::on_frame(const Frame& frame, double receive_s) {
       changed_.notify_all();
     }
   } catch (const std::exception&) {
-    // A sample with a broken quaternion or a short payload is dropped, never stamped with a guess.
+    // A sample with a broken quaternion is dropped (and counted), never stamped with a guess.
+    std::lock_guard lock(mutex_);
+    ++malformed_frames_;
   }
 }
 
 std::string AbbRobot::info(Deadline deadline) {
   const Reply reply = command(MessageType::info, {}, deadline);
   require_ok(reply, "INFO");
+  decode_reply(name(), "INFO", reply.payload, kMaxInfoTextBytes, [](PayloadReader&) { return 0; }, true);
   std::string text(reply.payload.begin(), reply.payload.end());
   std::lock_guard lock(mutex_);
   info_ = text;
@@ -362,32 +455,24 @@ std::string AbbRobot::info(Deadline deadline) {
 RobotStatus AbbRobot::status(Deadline deadline) {
   const Reply reply = command(MessageType::status, {}, deadline);
   require_ok(reply, "STATUS");
-  if (reply.payload.size() != kStatusReplyBytes) {
-    throw DeviceError(name(), DeviceErrorKind::protocol, "STATUS reply of " + std::to_string(reply.payload.size()) + " bytes");
-  }
-  PayloadReader reader(reply.payload);
-  RobotStatus result;
-  result.flags = RobotFlags::from_bits(reader.u32());
-  result.last_move_status = reader.i32();
-  return result;
+  return decode_reply(name(), "STATUS", reply.payload, kStatusReplyBytes, [](PayloadReader& reader) {
+    RobotStatus result;
+    result.flags = RobotFlags::from_bits(reader.u32());
+    result.last_move_status = reader.i32();
+    return result;
+  });
 }
 
 RobotSample AbbRobot::get_pose(Deadline deadline) {
   const Reply reply = command(MessageType::get_pose, {}, deadline);
   require_ok(reply, "GET_POSE");
-  if (reply.payload.size() != kGetPoseReplyBytes) {
-    throw DeviceError(name(), DeviceErrorKind::protocol,
-                      "GET_POSE reply of " + std::to_string(reply.payload.size()) + " bytes, expected 60");
-  }
-  PayloadReader reader(reply.payload);
-  RobotSample sample;
-  sample.controller_time_s = reader.time();
-  try {
-    sample.base_from_flange = read_pose(reader);
-  } catch (const std::invalid_argument& error) {
-    throw DeviceError(name(), DeviceErrorKind::protocol, std::string("GET_POSE: ") + error.what());
-  }
-  sample.joints_deg = reader.joints();
+  RobotSample sample = decode_reply(name(), "GET_POSE", reply.payload, kGetPoseReplyBytes, [](PayloadReader& reader) {
+    RobotSample read;
+    read.controller_time_s = reader.time();
+    read.base_from_flange = read_pose(reader);
+    read.joints_deg = reader.joints();
+    return read;
+  });
   std::lock_guard lock(mutex_);
   sample.time_s = map_controller_time(sample.controller_time_s, reply.receive_s);
   return sample;
@@ -413,8 +498,17 @@ MoveId AbbRobot::start_move(MessageType type, const std::vector<std::uint8_t>& p
     std::lock_guard lock(mutex_);
     generation = generation_;
   }
-  const Reply reply = command_link_.request(type, payload, deadline, sequence);
-  require_ok(reply, type == MessageType::move_l ? "MOVE_L" : "MOVE_J");
+  const char* what = type == MessageType::move_l ? "MOVE_L" : "MOVE_J";
+  Reply reply;
+  try {
+    reply = command_link_.request(type, payload, deadline, sequence);
+  } catch (const DeviceError& error) {
+    // The move may have been accepted and be running (its reply lost, late, or of the wrong kind): the
+    // driver stops the robot itself rather than leave it to the job (issue 15).
+    const std::string stopped = safety_stop();
+    throw DeviceError(name(), error.kind(), std::string(error.what()) + "; " + stopped, error.code());
+  }
+  require_ok(reply, what);
   std::lock_guard lock(mutex_);
   ActiveMove move;
   move.id = next_move_id_++;
@@ -428,6 +522,8 @@ MoveId AbbRobot::start_move(MessageType type, const std::vector<std::uint8_t>& p
       move.end_status = it->end_status;
       move.rapid_error = it->rapid_error;
       move.end = it->end;
+      move.malformed = it->malformed;
+      move.malformed_why = it->malformed_why;
       unclaimed_done_.erase(it);
       break;
     }
@@ -482,11 +578,23 @@ RobotMoveResult AbbRobot::wait_move(MoveId move, Deadline deadline) {
   }
   const bool finished = changed_.wait_until(lock, deadline, [&] { return move_->ended || move_->link_lost; });
   if (!finished) {
-    throw DeviceError(name(), DeviceErrorKind::timeout, "move still running at the deadline (not stopped)");
+    lock.unlock();
+    const std::string stopped = safety_stop();
+    throw DeviceError(name(), DeviceErrorKind::timeout, "move still running at the deadline; " + stopped);
   }
   if (!move_->ended) {
+    const std::string why = detail_;
+    const bool owe_stop = stop_pending_ && !options_.reconnect;  // else the reconnect thread sends it
+    lock.unlock();
+    const std::string stopped = owe_stop ? "; " + safety_stop() : "";
     throw DeviceError(name(), DeviceErrorKind::link_lost,
-                      "the link dropped during the move; the controller stops it (" + detail_ + ")");
+                      "the link dropped during the move; the controller stops it (" + why + ")" + stopped);
+  }
+  if (move_->malformed) {
+    const std::string why = move_->malformed_why;
+    lock.unlock();
+    const std::string stopped = safety_stop();
+    throw DeviceError(name(), DeviceErrorKind::protocol, "the move's end is unknown: " + why + "; " + stopped);
   }
   if (move_->end_status == status::ok || move_->end_status == status::stopped) {
     return RobotMoveResult{move_->end_status == status::ok, move_->end};
@@ -501,9 +609,84 @@ void AbbRobot::stop(Deadline deadline) {
     std::lock_guard lock(mutex_);
     if (!wanted_connected_) throw DeviceError(name(), DeviceErrorKind::not_connected, "not connected");
   }
-  // The stream port first: its task is never blocked by a move.
-  ScanlinkConnection& link = stream_link_.is_open() ? stream_link_ : command_link_;
-  require_ok(link.request(MessageType::stop, {}, deadline), "STOP");
+  std::optional<DeviceError> failure;
+  if (send_stop(deadline, failure)) return;
+  {
+    std::lock_guard lock(mutex_);
+    if (move_ && !move_->ended) stop_pending_ = true;
+  }
+  if (!failure) throw DeviceError(name(), DeviceErrorKind::link_lost, "STOP: neither port is connected");
+  if (failure->kind() == DeviceErrorKind::refused) throw *failure;
+  throw DeviceError(name(), failure->kind(), std::string("STOP not acknowledged on either port: ") + failure->what(),
+                    failure->code());
+}
+
+bool AbbRobot::send_stop(Deadline deadline, std::optional<DeviceError>& failure) {
+  // The stream port first: its task is never blocked by a move. Then the command port, which also answers
+  // STOP while a move runs, and so on in turn: a STOP that got no reply is sent again (issue 15).
+  ScanlinkConnection* links[2] = {&stream_link_, &command_link_};
+  failure.reset();
+  for (;;) {
+    bool any_open = false;
+    for (ScanlinkConnection* link : links) {
+      if (!link->is_open()) continue;
+      any_open = true;
+      const Deadline try_until = std::min(deadline, deadline_in(std::chrono::milliseconds(options_.stop_attempt_ms)));
+      try {
+        require_ok(link->request(MessageType::stop, {}, try_until), "STOP");
+        return true;
+      } catch (const DeviceError& error) {
+        failure = error;
+        if (error.kind() == DeviceErrorKind::refused) return false;  // answered: another try says the same
+      }
+      if (HostClock::now() >= deadline) return false;
+    }
+    if (!any_open || HostClock::now() >= deadline) return false;
+  }
+}
+
+std::string AbbRobot::safety_stop() {
+  std::optional<DeviceError> failure;
+  if (send_stop(deadline_in(std::chrono::milliseconds(options_.stop_budget_ms)), failure)) {
+    std::lock_guard lock(mutex_);
+    stop_pending_ = false;
+    return "the driver sent STOP (acknowledged)";
+  }
+  std::lock_guard lock(mutex_);
+  stop_pending_ = true;
+  return std::string("the driver's STOP was not acknowledged (") + (failure ? failure->what() : "neither port connected") +
+         "); it is sent again after the reconnect";
+}
+
+void AbbRobot::keepalive_loop() {
+  const auto interval = std::chrono::milliseconds(options_.keepalive_interval_ms);
+  std::unique_lock lock(mutex_);
+  while (!shutting_down_) {
+    // A quarter of the interval: a link idle for the interval is pinged within 1.25 intervals.
+    changed_.wait_for(lock, interval / 4, [&] { return shutting_down_; });
+    if (shutting_down_) return;
+    if (!wanted_connected_ || links_lost_ || !state_read_) continue;
+    lock.unlock();
+    for (ScanlinkConnection* link : {&command_link_, &stream_link_}) {
+      if (!link->is_open() || HostClock::now() - link->last_sent() < interval) continue;
+      try {
+        link->request(MessageType::ping, {}, deadline_in(std::chrono::milliseconds(options_.keepalive_timeout_ms)));
+      } catch (const DeviceError& error) {
+        // Unanswered (or answered out of turn): the controller or the path to it is gone without a FIN or
+        // RST. Taken for dead, as a dropped link: state() shows it now, and the reconnect starts.
+        if (error.kind() != DeviceErrorKind::link_lost) {
+          link->abort("no reply to the keep-alive PING within " + std::to_string(options_.keepalive_timeout_ms) +
+                      " ms: the link is taken for dead");
+        }
+      }
+    }
+    lock.lock();
+  }
+}
+
+int AbbRobot::malformed_frames() const {
+  std::lock_guard lock(mutex_);
+  return malformed_frames_;
 }
 
 void AbbRobot::start_pose_stream(int period_ms, Deadline deadline) {
@@ -531,8 +714,9 @@ void AbbRobot::stop_pose_stream(Deadline deadline) {
 std::vector<RobotSample> AbbRobot::pose_samples(double from_s, double to_s) const {
   std::lock_guard lock(mutex_);
   std::vector<RobotSample> result;
-  for (RobotSample sample : history_) {
-    sample.time_s = stamp_locked(sample);
+  for (const HistorySample& stored : history_) {
+    RobotSample sample = stored.sample;
+    if (stored.clock_epoch == clock_epoch_) sample.time_s = stamp_locked(sample);
     if (sample.time_s >= from_s && sample.time_s <= to_s) result.push_back(sample);
   }
   // Mapped times follow the controller's clock, which only moves forward; keep them sorted regardless.
@@ -542,7 +726,11 @@ std::vector<RobotSample> AbbRobot::pose_samples(double from_s, double to_s) cons
 
 bool AbbRobot::wait_for_sample_after(double time_s, Deadline deadline) {
   std::unique_lock lock(mutex_);
-  return changed_.wait_until(lock, deadline, [&] { return !history_.empty() && stamp_locked(history_.back()) >= time_s; });
+  return changed_.wait_until(lock, deadline, [&] {
+    if (history_.empty()) return false;
+    const HistorySample& newest = history_.back();
+    return (newest.clock_epoch == clock_epoch_ ? stamp_locked(newest.sample) : newest.sample.time_s) >= time_s;
+  });
 }
 
 double AbbRobot::stamp_locked(const RobotSample& sample) const {

@@ -8,6 +8,16 @@
 // A dropped link is reconnected in the background with exponential backoff; after a reconnect the first
 // request on each port is a PING and the status is read again before a move is accepted; a move that was
 // running when the link dropped is reported as link_lost (the controller stops it on its side).
+// Keep-alive (issue 15): a PING on each port whenever nothing was sent on it for keepalive_interval_ms; one
+// unanswered within keepalive_timeout_ms takes the link for dead (a pulled cable sends no FIN or RST), so
+// state() shows the loss within interval + timeout and the reconnect starts. The RAPID server's link
+// deadline (SL_LINK_TIMEOUT_S, 2 s) relies on these PINGs.
+// Safety (issue 15): on any failure while a move may be running — a move request unanswered, a wait past
+// its deadline, a malformed MOTION_DONE, a dropped link — the driver itself sends STOP, on the stream port
+// and then the command port in turn, each try bounded, for at most stop_budget_ms; one that no port
+// acknowledged is sent again right after the next reconnect.
+// Clock (issue 15): every new connection starts a new clock mapping (a restarted controller's clock has
+// nothing to do with the old one); samples of an earlier mapping keep the stamps they got.
 
 #include <array>
 #include <atomic>
@@ -24,6 +34,7 @@
 #include "drivers/abb/scanlink_connection.h"
 #include "drivers/abb/scanlink_transport.h"
 #include "drivers/clock_mapper.h"
+#include "drivers/device_error.h"
 #include "drivers/robot.h"
 
 namespace scancell::drivers::abb {
@@ -44,6 +55,12 @@ struct AbbRobotOptions {
   std::optional<std::array<double, 3>> workspace_min_mm;  // flange position box in the base frame
   std::optional<std::array<double, 3>> workspace_max_mm;
   ClockMapperOptions clock;
+  // Keep-alive: a PING on a port idle for this long (0: no keep-alive), and the reply's timeout.
+  int keepalive_interval_ms = 500;
+  int keepalive_timeout_ms = 1000;
+  // The STOP the driver sends on a failure while moving: per try, and in all.
+  int stop_attempt_ms = 300;
+  int stop_budget_ms = 2000;
 
   void Check() const;  // throws std::invalid_argument naming the field
   // Check() without the link's fields (host, ports): what a robot over another transport needs.
@@ -81,6 +98,8 @@ class AbbRobot final : public Robot {
   int reconnects() const { return reconnects_.load(); }
   // The clock mapping in force.
   ClockMapper clock_mapper() const;
+  // Stream samples and MOTION_DONE frames dropped because they broke the protocol (size, quaternion).
+  int malformed_frames() const;
 
  private:
   struct ActiveMove {
@@ -89,6 +108,8 @@ class AbbRobot final : public Robot {
     std::uint64_t generation = 0;
     bool ended = false;
     bool link_lost = false;
+    bool malformed = false;  // its MOTION_DONE broke the protocol (size, pose)
+    std::string malformed_why;
     std::int32_t end_status = 0;
     std::int32_t rapid_error = 0;
     RobotSample end;
@@ -98,6 +119,14 @@ class AbbRobot final : public Robot {
   void on_frame(const Frame& frame, double receive_s);
   void on_lost(const std::string& why);
   void reconnect_loop();
+  void keepalive_loop();
+  // STOP on the stream port, then the command port, in turn until one acknowledges it or the deadline
+  // passes (each try at most stop_attempt_ms). True when acknowledged; `failure` is the last error (none:
+  // neither port was open).
+  bool send_stop(Deadline deadline, std::optional<DeviceError>& failure);
+  // The driver's own stop after a failure while moving (bounded by stop_budget_ms); when unacknowledged,
+  // stop_pending_ stays set and the reconnect sends it again. Returns a phrase for the error message.
+  std::string safety_stop();
   Reply command(MessageType type, const std::vector<std::uint8_t>& payload, Deadline deadline);
   void require_ok(const Reply& reply, const char* what) const;
   void require_ready_for_motion();
@@ -123,8 +152,16 @@ class AbbRobot final : public Robot {
   std::optional<ActiveMove> move_;
   std::deque<ActiveMove> unclaimed_done_;  // MOTION_DONE that came before its move was recorded
   int stream_period_ms_ = 0;        // 0: not streaming
-  std::deque<RobotSample> history_;
+  struct HistorySample {
+    RobotSample sample;
+    std::uint64_t clock_epoch = 0;  // the mapping it was stamped with (clock_epoch_ then)
+  };
+  std::deque<HistorySample> history_;
   ClockMapper clock_;
+  std::uint64_t clock_epoch_ = 0;   // increments when a new connection starts a new mapping
+  bool stop_pending_ = false;       // a STOP the driver owes the controller (no port acknowledged it)
+  int malformed_frames_ = 0;
+  std::thread keepalive_thread_;
   std::atomic<int> reconnects_{0};
   bool shutting_down_ = false;
   std::thread reconnect_thread_;

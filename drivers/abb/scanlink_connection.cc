@@ -51,6 +51,8 @@ void ScanlinkConnection::open(Deadline deadline) {
     open_ = true;
     closing_ = false;
     lost_reason_.clear();
+    abort_reason_.clear();
+    last_sent_ = HostClock::now();
   }
   reader_ = std::thread([this, fd] { read_loop(fd); });
 }
@@ -71,6 +73,18 @@ void ScanlinkConnection::close() {
   open_ = false;
   if (lost_reason_.empty()) lost_reason_ = "closed";
   replied_.notify_all();
+}
+
+void ScanlinkConnection::abort(const std::string& why) {
+  std::lock_guard lock(mutex_);
+  if (!open_ || closing_ || socket_fd_ < 0) return;
+  if (abort_reason_.empty()) abort_reason_ = why;
+  ::shutdown(socket_fd_, SHUT_RDWR);  // the reader wakes, finds abort_reason_ and reports the loss
+}
+
+HostClock::time_point ScanlinkConnection::last_sent() const {
+  std::lock_guard lock(mutex_);
+  return last_sent_;
 }
 
 bool ScanlinkConnection::is_open() const {
@@ -124,6 +138,7 @@ void ScanlinkConnection::read_loop(int fd) {
   bool report = false;
   {
     std::lock_guard lock(mutex_);
+    if (!abort_reason_.empty()) why = abort_reason_;
     report = !closing_;
     fail_pending(closing_ ? "closed" : why);
   }
@@ -155,6 +170,7 @@ Reply ScanlinkConnection::request(MessageType type, const std::vector<std::uint8
       sequence = next_sequence_++;
       if (next_sequence_ == 0) next_sequence_ = 1;
       waiting_[sequence] = true;
+      last_sent_ = HostClock::now();
       fd = socket_fd_;
       frame = encode_frame(static_cast<std::uint16_t>(type), sequence, 0, payload);
     }
@@ -177,6 +193,11 @@ Reply ScanlinkConnection::request(MessageType type, const std::vector<std::uint8
   if (auto it = replies_.find(sequence); it != replies_.end()) {
     Reply reply = std::move(it->second);
     forget();
+    if (reply.header.type != static_cast<std::uint16_t>(type)) {
+      throw DeviceError(device_, DeviceErrorKind::protocol,
+                        label_ + ": the reply to message type " + std::to_string(static_cast<int>(type)) + " (sequence " +
+                            std::to_string(sequence) + ") has type " + std::to_string(reply.header.type));
+    }
     return reply;
   }
   forget();

@@ -47,9 +47,16 @@ class ScanlinkConnection {
   void open(Deadline deadline);
   void close();
   bool is_open() const;
+  // When the last request went out (open() counts as one): the keep-alive pings a link idle since.
+  HostClock::time_point last_sent() const;
+  // Takes an open link for dead (a keep-alive went unanswered: a half-open TCP connection, a cable pulled
+  // without FIN or RST): shuts the socket down so the reader reports the loss with `why` (on_lost), as for
+  // a link the peer dropped. Nothing happens when the link is not open.
+  void abort(const std::string& why);
 
   // Sends a request and waits for the reply with its sequence number. Throws DeviceError(timeout) at the
-  // deadline (a late reply is then dropped) and (link_lost) when the link drops or is not open. The
+  // deadline (a late reply is then dropped) and (link_lost) when the link drops or is not open, and
+  // DeviceError(protocol) when the reply with the request's sequence number is of another message type. The
   // reply's status is not interpreted here.
   Reply request(MessageType type, const std::vector<std::uint8_t>& payload, Deadline deadline);
   // As request(), also returning the sequence number the request went out with.
@@ -73,7 +80,9 @@ class ScanlinkConnection {
   bool open_ = false;
   bool closing_ = false;
   std::string lost_reason_;
+  std::string abort_reason_;  // set by abort(): the reason the reader reports
   std::uint32_t next_sequence_ = 1;
+  HostClock::time_point last_sent_{};
   // Sequence numbers waited for, and the replies that came for them.
   std::map<std::uint32_t, bool> waiting_;
   std::map<std::uint32_t, Reply> replies_;

@@ -1,6 +1,7 @@
 // The scanlink client against the simulated cell's controller (simulators/abb_link_server.h): moves,
 // stop, the pose stream checked against the simulator's ground truth (its controller clock runs 86400 s
 // ahead with 25 ppm drift, and it knows where the flange truly was), and the fault injections.
+#include <iostream>
 #include <thread>
 
 #include <gtest/gtest.h>
@@ -53,6 +54,16 @@ struct SimulatedController {
   simulators::SimulatedRobot robot;
   simulators::AbbLinkServer server;
 };
+
+DeviceErrorKind kind_of_wait(AbbRobot& robot, MoveId move) {
+  try {
+    robot.wait_move(move, deadline_in(5s));
+  } catch (const DeviceError& error) {
+    return error.kind();
+  }
+  ADD_FAILURE() << "the move ended normally";
+  return DeviceErrorKind::protocol;
+}
 
 geometry::Isometry3 shifted(geometry::Isometry3 pose, double dx_mm, double dz_mm) {
   pose.translation().x() += dx_mm;
@@ -168,6 +179,78 @@ TEST(AbbRobotSimulator, LinkDroppedMidMoveGivesLinkLostAndReconnects) {
   const RobotSample here = robot.get_pose(deadline_in(1s));
   const MoveId again = robot.move_linear(shifted(here.base_from_flange, 20.0, 0.0), 200.0, deadline_in(1s));
   EXPECT_TRUE(robot.wait_move(again, deadline_in(3s)).reached);
+}
+
+// Issue 15: after a controller restart the stream's samples were stamped seconds in the past and waiting
+// for a sample newer than "now" failed: the mapping reset only when the controller's clock jumped back by
+// more than 1 s. A restart whose clock lands 0.8 s behind the old one passed that guard; a new connection
+// now starts a new mapping whatever the clock did.
+TEST(AbbRobotSimulator, ANewConnectionStartsANewClockMapping) {
+  SimulatedController cell;
+  AbbRobot robot("robot", cell.client_options());
+  robot.connect(deadline_in(2s));
+  robot.start_pose_stream(4, deadline_in(1s));
+  ASSERT_TRUE(robot.wait_for_sample_after(host_monotonic_s() + 0.2, deadline_in(1s)));
+  cell.server.restart_controller(cell.robot.clock_offset_s() - 0.8);
+  const auto until = HostClock::now() + 3s;
+  while (robot.reconnects() < 1 && HostClock::now() < until) std::this_thread::sleep_for(5ms);
+  ASSERT_EQ(robot.reconnects(), 1);
+  const double after_s = host_monotonic_s();
+  ASSERT_TRUE(robot.wait_for_sample_after(after_s, deadline_in(500ms))) << "new samples stamped in the past";
+  const auto samples = robot.pose_samples(after_s, host_monotonic_s() + 1.0);
+  ASSERT_FALSE(samples.empty());
+  const simulators::RobotOptions& o = cell.robot.options();
+  double worst_clock_error_s = 0.0;
+  for (const RobotSample& sample : samples) {
+    const double world_s = (sample.controller_time_s - cell.robot.clock_offset_s()) / (1.0 + o.clock_drift_ppm * 1e-6);
+    worst_clock_error_s = std::max(worst_clock_error_s, std::abs(sample.time_s - cell.host_time_of_world(world_s)));
+  }
+  EXPECT_LT(worst_clock_error_s, 0.02);
+  robot.stop_pose_stream(deadline_in(1s));
+}
+
+// Issue 15: a half-open link (cable pulled: no FIN, no RST; the simulated controller goes silent). The
+// driver's keep-alive sees it within 1.5 s (0.5 s interval + 1 s PING timeout) and stops waiting; the
+// controller's own link deadline (2 s without a frame, as SL_LINK_TIMEOUT_S) stops the move and frees the
+// socket, so the reconnect is accepted; an idle link kept alive is never dropped by that deadline.
+TEST(AbbRobotSimulator, HalfOpenLinkIsSeenByBothSidesAndTheMoveStops) {
+  SimulatedController cell;
+  AbbRobot robot("robot", cell.client_options());
+  robot.connect(deadline_in(2s));
+  std::this_thread::sleep_for(2500ms);  // idle past the controller's 2-s deadline: the keep-alive holds it
+  EXPECT_EQ(robot.reconnects(), 0);
+  EXPECT_EQ(robot.state(), DeviceState::ready);
+  const RobotSample start = robot.get_pose(deadline_in(1s));
+  const MoveId move = robot.move_linear(shifted(start.base_from_flange, 0.0, -400.0), 50.0, deadline_in(1s));
+  std::this_thread::sleep_for(100ms);
+  cell.server.set_silent(true);
+  const auto pulled = HostClock::now();
+  const double pulled_world_s = cell.clock.now_s();
+  EXPECT_EQ(kind_of_wait(robot, move), DeviceErrorKind::link_lost);
+  const double seen_s = std::chrono::duration<double>(HostClock::now() - pulled).count();
+  EXPECT_LT(seen_s, 1.8);
+  EXPECT_NE(robot.state(), DeviceState::ready);
+  // The controller's deadline: the robot stops within ~2 s of the last frame that reached it.
+  double stopped_s = -1.0;
+  while (HostClock::now() - pulled < 4s) {
+    if (!cell.robot.moving(cell.clock.now_s())) {
+      stopped_s = std::chrono::duration<double>(HostClock::now() - pulled).count();
+      break;
+    }
+    std::this_thread::sleep_for(5ms);
+  }
+  EXPECT_GT(stopped_s, 0.0) << "the move ran on";
+  EXPECT_LT(stopped_s, 2.6);
+  (void)pulled_world_s;
+  std::cout << "half-open link: driver saw it after " << seen_s << " s, controller stopped the move after "
+            << stopped_s << " s\n";
+  cell.server.set_silent(false);
+  const auto until = HostClock::now() + 4s;
+  while (robot.state() != DeviceState::ready && HostClock::now() < until) std::this_thread::sleep_for(10ms);
+  ASSERT_EQ(robot.state(), DeviceState::ready);
+  const RobotStatus status = robot.status(deadline_in(1s));
+  EXPECT_FALSE(status.flags.moving);
+  EXPECT_EQ(status.last_move_status, status::stopped);
 }
 
 TEST(AbbRobotSimulator, ReplyThatNeverComesTimesOutAndTheLinkStaysUsable) {

@@ -10,6 +10,8 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <functional>
+#include <iostream>
 
 #include "drivers/device_error.h"
 #include "scripted_abb_controller.h"
@@ -217,6 +219,135 @@ TEST(AbbRobot, DisconnectStopsARunningMove) {
   EXPECT_EQ(robot.state(), DeviceState::disconnected);
   // The driver sent a STOP before closing (closing alone would also stop the move, abb-link.md).
   EXPECT_EQ(controller.stops_received(), 1);
+}
+
+// Issue 15: a 4-byte CLOCK reply made connect() throw std::out_of_range. Every short or malformed reply is
+// the device's protocol error, and a MOTION_DONE that breaks the protocol fails the move and stops it.
+TEST(AbbRobot, ShortOrMalformedRepliesGiveTheDevicesProtocolError) {
+  ScriptedAbbController controller;
+  controller.short_reply_type = static_cast<int>(MessageType::clock);
+  controller.short_reply_bytes = 4;
+  AbbRobot robot("robot", options_for(controller));
+  EXPECT_EQ(kind_of([&] { robot.connect(deadline_in(2s)); }), DeviceErrorKind::protocol);
+  EXPECT_EQ(robot.state(), DeviceState::disconnected);
+  controller.short_reply_type = 0;
+  robot.connect(deadline_in(2s));
+  const struct {
+    MessageType type;
+    int bytes;
+    std::function<void()> call;
+  } cases[] = {
+      {MessageType::status, 4, [&] { robot.status(deadline_in(1s)); }},
+      {MessageType::get_pose, 30, [&] { robot.get_pose(deadline_in(1s)); }},
+      {MessageType::get_pose, 0, [&] { robot.get_pose(deadline_in(1s)); }},
+  };
+  for (const auto& c : cases) {
+    controller.short_reply_type = static_cast<int>(c.type);
+    controller.short_reply_bytes = c.bytes;
+    EXPECT_EQ(kind_of(c.call), DeviceErrorKind::protocol) << "type " << static_cast<int>(c.type) << ", " << c.bytes << " bytes";
+  }
+  // A short MOTION_DONE: the move's end is unknown, so the driver stops the robot and says so.
+  controller.short_reply_type = static_cast<int>(MessageType::motion_done);
+  controller.short_reply_bytes = 10;
+  controller.move_duration_ms = 50;
+  const int stops_before = controller.stops_received();
+  const MoveId move = robot.move_joints({0, 10, 0, 0, 30, 0}, 20.0, deadline_in(1s));
+  EXPECT_EQ(kind_of([&] { robot.wait_move(move, deadline_in(2s)); }), DeviceErrorKind::protocol);
+  EXPECT_GT(controller.stops_received(), stops_before);
+  // A short pose sample is dropped and counted, never stamped.
+  controller.short_reply_type = static_cast<int>(MessageType::pose_sample);
+  controller.short_reply_bytes = 20;
+  const double start_s = host_monotonic_s();
+  robot.start_pose_stream(4, deadline_in(1s));
+  EXPECT_FALSE(robot.wait_for_sample_after(start_s, deadline_in(200ms)));
+  EXPECT_GT(robot.malformed_frames(), 1);
+  robot.stop_pose_stream(deadline_in(1s));
+  controller.short_reply_type = 0;
+  EXPECT_TRUE(robot.status(deadline_in(1s)).flags.motors_on);  // the link itself is still good
+}
+
+// Issue 15: a MOVE_L without a reply left the robot moving. The driver stops it itself.
+TEST(AbbRobot, MoveWithoutAReplyIsStoppedByTheDriver) {
+  ScriptedAbbController controller;
+  controller.move_duration_ms = 5000;
+  controller.swallow_move_replies = true;
+  AbbRobot robot("robot", options_for(controller));
+  robot.connect(deadline_in(2s));
+  const auto start = HostClock::now();
+  try {
+    robot.move_linear(robot.get_pose(deadline_in(1s)).base_from_flange, 50.0, deadline_in(300ms));
+    FAIL() << "no error";
+  } catch (const DeviceError& error) {
+    EXPECT_EQ(error.kind(), DeviceErrorKind::timeout);
+    EXPECT_NE(std::string(error.what()).find("STOP (acknowledged)"), std::string::npos) << error.what();
+  }
+  EXPECT_LT(HostClock::now() - start, 1s);
+  EXPECT_EQ(controller.stops_received(), 1);
+  EXPECT_FALSE(controller.moving());
+}
+
+// Issue 15: a STOP without a reply was not sent again. It is, on the other port, within the deadline.
+TEST(AbbRobot, UnansweredStopIsSentAgainOnTheCommandPort) {
+  ScriptedAbbController controller;
+  controller.move_duration_ms = 5000;
+  AbbRobot robot("robot", options_for(controller));
+  robot.connect(deadline_in(2s));
+  const MoveId move = robot.move_joints({0, 10, 0, 0, 30, 0}, 20.0, deadline_in(1s));
+  controller.ignore_stops = 1;
+  robot.stop(deadline_in(2s));
+  EXPECT_EQ(controller.stops_on_stream(), 1);
+  EXPECT_EQ(controller.stops_on_command(), 1);
+  EXPECT_FALSE(robot.wait_move(move, deadline_in(1s)).reached);
+  EXPECT_FALSE(controller.moving());
+}
+
+// Issue 15 (controller-side safety): a wait past its deadline stops the move, not only the job layer.
+TEST(AbbRobot, WaitPastItsDeadlineStopsTheMove) {
+  ScriptedAbbController controller;
+  controller.move_duration_ms = 5000;
+  AbbRobot robot("robot", options_for(controller));
+  robot.connect(deadline_in(2s));
+  const MoveId move = robot.move_joints({0, 10, 0, 0, 30, 0}, 20.0, deadline_in(1s));
+  EXPECT_EQ(kind_of([&] { robot.wait_move(move, deadline_in(200ms)); }), DeviceErrorKind::timeout);
+  EXPECT_EQ(controller.stops_received(), 1);
+  EXPECT_FALSE(controller.moving());
+}
+
+// Issue 15: an idle link is kept alive (the RAPID server's link deadline needs a frame every 2 s), and a
+// half-open one (the controller answers nothing, no FIN or RST) is seen within interval + timeout: the
+// state leaves ready, a move waited for fails link_lost, and the STOP the driver owes goes out after the
+// reconnect.
+TEST(AbbRobot, KeepAliveSeesAHalfOpenLinkAndTheOwedStopFollowsTheReconnect) {
+  ScriptedAbbController controller;
+  controller.move_duration_ms = 10000;
+  auto options = options_for(controller);
+  options.keepalive_interval_ms = 100;
+  options.keepalive_timeout_ms = 200;
+  options.stop_attempt_ms = 100;
+  options.stop_budget_ms = 200;
+  AbbRobot robot("robot", options);
+  robot.connect(deadline_in(2s));
+  controller.clear_command_types();
+  std::this_thread::sleep_for(400ms);
+  const auto idle_types = controller.command_types();
+  EXPECT_GE(std::count(idle_types.begin(), idle_types.end(), static_cast<std::uint16_t>(MessageType::ping)), 2)
+      << "an idle command port gets a PING every interval";
+  const MoveId move = robot.move_joints({0, 10, 0, 0, 30, 0}, 20.0, deadline_in(1s));
+  const int stops_before = controller.stops_received();
+  controller.silent = true;
+  const auto start = HostClock::now();
+  EXPECT_EQ(kind_of([&] { robot.wait_move(move, deadline_in(3s)); }), DeviceErrorKind::link_lost);
+  const auto seen = HostClock::now() - start;
+  // interval (0.1 s) + up to a quarter of it + the PING's timeout (0.2 s), and scheduling.
+  EXPECT_LT(seen, 600ms);
+  EXPECT_NE(robot.state(), DeviceState::ready);
+  EXPECT_NE(robot.state(), DeviceState::busy);
+  std::cout << "half-open link seen after " << std::chrono::duration<double>(seen).count() << " s\n";
+  controller.silent = false;
+  const auto back = HostClock::now() + 3s;
+  while (robot.state() != DeviceState::ready && HostClock::now() < back) std::this_thread::sleep_for(10ms);
+  EXPECT_EQ(robot.state(), DeviceState::ready);
+  EXPECT_GT(controller.stops_received(), stops_before) << "the owed STOP goes out after the reconnect";
 }
 
 TEST(AbbRobotOptions, FromJsonChecksKeys) {

@@ -77,6 +77,11 @@ void ScriptedAbbController::drop_links() {
   if (stream_fd_ >= 0) ::shutdown(stream_fd_, SHUT_RDWR);
 }
 
+bool ScriptedAbbController::moving() {
+  std::lock_guard lock(mutex_);
+  return moving_;
+}
+
 std::vector<std::uint16_t> ScriptedAbbController::command_types() {
   std::lock_guard lock(mutex_);
   return command_types_;
@@ -112,6 +117,14 @@ void ScriptedAbbController::serve(int listen_fd, bool command) {
       }
       std::vector<std::uint8_t> payload(header.length - kMinLength);
       if (!payload.empty() && !read_exactly(fd, payload.data(), payload.size())) break;
+      if (silent) {
+        // A half-open link: wait for the link to go (the client's keep-alive gives up and closes).
+        pollfd waiting{fd, POLLRDHUP, 0};
+        while (silent && running_ && ::poll(&waiting, 1, 20) == 0) {
+        }
+        if (silent) break;
+        continue;
+      }
       handle(fd, command, header.type, header.sequence, payload);
     }
     std::lock_guard lock(mutex_);
@@ -128,7 +141,9 @@ void ScriptedAbbController::serve(int listen_fd, bool command) {
 
 void ScriptedAbbController::send(int fd, std::uint16_t type, std::uint32_t sequence, std::int32_t status_code,
                                  const std::vector<std::uint8_t>& payload) {
-  const auto frame = encode_frame(type, sequence, status_code, payload);
+  std::vector<std::uint8_t> sent = payload;
+  if (type == short_reply_type && static_cast<int>(sent.size()) > short_reply_bytes) sent.resize(short_reply_bytes);
+  const auto frame = encode_frame(type, sequence, status_code, sent);
   std::lock_guard lock(write_mutex_);
   ::send(fd, frame.data(), frame.size(), MSG_NOSIGNAL);
 }
@@ -188,7 +203,7 @@ void ScriptedAbbController::handle(int fd, bool command, std::uint16_t type, std
       if (moving_) return send(fd, type, sequence, status::busy, {});
       if (refuse_moves_unreachable) return send(fd, type, sequence, status::unreachable, {});
       const bool drop_link = drop_command_link_on_move;  // read before the reply: a test may reset it on the reply
-      send(fd, type, sequence, 0, {});
+      if (!swallow_move_replies) send(fd, type, sequence, 0, {});
       moving_ = true;
       last_move_status_ = 0;
       move_sequence_ = sequence;
@@ -207,6 +222,11 @@ void ScriptedAbbController::handle(int fd, bool command, std::uint16_t type, std
     }
     case MessageType::stop:
       ++stops_;
+      ++(command ? command_stops_ : stream_stops_);
+      if (ignore_stops > 0) {
+        --ignore_stops;
+        return;
+      }
       send(fd, type, sequence, 0, {});
       finish_move(status::stopped);
       ++move_generation_;

@@ -26,6 +26,15 @@ class ScriptedAbbController {
   std::atomic<bool> drop_command_link_on_move{false};
   std::atomic<bool> swallow_get_pose{false};
   std::atomic<bool> refuse_moves_unreachable{false};
+  // Every frame of this message type (0: none) is sent with its payload cut to short_reply_bytes.
+  std::atomic<int> short_reply_type{0};
+  std::atomic<int> short_reply_bytes{0};
+  // A move is accepted and runs, but its reply is never sent.
+  std::atomic<bool> swallow_move_replies{false};
+  // The next this many STOPs (either port) are neither answered nor carried out.
+  std::atomic<int> ignore_stops{0};
+  // Half-open link: the connections stay up, but nothing that arrives is read or answered.
+  std::atomic<bool> silent{false};
   // Stop accepting connections (listening sockets stay, connections are closed and refused).
   void set_offline(bool offline);
   // Closes both current connections (the client sees the link drop).
@@ -34,6 +43,10 @@ class ScriptedAbbController {
   int accepted_connections() const { return accepted_.load(); }
   // STOP requests received on either port.
   int stops_received() const { return stops_.load(); }
+  // STOP requests received on the stream and on the command port (ignored ones included).
+  int stops_on_stream() const { return stream_stops_.load(); }
+  int stops_on_command() const { return command_stops_.load(); }
+  bool moving();
   // Message types received on the command port, in order (since the last clear).
   std::vector<std::uint16_t> command_types();
   void clear_command_types();
@@ -54,6 +67,8 @@ class ScriptedAbbController {
   std::atomic<bool> offline_{false};
   std::atomic<int> accepted_{0};
   std::atomic<int> stops_{0};
+  std::atomic<int> stream_stops_{0};
+  std::atomic<int> command_stops_{0};
 
   std::mutex mutex_;
   std::condition_variable changed_;
