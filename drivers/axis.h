@@ -21,6 +21,10 @@ struct AxisStatus {
   bool running = false;
   bool done = false;   // in position
   bool homed = false;
+  // The axis may not move before it is homed (never homed, its home lost in an alarm or a power cycle, its
+  // position changed while the link was down): start_move() refuses with homing_reason.
+  bool homing_required = false;
+  std::string homing_reason;
   int alarm_code = 0;          // the drive's alarm code, 0 when none
   std::string alarm_text;      // the alarm's meaning from the profile ("over-current"), empty when none
   double position = 0.0;       // feedback, in the axis' unit (deg or mm) from the axis' zero
@@ -36,8 +40,9 @@ class Axis : public Device {
   virtual AxisKind kind() const = 0;
 
   // Starts an absolute move to `position` (deg or mm) at `speed` (°/s or mm/s). Returns once the drive has
-  // been told; throws DeviceError(refused) when the axis may not move (not homed after an alarm, pulses
-  // per revolution differ from config, …), DeviceError(alarm) when the drive is in alarm.
+  // been told; throws DeviceError(refused) when the axis may not move (homing required — see
+  // AxisStatus::homing_required —, pulses per revolution differ from config, …), DeviceError(alarm) when the
+  // drive is in alarm.
   virtual MoveId start_move(double position, double speed, Deadline deadline) = 0;
   // Waits until the move is done (done bit and feedback within tolerance of the target). Throws
   // DeviceError(alarm) with the alarm's meaning, (motion_failed) when the drive did not start or missed its

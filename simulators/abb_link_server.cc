@@ -554,8 +554,9 @@ void AbbLinkServer::set_reply_delay_ms(double delay_ms) { impl_->reply_delay_ms 
 void AbbLinkServer::drop_next_replies(int count) { impl_->replies_to_drop = std::max(0, count); }
 
 void AbbLinkServer::restart_controller(double clock_offset_s) {
-  if (!std::isfinite(clock_offset_s) || clock_offset_s < 0 || clock_offset_s >= 4e9) {
-    throw std::invalid_argument("abb link: restart clock_offset_s must be in [0, 4e9) (u32 seconds)");
+  const double clock_now_s = clock_offset_s + (impl_->robot.controller_time_s(impl_->clock.now_s()) - impl_->robot.clock_offset_s());
+  if (!std::isfinite(clock_offset_s) || clock_now_s < 0 || clock_now_s >= 4e9) {
+    throw std::invalid_argument("abb link: after the restart the controller clock must read within [0, 4e9) s");
   }
   boost::asio::post(impl_->io, [impl = impl_, clock_offset_s] {
     impl->robot.restart(impl->clock.now_s(), clock_offset_s);

@@ -251,6 +251,7 @@ double parameter(const nlohmann::json& parameters, const char* key, double fallb
 }  // namespace
 
 std::string InProcessCell::apply_robot_fault(const std::string& kind, const nlohmann::json& parameters) {
+  const double now = clock_.now_s();
   // The link faults are the simulated controller's own (its sessions serve the driver's pipes as they serve
   // TCP): a dropped link stops a running move without MOTION_DONE (abb-link.md).
   if (kind == "drop_link") controller_->drop_links();
@@ -262,8 +263,13 @@ std::string InProcessCell::apply_robot_fault(const std::string& kind, const nloh
   else if (kind == "motors_off") world_->robot().set_motors_on(false);
   else if (kind == "motors_on") world_->robot().set_motors_on(true);
   else if (kind == "controller_error") world_->robot().fail_next_move(static_cast<int>(parameter(parameters, "rapid_error", 50024)));
+  // The controller restarts, its clock with it: right after, it reads clock_s (default 30: booted 30 s ago).
+  else if (kind == "restart") controller_->restart_controller(parameter(parameters, "clock_s", 30.0) - world_->robot().controller_time_s(now) + world_->robot().clock_offset_s());
+  // A half-open link (a cable pulled, no FIN/RST): nothing gets through either way until half_open_end.
+  else if (kind == "half_open") controller_->set_silent(true);
+  else if (kind == "half_open_end") controller_->set_silent(false);
   else return "robot fault '" + kind + "' unknown (drop_link, link_down, link_up, reply_delay, drop_replies, "
-              "unreachable_target, motors_off, motors_on, controller_error)";
+              "unreachable_target, motors_off, motors_on, controller_error, restart, half_open, half_open_end)";
   return "";
 }
 
@@ -302,8 +308,13 @@ std::string InProcessCell::apply_fault(const std::string& device, const std::str
       SimulatedAxis& axis = device == "turntable" ? world_->turntable() : world_->stage();
       if (kind == "alarm") axis.raise_alarm(static_cast<std::uint16_t>(parameter(parameters, "code", 0x01)), now);
       else if (kind == "clear_alarm") axis.raise_alarm(0, now);
+      else if (kind == "power_cycle") {
+        // The drive reboots: the link goes with it (the driver reopens it at its next request).
+        axis.power_cycle(now);
+        link->drop();
+      }
       else return device + " fault '" + kind + "' unknown (drop_link, link_down, link_up, reply_delay, drop_replies, "
-                  "alarm, clear_alarm)";
+                  "alarm, clear_alarm, power_cycle)";
       return "";
     }
     if (kind == "packet_loss") {

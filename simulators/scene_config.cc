@@ -82,6 +82,7 @@ void parse_axis(const Json& json, const std::string& key, AxisOptions& axis) {
   axis.quick_stop_ms_per_1000rpm = number(json, "quick_stop_ms_per_1000rpm", key, axis.quick_stop_ms_per_1000rpm);
   axis.homed_at_power_on = boolean(json, "homed_at_power_on", key, axis.homed_at_power_on);
   axis.alarm_clears_homed = boolean(json, "alarm_clears_homed", key, axis.alarm_clears_homed);
+  axis.start_latency_s = number(json, "start_latency_ms", key, axis.start_latency_s * 1e3) * 1e-3;
   check_under(key, axis);
 }
 

@@ -15,6 +15,7 @@ void AxisOptions::Check() const {
   require(homing_rpm > 0, "homing_rpm (must be > 0)");
   require(homing_ramp_ms_per_1000rpm > 0, "homing_ramp_ms_per_1000rpm (must be > 0)");
   require(quick_stop_ms_per_1000rpm > 0, "quick_stop_ms_per_1000rpm (must be > 0)");
+  require(std::isfinite(start_latency_s) && start_latency_s >= 0 && start_latency_s <= 1.0, "start_latency_s (0..1 s)");
 }
 
 SimulatedAxis::SimulatedAxis(const AxisOptions& options, const AxisRegisterMap& map)
@@ -31,7 +32,9 @@ double SimulatedAxis::pulses_per_s2(double ms_per_1000rpm) const {
 
 double SimulatedAxis::motor_position_locked(double world_s) const {
   if (!motion_) return rest_motor_pulses_;
-  return motion_->from_pulses + motion_->direction * motion_->profile.position_at(world_s - motion_->start_s);
+  // Before the first step (start latency) the motor is where the trigger found it.
+  return motion_->from_pulses +
+         motion_->direction * motion_->profile.position_at(std::max(0.0, world_s - motion_->start_s));
 }
 
 void SimulatedAxis::advance_locked(double world_s) {
@@ -50,6 +53,7 @@ void SimulatedAxis::start_motion_locked(MotionKind kind, double target_motor_pul
                                         double decel_ms, double world_s) {
   const double from = motor_position_locked(world_s);
   const double pulses_per_s = std::min(rpm, options_.max_rpm) / 60.0 * pulses_per_revolution_;
+  const bool done_before = done_ && !motion_;
   done_ = false;
   if (pulses_per_s <= 0.0) {
     // Velocity 0: the drive accepts the trigger and does not move.
@@ -59,7 +63,8 @@ void SimulatedAxis::start_motion_locked(MotionKind kind, double target_motor_pul
   }
   Motion motion;
   motion.kind = kind;
-  motion.start_s = world_s;
+  motion.start_s = world_s + options_.start_latency_s;
+  motion.done_before = done_before;
   motion.from_pulses = from;
   motion.direction = target_motor_pulses >= from ? 1.0 : -1.0;
   motion.profile = TrapezoidProfile(std::abs(target_motor_pulses - from), pulses_per_s, pulses_per_s2(accel_ms),
@@ -92,9 +97,12 @@ std::uint16_t SimulatedAxis::status_locked(double world_s) const {
   std::uint16_t status = 0;
   if (alarm_code_ != 0) status |= kAxisStatusFault;
   else status |= kAxisStatusEnabled;
-  const bool is_running = motion_.has_value() && world_s < motion_->start_s + motion_->profile.duration_s();
+  // Between the trigger and the first step the drive still shows its old state (the stale "done").
+  const bool pending = motion_.has_value() && world_s < motion_->start_s;
+  const bool is_running =
+      motion_.has_value() && !pending && world_s < motion_->start_s + motion_->profile.duration_s();
   if (is_running) status |= kAxisStatusRunning;
-  if (done_ && !is_running && alarm_code_ == 0) status |= kAxisStatusDone;
+  if ((pending ? motion_->done_before : done_ && !is_running) && alarm_code_ == 0) status |= kAxisStatusDone;
   if (homed_) status |= kAxisStatusHomed;
   return status;
 }
@@ -176,8 +184,9 @@ int SimulatedAxis::write_register(std::uint16_t address, std::uint16_t value, do
     } else if (value == 0x40) {
       last_command_ = value;
       if (motion_) {
-        // Quick stop: decelerate with the quick-stop ramp from here.
-        const double pulses_per_s = motion_->profile.speed_at(world_s - motion_->start_s);
+        // Quick stop: decelerate with the quick-stop ramp from here (a move not yet started: stays put).
+        const double pulses_per_s =
+            world_s < motion_->start_s ? 0.0 : motion_->profile.speed_at(world_s - motion_->start_s);
         const double from = motor_position_locked(world_s);
         const double direction = motion_->direction;
         Motion stopping;
@@ -259,6 +268,24 @@ void SimulatedAxis::raise_alarm(std::uint16_t alarm_code, double world_s) {
   motion_.reset();
   done_ = false;
   if (options_.alarm_clears_homed) homed_ = false;
+}
+
+void SimulatedAxis::power_cycle(double world_s) {
+  std::lock_guard lock(mutex_);
+  advance_locked(world_s);
+  rest_motor_pulses_ = motor_position_locked(world_s);  // unpowered, the motor stops where it is
+  motion_.reset();
+  alarm_code_ = 0;
+  control_word_ = 0;
+  last_command_ = 0;
+  pr0_mode_ = 0x01;
+  pr0_target_ = 0;
+  pr0_target_high_ = pr0_target_low_ = 0;
+  pulses_per_revolution_ = options_.pulses_per_revolution;
+  done_ = true;  // set at power-on (modbus-axis.md)
+  homed_ = options_.homed_at_power_on;
+  // An incremental drive counts from 0 where it powers on; an absolute one keeps its zero.
+  if (!options_.homed_at_power_on) zero_offset_pulses_ = rest_motor_pulses_;
 }
 
 std::uint16_t SimulatedAxis::alarm_code() {

@@ -58,6 +58,12 @@ struct AxisOptions {
   bool homed_at_power_on = true;
   // Whether an alarm loses the homed state (modbus-axis.md: moves are then refused until homed again).
   bool alarm_clears_homed = true;
+  // Drive seconds from a trigger (run PR0, home) to the motor's first step. Until then the drive shows
+  // what it showed before — not running, and the old "done" still set — which is the stale-done race of
+  // modbus-axis.md that the driver must not fall for. Default 20 ms: a stepper drive's command-to-motion
+  // latency is a few to some tens of ms (not in the Leadshine manuals we have: measure it on site, the
+  // driver's start timeout is 200 ms).
+  double start_latency_s = 0.020;
   void Check() const;  // throws std::invalid_argument naming the field
 };
 
@@ -92,13 +98,19 @@ class SimulatedAxis {
 
   // Faults: the drive trips with `alarm_code` (stops at once, fault bit set); 0 clears as 0x1111 would.
   void raise_alarm(std::uint16_t alarm_code, double world_s);
+  // The drive loses power and comes back: the motor stops where it is, the alarm and the PR0 registers
+  // are reset, and the feedback restarts at 0 where it stands, not homed — unless homed_at_power_on (an
+  // absolute encoder), which keeps its zero and reports itself homed. The link servers drop their
+  // connections too (ModbusAxisServer::drop_links).
+  void power_cycle(double world_s);
   std::uint16_t alarm_code();
 
  private:
   enum class MotionKind { kMove, kHome };
   struct Motion {
     MotionKind kind = MotionKind::kMove;
-    double start_s = 0.0;
+    double start_s = 0.0;      // the first step (the trigger + start_latency_s)
+    bool done_before = true;   // the done bit shown until start_s
     double from_pulses = 0.0;  // motor position
     double direction = 1.0;
     TrapezoidProfile profile;

@@ -156,8 +156,13 @@ std::string SimulatedCell::apply_fault(const FaultEvent& fault) {
       else if (kind == "motors_off") world_->robot().set_motors_on(false);
       else if (kind == "motors_on") world_->robot().set_motors_on(true);
       else if (kind == "controller_error") world_->robot().fail_next_move(static_cast<int>(parameter(fault, "rapid_error", 50024)));
+      // The controller restarts, its clock with it: right after, it reads clock_s (default 30: booted 30 s ago).
+      else if (kind == "restart") abb_->restart_controller(parameter(fault, "clock_s", 30.0) - world_->robot().controller_time_s(now) + world_->robot().clock_offset_s());
+      // A half-open link (a cable pulled, no FIN/RST): nothing gets through either way until half_open_end.
+      else if (kind == "half_open") abb_->set_silent(true);
+      else if (kind == "half_open_end") abb_->set_silent(false);
       else return "robot fault '" + kind + "' unknown (drop_link, link_down, link_up, reply_delay, drop_replies, "
-                  "unreachable_target, motors_off, motors_on, controller_error)";
+                  "unreachable_target, motors_off, motors_on, controller_error, restart, half_open, half_open_end)";
     } else if (fault.device == "turntable" || fault.device == "stage") {
       ModbusAxisServer& server = fault.device == "turntable" ? *turntable_server_ : *stage_server_;
       SimulatedAxis& axis = fault.device == "turntable" ? world_->turntable() : world_->stage();
@@ -169,8 +174,13 @@ std::string SimulatedCell::apply_fault(const FaultEvent& fault) {
       else if (kind == "link_up") server.set_link_down(false);
       else if (kind == "alarm") axis.raise_alarm(static_cast<std::uint16_t>(parameter(fault, "code", 0x01)), now);
       else if (kind == "clear_alarm") axis.raise_alarm(0, now);
+      else if (kind == "power_cycle") {
+        // The drive reboots: its TCP connections go with it.
+        axis.power_cycle(now);
+        server.drop_links();
+      }
       else return fault.device + " fault '" + kind + "' unknown (exception, reply_delay, drop_replies, drop_link, "
-                  "link_down, link_up, alarm, clear_alarm)";
+                  "link_down, link_up, alarm, clear_alarm, power_cycle)";
     } else if (fault.device == "camera") {
       if (!camera_) return "the camera is not running (--no-camera)";
       if (kind == "disappear") camera_->disappear();
@@ -191,6 +201,7 @@ std::string SimulatedCell::apply_fault(const FaultEvent& fault) {
       else if (kind == "disappear") undo.kind = "reappear";
       else if (kind == "packet_loss") undo.parameters["ratio"] = 0;
       else if (kind == "alarm") undo.kind = "clear_alarm";
+      else if (kind == "half_open") undo.kind = "half_open_end";
       else return "";
       std::lock_guard lock(schedule_mutex_);
       schedule_.insert(std::upper_bound(schedule_.begin(), schedule_.end(), undo,

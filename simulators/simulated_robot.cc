@@ -325,8 +325,9 @@ void SimulatedRobot::drop(double world_s) {
 }
 
 void SimulatedRobot::restart(double world_s, double clock_offset_s) {
-  if (!std::isfinite(clock_offset_s) || clock_offset_s < 0 || clock_offset_s >= 4e9) {
-    throw std::invalid_argument("robot restart: clock_offset_s must be in [0, 4e9) (u32 seconds)");
+  const double clock_now_s = clock_offset_s + (1.0 + options_.clock_drift_ppm * 1e-6) * world_s;
+  if (!std::isfinite(clock_offset_s) || clock_now_s < 0 || clock_now_s >= 4e9) {
+    throw std::invalid_argument("robot restart: the controller clock must read within [0, 4e9) s (u32 seconds)");
   }
   drop(world_s);
   clock_offset_s_ = clock_offset_s;

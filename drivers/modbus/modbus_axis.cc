@@ -74,6 +74,7 @@ void ModbusAxisOptions::check_axis() const {
   require(direction == 1 || direction == -1, "'direction' must be +1 or -1");
   require(tolerance_pulses >= 0, "'tolerance_pulses' must be >= 0");
   require(start_timeout_ms > 0 && response_timeout_ms > 0 && poll_interval_ms > 0, "timeouts must be > 0");
+  require(keepalive_interval_ms >= 0, "'keepalive_interval_ms' must be >= 0 (0: no keep-alive poll)");
   require(retries >= 0 && busy_retries >= 0 && busy_retry_delay_ms >= 0, "retries must be >= 0");
   require(acceleration_ms_per_1000_rpm > 0 && deceleration_ms_per_1000_rpm > 0, "ramps must be > 0 ms");
   require(std::isfinite(max_speed) && max_speed > 0.0, "'max_speed' must be > 0");
@@ -119,6 +120,7 @@ ModbusAxisOptions ModbusAxisOptions::from_json(const nlohmann::json& settings) {
   reader.integer("busy_retries", options.busy_retries, 0, 100);
   reader.integer("busy_retry_delay_ms", options.busy_retry_delay_ms, 0, 60000);
   reader.integer("poll_interval_ms", options.poll_interval_ms, 1, 10000);
+  reader.integer("keepalive_interval_ms", options.keepalive_interval_ms, 0, 600000);
   reader.integer("acceleration_ms_per_1000_rpm", options.acceleration_ms_per_1000_rpm, 1, 65535);
   reader.integer("deceleration_ms_per_1000_rpm", options.deceleration_ms_per_1000_rpm, 1, 65535);
   reader.number("max_speed", options.max_speed, 1e-9, 1e9);
@@ -151,9 +153,77 @@ ModbusAxis::ModbusAxis(std::string name, ModbusAxisOptions options, std::unique_
     : Axis(std::move(name)), options_(std::move(options)), bus_(std::move(bus)) {
   options_.check_axis();
   if (!bus_) throw std::invalid_argument("ModbusAxis '" + this->name() + "': no register bus");
+  if (options_.keepalive_interval_ms > 0) keepalive_thread_ = std::thread([this] { keepalive_loop(); });
 }
 
-ModbusAxis::~ModbusAxis() { disconnect(); }
+ModbusAxis::~ModbusAxis() {
+  {
+    std::lock_guard lock(state_mutex_);
+    stopping_ = true;
+  }
+  keepalive_wake_.notify_all();
+  if (keepalive_thread_.joinable()) keepalive_thread_.join();
+  disconnect();
+}
+
+void ModbusAxis::keepalive_loop() {
+  const auto interval = std::chrono::milliseconds(options_.keepalive_interval_ms);
+  std::unique_lock lock(state_mutex_);
+  while (!stopping_) {
+    // A quarter of the interval: an idle axis is polled within 1.25 intervals of its last request.
+    keepalive_wake_.wait_for(lock, interval / 4, [&] { return stopping_; });
+    if (stopping_) return;
+    const bool idle = connected_ && !(move_ && !move_->finished);
+    const auto since_request = HostClock::now().time_since_epoch() - std::chrono::nanoseconds(last_request_ns_.load());
+    if (!idle || since_request < interval) continue;
+    lock.unlock();
+    std::string failure;
+    try {
+      read_drive(deadline_in(std::chrono::milliseconds(options_.response_timeout_ms * (options_.retries + 2))));
+    } catch (const DeviceError& error) {
+      failure = error.what();
+    } catch (const std::exception& error) {
+      failure = error.what();
+    }
+    lock.lock();
+    // Whatever kind the failure was (no reply from a powered-off drive, a refused connection, a reply that
+    // does not parse), the axis is not usable: fault until a request gets through again.
+    if (!failure.empty() && connected_) link_failure_ = "keep-alive: " + failure;
+  }
+}
+
+void ModbusAxis::require_homing_locked(const std::string& why) {
+  if (homing_required_) return;  // the first reason is the one to show
+  homing_required_ = true;
+  homing_reason_ = why;
+}
+
+void ModbusAxis::observe_locked(const DriveState& drive, bool moving) {
+  const AxisProfile& profile = options_.profile;
+  const bool fault = bit(drive.status_bits, profile.fault_bit);
+  const bool running = bit(drive.status_bits, profile.running_bit);
+  alarm_active_ = fault;  // what the drive says now (an alarm raised at rest, or gone with a power cycle)
+  if (fault) alarm_seen_ = true;
+  if (profile.homed_bit >= 0 && !bit(drive.status_bits, profile.homed_bit)) {
+    require_homing_locked(fault ? "the drive lost its home in an alarm: home the axis before moving"
+                                : "the drive reports itself not homed (never homed, or its home was lost in a power "
+                                  "cycle or an alarm): home the axis before moving");
+  }
+  if (profile.homed_bit < 0 && alarm_seen_) {
+    require_homing_locked("an alarm was seen and the profile has no homed bit to confirm the home survived: home "
+                          "the axis before moving");
+  }
+  // A drive at rest whose position changed since the last read (a power cycle restarts its count at 0, or
+  // something else moved it) no longer matches the cell's zero.
+  if (!moving && !running && !last_running_ && last_feedback_ &&
+      std::llabs(drive.feedback - *last_feedback_) > options_.tolerance_pulses) {
+    require_homing_locked("the drive's position changed from " + std::to_string(*last_feedback_) + " to " +
+                          std::to_string(drive.feedback) +
+                          " pulses while no move ran (a power cycle restarts it at 0): home the axis before moving");
+  }
+  last_feedback_ = drive.feedback;
+  last_running_ = running;  // a drive still decelerating (a quick stop) is not compared next time either
+}
 
 // --- conversions -----------------------------------------------------------------------------------------
 
@@ -201,6 +271,7 @@ void ModbusAxis::open_link(Deadline deadline) {
 template <typename Call>
 int ModbusAxis::request(const char* what, Deadline deadline, Call&& call) {
   std::lock_guard lock(link_mutex_);
+  last_request_ns_ = std::chrono::duration_cast<std::chrono::nanoseconds>(HostClock::now().time_since_epoch()).count();
   int link_attempts = 0;
   int busy_attempts = 0;
   std::string last_failure = "no attempt before the deadline";
@@ -298,10 +369,12 @@ void ModbusAxis::run_command(const std::vector<RegisterWrite>& writes, const cha
   for (const RegisterWrite& write : writes) write_value(write.field, write.value, what, deadline);
 }
 
-ModbusAxis::DriveState ModbusAxis::read_drive(Deadline deadline) {
+ModbusAxis::DriveState ModbusAxis::read_drive(Deadline deadline, bool position_may_change) {
   DriveState drive;
   drive.status_bits = read_value(options_.profile.status, "read status", deadline);
   drive.feedback = to_signed(read_value(options_.profile.feedback, "read feedback position", deadline));
+  std::lock_guard lock(state_mutex_);
+  observe_locked(drive, position_may_change);
   return drive;
 }
 
@@ -371,6 +444,7 @@ void ModbusAxis::connect(Deadline deadline) {
                  std::to_string(options_.pulses_per_revolution) + ": every move is refused until they agree";
     }
   }
+  // Compared with the last position read before the link went (the re-home rule, (b)).
   const DriveState drive = read_drive(deadline);
   std::lock_guard lock(state_mutex_);
   connected_ = true;
@@ -379,6 +453,7 @@ void ModbusAxis::connect(Deadline deadline) {
   detail_ = mismatch.empty() ? options_.profile.name + " drive at " + bus_->where() : mismatch;
   alarm_active_ = bit(drive.status_bits, options_.profile.fault_bit);
   if (alarm_active_) detail_ = "drive in alarm at connect";
+  else if (homing_required_) detail_ = "homing required: " + homing_reason_;
 }
 
 void ModbusAxis::disconnect() {
@@ -421,7 +496,7 @@ MoveId ModbusAxis::start_move(double position, double speed, Deadline deadline) 
   }
   {
     std::lock_guard lock(state_mutex_);
-    if (homing_required_) throw DeviceError(name(), DeviceErrorKind::refused, "the drive lost its home after an alarm: home the axis before moving");
+    if (homing_required_) throw DeviceError(name(), DeviceErrorKind::refused, "homing required: " + homing_reason_);
     if (move_ && !move_->finished) throw DeviceError(name(), DeviceErrorKind::refused, "a move is already running");
   }
   const std::int64_t target = pulses_from_position(position);
@@ -497,7 +572,7 @@ AxisMoveResult ModbusAxis::wait_move(MoveId id, Deadline deadline) {
   for (;;) {
     DriveState drive;
     try {
-      drive = read_drive(deadline);
+      drive = read_drive(deadline, true);
     } catch (const DeviceError&) {
       fail();
       throw;
@@ -561,7 +636,7 @@ void ModbusAxis::home(Deadline deadline) {
   for (;;) {
     DriveState drive;
     try {
-      drive = read_drive(deadline);
+      drive = read_drive(deadline, true);
     } catch (const DeviceError&) {
       try_quick_stop();
       throw;
@@ -577,6 +652,8 @@ void ModbusAxis::home(Deadline deadline) {
         (options_.profile.homed_bit < 0 || bit(drive.status_bits, options_.profile.homed_bit))) {
       std::lock_guard lock(state_mutex_);
       homing_required_ = false;
+      homing_reason_.clear();
+      alarm_seen_ = false;
       detail_ = "homed";
       return;
     }
@@ -594,7 +671,7 @@ void ModbusAxis::set_zero(Deadline deadline) {
   run_command(options_.profile.set_zero, "set zero", deadline);
   // Confirm it took: the feedback reads 0 within tolerance.
   for (;;) {
-    const DriveState drive = read_drive(deadline);
+    const DriveState drive = read_drive(deadline, true);
     if (std::llabs(drive.feedback) <= options_.tolerance_pulses) return;
     if (HostClock::now() >= deadline) {
       throw DeviceError(name(), DeviceErrorKind::motion_failed, "set zero sent but the feedback still reads " + std::to_string(drive.feedback));
@@ -609,6 +686,11 @@ void ModbusAxis::clear_alarm(Deadline deadline) {
     if (!connected_) throw DeviceError(name(), DeviceErrorKind::not_connected, "not connected");
   }
   run_command(options_.profile.clear_alarm, "clear alarm", deadline);
+  {
+    // Clearing says there was an alarm, seen by a poll or not (the re-home rule, (c)).
+    std::lock_guard lock(state_mutex_);
+    alarm_seen_ = true;
+  }
   // Read the status again: an alarm clear may lose the home (modbus-axis.md).
   const DriveState drive = read_drive(deadline);
   std::lock_guard lock(state_mutex_);
@@ -617,9 +699,8 @@ void ModbusAxis::clear_alarm(Deadline deadline) {
     detail_ = "drive alarm still set after clearing";
     return;
   }
-  if (options_.profile.homed_bit >= 0 && !bit(drive.status_bits, options_.profile.homed_bit)) {
-    homing_required_ = true;
-    detail_ = "alarm cleared; the drive lost its home: moves are refused until it is homed";
+  if (homing_required_) {
+    detail_ = "alarm cleared; homing required: " + homing_reason_;
   } else {
     detail_ = "alarm cleared";
   }
@@ -639,6 +720,11 @@ AxisStatus ModbusAxis::status(Deadline deadline) {
   result.running = bit(drive.status_bits, profile.running_bit);
   result.done = bit(drive.status_bits, profile.done_bit);
   result.homed = bit(drive.status_bits, profile.homed_bit);
+  {
+    std::lock_guard lock(state_mutex_);
+    result.homing_required = homing_required_;
+    result.homing_reason = homing_reason_;
+  }
   result.position = position_from_pulses(drive.feedback);
   if (result.fault && profile.alarm.present()) {
     result.alarm_code = static_cast<int>(read_value(profile.alarm, "read alarm", deadline));

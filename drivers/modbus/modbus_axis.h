@@ -9,13 +9,25 @@
 // exception 0x06 (busy) is retried `busy_retries` times `busy_retry_delay_ms` apart; any other exception is
 // reported with its code. While the link is lost (a request failed on it and none got through since) the
 // axis shows `fault`.
+//
+// Keep-alive (issue 15): while connected and idle (no request for keepalive_interval_ms), a background
+// poll reads the drive's status, so state() shows a dead or unplugged drive (`fault`) and an alarm raised
+// at rest within interval + the request policy's time (≤ 0.5 s + (retries + 1) × response timeout).
+//
+// Re-home rule (issue 15): the axis refuses to move (DeviceError refused, AxisStatus::homing_required)
+// until home() has run when (a) the profile's homed bit is clear at a connect or a poll (never homed, or a
+// drive power cycle or alarm lost it), (b) the drive's position differs from the last one read before a
+// reconnect or while idle (a power cycle restarts the count at 0; confirms the position where the profile
+// has no homed bit), or (c) an alarm was seen and the profile has no homed bit to say the home survived.
 
 #include <atomic>
+#include <condition_variable>
 #include <cstdint>
 #include <memory>
 #include <mutex>
 #include <optional>
 #include <string>
+#include <thread>
 
 #include <nlohmann/json_fwd.hpp>
 
@@ -51,6 +63,7 @@ struct ModbusAxisOptions {
   int busy_retries = 3;               // after exception 0x06
   int busy_retry_delay_ms = 50;
   int poll_interval_ms = 10;          // status polling while a move runs
+  int keepalive_interval_ms = 500;    // status poll of an idle axis (0: none)
   int acceleration_ms_per_1000_rpm = 200;  // ramps, the drive's unit
   int deceleration_ms_per_1000_rpm = 200;
   double max_speed = 90.0;            // the driver's speed limit, °/s or mm/s
@@ -121,7 +134,9 @@ class ModbusAxis final : public Axis {
   std::uint32_t read_value(const RegisterField& field, const char* what, Deadline deadline);
   void write_value(const RegisterField& field, std::int64_t value, const char* what, Deadline deadline);
   void run_command(const std::vector<RegisterWrite>& writes, const char* what, Deadline deadline);
-  DriveState read_drive(Deadline deadline);
+  // Status and feedback, recorded for the re-home rule (observe_locked); `position_may_change` while a
+  // move, homing or set-zero runs.
+  DriveState read_drive(Deadline deadline, bool position_may_change = false);
   bool bit(std::uint32_t bits, int number) const { return number >= 0 && ((bits >> number) & 1u); }
   [[noreturn]] void throw_alarm(Deadline deadline, const char* during);
   std::string alarm_text(int code) const;
@@ -130,6 +145,11 @@ class ModbusAxis final : public Axis {
   // A move abandoned on a lost link is stopped as soon as the link is back, before anything else.
   void stop_abandoned_move(Deadline deadline);
   void check_connection_and_config() const;
+  void keepalive_loop();
+  // With state_mutex_ held: records what a status read saw (alarm, homed bit, feedback) and applies the
+  // re-home rule to it; `moving` says whether a move may have changed the feedback since the last read.
+  void observe_locked(const DriveState& drive, bool moving);
+  void require_homing_locked(const std::string& why);
 
   ModbusAxisOptions options_;
   mutable std::mutex link_mutex_;     // the bus: one request at a time
@@ -138,13 +158,21 @@ class ModbusAxis final : public Axis {
   mutable std::mutex state_mutex_;
   bool connected_ = false;
   std::string configuration_error_;   // pulses per revolution differ from config
-  bool homing_required_ = false;      // set when an alarm clear lost "homed"
+  bool homing_required_ = false;      // the re-home rule above; cleared by home()
+  std::string homing_reason_;
   bool abandoned_move_ = false;       // a failed move whose quick stop did not get through
   bool alarm_active_ = false;         // the drive was last seen in alarm
   std::string link_failure_;          // why the last request failed on a lost link; empty once one got through
   std::string detail_;
   std::optional<Move> move_;
   std::atomic<std::uint64_t> stop_generation_{0};
+  std::optional<std::int64_t> last_feedback_;  // the last feedback read, kept across reconnects
+  bool alarm_seen_ = false;                    // an alarm since the last homing (rule (c))
+  bool last_running_ = false;                  // the last read saw the drive running (or a move ran)
+  std::atomic<std::int64_t> last_request_ns_{0};  // host steady-clock time of the last request
+  bool stopping_ = false;
+  std::condition_variable keepalive_wake_;
+  std::thread keepalive_thread_;
   MoveId next_move_id_ = 1;
 };
 
