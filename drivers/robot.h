@@ -74,10 +74,13 @@ class Robot : public Device {
   virtual MoveId move_joints(const JointsDeg& joints_deg, double speed_percent, Deadline deadline) = 0;
   // Waits for the move's end. Returns reached or stopped; throws DeviceError(motion_failed) when it failed,
   // DeviceError(link_lost) when the link dropped under it (the controller then stops the move),
-  // DeviceError(timeout) at the deadline (the move goes on: call stop()).
+  // DeviceError(timeout) at the deadline, DeviceError(protocol) when its end came in a malformed frame. On a
+  // timeout or a protocol error the driver has stopped the robot itself (or tried to, bounded, and says so
+  // in the message); a caller may still call stop().
   virtual RobotMoveResult wait_move(MoveId move, Deadline deadline) = 0;
   // Stops the move in progress (if any) through the stream port, so it works while the command port is
-  // busy. Returns once the controller acknowledged the stop.
+  // busy, and again through the command port when the stream port does not answer. Returns once the
+  // controller acknowledged the stop.
   virtual void stop(Deadline deadline) = 0;
 
   // Starts (or re-periods) the pose stream, period_ms ≥ 4. Samples collect in a bounded history.

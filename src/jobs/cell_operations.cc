@@ -235,9 +235,21 @@ std::vector<Vector3> points_near(const std::vector<Vector3>& points_scanner_mm, 
 namespace {
 
 // One absolute axis move (table in degrees, stage in mm) with a deadline from the distance and speed.
+// An axis that must be homed first (drivers/axis.h, the re-home rule of issue 15: never homed, its home
+// lost in a power cycle or an alarm, its position changed while the link was down) is homed here, by the
+// job: nothing else in the daemon homes an axis (no API method does), the job owns the devices while it
+// runs, and homing is a move of the same axis the job is about to make anyway. The drive's zero is then
+// the home switch again, which is what the cell's calibrations were made against.
 void move_axis(JobContext& job, drivers::Axis& axis, const char* name, double target, double speed) {
   job.check_cancelled();
-  const double from = axis.status(drivers::deadline_in(kDeviceRequest)).position;
+  drivers::AxisStatus status = axis.status(drivers::deadline_in(kDeviceRequest));
+  if (status.homing_required) {
+    spdlog::warn("{}: homing before the move ({})", name, status.homing_reason);
+    axis.home(drivers::deadline_in(kAxisHoming));
+    job.check_cancelled();
+    status = axis.status(drivers::deadline_in(kDeviceRequest));
+  }
+  const double from = status.position;
   const double time_s = std::abs(target - from) / speed;
   const auto result = axis.move_to(target, speed, drivers::deadline_in(seconds_to_ms(2.0 * time_s + kMoveMarginS)));
   if (!result.reached) {

@@ -10,6 +10,8 @@
 // - waits for data that a healthy device sends continuously are short: the next pose sample of the 250 Hz
 //   stream (kFreshPoseSample after a pass, kPoseSampleForFrame for a frame's stamp, where a late sample only
 //   drops that profile) and one poll for a streamed frame (kFramePoll, so cancel and link loss are seen);
+// - homing an axis that must be homed before its next move (the re-home rule of drivers/axis.h) gets
+//   kAxisHoming: up to a turn of the table (or the stage's travel) at a drive's slow homing speed;
 // - a software-triggered frame gets kTriggeredFrame per trigger (exposure, transfer of a full frame over
 //   GigE, and the driver's own frame deadline), retried when a frame is lost on the way.
 // The device supervisor's and job runner's own ticks are intervals, not device waits, and stay beside their
@@ -26,5 +28,6 @@ inline constexpr std::chrono::milliseconds kFreshPoseSample{1000};
 inline constexpr std::chrono::milliseconds kPoseSampleForFrame{500};
 inline constexpr std::chrono::milliseconds kFramePoll{100};
 inline constexpr std::chrono::milliseconds kTriggeredFrame{1500};
+inline constexpr std::chrono::milliseconds kAxisHoming{120000};
 
 }  // namespace scancell::jobs

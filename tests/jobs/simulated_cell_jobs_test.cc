@@ -14,6 +14,7 @@
 #include <cstdlib>
 
 #include "calib/dataset_json.h"
+#include "drivers/device_error.h"
 #include "calib/scanner_calibration_file.h"
 #include "jobs/calibration_jobs.h"
 #include "jobs/scan_jobs.h"
@@ -47,10 +48,12 @@ CellSetup simulated_cell_setup() {
 
 class SimulatedCellJobs : public ::testing::Test {
  protected:
-  SimulatedCellJobs()
-      : cell(simulators::InProcessCell::create(
-            simulators::SceneConfig::load(std::filesystem::path(SCANCELL_SOURCE_DIR) / "config" / "simulated-scene.json"),
-            kTimeScale)) {
+  static simulators::SceneConfig shipped_scene() {
+    return simulators::SceneConfig::load(std::filesystem::path(SCANCELL_SOURCE_DIR) / "config" / "simulated-scene.json");
+  }
+  SimulatedCellJobs() : SimulatedCellJobs(shipped_scene()) {}
+  explicit SimulatedCellJobs(const simulators::SceneConfig& scene)
+      : cell(simulators::InProcessCell::create(scene, kTimeScale)) {
     devices.camera = cell->make_camera("camera");
     devices.robot = cell->make_robot("robot");
     devices.turntable = cell->make_turntable("turntable");
@@ -242,6 +245,47 @@ TEST_F(SimulatedCellJobs, CancelStopsTheTableAtOnce) {
   EXPECT_GT(angle_deg, 1.0);
   EXPECT_LT(angle_deg, 269.0);
   EXPECT_EQ(wait_finished(id).state, "cancelled");
+}
+
+// Issue 15, the re-home rule at the job: drives with incremental encoders (not homed at power-on). The
+// scanner calibration moves the stage: the job homes the never-homed stage first, and homes it again
+// after a power cycle that restarted the drive's count where the carriage stood — without that, every
+// stage position would be off by where the power cycle left it, and so would the calibration.
+class SimulatedCellJobsIncrementalDrives : public SimulatedCellJobs {
+ protected:
+  static simulators::SceneConfig incremental_scene() {
+    simulators::SceneConfig scene = shipped_scene();
+    scene.stage.axis.homed_at_power_on = false;
+    scene.turntable.axis.homed_at_power_on = false;
+    return scene;
+  }
+  SimulatedCellJobsIncrementalDrives() : SimulatedCellJobs(incremental_scene()) {}
+};
+
+TEST_F(SimulatedCellJobsIncrementalDrives, TheJobHomesANeverHomedOrPowerCycledStageBeforeMoving) {
+  const simulators::SceneConfig& scene = cell->world().scene();
+  const double pulses_per_mm = scene.stage.axis.pulses_per_revolution / scene.stage.lead_mm_per_rev;
+  // The truth: where the carriage is from the home switch (the drive's zero once homed).
+  auto carriage_from_home_mm = [&] {
+    return (cell->world().stage().motor_position_pulses(now()) - scene.stage.axis.home_switch_pulses) / pulses_per_mm;
+  };
+  for (int run = 0; run < 2; ++run) {
+    if (run == 1) {
+      // The drive loses power and comes back counting from where the carriage stands.
+      ASSERT_EQ(cell->apply_fault("stage", "power_cycle"), "");
+      ASSERT_TRUE(wait_for([&] { return devices.stage->state_detail().find("homing required") != std::string::npos ||
+                                        devices.stage->status(drivers::deadline_in(1s)).homing_required; },
+                           5s));
+    } else {
+      ASSERT_TRUE(devices.stage->status(drivers::deadline_in(1s)).homing_required);
+      EXPECT_THROW(devices.stage->start_move(1.0, 1.0, drivers::deadline_in(1s)), drivers::DeviceError);
+    }
+    const auto id = runner.submit("calibrate_scanner", Json::object());
+    const store::JobRecord job = wait_finished(id);
+    ASSERT_EQ(job.state, "succeeded") << job.error;
+    EXPECT_FALSE(devices.stage->status(drivers::deadline_in(1s)).homing_required);
+    EXPECT_NEAR(carriage_from_home_mm(), setup.stage_positions_mm.back(), 0.01) << "run " << run;
+  }
 }
 
 // Drops `device`'s link (link_down) once `in_use` shows the job is using it, checks the job fails naming
