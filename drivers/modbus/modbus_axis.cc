@@ -179,7 +179,11 @@ void ModbusAxis::keepalive_loop() {
     lock.unlock();
     std::string failure;
     try {
-      read_drive(deadline_in(std::chrono::milliseconds(options_.response_timeout_ms * (options_.retries + 2))));
+      const Deadline deadline = deadline_in(std::chrono::milliseconds(options_.response_timeout_ms * (options_.retries + 2)));
+      // A move abandoned on a lost link is stopped as soon as the link is back, before anything else: the
+      // poll may be the first request to get through.
+      stop_abandoned_move(deadline);
+      read_drive(deadline);
     } catch (const DeviceError& error) {
       failure = error.what();
     } catch (const std::exception& error) {
@@ -196,6 +200,7 @@ void ModbusAxis::require_homing_locked(const std::string& why) {
   if (homing_required_) return;  // the first reason is the one to show
   homing_required_ = true;
   homing_reason_ = why;
+  detail_ = "homing required: " + why;  // devices.status shows it (state stays ready: it is not a fault)
 }
 
 void ModbusAxis::observe_locked(const DriveState& drive, bool moving) {
@@ -213,16 +218,36 @@ void ModbusAxis::observe_locked(const DriveState& drive, bool moving) {
     require_homing_locked("an alarm was seen and the profile has no homed bit to confirm the home survived: home "
                           "the axis before moving");
   }
-  // A drive at rest whose position changed since the last read (a power cycle restarts its count at 0, or
-  // something else moved it) no longer matches the cell's zero.
-  if (!moving && !running && !last_running_ && last_feedback_ &&
-      std::llabs(drive.feedback - *last_feedback_) > options_.tolerance_pulses) {
+  // A drive at rest whose position changed since the last read at rest (a power cycle restarts its count at
+  // 0, or something else moved it) no longer matches the cell's zero. Only reads with no motion of ours
+  // outstanding count: after a trigger or a stop the drive may show its old state for a start latency
+  // (the stale "done") and then move, so until start_timeout_ms has passed at rest, or the move was seen
+  // to end at its target, a read is not a reference.
+  if (moving || running) return;
+  if (motion_outstanding_) {
+    if (HostClock::now() - last_motion_command_ < std::chrono::milliseconds(options_.start_timeout_ms)) return;
+    motion_outstanding_ = false;
+    last_feedback_ = drive.feedback;
+    return;
+  }
+  if (last_feedback_ && std::llabs(drive.feedback - *last_feedback_) > options_.tolerance_pulses) {
     require_homing_locked("the drive's position changed from " + std::to_string(*last_feedback_) + " to " +
                           std::to_string(drive.feedback) +
                           " pulses while no move ran (a power cycle restarts it at 0): home the axis before moving");
   }
   last_feedback_ = drive.feedback;
-  last_running_ = running;  // a drive still decelerating (a quick stop) is not compared next time either
+}
+
+void ModbusAxis::motion_commanded() {
+  std::lock_guard lock(state_mutex_);
+  motion_outstanding_ = true;
+  last_motion_command_ = HostClock::now();
+  last_feedback_.reset();
+}
+
+void ModbusAxis::settled_at_locked(std::int64_t feedback) {
+  motion_outstanding_ = false;
+  last_feedback_ = feedback;
 }
 
 // --- conversions -----------------------------------------------------------------------------------------
@@ -402,6 +427,7 @@ void ModbusAxis::throw_alarm(Deadline deadline, const char* during) {
 }
 
 bool ModbusAxis::try_quick_stop() {
+  motion_commanded();  // the drive decelerates from wherever it was
   try {
     run_command(options_.profile.quick_stop, "quick stop", deadline_in(kQuickStopBudget));
     return true;
@@ -416,6 +442,7 @@ void ModbusAxis::stop_abandoned_move(Deadline deadline) {
     std::lock_guard lock(state_mutex_);
     if (!abandoned_move_) return;
   }
+  motion_commanded();
   run_command(options_.profile.quick_stop, "quick stop of the move abandoned on a lost link", deadline);
   std::lock_guard lock(state_mutex_);
   abandoned_move_ = false;
@@ -526,6 +553,7 @@ MoveId ModbusAxis::start_move(double position, double speed, Deadline deadline) 
     };
     if (profile.acceleration.present()) write_value(profile.acceleration, ramp(options_.acceleration_ms_per_1000_rpm), "write acceleration", deadline);
     if (profile.deceleration.present()) write_value(profile.deceleration, ramp(options_.deceleration_ms_per_1000_rpm), "write deceleration", deadline);
+    motion_commanded();
     run_command(profile.start_move, "trigger the move", deadline);
     move.triggered_at_all = true;
     move.triggered = HostClock::now();
@@ -555,6 +583,7 @@ AxisMoveResult ModbusAxis::wait_move(MoveId id, Deadline deadline) {
   auto finish = [&](bool reached, std::int64_t feedback) {
     std::lock_guard lock(state_mutex_);
     if (move_ && move_->id == id) move_->finished = true;
+    if (reached) settled_at_locked(feedback);  // seen done at its target: a reference for the re-home rule
     return AxisMoveResult{reached, position_from_pulses(feedback)};
   };
   auto fail = [&] {
@@ -618,6 +647,7 @@ void ModbusAxis::stop(Deadline deadline) {
     if (!connected_) throw DeviceError(name(), DeviceErrorKind::not_connected, "not connected");
   }
   ++stop_generation_;
+  motion_commanded();
   run_command(options_.profile.quick_stop, "quick stop", deadline);
 }
 
@@ -630,6 +660,7 @@ void ModbusAxis::home(Deadline deadline) {
   stop_abandoned_move(deadline);
   const DriveState before = read_drive(deadline);
   if (bit(before.status_bits, options_.profile.fault_bit)) throw_alarm(deadline, "before homing");
+  motion_commanded();
   run_command(options_.profile.home, "start homing", deadline);
   const auto triggered = HostClock::now();
   bool started = false;
@@ -654,6 +685,7 @@ void ModbusAxis::home(Deadline deadline) {
       homing_required_ = false;
       homing_reason_.clear();
       alarm_seen_ = false;
+      settled_at_locked(drive.feedback);
       detail_ = "homed";
       return;
     }
@@ -668,11 +700,16 @@ void ModbusAxis::home(Deadline deadline) {
 void ModbusAxis::set_zero(Deadline deadline) {
   check_connection_and_config();
   if (options_.profile.set_zero.empty()) throw DeviceError(name(), DeviceErrorKind::refused, "the profile has no set-zero command");
+  motion_commanded();
   run_command(options_.profile.set_zero, "set zero", deadline);
   // Confirm it took: the feedback reads 0 within tolerance.
   for (;;) {
     const DriveState drive = read_drive(deadline, true);
-    if (std::llabs(drive.feedback) <= options_.tolerance_pulses) return;
+    if (std::llabs(drive.feedback) <= options_.tolerance_pulses) {
+      std::lock_guard lock(state_mutex_);
+      settled_at_locked(drive.feedback);
+      return;
+    }
     if (HostClock::now() >= deadline) {
       throw DeviceError(name(), DeviceErrorKind::motion_failed, "set zero sent but the feedback still reads " + std::to_string(drive.feedback));
     }

@@ -150,6 +150,8 @@ class ModbusAxis final : public Axis {
   // re-home rule to it; `moving` says whether a move may have changed the feedback since the last read.
   void observe_locked(const DriveState& drive, bool moving);
   void require_homing_locked(const std::string& why);
+  void motion_commanded();                          // without state_mutex_ held
+  void settled_at_locked(std::int64_t feedback);    // with state_mutex_ held
 
   ModbusAxisOptions options_;
   mutable std::mutex link_mutex_;     // the bus: one request at a time
@@ -168,7 +170,10 @@ class ModbusAxis final : public Axis {
   std::atomic<std::uint64_t> stop_generation_{0};
   std::optional<std::int64_t> last_feedback_;  // the last feedback read, kept across reconnects
   bool alarm_seen_ = false;                    // an alarm since the last homing (rule (c))
-  bool last_running_ = false;                  // the last read saw the drive running (or a move ran)
+  // A command that may move the motor (trigger, home, set zero, quick stop) went out and the drive was not
+  // yet seen at rest after it (the re-home rule's reference reads wait for that).
+  bool motion_outstanding_ = false;
+  HostClock::time_point last_motion_command_{};
   std::atomic<std::int64_t> last_request_ns_{0};  // host steady-clock time of the last request
   bool stopping_ = false;
   std::condition_variable keepalive_wake_;

@@ -253,6 +253,56 @@ TEST(AbbRobotSimulator, HalfOpenLinkIsSeenByBothSidesAndTheMoveStops) {
   EXPECT_EQ(status.last_move_status, status::stopped);
 }
 
+TEST(AbbRobotSimulator, LinkDroppedWhileStreamingResumesTheStreamAfterTheReconnect) {
+  SimulatedController cell;
+  AbbRobot robot("robot", cell.client_options());
+  robot.connect(deadline_in(2s));
+  robot.start_pose_stream(4, deadline_in(1s));
+  ASSERT_TRUE(robot.wait_for_sample_after(host_monotonic_s(), deadline_in(1s)));
+  cell.server.drop_links();
+  const auto dropped = HostClock::now();
+  while (robot.state() == DeviceState::busy && HostClock::now() - dropped < 1s) std::this_thread::sleep_for(1ms);
+  const double seen_s = std::chrono::duration<double>(HostClock::now() - dropped).count();
+  EXPECT_NE(robot.state(), DeviceState::busy);
+  const auto until = HostClock::now() + 3s;
+  while (robot.reconnects() < 1 && HostClock::now() < until) std::this_thread::sleep_for(5ms);
+  ASSERT_EQ(robot.reconnects(), 1);
+  // The stream was restarted at its period by the reconnect, without the caller asking.
+  const double after_s = host_monotonic_s();
+  ASSERT_TRUE(robot.wait_for_sample_after(after_s + 0.1, deadline_in(1s)));
+  const double back_s = std::chrono::duration<double>(HostClock::now() - dropped).count();
+  EXPECT_EQ(robot.state(), DeviceState::busy);  // streaming
+  std::cout << "stream link dropped: seen after " << seen_s << " s, samples again after " << back_s << " s\n";
+  robot.stop_pose_stream(deadline_in(1s));
+}
+
+TEST(AbbRobotSimulator, ControllerRestartDuringAMoveGivesLinkLostAndTheRobotStill) {
+  SimulatedController cell;
+  AbbRobot robot("robot", cell.client_options());
+  robot.connect(deadline_in(2s));
+  const RobotSample start = robot.get_pose(deadline_in(1s));
+  const MoveId move = robot.move_linear(shifted(start.base_from_flange, 0.0, -300.0), 100.0, deadline_in(1s));
+  std::this_thread::sleep_for(100ms);
+  cell.server.restart_controller(30.0 - (cell.robot.controller_time_s(cell.clock.now_s()) - cell.robot.clock_offset_s()));
+  const auto restarted = HostClock::now();
+  EXPECT_EQ(kind_of_wait(robot, move), DeviceErrorKind::link_lost);
+  const double seen_s = std::chrono::duration<double>(HostClock::now() - restarted).count();
+  EXPECT_LT(seen_s, 1.0);
+  // The restart ends the move (the simulated arm decelerates on its path, a few tenths of a second).
+  const auto still_by = HostClock::now() + 1s;
+  while (cell.robot.moving(cell.clock.now_s()) && HostClock::now() < still_by) std::this_thread::sleep_for(5ms);
+  EXPECT_FALSE(cell.robot.moving(cell.clock.now_s()));
+  const auto until = HostClock::now() + 3s;
+  while (robot.state() != DeviceState::ready && HostClock::now() < until) std::this_thread::sleep_for(5ms);
+  ASSERT_EQ(robot.state(), DeviceState::ready);
+  EXPECT_FALSE(robot.status(deadline_in(1s)).flags.moving);
+  // The restarted controller's clock reads ~30 s; poses are stamped on the host's clock all the same.
+  const RobotSample here = robot.get_pose(deadline_in(1s));
+  EXPECT_LT(here.controller_time_s, 40.0);
+  EXPECT_NEAR(here.time_s, host_monotonic_s(), 0.05);
+  std::cout << "controller restart mid-move: link_lost after " << seen_s << " s\n";
+}
+
 TEST(AbbRobotSimulator, ReplyThatNeverComesTimesOutAndTheLinkStaysUsable) {
   SimulatedController cell;
   AbbRobot robot("robot", cell.client_options());

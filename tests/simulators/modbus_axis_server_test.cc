@@ -59,6 +59,8 @@ TEST(ModbusAxisServer, ReadsAndWritesTheDefaultProfileWithLibmodbus) {
   const std::uint16_t motion[3] = {600, 100, 100};
   ASSERT_EQ(modbus_write_registers(client.context, 0x6203, 3, motion), 3);
   ASSERT_EQ(modbus_write_register(client.context, 0x6002, 0x10), 1);
+  // Running once the drive's start latency (20 ms by default) has passed.
+  std::this_thread::sleep_for(std::chrono::milliseconds(40));
   std::uint16_t status = 0;
   ASSERT_EQ(modbus_read_registers(client.context, 0x1003, 1, &status), 1);
   EXPECT_TRUE(status & kAxisStatusRunning);

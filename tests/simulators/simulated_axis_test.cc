@@ -42,8 +42,15 @@ TEST(SimulatedAxis, PowersOnDoneAndHomedWithItsPulsesPerRevolution) {
   EXPECT_EQ(axis.write_register(0x1014, 1, 0.0), kModbusIllegalDataAddress);
 }
 
+// The trapezoid's timing, without the start latency (tested on its own below).
+AxisOptions without_start_latency() {
+  AxisOptions options;
+  options.start_latency_s = 0.0;
+  return options;
+}
+
 TEST(SimulatedAxis, AbsoluteMoveFollowsTheTrapezoid) {
-  SimulatedAxis axis(AxisOptions{});
+  SimulatedAxis axis(without_start_latency());
   command_move(axis, 20000, 0.0);
   // 600 rpm = 100 000 pulses/s, ramp 60 ms to 600 rpm: 0.2 s cruise-equivalent + 0.06 s.
   const double end_s = 20000.0 / 100000.0 + 0.06;
@@ -88,8 +95,53 @@ TEST(SimulatedAxis, AlarmStopsClearsHomedAndIsClearedByTheControlWord) {
   EXPECT_EQ(*axis.read_register(0x2203, 1.1), 0);
 }
 
-TEST(SimulatedAxis, HomingFindsTheSwitchAndSetZeroMovesTheZero) {
+// Issue 15: between the trigger and the first step the drive shows its old state — done, not running, at
+// the old position: the stale-done race of modbus-axis.md. Then the same trapezoid, shifted by the latency.
+TEST(SimulatedAxis, TheStartLatencyShowsTheOldDoneUntilTheFirstStep) {
   AxisOptions options;
+  options.start_latency_s = 0.05;
+  SimulatedAxis axis(options);
+  command_move(axis, 20000, 1.0);
+  const std::uint16_t pending = *axis.read_register(0x1003, 1.04);
+  EXPECT_TRUE(pending & kAxisStatusDone);
+  EXPECT_FALSE(pending & kAxisStatusRunning);
+  EXPECT_EQ(read32(axis, 0x1014, 1.04), 0);
+  const std::uint16_t moving = *axis.read_register(0x1003, 1.06);
+  EXPECT_TRUE(moving & kAxisStatusRunning);
+  EXPECT_FALSE(moving & kAxisStatusDone);
+  EXPECT_NEAR(axis.feedback_pulses(1.05 + 0.1), 100000.0 * (0.1 - 0.03), 1e-6);
+  EXPECT_EQ(read32(axis, 0x1014, 1.05 + 0.26 + 1e-6), 20000);
+  // A quick stop before the first step: the motor never moves.
+  command_move(axis, 0, 2.0);
+  ASSERT_EQ(axis.write_register(0x6002, 0x40, 2.01), 0);
+  EXPECT_EQ(read32(axis, 0x1014, 3.0), 20000);
+  EXPECT_TRUE(*axis.read_register(0x1003, 3.0) & kAxisStatusDone);
+}
+
+// Issue 15: a power cycle restarts an incremental drive's count at 0 where it stands, not homed; a drive
+// homed at power-on (absolute encoder) keeps its zero.
+TEST(SimulatedAxis, PowerCycleRestartsTheCountUnlessHomedAtPowerOn) {
+  AxisOptions incremental = without_start_latency();
+  incremental.homed_at_power_on = false;
+  SimulatedAxis axis(incremental);
+  command_move(axis, 20000, 0.0);
+  axis.raise_alarm(0x01, 1.0);
+  axis.power_cycle(2.0);
+  EXPECT_EQ(read32(axis, 0x1014, 2.0), 0);
+  EXPECT_NEAR(axis.motor_position_pulses(2.0), 20000.0, 1e-6);
+  const std::uint16_t status = *axis.read_register(0x1003, 2.0);
+  EXPECT_FALSE(status & kAxisStatusHomed);
+  EXPECT_FALSE(status & kAxisStatusFault);
+  EXPECT_TRUE(status & kAxisStatusDone);
+  SimulatedAxis absolute(without_start_latency());
+  command_move(absolute, 20000, 0.0);
+  absolute.power_cycle(2.0);
+  EXPECT_EQ(read32(absolute, 0x1014, 2.0), 20000);
+  EXPECT_TRUE(*absolute.read_register(0x1003, 2.0) & kAxisStatusHomed);
+}
+
+TEST(SimulatedAxis, HomingFindsTheSwitchAndSetZeroMovesTheZero) {
+  AxisOptions options = without_start_latency();
   options.home_switch_pulses = 4000;
   options.homed_at_power_on = false;
   SimulatedAxis axis(options);
