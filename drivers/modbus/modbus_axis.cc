@@ -612,6 +612,14 @@ AxisMoveResult ModbusAxis::wait_move(MoveId id, Deadline deadline) {
       fail();
       throw_alarm(deadline, "during the move");
     }
+    if (profile.homed_bit >= 0 && !bit(drive.status_bits, profile.homed_bit)) {
+      // The drive was homed when the move began (start_move refuses otherwise): a power cycle under the move
+      // (the link dropped and was reopened on a drive counting from 0 again). Its target means nothing now.
+      fail();
+      throw DeviceError(name(), DeviceErrorKind::motion_failed,
+                        "the drive lost its home during the move (a power cycle?): the move is abandoned; " +
+                            std::string("home the axis before the next move"));
+    }
     if (stop_generation_.load() != stops_before) return finish(false, drive.feedback);
     // The old "done" is still set right after the trigger: trust it only once the drive has visibly started.
     if (!move.started && (bit(drive.status_bits, profile.running_bit) ||

@@ -261,18 +261,18 @@ TEST(AbbRobotSimulator, LinkDroppedWhileStreamingResumesTheStreamAfterTheReconne
   ASSERT_TRUE(robot.wait_for_sample_after(host_monotonic_s(), deadline_in(1s)));
   cell.server.drop_links();
   const auto dropped = HostClock::now();
-  while (robot.state() == DeviceState::busy && HostClock::now() - dropped < 1s) std::this_thread::sleep_for(1ms);
-  const double seen_s = std::chrono::duration<double>(HostClock::now() - dropped).count();
-  EXPECT_NE(robot.state(), DeviceState::busy);
+  // The state leaves busy (connecting) only for as long as the reconnect takes, often under a millisecond
+  // here: the reconnect count is what shows the drop was seen.
   const auto until = HostClock::now() + 3s;
-  while (robot.reconnects() < 1 && HostClock::now() < until) std::this_thread::sleep_for(5ms);
+  while (robot.reconnects() < 1 && HostClock::now() < until) std::this_thread::sleep_for(1ms);
+  const double seen_s = std::chrono::duration<double>(HostClock::now() - dropped).count();
   ASSERT_EQ(robot.reconnects(), 1);
   // The stream was restarted at its period by the reconnect, without the caller asking.
   const double after_s = host_monotonic_s();
   ASSERT_TRUE(robot.wait_for_sample_after(after_s + 0.1, deadline_in(1s)));
   const double back_s = std::chrono::duration<double>(HostClock::now() - dropped).count();
   EXPECT_EQ(robot.state(), DeviceState::busy);  // streaming
-  std::cout << "stream link dropped: seen after " << seen_s << " s, samples again after " << back_s << " s\n";
+  std::cout << "stream link dropped: reconnected after " << seen_s << " s, samples again after " << back_s << " s\n";
   robot.stop_pose_stream(deadline_in(1s));
 }
 

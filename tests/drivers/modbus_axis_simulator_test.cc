@@ -225,6 +225,31 @@ TEST(ModbusAxisSimulator, WithoutAHomedBitThePositionIsConfirmedAfterAReconnect)
   EXPECT_EQ(error_of([&] { table.start_move(20.0, 90.0, deadline_in(1s)); }).kind(), DeviceErrorKind::refused);
 }
 
+// A drive power cycle under a move (incremental encoder): the link drops and is reopened on a drive that
+// counts from 0 and is not homed. The wait fails at once with a clear error (not at the move's own
+// deadline), and the axis must be homed before it moves again.
+TEST(ModbusAxisSimulator, PowerCycleDuringAMoveFailsItAtOnceAndRequiresHoming) {
+  simulators::AxisOptions incremental;
+  incremental.homed_at_power_on = false;
+  SimulatedDrive drive(incremental);
+  ModbusAxis table("turntable", drive.client_options());
+  table.connect(deadline_in(2s));
+  table.home(deadline_in(10s));
+  const MoveId move = table.start_move(720.0, 90.0, deadline_in(1s));  // 8 s of travel
+  std::this_thread::sleep_for(300ms);
+  drive.axis.power_cycle(drive.clock.now_s());
+  drive.server.drop_links();
+  const auto cycled = HostClock::now();
+  const DeviceError error = error_of([&] { table.wait_move(move, deadline_in(20s)); });
+  const double seen_s = std::chrono::duration<double>(HostClock::now() - cycled).count();
+  EXPECT_EQ(error.kind(), DeviceErrorKind::motion_failed);
+  EXPECT_NE(std::string(error.what()).find("lost its home"), std::string::npos) << error.what();
+  EXPECT_LT(seen_s, 1.0);
+  std::cout << "power cycle mid-move: motion_failed after " << seen_s << " s\n";
+  EXPECT_FALSE(drive.axis.running(drive.clock.now_s()));
+  EXPECT_EQ(error_of([&] { table.start_move(10.0, 90.0, deadline_in(1s)); }).kind(), DeviceErrorKind::refused);
+}
+
 // Issue 15: the simulated drive reported running 0.3 ms after the trigger, so the stale-done race of
 // modbus-axis.md (the old "done" still set right after the trigger) never happened. With the start latency
 // it does, on every move; the driver waits for the start sign and lands on the target.
