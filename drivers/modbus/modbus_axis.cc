@@ -84,6 +84,7 @@ void ModbusAxisOptions::check_axis() const {
   require(direction == 1 || direction == -1, "'direction' must be +1 or -1");
   require(tolerance_pulses >= 0, "'tolerance_pulses' must be >= 0");
   require(start_timeout_ms > 0 && response_timeout_ms > 0 && poll_interval_ms > 0, "timeouts must be > 0");
+  require(keepalive_interval_ms >= 0, "'keepalive_interval_ms' must be >= 0 (0: no keep-alive poll)");
   require(retries >= 0 && busy_retries >= 0 && busy_retry_delay_ms >= 0, "retries must be >= 0");
   require(acceleration_ms_per_1000_rpm > 0 && deceleration_ms_per_1000_rpm > 0, "ramps must be > 0 ms");
   require(std::isfinite(max_speed) && max_speed > 0.0, "'max_speed' must be > 0");
@@ -131,6 +132,7 @@ ModbusAxisOptions ModbusAxisOptions::from_json(const nlohmann::json& settings) {
   reader.integer("busy_retries", options.busy_retries, 0, 100);
   reader.integer("busy_retry_delay_ms", options.busy_retry_delay_ms, 0, 60000);
   reader.integer("poll_interval_ms", options.poll_interval_ms, 1, 10000);
+  reader.integer("keepalive_interval_ms", options.keepalive_interval_ms, 0, 600000);
   reader.integer("acceleration_ms_per_1000_rpm", options.acceleration_ms_per_1000_rpm, 1, 65535);
   reader.integer("deceleration_ms_per_1000_rpm", options.deceleration_ms_per_1000_rpm, 1, 65535);
   reader.number("max_speed", options.max_speed, 1e-9, 1e9);
@@ -163,9 +165,104 @@ ModbusAxis::ModbusAxis(std::string name, ModbusAxisOptions options, std::unique_
     : Axis(std::move(name)), options_(std::move(options)), bus_(std::move(bus)) {
   options_.check_axis();
   if (!bus_) throw std::invalid_argument("ModbusAxis '" + this->name() + "': no register bus");
+  if (options_.keepalive_interval_ms > 0) keepalive_thread_ = std::thread([this] { keepalive_loop(); });
 }
 
-ModbusAxis::~ModbusAxis() { disconnect(); }
+ModbusAxis::~ModbusAxis() {
+  {
+    std::lock_guard lock(state_mutex_);
+    stopping_ = true;
+  }
+  keepalive_wake_.notify_all();
+  if (keepalive_thread_.joinable()) keepalive_thread_.join();
+  disconnect();
+}
+
+void ModbusAxis::keepalive_loop() {
+  const auto interval = std::chrono::milliseconds(options_.keepalive_interval_ms);
+  std::unique_lock lock(state_mutex_);
+  while (!stopping_) {
+    // A quarter of the interval: an idle axis is polled within 1.25 intervals of its last request.
+    keepalive_wake_.wait_for(lock, interval / 4, [&] { return stopping_; });
+    if (stopping_) return;
+    const bool idle = connected_ && !(move_ && !move_->finished);
+    const auto since_request = HostClock::now().time_since_epoch() - std::chrono::nanoseconds(last_request_ns_.load());
+    if (!idle || since_request < interval) continue;
+    lock.unlock();
+    std::string failure;
+    try {
+      const Deadline deadline =
+          deadline_in(std::chrono::milliseconds(options_.response_timeout_ms * (options_.retries + 2)));
+      // A move abandoned on a lost link is stopped as soon as the link is back, before anything else: the
+      // poll may be the first request to get through.
+      stop_abandoned_move(deadline);
+      read_drive(deadline);
+    } catch (const DeviceError& error) {
+      failure = error.what();
+    } catch (const std::exception& error) {
+      failure = error.what();
+    }
+    lock.lock();
+    // Whatever kind the failure was (no reply from a powered-off drive, a refused connection, a reply that
+    // does not parse), the axis is not usable: fault until a request gets through again.
+    if (!failure.empty() && connected_) link_failure_ = "keep-alive: " + failure;
+  }
+}
+
+void ModbusAxis::require_homing_locked(const std::string& why) {
+  if (homing_required_) return;  // the first reason is the one to show
+  homing_required_ = true;
+  homing_reason_ = why;
+  detail_ = "homing required: " + why;  // devices.status shows it (state stays ready: it is not a fault)
+}
+
+void ModbusAxis::observe_locked(const DriveState& drive, bool moving) {
+  const AxisProfile& profile = options_.profile;
+  const bool fault = bit(drive.status_bits, profile.fault_bit);
+  const bool running = bit(drive.status_bits, profile.running_bit);
+  alarm_active_ = fault;  // what the drive says now (an alarm raised at rest, or gone with a power cycle)
+  if (fault) alarm_seen_ = true;
+  if (profile.homed_bit >= 0 && !bit(drive.status_bits, profile.homed_bit)) {
+    require_homing_locked(fault ? "the drive lost its home in an alarm: home the axis before moving"
+                                : "the drive reports itself not homed (never homed, or its home was lost in a power "
+                                  "cycle or an alarm): home the axis before moving");
+  }
+  if (profile.homed_bit < 0 && alarm_seen_) {
+    require_homing_locked(
+        "an alarm was seen and the profile has no homed bit to confirm the home survived: home "
+        "the axis before moving");
+  }
+  // A drive at rest whose position changed since the last read at rest (a power cycle restarts its count at
+  // 0, or something else moved it) no longer matches the cell's zero. Only reads with no motion of ours
+  // outstanding count: after a trigger or a stop the drive may show its old state for a start latency
+  // (the stale "done") and then move, so until start_timeout_ms has passed at rest, or the move was seen
+  // to end at its target, a read is not a reference.
+  if (moving || running) return;
+  if (motion_outstanding_) {
+    if (HostClock::now() - last_motion_command_ < std::chrono::milliseconds(options_.start_timeout_ms)) return;
+    motion_outstanding_ = false;
+    last_feedback_ = drive.feedback;
+    return;
+  }
+  if (last_feedback_ && std::llabs(drive.feedback - *last_feedback_) > options_.tolerance_pulses) {
+    require_homing_locked("the drive's position changed from " + std::to_string(*last_feedback_) + " to " +
+                          std::to_string(drive.feedback) +
+                          " pulses while no move ran (a power cycle restarts it at 0): home the axis before moving");
+  }
+  last_feedback_ = drive.feedback;
+}
+
+void ModbusAxis::motion_commanded() {
+  std::lock_guard lock(state_mutex_);
+  motion_outstanding_ = true;
+  last_motion_command_ = HostClock::now();
+  last_feedback_.reset();
+}
+
+void ModbusAxis::settled_at_locked(std::int64_t feedback) {
+  motion_outstanding_ = false;
+  last_feedback_ = feedback;
+}
 
 // --- conversions -----------------------------------------------------------------------------------------
 
@@ -213,6 +310,7 @@ void ModbusAxis::open_link(Deadline deadline) {
 template <typename Call>
 int ModbusAxis::request(const char* what, Deadline deadline, Call&& call) {
   std::lock_guard lock(link_mutex_);
+  last_request_ns_ = std::chrono::duration_cast<std::chrono::nanoseconds>(HostClock::now().time_since_epoch()).count();
   int link_attempts = 0;
   int busy_attempts = 0;
   std::string last_failure = "no attempt before the deadline";
@@ -320,10 +418,12 @@ void ModbusAxis::run_command(const std::vector<RegisterWrite>& writes, const cha
   for (const RegisterWrite& write : writes) write_value(write.field, write.value, what, deadline);
 }
 
-ModbusAxis::DriveState ModbusAxis::read_drive(Deadline deadline) {
+ModbusAxis::DriveState ModbusAxis::read_drive(Deadline deadline, bool position_may_change) {
   DriveState drive;
   drive.status_bits = read_value(options_.profile.status, "read status", deadline);
   drive.feedback = to_signed(read_value(options_.profile.feedback, "read feedback position", deadline));
+  std::lock_guard lock(state_mutex_);
+  observe_locked(drive, position_may_change);
   return drive;
 }
 
@@ -353,6 +453,7 @@ void ModbusAxis::throw_alarm(Deadline deadline, const char* during) {
 }
 
 bool ModbusAxis::try_quick_stop() {
+  motion_commanded();  // the drive decelerates from wherever it was
   try {
     run_command(options_.profile.quick_stop, "quick stop", deadline_in(kQuickStopBudget));
     return true;
@@ -367,6 +468,7 @@ void ModbusAxis::stop_abandoned_move(Deadline deadline) {
     std::lock_guard lock(state_mutex_);
     if (!abandoned_move_) return;
   }
+  motion_commanded();
   run_command(options_.profile.quick_stop, "quick stop of the move abandoned on a lost link", deadline);
   std::lock_guard lock(state_mutex_);
   abandoned_move_ = false;
@@ -396,6 +498,7 @@ void ModbusAxis::connect(Deadline deadline) {
                  std::to_string(options_.pulses_per_revolution) + ": every move is refused until they agree";
     }
   }
+  // Compared with the last position read before the link went (the re-home rule, (b)).
   const DriveState drive = read_drive(deadline);
   std::lock_guard lock(state_mutex_);
   connected_ = true;
@@ -403,7 +506,10 @@ void ModbusAxis::connect(Deadline deadline) {
   link_failure_.clear();
   detail_ = mismatch.empty() ? options_.profile.name + " drive at " + bus_->where() : mismatch;
   alarm_active_ = bit(drive.status_bits, options_.profile.fault_bit);
-  if (alarm_active_) detail_ = "drive in alarm at connect";
+  if (alarm_active_)
+    detail_ = "drive in alarm at connect";
+  else if (homing_required_)
+    detail_ = "homing required: " + homing_reason_;
 }
 
 void ModbusAxis::disconnect() {
@@ -450,9 +556,7 @@ MoveId ModbusAxis::start_move(double position, double speed, Deadline deadline) 
   }
   {
     std::lock_guard lock(state_mutex_);
-    if (homing_required_)
-      throw DeviceError(name(), DeviceErrorKind::refused,
-                        "the drive lost its home after an alarm: home the axis before moving");
+    if (homing_required_) throw DeviceError(name(), DeviceErrorKind::refused, "homing required: " + homing_reason_);
     if (move_ && !move_->finished) throw DeviceError(name(), DeviceErrorKind::refused, "a move is already running");
   }
   const std::int64_t target = pulses_from_position(position);
@@ -484,6 +588,7 @@ MoveId ModbusAxis::start_move(double position, double speed, Deadline deadline) 
       write_value(profile.acceleration, ramp(options_.acceleration_ms_per_1000_rpm), "write acceleration", deadline);
     if (profile.deceleration.present())
       write_value(profile.deceleration, ramp(options_.deceleration_ms_per_1000_rpm), "write deceleration", deadline);
+    motion_commanded();
     run_command(profile.start_move, "trigger the move", deadline);
     move.triggered_at_all = true;
     move.triggered = HostClock::now();
@@ -515,6 +620,7 @@ AxisMoveResult ModbusAxis::wait_move(MoveId id, Deadline deadline) {
   auto finish = [&](bool reached, std::int64_t feedback) {
     std::lock_guard lock(state_mutex_);
     if (move_ && move_->id == id) move_->finished = true;
+    if (reached) settled_at_locked(feedback);  // seen done at its target: a reference for the re-home rule
     return AxisMoveResult{reached, position_from_pulses(feedback)};
   };
   auto fail = [&] {
@@ -532,7 +638,7 @@ AxisMoveResult ModbusAxis::wait_move(MoveId id, Deadline deadline) {
   for (;;) {
     DriveState drive;
     try {
-      drive = read_drive(deadline);
+      drive = read_drive(deadline, true);
     } catch (const DeviceError&) {
       fail();
       throw;
@@ -542,6 +648,14 @@ AxisMoveResult ModbusAxis::wait_move(MoveId id, Deadline deadline) {
     if (bit(drive.status_bits, profile.fault_bit)) {
       fail();
       throw_alarm(deadline, "during the move");
+    }
+    if (profile.homed_bit >= 0 && !bit(drive.status_bits, profile.homed_bit)) {
+      // The drive was homed when the move began (start_move refuses otherwise): a power cycle under the move
+      // (the link dropped and was reopened on a drive counting from 0 again). Its target means nothing now.
+      fail();
+      throw DeviceError(name(), DeviceErrorKind::motion_failed,
+                        "the drive lost its home during the move (a power cycle?): the move is abandoned; " +
+                            std::string("home the axis before the next move"));
     }
     if (stop_generation_.load() != stops_before) return finish(false, drive.feedback);
     // The old "done" is still set right after the trigger: trust it only once the drive has visibly started.
@@ -583,6 +697,7 @@ void ModbusAxis::stop(Deadline deadline) {
     if (!connected_) throw DeviceError(name(), DeviceErrorKind::not_connected, "not connected");
   }
   ++stop_generation_;
+  motion_commanded();
   run_command(options_.profile.quick_stop, "quick stop", deadline);
 }
 
@@ -596,13 +711,14 @@ void ModbusAxis::home(Deadline deadline) {
   stop_abandoned_move(deadline);
   const DriveState before = read_drive(deadline);
   if (bit(before.status_bits, options_.profile.fault_bit)) throw_alarm(deadline, "before homing");
+  motion_commanded();
   run_command(options_.profile.home, "start homing", deadline);
   const auto triggered = HostClock::now();
   bool started = false;
   for (;;) {
     DriveState drive;
     try {
-      drive = read_drive(deadline);
+      drive = read_drive(deadline, true);
     } catch (const DeviceError&) {
       try_quick_stop();
       throw;
@@ -619,6 +735,9 @@ void ModbusAxis::home(Deadline deadline) {
         (options_.profile.homed_bit < 0 || bit(drive.status_bits, options_.profile.homed_bit))) {
       std::lock_guard lock(state_mutex_);
       homing_required_ = false;
+      homing_reason_.clear();
+      alarm_seen_ = false;
+      settled_at_locked(drive.feedback);
       detail_ = "homed";
       return;
     }
@@ -635,11 +754,16 @@ void ModbusAxis::set_zero(Deadline deadline) {
   check_connection_and_config();
   if (options_.profile.set_zero.empty())
     throw DeviceError(name(), DeviceErrorKind::refused, "the profile has no set-zero command");
+  motion_commanded();
   run_command(options_.profile.set_zero, "set zero", deadline);
   // Confirm it took: the feedback reads 0 within tolerance.
   for (;;) {
-    const DriveState drive = read_drive(deadline);
-    if (std::llabs(drive.feedback) <= options_.tolerance_pulses) return;
+    const DriveState drive = read_drive(deadline, true);
+    if (std::llabs(drive.feedback) <= options_.tolerance_pulses) {
+      std::lock_guard lock(state_mutex_);
+      settled_at_locked(drive.feedback);
+      return;
+    }
     if (HostClock::now() >= deadline) {
       throw DeviceError(name(), DeviceErrorKind::motion_failed,
                         "set zero sent but the feedback still reads " + std::to_string(drive.feedback));
@@ -654,6 +778,11 @@ void ModbusAxis::clear_alarm(Deadline deadline) {
     if (!connected_) throw DeviceError(name(), DeviceErrorKind::not_connected, "not connected");
   }
   run_command(options_.profile.clear_alarm, "clear alarm", deadline);
+  {
+    // Clearing says there was an alarm, seen by a poll or not (the re-home rule, (c)).
+    std::lock_guard lock(state_mutex_);
+    alarm_seen_ = true;
+  }
   // Read the status again: an alarm clear may lose the home (modbus-axis.md).
   const DriveState drive = read_drive(deadline);
   std::lock_guard lock(state_mutex_);
@@ -662,9 +791,8 @@ void ModbusAxis::clear_alarm(Deadline deadline) {
     detail_ = "drive alarm still set after clearing";
     return;
   }
-  if (options_.profile.homed_bit >= 0 && !bit(drive.status_bits, options_.profile.homed_bit)) {
-    homing_required_ = true;
-    detail_ = "alarm cleared; the drive lost its home: moves are refused until it is homed";
+  if (homing_required_) {
+    detail_ = "alarm cleared; homing required: " + homing_reason_;
   } else {
     detail_ = "alarm cleared";
   }
@@ -684,6 +812,11 @@ AxisStatus ModbusAxis::status(Deadline deadline) {
   result.running = bit(drive.status_bits, profile.running_bit);
   result.done = bit(drive.status_bits, profile.done_bit);
   result.homed = bit(drive.status_bits, profile.homed_bit);
+  {
+    std::lock_guard lock(state_mutex_);
+    result.homing_required = homing_required_;
+    result.homing_reason = homing_reason_;
+  }
   result.position = position_from_pulses(drive.feedback);
   if (result.fault && profile.alarm.present()) {
     result.alarm_code = static_cast<int>(read_value(profile.alarm, "read alarm", deadline));
