@@ -163,7 +163,12 @@ struct AravisCamera::Impl {
   std::optional<bool> light_on;
   // Connected, lost, the frame ids, the clock mapping, the queue and the counts: the shared frame path.
   CameraFramePath frames;
-  HostClock::time_point last_probe_at;  // grab thread only
+  HostClock::time_point last_probe_at;         // grab thread only
+  std::vector<std::thread> releasing_streams;  // see stop_grabbing(); control_mutex
+
+  ~Impl() {
+    for (std::thread& thread : releasing_streams) thread.join();
+  }
 
   Impl(AravisCamera& o, AravisCameraOptions opts)
       : owner(o),
@@ -212,11 +217,18 @@ struct AravisCamera::Impl {
     grabbing = false;
     if (grabber.joinable()) grabber.join();
     if (stream) {
-      if (camera) {
+      // A lost camera cannot answer AcquisitionStop: asking would only wait out Aravis' GVCP retries
+      // (seconds) before the stream is dropped anyway.
+      if (camera && !frames.lost_reason()) {
         ErrorHolder ignored;
-        arv_camera_stop_acquisition(camera, ignored.out());  // fails harmlessly when the camera is gone
+        arv_camera_stop_acquisition(camera, ignored.out());
+        g_object_unref(stream);
+      } else {
+        // Releasing a stream closes its channel on the camera (a GVCP write, retried for seconds when nobody
+        // answers): for a lost camera that happens on a thread of its own, joined when the driver goes, so
+        // stop_stream and the job's failure are not held up by it (issue 15).
+        releasing_streams.emplace_back([stream = stream] { g_object_unref(stream); });
       }
-      g_object_unref(stream);
       stream = nullptr;
     }
     frames.drop_queued();
@@ -377,22 +389,48 @@ struct AravisCamera::Impl {
     while (grabbing) {
       ArvBuffer* buffer = arv_stream_timeout_pop_buffer(stream, kPopTimeout_us);
       if (!buffer) {
-        bool free_run = false;
-        {
-          std::lock_guard lock(mutex);
-          free_run = applied && applied->trigger_mode == TriggerMode::free_run;
-        }
-        const auto now = HostClock::now();
-        const auto silent_since = std::max(frames.last_frame_at(), last_probe_at);
-        if (free_run && !frames.lost_reason() &&
-            now - silent_since > std::chrono::milliseconds(options.frame_timeout_ms)) {
-          last_probe_at = now;  // one probe per timeout
-          probe_control_channel();
-        }
+        check_silence();
         continue;
       }
       handle_buffer(buffer);
       arv_stream_push_buffer(stream, buffer);
+    }
+  }
+
+  // How long a free-running stream may be silent: frame_timeout_ms, and never less than three frame periods
+  // and the exposure (a slow frame rate is not a lost camera).
+  std::chrono::milliseconds silence_limit(const CameraSettings& settings) const {
+    double limit_ms = options.frame_timeout_ms;
+    if (settings.frame_rate_hz > 0.0) limit_ms = std::max(limit_ms, 3000.0 / settings.frame_rate_hz);
+    limit_ms = std::max(limit_ms, settings.exposure_us * 1e-3 + 100.0);
+    return std::chrono::milliseconds(static_cast<std::int64_t>(std::ceil(limit_ms)));
+  }
+
+  // On the grab thread, when no buffer came within a pop timeout.
+  void check_silence() {
+    if (frames.lost_reason()) return;
+    std::optional<CameraSettings> settings;
+    {
+      std::lock_guard lock(mutex);
+      settings = applied;
+    }
+    const auto now = HostClock::now();
+    const auto silent_for = now - frames.last_frame_at();
+    if (settings && settings->trigger_mode == TriggerMode::free_run) {
+      // A scan lives on the frames: a free-running stream that stops is the camera lost for every waiter
+      // now, whether or not its control channel still answers. Asking first would cost Aravis' GVCP
+      // timeout and retries (seconds on a pulled cable, issue 15) before the job hears of it.
+      const auto limit = silence_limit(*settings);
+      if (silent_for > limit) {
+        mark_lost("no frame for " + std::to_string(limit.count()) + " ms while free-running");
+      }
+      return;
+    }
+    // Software trigger, or never configured (the camera's own trigger mode is in force): silence is normal,
+    // so the control channel is asked once per frame_timeout_ms, and a camera gone while idle is seen.
+    if (now - std::max(frames.last_frame_at(), last_probe_at) > std::chrono::milliseconds(options.frame_timeout_ms)) {
+      last_probe_at = now;
+      probe_control_channel();
     }
   }
 

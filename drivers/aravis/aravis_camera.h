@@ -42,7 +42,9 @@ struct AravisCameraOptions {
   int buffer_count = 16;        // Aravis buffers in the stream's pool
   int queue_frames = 8;         // complete frames waiting for wait_frame(); the oldest is dropped past this
   int socket_buffer_bytes = 0;  // 0: ARV_GV_STREAM_SOCKET_BUFFER_AUTO; else fixed (capped by net.core.rmem_max)
-  int frame_timeout_ms = 1500;  // no frame for this long while free-running: probe the control channel
+  // No frame for this long while free-running (at least three frame periods): the camera is lost; while
+  // triggered or never configured: the control channel is asked once per timeout.
+  int frame_timeout_ms = 1000;
   TimestampMark timestamp_mark = TimestampMark::exposure_start;
   OutputSwitch laser;
   OutputSwitch light;

@@ -11,6 +11,8 @@
 #include <thread>
 #include <vector>
 
+#include <cstdio>
+
 #include <gtest/gtest.h>
 
 #include "drivers/aravis/aravis_camera.h"
@@ -96,10 +98,11 @@ TEST_F(AravisCameraSimulator, StreamsWithMidExposureTimesTrueToTheWorldAndSwitch
               settled_min_s * 1e3, settled_max_s * 1e3);
 }
 
+// Issue 15: a pulled camera is a clear error within 2 s with the default settings, and nothing blocks longer
+// than that afterwards (stop_stream does not wait out Aravis' GVCP retries on a camera that cannot answer).
 TEST_F(AravisCameraSimulator, VanishedCameraIsReportedAndReconfiguredWhenBack) {
   AravisCameraOptions options;
   options.camera = "127.0.0.1";
-  options.frame_timeout_ms = 300;
   AravisCamera camera("camera", options);
   camera.connect(deadline_in(5s));
   camera.configure(CameraSettings{.width = 320, .height = 256, .exposure_us = 1000.0, .frame_rate_hz = 25.0},
@@ -115,7 +118,14 @@ TEST_F(AravisCameraSimulator, VanishedCameraIsReportedAndReconfiguredWhenBack) {
     kind = error.kind();
   }
   EXPECT_EQ(kind, DeviceErrorKind::link_lost);
-  EXPECT_LT(HostClock::now() - start, 5s);
+  const auto seen = HostClock::now() - start;
+  std::printf("camera lost: reported after %.3f s\n", std::chrono::duration<double>(seen).count());
+  EXPECT_LT(seen, 2s);
+  const auto stopping = HostClock::now();
+  camera.stop_stream(deadline_in(2s));
+  const auto stop_took = HostClock::now() - stopping;
+  std::printf("camera lost: stop_stream took %.3f s\n", std::chrono::duration<double>(stop_took).count());
+  EXPECT_LT(stop_took, 2s);
   simulated->reappear();
   camera.connect(deadline_in(10s));
   EXPECT_EQ(camera.integer_feature("Width"), 320);

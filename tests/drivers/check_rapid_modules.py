@@ -455,14 +455,17 @@ def main():
     if not files:
         print(f"no .mod/.sys files in {args.rapid_dir}", file=sys.stderr)
         return 2
-    if not args.protocol.is_file():
-        print(f"protocol document not found: {args.protocol}", file=sys.stderr)
-        return 2
+    # The protocol documents live beside the repository (../shared/protocols); a checkout without them still
+    # gets every other check, and says what it left out.
+    have_protocol = args.protocol.is_file()
+    if not have_protocol:
+        print(f"protocol document not found: {args.protocol}: the message-type coverage is not checked",
+              file=sys.stderr)
     modules = [Module(path) for path in files]
     all_consts = {}
     for module in modules:
         all_consts.update(module.consts)
-    messages = parse_protocol(args.protocol)
+    messages = parse_protocol(args.protocol) if have_protocol else []
     out = []
     for module in modules:
         check_string_literals(module, out)
@@ -471,7 +474,8 @@ def main():
         check_socket_errors(module, out)
         check_task_entries(module, out)
         check_needs(module, out)
-    check_protocol(modules, messages, out, all_consts)
+    if have_protocol:
+        check_protocol(modules, messages, out, all_consts)
     routines = sum(len(m.routines) for m in modules)
     for violation in out:
         print(violation)
