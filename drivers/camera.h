@@ -76,6 +76,10 @@ struct CameraStatistics {
   std::uint64_t frames_lost = 0;        // frame ids that never arrived (gaps in the unwrapped id)
   std::uint64_t frames_dropped = 0;     // complete frames dropped because the caller's queue was full
   std::uint64_t buffer_underruns = 0;   // frames the transport dropped because no buffer was free
+  // GigE Vision: packets asked for again and received, and packets that never came (after resends): a
+  // missing packet makes its frame incomplete. 0 for cameras without a packet stream.
+  std::uint64_t packets_resent = 0;
+  std::uint64_t packets_missing = 0;
 };
 
 enum class CameraOutput {

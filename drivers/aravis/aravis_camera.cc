@@ -24,6 +24,8 @@ constexpr auto kOpenRetryPause = 200ms;
 constexpr guint64 kPopTimeout_us = 50000;
 // GigE Vision bootstrap register "Control Channel Privilege": read to probe the control channel.
 constexpr guint64 kControlChannelPrivilegeRegister = 0x0A00;
+// Whole frames the stream socket's receive buffer holds when socket_buffer_bytes is 0.
+constexpr int kSocketBufferFrames = 8;
 
 double realtime_to_monotonic_offset_s() {
   timespec realtime{}, monotonic{};
@@ -594,13 +596,16 @@ void AravisCamera::start_stream(Deadline /*deadline*/) {
   d.check(error, "create the stream");
   if (!d.stream) d.fail(DeviceErrorKind::link_lost, "Aravis created no stream");
   if (ARV_IS_GV_STREAM(d.stream)) {
-    // The default receive buffer loses almost every frame off the packet-socket path (gige-camera.md 2).
-    if (d.options.socket_buffer_bytes > 0) {
-      g_object_set(d.stream, "socket-buffer", ARV_GV_STREAM_SOCKET_BUFFER_FIXED, "socket-buffer-size",
-                   d.options.socket_buffer_bytes, nullptr);
-    } else {
-      g_object_set(d.stream, "socket-buffer", ARV_GV_STREAM_SOCKET_BUFFER_AUTO, nullptr);
-    }
+    // The receive path a 1 GigE camera needs (gige-camera.md 2): a missing packet is asked for again, and the
+    // kernel's socket buffer holds a burst of whole frames, so a receive thread held off the CPU for a few
+    // frame periods (a loaded host, 50 clients polling the API) loses nothing. Aravis' AUTO size is one
+    // frame. The kernel caps the size at net.core.rmem_max (docs/hardware-guide.md §1).
+    const int burst_bytes =
+        d.options.socket_buffer_bytes > 0
+            ? d.options.socket_buffer_bytes
+            : static_cast<int>(std::min<guint64>(std::uint64_t{kSocketBufferFrames} * payload, 1u << 30));
+    g_object_set(d.stream, "packet-resend", ARV_GV_STREAM_PACKET_RESEND_ALWAYS, "socket-buffer",
+                 ARV_GV_STREAM_SOCKET_BUFFER_FIXED, "socket-buffer-size", burst_bytes, nullptr);
   }
   for (int i = 0; i < d.options.buffer_count; ++i) arv_stream_push_buffer(d.stream, arv_buffer_new(payload, nullptr));
   d.frames.begin_stream();
@@ -668,6 +673,12 @@ CameraStatistics AravisCamera::statistics() const {
     guint64 completed = 0, failures = 0, underruns = 0;
     arv_stream_get_statistics(d.stream, &completed, &failures, &underruns);
     result.buffer_underruns = underruns;
+    if (ARV_IS_GV_STREAM(d.stream)) {
+      guint64 resent = 0, missing = 0;
+      arv_gv_stream_get_statistics(ARV_GV_STREAM(d.stream), &resent, &missing);
+      result.packets_resent = resent;
+      result.packets_missing = missing;
+    }
   }
   return result;
 }

@@ -359,8 +359,20 @@ class ScanJob final : public JobKind {
     const std::uint64_t incomplete = camera_after.frames_incomplete - camera_before.frames_incomplete;
     const std::uint64_t dropped = camera_after.frames_dropped - camera_before.frames_dropped;
     result["frames_lost_by_camera"] = missing + incomplete + dropped;
+    // The transport's counters start again with each stream.
+    const auto since = [](std::uint64_t before, std::uint64_t after) {
+      return after >= before ? after - before : after;
+    };
+    // By cause: ids that never came (the sender, or a whole frame lost on the way), frames with packets
+    // missing after resends (the network or the kernel's socket buffer), frames no driver buffer was free for
+    // (the receiver), frames the driver's queue dropped (the pipeline not taking them).
     result["camera_losses"] = {
-        {"frame_ids_missing", missing}, {"frames_incomplete", incomplete}, {"frames_dropped_by_driver_queue", dropped}};
+        {"frame_ids_missing", missing},
+        {"frames_incomplete", incomplete},
+        {"frames_dropped_by_driver_queue", dropped},
+        {"buffer_underruns", since(camera_before.buffer_underruns, camera_after.buffer_underruns)},
+        {"packets_resent", since(camera_before.packets_resent, camera_after.packets_resent)},
+        {"packets_missing", since(camera_before.packets_missing, camera_after.packets_missing)}};
     result["kept_length_fraction"] = plan.kept_length_fraction;
     // Where each pass's field swept, in the table frame at θ = 0: what the plan could see of the object.
     Json footprint = Json::array();
