@@ -363,13 +363,15 @@ class ScanJob final : public JobKind {
     const auto since = [](std::uint64_t before, std::uint64_t after) {
       return after >= before ? after - before : after;
     };
-    // By cause: ids that never came (the sender, or a whole frame lost on the way), frames with packets
-    // missing after resends (the network or the kernel's socket buffer), frames no driver buffer was free for
-    // (the receiver), frames the driver's queue dropped (the pipeline not taking them).
+    // The frames lost, by cause (they add up to frames_lost_by_camera): ids that never came (the sender, a
+    // whole frame lost on the way, or no driver buffer free for it), frames with packets missing after
+    // resends (the network or the kernel's socket buffer), frames the driver's queue dropped (the pipeline
+    // not taking them).
     result["camera_losses"] = {
-        {"frame_ids_missing", missing},
-        {"frames_incomplete", incomplete},
-        {"frames_dropped_by_driver_queue", dropped},
+        {"frame_ids_missing", missing}, {"frames_incomplete", incomplete}, {"frames_dropped_by_driver_queue", dropped}};
+    // The GigE stream's own counters behind them: buffers short (the receiver), packets asked for again and
+    // received, packets that never came.
+    result["camera_stream"] = {
         {"buffer_underruns", since(camera_before.buffer_underruns, camera_after.buffer_underruns)},
         {"packets_resent", since(camera_before.packets_resent, camera_after.packets_resent)},
         {"packets_missing", since(camera_before.packets_missing, camera_after.packets_missing)}};
