@@ -24,8 +24,6 @@ constexpr auto kOpenRetryPause = 200ms;
 constexpr guint64 kPopTimeout_us = 50000;
 // GigE Vision bootstrap register "Control Channel Privilege": read to probe the control channel.
 constexpr guint64 kControlChannelPrivilegeRegister = 0x0A00;
-// Whole frames the stream socket's receive buffer holds when socket_buffer_bytes is 0.
-constexpr int kSocketBufferFrames = 8;
 
 double realtime_to_monotonic_offset_s() {
   timespec realtime{}, monotonic{};
@@ -596,16 +594,16 @@ void AravisCamera::start_stream(Deadline /*deadline*/) {
   d.check(error, "create the stream");
   if (!d.stream) d.fail(DeviceErrorKind::link_lost, "Aravis created no stream");
   if (ARV_IS_GV_STREAM(d.stream)) {
-    // The receive path a 1 GigE camera needs (gige-camera.md 2): a missing packet is asked for again, and the
-    // kernel's socket buffer holds a burst of whole frames, so a receive thread held off the CPU for a few
-    // frame periods (a loaded host, 50 clients polling the API) loses nothing. Aravis' AUTO size is one
-    // frame. The kernel caps the size at net.core.rmem_max (docs/hardware-guide.md §1).
-    const int burst_bytes =
-        d.options.socket_buffer_bytes > 0
-            ? d.options.socket_buffer_bytes
-            : static_cast<int>(std::min<guint64>(std::uint64_t{kSocketBufferFrames} * payload, 1u << 30));
-    g_object_set(d.stream, "packet-resend", ARV_GV_STREAM_PACKET_RESEND_ALWAYS, "socket-buffer",
-                 ARV_GV_STREAM_SOCKET_BUFFER_FIXED, "socket-buffer-size", burst_bytes, nullptr);
+    // The default receive buffer loses almost every frame off the packet-socket path (gige-camera.md 2).
+    // Aravis' AUTO size is one frame. A burst-sized fixed buffer (8 frames) with packet resend forced on was
+    // tried (issue 15) and taken back: with it the simulated cell's triggered frames went missing after a
+    // restart (e2e test_8, three timeouts in a row); left at Aravis' defaults until that is understood.
+    if (d.options.socket_buffer_bytes > 0) {
+      g_object_set(d.stream, "socket-buffer", ARV_GV_STREAM_SOCKET_BUFFER_FIXED, "socket-buffer-size",
+                   d.options.socket_buffer_bytes, nullptr);
+    } else {
+      g_object_set(d.stream, "socket-buffer", ARV_GV_STREAM_SOCKET_BUFFER_AUTO, nullptr);
+    }
   }
   for (int i = 0; i < d.options.buffer_count; ++i) arv_stream_push_buffer(d.stream, arv_buffer_new(payload, nullptr));
   d.frames.begin_stream();

@@ -41,7 +41,7 @@ struct AravisCameraOptions {
   std::string camera;           // address or Aravis device id (required)
   int buffer_count = 16;        // Aravis buffers in the stream's pool
   int queue_frames = 8;         // complete frames waiting for wait_frame(); the oldest is dropped past this
-  int socket_buffer_bytes = 0;  // 0: a burst of 8 whole frames; else this size (both capped by net.core.rmem_max)
+  int socket_buffer_bytes = 0;  // 0: ARV_GV_STREAM_SOCKET_BUFFER_AUTO; else fixed (capped by net.core.rmem_max)
   // No frame for this long while free-running (at least three frame periods): the camera is lost; while
   // triggered or never configured: the control channel is asked once per timeout.
   int frame_timeout_ms = 1000;
