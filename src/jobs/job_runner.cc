@@ -211,6 +211,32 @@ std::optional<std::int64_t> JobRunner::running_hardware_job() const {
   return hardware_lane_->running;
 }
 
+bool JobRunner::run_while_hardware_idle(const std::function<void()>& work) {
+  {
+    std::lock_guard lock(mutex_);
+    if (stopping_ || hardware_held_ || hardware_lane_->running) return false;
+    hardware_held_ = true;
+  }
+  // Released however `work` ends, and the hardware worker woken for a job queued meanwhile.
+  struct Release {
+    JobRunner& runner;
+    ~Release() {
+      {
+        std::lock_guard lock(runner.mutex_);
+        runner.hardware_held_ = false;
+      }
+      runner.changed_.notify_all();
+    }
+  } release{*this};
+  work();
+  return true;
+}
+
+bool JobRunner::hardware_idle() const {
+  std::lock_guard lock(mutex_);
+  return !hardware_held_ && !hardware_lane_->running;
+}
+
 bool JobRunner::healthy(Clock::duration max_silence) const {
   const std::int64_t oldest_allowed =
       now_ns() - std::chrono::duration_cast<std::chrono::nanoseconds>(max_silence).count();
@@ -227,10 +253,12 @@ void JobRunner::worker(Lane& lane) {
     {
       std::unique_lock lock(mutex_);
       lane.heartbeat_ns = now_ns();
-      changed_.wait_for(lock, kWorkerTick, [&] { return stopping_ || !lane.queue.empty(); });
+      // The hardware lane starts nothing while run_while_hardware_idle() holds it.
+      const auto may_start = [&] { return !lane.queue.empty() && !(&lane == hardware_lane_.get() && hardware_held_); };
+      changed_.wait_for(lock, kWorkerTick, [&] { return stopping_ || may_start(); });
       lane.heartbeat_ns = now_ns();
       if (stopping_) return;
-      if (lane.queue.empty()) continue;
+      if (!may_start()) continue;
       id = lane.queue.front();
       lane.queue.pop_front();
       lane.running = id;

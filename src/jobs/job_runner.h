@@ -138,6 +138,14 @@ class JobRunner {
   std::vector<std::int64_t> queued_hardware_jobs() const;
   std::optional<std::int64_t> running_hardware_job() const;
 
+  // Runs `work` on the caller's thread with the hardware lane held: only when no hardware job runs (or
+  // waits for the operator) and nothing else holds the lane, and no hardware job starts until `work`
+  // returns (queued ones wait for it). For short device work outside the jobs, such as a camera preview.
+  // Returns false, without calling `work`, when the lane is not free; `work`'s exceptions pass through.
+  bool run_while_hardware_idle(const std::function<void()>& work);
+  // No hardware job running and the lane not held (what may touch the devices from outside a job).
+  bool hardware_idle() const;
+
   // For the watchdog: true while every worker thread has come round its loop within `max_silence` (a worker
   // running a job counts as alive: jobs report progress and the worker checks in around them).
   bool healthy(std::chrono::steady_clock::duration max_silence) const;
@@ -168,6 +176,7 @@ class JobRunner {
   std::unique_ptr<Lane> offline_lane_;
   std::map<std::int64_t, ActiveJob> active_;
   bool stopping_ = false;
+  bool hardware_held_ = false;  // run_while_hardware_idle() is using the devices
   std::string stop_reason_;
 };
 

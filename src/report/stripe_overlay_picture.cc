@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <stdexcept>
 
 #include <opencv2/imgproc.hpp>
 
@@ -62,6 +63,50 @@ Picture render_stripe_overlay(const StripeOverlayData& data) {
   panels.push_back(per_row ? PicturePanel{"rejected", 0, y0, kTickStrip, height}
                            : PicturePanel{"rejected", x0, kTitleBand, width, kTickStrip});
   return encode(canvas, std::move(panels));
+}
+
+Picture render_stripe_preview(const StripeOverlayData& data, int max_width_px, int max_height_px) {
+  data.image.Check();
+  if (max_width_px < 16 || max_height_px < 16) {
+    throw std::invalid_argument("stripe preview: the largest size must be at least 16 x 16 px");
+  }
+  const int width = data.image.width_px, height = data.image.height_px;
+  const double scale = std::min({1.0, double(max_width_px) / width, double(max_height_px) / height});
+  const int out_width = std::max(1, static_cast<int>(std::lround(width * scale)));
+  const int out_height = std::max(1, static_cast<int>(std::lround(height * scale)));
+  // The frame as 8 bits, then scaled once (area averaging keeps a thin stripe visible when shrunk).
+  const double mono16_scale = data.image.format == optics::PixelFormat::kMono16 && data.detect_mono16_depth
+                                  ? optics::detect_mono16_depth(data.image).scale
+                                  : data.mono16_scale;
+  cv::Mat grey(height, width, CV_8UC1);
+  for (int y = 0; y < height; ++y) {
+    std::uint8_t* out = grey.ptr<std::uint8_t>(y);
+    if (data.image.format == optics::PixelFormat::kMono8) {
+      std::copy_n(data.image.row<std::uint8_t>(y), width, out);
+      continue;
+    }
+    const std::uint16_t* in = data.image.row<std::uint16_t>(y);
+    for (int x = 0; x < width; ++x) {
+      out[x] = static_cast<std::uint8_t>(std::clamp(in[x] / std::max(1e-9, mono16_scale), 0.0, 255.0));
+    }
+  }
+  cv::Mat small;
+  if (out_width == width && out_height == height) {
+    small = grey;
+  } else {
+    cv::resize(grey, small, cv::Size(out_width, out_height), 0, 0, cv::INTER_AREA);
+  }
+  cv::Mat canvas;
+  cv::cvtColor(small, canvas, cv::COLOR_GRAY2BGR);
+  const cv::Vec3b green(0, 255, 0);
+  for (const optics::StripePoint& point : data.stripe) {
+    if (!point.valid) continue;
+    // Pixel centres: the image's pixel (i, j) covers [i - 0.5, i + 0.5] (camera_model.h).
+    const int x = static_cast<int>(std::floor((point.u_px + 0.5) * scale));
+    const int y = static_cast<int>(std::floor((point.v_px + 0.5) * scale));
+    if (x >= 0 && y >= 0 && x < out_width && y < out_height) canvas.at<cv::Vec3b>(y, x) = green;
+  }
+  return encode(canvas, {{"frame", 0, 0, out_width, out_height}});
 }
 
 }  // namespace scancell::report

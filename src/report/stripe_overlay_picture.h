@@ -30,4 +30,10 @@ struct StripeOverlayData {
 // Throws std::invalid_argument for an invalid image view.
 Picture render_stripe_overlay(const StripeOverlayData& data);
 
+// The same frame for a live view (the console's camera panel): no title band, scaled down (area
+// averaging) to at most `max_width_px` x `max_height_px` and never up, the valid stripe points as green
+// dots, so a preview stays a few tens of kB whatever the sensor. Panel "frame" is the whole picture.
+// Throws std::invalid_argument for an invalid image view or a maximum below 16 px.
+Picture render_stripe_preview(const StripeOverlayData& data, int max_width_px, int max_height_px);
+
 }  // namespace scancell::report

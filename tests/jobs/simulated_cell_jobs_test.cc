@@ -17,6 +17,7 @@
 #include "calib/scanner_calibration_file.h"
 #include "drivers/device_error.h"
 #include "jobs/calibration_jobs.h"
+#include "jobs/camera_preview.h"
 #include "jobs/device_supervisor.h"
 #include "jobs/scan_jobs.h"
 #include "optics/laser_plane.h"
@@ -180,6 +181,52 @@ class SimulatedCellJobs : public ::testing::Test {
   JobRunner runner{store};
   DeviceSupervisor supervisor{devices, [this] { return !runner.running_hardware_job().has_value(); }};
 };
+
+// The console's live view (issue 18): over the hole block with the camera idle, a frame with the laser on,
+// its stripe found, a small PNG, the exposure and gain asked for applied and reported back.
+TEST_F(SimulatedCellJobs, CameraPreviewShowsTheStripeWithTheExposureAskedFor) {
+  const auto move = devices.robot->move_linear(setup.scanner_calibration_base_from_flange, 200.0,
+                                               drivers::deadline_in(std::chrono::milliseconds(2000)));
+  devices.robot->wait_move(move, drivers::deadline_in(scaled(30s)));
+  CameraPreviewer previewer(runner, devices, setup);
+  CameraPreviewRequest request;
+  request.exposure_us = setup.camera.exposure_us * 1.5;
+  request.gain = 2.0;
+  const CameraPreview preview = previewer.take(request);
+  ASSERT_GE(preview.png.size(), 8u);
+  EXPECT_EQ(std::string(preview.png.begin() + 1, preview.png.begin() + 4), "PNG");
+  EXPECT_LE(preview.width_px, 640);
+  EXPECT_LE(preview.height_px, 480);
+  EXPECT_GT(preview.width_px, 100);
+  EXPECT_GT(preview.stripe_points, 0) << "no stripe over the hole block";
+  EXPECT_NEAR(preview.exposure_us, *request.exposure_us, 1.0);
+  EXPECT_NEAR(preview.gain, 2.0, 0.1);
+  EXPECT_EQ(preview.source, "idle");
+  std::cout << "preview " << preview.width_px << "x" << preview.height_px << " of " << preview.frame_width_px << "x"
+            << preview.frame_height_px << ", " << preview.png.size() << " bytes, " << preview.stripe_points << " of "
+            << preview.stripe_lines << " lines, " << preview.took_s * 1e3 << " ms\n";
+  // Out of range: refused before the camera is touched.
+  request.exposure_us = -1.0;
+  EXPECT_THROW(previewer.take(request), InvalidJob);
+}
+
+// While a hardware job runs the preview refuses (CameraBusy) and the job goes on undisturbed.
+TEST_F(SimulatedCellJobs, CameraPreviewRefusesWhileAHardwareJobRuns) {
+  const auto id = runner.submit("calibrate_scanner", Json::object());
+  ASSERT_TRUE(wait_for([&] { return store.job(id)->state == "running"; }, scaled(10s)));
+  CameraPreviewer previewer(runner, devices, setup);
+  try {
+    previewer.take({});
+    ADD_FAILURE() << "a preview was taken while job " << id << " ran";
+  } catch (const CameraBusy& error) {
+    EXPECT_NE(std::string(error.what()).find("job " + std::to_string(id)), std::string::npos) << error.what();
+  }
+  EXPECT_EQ(store.job(id)->state, "running");
+  runner.cancel(id);
+  EXPECT_EQ(wait_finished(id).state, "cancelled");
+  // The lane free again: the preview works.
+  EXPECT_GT(previewer.take({}).png.size(), 0u);
+}
 
 TEST_F(SimulatedCellJobs, CalibrateScannerFindsTheWorldsCameraAndLaserPlane) {
   const auto id = runner.submit("calibrate_scanner", Json::object());
