@@ -7,6 +7,7 @@
 
 #include "base/crc32.h"
 #include "base/settings_reader.h"
+#include "jobs/camera_preview.h"
 #include "jobs/job_limits.h"
 #include "jobs/job_runner.h"
 #include "store/cell_store.h"
@@ -56,6 +57,13 @@ class Params {
   std::string string(const char* key, const std::string& default_value = {}) const {
     std::string value = default_value;
     checked([&] { return (reader_.text(key, value), 0); });
+    return value;
+  }
+
+  std::optional<double> optional_number(const char* key, double min, double max, const char* unit) const {
+    if (!reader_.has(key)) return std::nullopt;
+    double value = 0.0;
+    checked([&] { return (reader_.number(key, value, {min, max}, unit), 0); });
     return value;
   }
 
@@ -402,13 +410,58 @@ void register_file_methods(MethodTable& methods, store::CellStore& store) {
       kNeedsToken);
 }
 
+// camera.preview: the console's live view (jobs/camera_preview.h).
+void register_camera_methods(MethodTable& methods, jobs::CameraPreviewer* previewer) {
+  MethodOptions options;
+  options.token_params = {"exposure_us", "gain"};  // they change the camera's settings
+  methods.add(
+      "camera.preview",
+      [previewer](const Json& params, const CallContext&) {
+        const Params reader(params, {"exposure_us", "gain", "max_width_px", "max_height_px"});
+        jobs::CameraPreviewRequest request;
+        request.exposure_us = reader.optional_number("exposure_us", 1.0, jobs::CameraPreviewer::kMaxExposureUs, "us");
+        request.gain = reader.optional_number("gain", 0.0, jobs::CameraPreviewer::kMaxGain, "");
+        request.max_width_px = static_cast<int>(
+            reader.integer("max_width_px", request.max_width_px, 16, jobs::CameraPreviewer::kMaxPictureSidePx));
+        request.max_height_px = static_cast<int>(
+            reader.integer("max_height_px", request.max_height_px, 16, jobs::CameraPreviewer::kMaxPictureSidePx));
+        if (!previewer) throw RpcError(error_code::kDeviceNotReady, "camera: this daemon has no camera preview");
+        jobs::CameraPreview preview;
+        try {
+          preview = previewer->take(request);
+        } catch (const jobs::CameraBusy& error) {
+          throw RpcError(error_code::kBusy, error.what());
+        } catch (const jobs::CameraUnavailable& error) {
+          throw RpcError(error_code::kDeviceNotReady, error.what());
+        } catch (const jobs::InvalidJob& error) {
+          throw RpcError(error_code::kInvalidParams, error.what());
+        }
+        return Json{{"png_base64", base64_encode(std::string(preview.png.begin(), preview.png.end()))},
+                    {"png_bytes", preview.png.size()},
+                    {"width_px", preview.width_px},
+                    {"height_px", preview.height_px},
+                    {"frame_width_px", preview.frame_width_px},
+                    {"frame_height_px", preview.frame_height_px},
+                    {"stripe_points", preview.stripe_points},
+                    {"stripe_lines", preview.stripe_lines},
+                    {"exposure_us", preview.exposure_us},
+                    {"gain", preview.gain},
+                    {"source", preview.source},
+                    {"warnings", preview.warnings},
+                    {"took_s", preview.took_s}};
+      },
+      options);
+}
+
 }  // namespace
 
 void register_cell_methods(MethodTable& methods, jobs::JobRunner& runner, store::CellStore& store, CellInfo info) {
+  jobs::CameraPreviewer* const camera_preview = info.camera_preview;
   register_status_methods(methods, runner, store, std::move(info));
   register_job_methods(methods, runner, store);
   register_calibration_methods(methods, store);
   register_file_methods(methods, store);
+  register_camera_methods(methods, camera_preview);
 }
 
 }  // namespace scancell::api

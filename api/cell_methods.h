@@ -9,7 +9,8 @@
 
 namespace scancell::jobs {
 class JobRunner;
-}
+class CameraPreviewer;
+}  // namespace scancell::jobs
 namespace scancell::store {
 class CellStore;
 }
@@ -21,6 +22,8 @@ struct CellInfo {
   std::string version;
   std::function<Json()> device_status;  // {"camera": {...}, "robot": {...}, ...}; called on the io thread
   std::function<double()> uptime_s;
+  // The console's live camera view (camera.preview); without it the method says there is no camera.
+  jobs::CameraPreviewer* camera_preview = nullptr;
 };
 
 // Largest chunk cloud.read returns (raw bytes, before base64).

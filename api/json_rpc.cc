@@ -84,7 +84,11 @@ std::optional<Json> MethodTable::handle_request(const Json& request, const CallC
                      "params are not supported)");
     }
     const Json& named = params.is_array() ? kNoParams : params;
-    if (entry->second.options.requires_token) check_token(named);
+    bool needs_token = entry->second.options.requires_token;
+    for (const std::string& param : entry->second.options.token_params) {
+      needs_token = needs_token || (named.is_object() && named.contains(param));
+    }
+    if (needs_token) check_token(named);
     Json result = entry->second.handler(named, context);
     reply = Json{{"jsonrpc", "2.0"}, {"id", id}, {"result", std::move(result)}};
   } catch (const RpcError& error) {

@@ -10,6 +10,7 @@
 #include <stdexcept>
 #include <string>
 #include <string_view>
+#include <vector>
 
 #include <nlohmann/json.hpp>
 
@@ -61,6 +62,9 @@ using MethodHandler = std::function<Json(const Json& params, const CallContext& 
 struct MethodOptions {
   // Methods that move hardware or change state need the daemon's token in params.token.
   bool requires_token = false;
+  // Params that need the token when given, on a method that otherwise does not (camera.preview's
+  // exposure_us and gain change the device).
+  std::vector<std::string> token_params;
 };
 
 // What one line may cost (api/PROTOCOL.md, "Limits"). The line's length is the framer's business.

@@ -35,6 +35,7 @@
 #include "daemon/web_console.h"
 #include "drivers/driver_registry.h"
 #include "jobs/calibration_jobs.h"
+#include "jobs/camera_preview.h"
 #include "jobs/cell_devices.h"
 #include "jobs/cell_setup.h"
 #include "jobs/device_supervisor.h"
@@ -353,7 +354,11 @@ int main(int argc, char** argv) {
 
   scancell::api::MethodTable methods;
   methods.set_token(read_or_create_token(config.api.token_file));
-  scancell::api::register_cell_methods(methods, runner, *store, cell_info(config, devices, started));
+  // The console's live camera view: uses the camera only while the hardware lane is free.
+  scancell::jobs::CameraPreviewer camera_preview(runner, devices, setup);
+  scancell::api::CellInfo info = cell_info(config, devices, started);
+  info.camera_preview = &camera_preview;
+  scancell::api::register_cell_methods(methods, runner, *store, std::move(info));
 
   scancell::api::ServerOptions options = server_options(config.api);  // start_web_console adds http_port to its hello
 
@@ -369,7 +374,7 @@ int main(int argc, char** argv) {
   }
   server_for_notifications = &*server;
   scancell::jobs::DeviceSupervisor supervisor(
-      devices, [&runner] { return !runner.running_hardware_job().has_value(); },
+      devices, [&runner] { return runner.hardware_idle(); },
       [&io, &server_for_notifications](const std::string& device, const Json& status) {
         Json params = status;
         params["device"] = device;

@@ -26,6 +26,12 @@ class CameraBusy : public std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
+// The camera is not connected or failed while the preview took its frame (the device's own message).
+class CameraUnavailable : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
 struct CameraPreviewRequest {
   std::optional<double> exposure_us;  // > 0; the camera clamps it to its range
   std::optional<double> gain;         // >= 0, the camera's Gain units (dB on SFNC cameras)
@@ -36,14 +42,14 @@ struct CameraPreviewRequest {
 
 struct CameraPreview {
   std::vector<std::uint8_t> png;
-  int width_px = 0, height_px = 0;        // of the picture
+  int width_px = 0, height_px = 0;              // of the picture
   int frame_width_px = 0, frame_height_px = 0;  // of the camera frame
-  int stripe_points = 0;                  // valid stripe points found
-  int stripe_lines = 0;                   // lines the extractor looked at
-  double exposure_us = 0.0, gain = 0.0;   // as the camera applied them (read back)
-  std::string source = "idle";            // "idle": a frame taken for this preview
-  std::vector<std::string> warnings;      // the camera's, for a value it clamped or rounded
-  double took_s = 0.0;                    // wall time of the whole preview
+  int stripe_points = 0;                        // valid stripe points found
+  int stripe_lines = 0;                         // lines the extractor looked at
+  double exposure_us = 0.0, gain = 0.0;         // as the camera applied them (read back)
+  std::string source = "idle";                  // "idle": a frame taken for this preview
+  std::vector<std::string> warnings;            // the camera's, for a value it clamped or rounded
+  double took_s = 0.0;                          // wall time of the whole preview
 };
 
 class CameraPreviewer {
@@ -51,8 +57,8 @@ class CameraPreviewer {
   // The runner, the devices and the setup must outlive the previewer.
   CameraPreviewer(JobRunner& runner, CellDevices& devices, const CellSetup& setup);
 
-  // Throws InvalidJob for a bad request, CameraBusy while a hardware job runs, DeviceError when the camera
-  // is not ready or fails (the laser is switched off and the stream stopped in any case).
+  // Throws InvalidJob for a bad request, CameraBusy while a hardware job runs, CameraUnavailable when the
+  // camera is not ready or fails (the laser is switched off and the stream stopped in any case).
   CameraPreview take(const CameraPreviewRequest& request);
 
   // Limits on a request (the API documents them).

@@ -267,6 +267,21 @@ TEST_F(CellMethodsTest, PictureMethodsRefuseBadInputClearly) {
   EXPECT_EQ(error_code_of(call("picture.read", {{"job_id", id}, {"name", "report"}})), error_code::kNotFound);
 }
 
+// camera.preview (issue 18): exposure_us and gain need the token (they change the camera), a plain
+// preview does not; bad values are invalid params; a daemon without a camera preview says so.
+TEST_F(CellMethodsTest, CameraPreviewTokenRulesAndBadInput) {
+  EXPECT_EQ(error_code_of(call("camera.preview")), error_code::kDeviceNotReady);
+  EXPECT_EQ(error_code_of(call("camera.preview", {{"exposure_us", 2000}})), error_code::kUnauthorised);
+  EXPECT_EQ(error_code_of(call("camera.preview", {{"gain", 1.0}})), error_code::kUnauthorised);
+  EXPECT_EQ(error_code_of(call("camera.preview", {{"exposure_us", 2000}, {"token", "wrong"}})),
+            error_code::kUnauthorised);
+  EXPECT_EQ(error_code_of(call("camera.preview", {{"exposure_us", 2000}}, true)), error_code::kDeviceNotReady);
+  EXPECT_EQ(error_code_of(call("camera.preview", {{"exposure_us", -5}}, true)), error_code::kInvalidParams);
+  EXPECT_EQ(error_code_of(call("camera.preview", {{"gain", "high"}}, true)), error_code::kInvalidParams);
+  EXPECT_EQ(error_code_of(call("camera.preview", {{"max_width_px", 100000}})), error_code::kInvalidParams);
+  EXPECT_EQ(error_code_of(call("camera.preview", {{"exposure", 2000}})), error_code::kInvalidParams);
+}
+
 TEST(Base64, MatchesRfc4648Vectors) {
   EXPECT_EQ(base64_encode(""), "");
   EXPECT_EQ(base64_encode("f"), "Zg==");
