@@ -159,6 +159,21 @@ def main():
             ("camera", "robot", "turntable", "stage"), "ready"), 60)
         print("page: four devices ready", flush=True)
 
+        # The live camera view (camera.preview): opened, a frame with its caption shown and refreshed, then
+        # closed again (the panel stops asking) before the jobs use the camera.
+        find(By.CSS_SELECTOR, "#camera-panel summary").click()
+        shown = wait_for("a camera frame in the page", lambda: browser.execute_script(
+            "const img = document.getElementById('camera-image');"
+            "return img.complete && img.naturalWidth > 0 && img.dataset.stripePoints !== undefined && img.src;"), 20)
+        first_caption = find(By.ID, "camera-caption").text
+        assert "stripe points" in first_caption, first_caption
+        width = browser.execute_script("return document.getElementById('camera-image').naturalWidth")
+        assert 100 < width <= 640, width
+        wait_for("the camera view to refresh", lambda: browser.execute_script(
+            "return document.getElementById('camera-image').src") != shown, 10)
+        find(By.CSS_SELECTOR, "#camera-panel summary").click()
+        print(f"page: camera view {width} px wide, refreshed: {first_caption!r}", flush=True)
+
         def submit(kind, with_token):
             find(By.ID, "token").send_keys(with_token)
             find(By.ID, "token-button").click()

@@ -359,6 +359,52 @@ async function viewCloud(id) {
   }
 }
 
+// --- camera: the live view (camera.preview), refreshed while the panel is open ------------------------------
+const CAMERA_PERIOD_MS = 330;  // about 3 frames a second; one request at a time
+let cameraTimer = null;
+let cameraAsking = false;  // a camera.preview in flight: opening the panel again starts no second loop
+
+function cameraParams() {
+  const params = {};
+  const exposure = $('#camera-exposure').value.trim(), gain = $('#camera-gain').value.trim();
+  if (exposure !== '') params.exposure_us = Number(exposure);
+  if (gain !== '') params.gain = Number(gain);
+  return params;
+}
+
+async function refreshCamera() {
+  cameraTimer = null;
+  const panel = $('#camera-panel');
+  if (!panel.open || document.hidden) return;
+  const params = cameraParams();
+  const started = performance.now();
+  cameraAsking = true;
+  try {
+    const preview = await rpc.call('camera.preview', params, Object.keys(params).length > 0);
+    const image = $('#camera-image');
+    image.src = `data:image/png;base64,${preview.png_base64}`;
+    image.dataset.stripePoints = String(preview.stripe_points);
+    $('#camera-caption').textContent =
+      `${preview.stripe_points} stripe points of ${preview.stripe_lines} lines; exposure ${preview.exposure_us.toFixed(0)} µs, ` +
+      `gain ${preview.gain.toFixed(1)}; frame ${preview.frame_width_px} × ${preview.frame_height_px} px` +
+      (preview.warnings.length ? `; ${preview.warnings.join('; ')}` : '');
+    $('#camera-caption').className = '';
+  } catch (error) {
+    $('#camera-caption').textContent = `camera.preview: ${error.message}`;
+    $('#camera-caption').className = 'error';
+  }
+  cameraAsking = false;
+  // Busy (a job runs) or failing: ask again, less often.
+  const wait = $('#camera-caption').className === 'error' ? 2000 : CAMERA_PERIOD_MS;
+  if (panel.open && !document.hidden) {
+    cameraTimer = setTimeout(refreshCamera, Math.max(0, wait - (performance.now() - started)));
+  }
+}
+
+function startCamera() {
+  if ($('#camera-panel').open && !document.hidden && cameraTimer === null && !cameraAsking) cameraTimer = setTimeout(refreshCamera, 0);
+}
+
 // --- start -------------------------------------------------------------------------------------------------
 function start() {
   $('#token-form').addEventListener('submit', (event) => {
@@ -372,6 +418,8 @@ function start() {
   $('#token-state').textContent = sessionStorage.getItem(TOKEN_KEY) ? 'token set (this tab only)' : 'no token';
   $('#submit-kind').addEventListener('change', (event) => selectKind(event.target.value));
   $('#submit-form').addEventListener('submit', submitJob);
+  $('#camera-panel').addEventListener('toggle', startCamera);
+  document.addEventListener('visibilitychange', startCamera);
   $('#job-close').addEventListener('click', () => { $('#job-section').hidden = true; shownJob = null; });
 
   rpc.handlers['server.hello'] = (hello) => {
