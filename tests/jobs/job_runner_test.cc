@@ -77,6 +77,37 @@ class JobRunnerTest : public ::testing::Test {
   CountingJob* counting_job = nullptr;
 };
 
+// The hardware lane held from outside a job (a camera preview): a hardware job submitted meanwhile waits
+// until the work is done, an offline job does not; while a hardware job runs the lane cannot be held.
+TEST_F(JobRunnerTest, HardwareLaneHeldByOutsideWorkDelaysHardwareJobsOnly) {
+  std::int64_t hardware_id = 0, offline_id = 0;
+  std::string hardware_state_during, offline_state_during;
+  const bool ran = runner.run_while_hardware_idle([&] {
+    EXPECT_FALSE(runner.hardware_idle());
+    EXPECT_FALSE(runner.run_while_hardware_idle([] {})) << "held twice";
+    hardware_id = runner.submit("count", {{"steps", 1}});
+    offline_id = runner.submit("offline_count", {{"steps", 1}});
+    offline_state_during = wait_for_state(offline_id, {"succeeded"}, 5s);
+    std::this_thread::sleep_for(200ms);
+    hardware_state_during = store.job(hardware_id)->state;
+  });
+  EXPECT_TRUE(ran);
+  EXPECT_EQ(offline_state_during, "succeeded");
+  EXPECT_EQ(hardware_state_during, "queued");
+  EXPECT_EQ(wait_for_state(hardware_id, {"succeeded"}), "succeeded");
+
+  const auto slow = runner.submit("count", {{"steps", 100}, {"step_ms", 10}});
+  ASSERT_EQ(wait_for_state(slow, {"running"}), "running");
+  bool called = false;
+  EXPECT_FALSE(runner.run_while_hardware_idle([&] { called = true; }));
+  EXPECT_FALSE(called);
+  runner.cancel(slow);
+  EXPECT_EQ(wait_for_state(slow, {"cancelled"}), "cancelled");
+  // An exception from the work releases the lane.
+  EXPECT_THROW(runner.run_while_hardware_idle([] { throw std::runtime_error("camera gone"); }), std::runtime_error);
+  EXPECT_TRUE(runner.hardware_idle());
+}
+
 TEST_F(JobRunnerTest, RunsAJobToSuccessWithProgress) {
   const auto id = runner.submit("count", {{"steps", 20}});
   EXPECT_EQ(wait_for_state(id, {"succeeded", "failed"}), "succeeded");
