@@ -187,7 +187,7 @@ std::string base64_encode(const std::string& data) {
 
 namespace {
 
-constexpr MethodOptions kNeedsToken{.requires_token = true};
+const MethodOptions kNeedsToken{.requires_token = true, .token_params = {}};
 
 // server.ping, cell.status, devices.status.
 void register_status_methods(MethodTable& methods, jobs::JobRunner& runner, store::CellStore& store, CellInfo info) {

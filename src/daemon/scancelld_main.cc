@@ -349,13 +349,14 @@ int main(int argc, char** argv) {
     });
   });
 
-  const scancell::jobs::CellContext cell{devices, safety, setup};
+  scancell::jobs::LatestFrame latest_frame;  // a running scan's frames, for the live camera view
+  const scancell::jobs::CellContext cell{devices, safety, setup, &latest_frame};
   add_job_kinds(runner, cell, *store);
 
   scancell::api::MethodTable methods;
   methods.set_token(read_or_create_token(config.api.token_file));
   // The console's live camera view: uses the camera only while the hardware lane is free.
-  scancell::jobs::CameraPreviewer camera_preview(runner, devices, setup);
+  scancell::jobs::CameraPreviewer camera_preview(runner, devices, setup, &latest_frame);
   scancell::api::CellInfo info = cell_info(config, devices, started);
   info.camera_preview = &camera_preview;
   scancell::api::register_cell_methods(methods, runner, *store, std::move(info));

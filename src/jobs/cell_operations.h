@@ -28,12 +28,15 @@
 namespace scancell::jobs {
 
 class FrameSampler;  // jobs/job_pictures.h
+class LatestFrame;   // jobs/camera_preview.h
 
 // Everything a job of the cell needs, owned by the daemon.
 struct CellContext {
   CellDevices& devices;
   const SafetyLimits& safety;
   const CellSetup& setup;
+  // When given, the scan offers it its frames (a copy a few times a second) for the live camera view.
+  LatestFrame* latest_frame = nullptr;
 };
 
 // The calibrations a job runs with. Each is the active one of its kind unless request["calibrations"]

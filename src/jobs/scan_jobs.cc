@@ -13,6 +13,7 @@
 #include "calib/sphere_pose_planner.h"
 #include "drivers/device_error.h"
 #include "jobs/calibration_jobs.h"
+#include "jobs/camera_preview.h"
 #include "jobs/job_limits.h"
 #include "jobs/job_pictures.h"
 #include "jobs/job_timeouts.h"
@@ -442,6 +443,7 @@ class ScanJob final : public JobKind {
 
   scan::PipelineFrame to_pipeline_frame(drivers::Frame& frame, double angle_rad) {
     frames_.offer(frame);  // before its pixels move on: a sample for the stripe picture
+    if (cell_.latest_frame) cell_.latest_frame->offer(frame);  // the live view (a copy a few times a second)
     scan::PipelineFrame input;
     input.pixels = std::move(frame.pixels);
     input.width_px = frame.width;

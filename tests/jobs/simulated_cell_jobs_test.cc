@@ -60,7 +60,7 @@ class SimulatedCellJobs : public ::testing::Test {
     devices.robot = cell->make_robot("robot");
     devices.turntable = cell->make_turntable("turntable");
     devices.stage = cell->make_stage("stage");
-    const CellContext context{devices, safety, setup};
+    const CellContext context{devices, safety, setup, &latest_frame};
     runner.add_kind(make_calibrate_scanner_job(context, store));
     runner.add_kind(make_calibrate_turntable_job(context, store));
     runner.add_kind(make_scan_job(context, store));
@@ -178,6 +178,7 @@ class SimulatedCellJobs : public ::testing::Test {
   CellSetup setup = simulated_cell_setup();
   scancell::testing::TempDirectory directory{"scancell-simulated-jobs"};
   store::CellStore store{directory.path()};
+  LatestFrame latest_frame;  // declared before the runner: its jobs offer frames to it
   JobRunner runner{store};
   DeviceSupervisor supervisor{devices, [this] { return !runner.running_hardware_job().has_value(); }};
 };
@@ -226,6 +227,39 @@ TEST_F(SimulatedCellJobs, CameraPreviewRefusesWhileAHardwareJobRuns) {
   EXPECT_EQ(wait_finished(id).state, "cancelled");
   // The lane free again: the preview works.
   EXPECT_GT(previewer.take({}).png.size(), 0u);
+}
+
+// While a scan runs, the live view shows the scan's own latest frame (its stripe over the hole block), and
+// refuses to change exposure or gain under it.
+TEST_F(SimulatedCellJobs, CameraPreviewShowsTheRunningScansLatestFrame) {
+  prepare_for_scans();
+  CameraPreviewer previewer(runner, devices, setup, &latest_frame);
+  const auto id = runner.submit("scan", one_pass_scan(0.0, 10.0));
+  std::optional<CameraPreview> seen;
+  std::string last_error;
+  wait_for(
+      [&] {
+        try {
+          const CameraPreview preview = previewer.take({});
+          if (preview.source == "scan") seen = preview;
+        } catch (const CameraBusy& error) {
+          last_error = error.what();
+        }
+        return seen.has_value() || (store.job(id)->state != "running" && store.job(id)->state != "queued");
+      },
+      scaled(60s));
+  ASSERT_TRUE(seen) << "no scan frame seen while job " << id << " ran; last: " << last_error;
+  EXPECT_EQ(seen->job_id, id);
+  EXPECT_GT(seen->stripe_points, 0);
+  EXPECT_EQ(std::string(seen->png.begin() + 1, seen->png.begin() + 4), "PNG");
+  CameraPreviewRequest with_exposure;
+  with_exposure.exposure_us = 500.0;
+  if (store.job(id)->state == "running") {
+    EXPECT_THROW(previewer.take(with_exposure), CameraBusy);
+  }
+  EXPECT_EQ(wait_finished(id).state, "succeeded") << store.job(id)->error;
+  std::cout << "scan frame in the preview: " << seen->stripe_points << " stripe points, " << seen->frame_width_px << "x"
+            << seen->frame_height_px << ", " << latest_frame.copies() << " frames copied by the scan\n";
 }
 
 TEST_F(SimulatedCellJobs, CalibrateScannerFindsTheWorldsCameraAndLaserPlane) {
