@@ -11,7 +11,8 @@ class MethodTableTest : public ::testing::Test {
     methods.add("math.add", [](const Json& params, const CallContext&) {
       return Json(params.at("a").get<double>() + params.at("b").get<double>());
     });
-    methods.add("robot.move", [](const Json&, const CallContext&) { return Json("moved"); }, {.requires_token = true});
+    methods.add("robot.move", [](const Json&, const CallContext&) { return Json("moved"); },
+                {.requires_token = true, .token_params = {}});
     methods.add("job.get", [](const Json&, const CallContext&) -> Json {
       throw RpcError(error_code::kJobNotFound, "job not found: 7", Json{{"id", 7}});
     });

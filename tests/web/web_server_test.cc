@@ -61,7 +61,7 @@ class WebServerTest : public ::testing::Test {
                  [](const Json&, const api::CallContext&) {
                    return Json{{"cancel_requested", true}};
                  },
-                 {.requires_token = true});
+                 {.requires_token = true, .token_params = {}});
     methods_.add("cloud.info", [this](const Json& params, const api::CallContext&) {
       const auto id = params.at("id").get<std::int64_t>();
       if (id == 1) {
