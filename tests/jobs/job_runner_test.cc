@@ -96,7 +96,8 @@ TEST_F(JobRunnerTest, HardwareLaneHeldByOutsideWorkDelaysHardwareJobsOnly) {
   EXPECT_EQ(hardware_state_during, "queued");
   EXPECT_EQ(wait_for_state(hardware_id, {"succeeded"}), "succeeded");
 
-  const auto slow = runner.submit("count", {{"steps", 100}, {"step_ms", 10}});
+  // Long enough (10 s) that a loaded machine cannot finish it before it is cancelled.
+  const auto slow = runner.submit("count", {{"steps", 1000}, {"step_ms", 10}});
   ASSERT_EQ(wait_for_state(slow, {"running"}), "running");
   bool called = false;
   EXPECT_FALSE(runner.run_while_hardware_idle([&] { called = true; }));
