@@ -104,6 +104,10 @@ TEST_F(JobRunnerTest, HardwareLaneHeldByOutsideWorkDelaysHardwareJobsOnly) {
   EXPECT_FALSE(called);
   runner.cancel(slow);
   EXPECT_EQ(wait_for_state(slow, {"cancelled"}), "cancelled");
+  // The job is on record as cancelled a moment before its lane is free again.
+  const auto until = std::chrono::steady_clock::now() + 5s;
+  while (!runner.hardware_idle() && std::chrono::steady_clock::now() < until) std::this_thread::sleep_for(5ms);
+  ASSERT_TRUE(runner.hardware_idle());
   // An exception from the work releases the lane.
   EXPECT_THROW(runner.run_while_hardware_idle([] { throw std::runtime_error("camera gone"); }), std::runtime_error);
   EXPECT_TRUE(runner.hardware_idle());
