@@ -575,4 +575,67 @@ void AbbLinkServer::restart_controller(double clock_offset_s) {
 
 void AbbLinkServer::set_silent(bool silent) { impl_->silent = silent; }
 
+namespace {
+
+// A fault's number: a JSON number, or a numeric string (the command line's `--fault 5:robot:reply_delay:ms=800`).
+double fault_parameter(const nlohmann::json& parameters, const char* key, double fallback) {
+  if (!parameters.is_object() || !parameters.contains(key)) return fallback;
+  const nlohmann::json& value = parameters.at(key);
+  if (value.is_number()) return value.get<double>();
+  if (value.is_string()) {
+    const std::string& text = value.get_ref<const std::string&>();
+    std::size_t used = 0;
+    try {
+      const double number = std::stod(text, &used);
+      if (used == text.size()) return number;
+    } catch (const std::exception&) {
+    }
+  }
+  throw std::invalid_argument(std::string("fault parameter '") + key + "' must be a number");
+}
+
+}  // namespace
+
+std::string apply_robot_fault(AbbLinkServer& controller, SimulatedRobot& robot, double now_s, const std::string& kind,
+                              const nlohmann::json& parameters) {
+  try {
+    // The link faults are the simulated controller's own (its sessions serve TCP and the in-process pipes
+    // alike): a dropped link stops a running move without MOTION_DONE (abb-link.md).
+    if (kind == "drop_link")
+      controller.drop_links();
+    else if (kind == "link_down")
+      controller.set_link_down(true);
+    else if (kind == "link_up")
+      controller.set_link_down(false);
+    else if (kind == "reply_delay")
+      controller.set_reply_delay_ms(fault_parameter(parameters, "ms", 500));
+    else if (kind == "drop_replies")
+      controller.drop_next_replies(static_cast<int>(fault_parameter(parameters, "count", 1)));
+    else if (kind == "unreachable_target")
+      robot.refuse_next_move_unreachable();
+    else if (kind == "motors_off")
+      robot.set_motors_on(false);
+    else if (kind == "motors_on")
+      robot.set_motors_on(true);
+    else if (kind == "controller_error")
+      robot.fail_next_move(static_cast<int>(fault_parameter(parameters, "rapid_error", 50024)));
+    // The controller restarts, its clock with it: right after, it reads clock_s (default 30: booted 30 s ago).
+    else if (kind == "restart")
+      controller.restart_controller(fault_parameter(parameters, "clock_s", 30.0) - robot.controller_time_s(now_s) +
+                                    robot.clock_offset_s());
+    // A half-open link (a cable pulled, no FIN/RST): nothing gets through either way until half_open_end.
+    else if (kind == "half_open")
+      controller.set_silent(true);
+    else if (kind == "half_open_end")
+      controller.set_silent(false);
+    else
+      return "robot fault '" + kind +
+             "' unknown (drop_link, link_down, link_up, reply_delay, drop_replies, "
+             "unreachable_target, motors_off, motors_on, controller_error, restart, half_open, half_open_end)";
+  } catch (const std::invalid_argument& error) {
+    return "robot fault '" + kind + "': " + error.what();
+  }
+  return "";
+}
+
 }  // namespace scancell::simulators

@@ -10,6 +10,8 @@
 #include <memory>
 #include <string>
 
+#include <nlohmann/json.hpp>
+
 #include "drivers/abb/scanlink_transport.h"
 #include "simulators/simulated_robot.h"
 #include "simulators/world_clock.h"
@@ -76,5 +78,11 @@ class AbbLinkServer {
  private:
   std::shared_ptr<Impl> impl_;
 };
+
+// The robot's faults (scene `faults`, the control endpoint, the in-process cell), applied to the simulated
+// controller serving the links and to its robot; one table for the socket cell and the in-process cell.
+// Returns "" when applied, else why not (an unknown kind, a parameter that is not a number).
+std::string apply_robot_fault(AbbLinkServer& controller, SimulatedRobot& robot, double now_s, const std::string& kind,
+                              const nlohmann::json& parameters);
 
 }  // namespace scancell::simulators

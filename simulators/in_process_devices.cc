@@ -254,41 +254,7 @@ double parameter(const nlohmann::json& parameters, const char* key, double fallb
 }  // namespace
 
 std::string InProcessCell::apply_robot_fault(const std::string& kind, const nlohmann::json& parameters) {
-  const double now = clock_.now_s();
-  // The link faults are the simulated controller's own (its sessions serve the driver's pipes as they serve
-  // TCP): a dropped link stops a running move without MOTION_DONE (abb-link.md).
-  if (kind == "drop_link")
-    controller_->drop_links();
-  else if (kind == "link_down")
-    controller_->set_link_down(true);
-  else if (kind == "link_up")
-    controller_->set_link_down(false);
-  else if (kind == "reply_delay")
-    controller_->set_reply_delay_ms(parameter(parameters, "ms", 500));
-  else if (kind == "drop_replies")
-    controller_->drop_next_replies(static_cast<int>(parameter(parameters, "count", 1)));
-  else if (kind == "unreachable_target")
-    world_->robot().refuse_next_move_unreachable();
-  else if (kind == "motors_off")
-    world_->robot().set_motors_on(false);
-  else if (kind == "motors_on")
-    world_->robot().set_motors_on(true);
-  else if (kind == "controller_error")
-    world_->robot().fail_next_move(static_cast<int>(parameter(parameters, "rapid_error", 50024)));
-  // The controller restarts, its clock with it: right after, it reads clock_s (default 30: booted 30 s ago).
-  else if (kind == "restart")
-    controller_->restart_controller(parameter(parameters, "clock_s", 30.0) - world_->robot().controller_time_s(now) +
-                                    world_->robot().clock_offset_s());
-  // A half-open link (a cable pulled, no FIN/RST): nothing gets through either way until half_open_end.
-  else if (kind == "half_open")
-    controller_->set_silent(true);
-  else if (kind == "half_open_end")
-    controller_->set_silent(false);
-  else
-    return "robot fault '" + kind +
-           "' unknown (drop_link, link_down, link_up, reply_delay, drop_replies, "
-           "unreachable_target, motors_off, motors_on, controller_error, restart, half_open, half_open_end)";
-  return "";
+  return simulators::apply_robot_fault(*controller_, world_->robot(), clock_.now_s(), kind, parameters);
 }
 
 std::string InProcessCell::apply_fault(const std::string& device, const std::string& kind,

@@ -150,37 +150,10 @@ std::string SimulatedCell::apply_fault(const FaultEvent& fault) {
     const double now = clock_->now_s();
     const std::string& kind = fault.kind;
     if (fault.device == "robot") {
-      if (kind == "drop_link")
-        abb_->drop_links();
-      else if (kind == "link_down")
-        abb_->set_link_down(true);
-      else if (kind == "link_up")
-        abb_->set_link_down(false);
-      else if (kind == "reply_delay")
-        abb_->set_reply_delay_ms(parameter(fault, "ms", 500));
-      else if (kind == "drop_replies")
-        abb_->drop_next_replies(static_cast<int>(parameter(fault, "count", 1)));
-      else if (kind == "unreachable_target")
-        world_->robot().refuse_next_move_unreachable();
-      else if (kind == "motors_off")
-        world_->robot().set_motors_on(false);
-      else if (kind == "motors_on")
-        world_->robot().set_motors_on(true);
-      else if (kind == "controller_error")
-        world_->robot().fail_next_move(static_cast<int>(parameter(fault, "rapid_error", 50024)));
-      // The controller restarts, its clock with it: right after, it reads clock_s (default 30: booted 30 s ago).
-      else if (kind == "restart")
-        abb_->restart_controller(parameter(fault, "clock_s", 30.0) - world_->robot().controller_time_s(now) +
-                                 world_->robot().clock_offset_s());
-      // A half-open link (a cable pulled, no FIN/RST): nothing gets through either way until half_open_end.
-      else if (kind == "half_open")
-        abb_->set_silent(true);
-      else if (kind == "half_open_end")
-        abb_->set_silent(false);
-      else
-        return "robot fault '" + kind +
-               "' unknown (drop_link, link_down, link_up, reply_delay, drop_replies, "
-               "unreachable_target, motors_off, motors_on, controller_error, restart, half_open, half_open_end)";
+      if (std::string problem = apply_robot_fault(*abb_, world_->robot(), now, kind, fault.parameters);
+          !problem.empty()) {
+        return problem;
+      }
     } else if (fault.device == "turntable" || fault.device == "stage") {
       ModbusAxisServer& server = fault.device == "turntable" ? *turntable_server_ : *stage_server_;
       SimulatedAxis& axis = fault.device == "turntable" ? world_->turntable() : world_->stage();
