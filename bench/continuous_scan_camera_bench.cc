@@ -24,7 +24,11 @@
 #include <chrono>
 #include <cstdlib>
 #include <filesystem>
+#include <fstream>
 #include <memory>
+#include <sstream>
+#include <thread>
+#include <vector>
 
 #include "drivers/aravis/aravis_camera.h"
 #include "drivers/host_clock.h"
@@ -64,15 +68,25 @@ struct CameraRig {
     }
     world = std::make_unique<simulators::World>(scancell::bench::scene_with_scanner_over_mould(), clock);
     simulated = std::make_unique<simulators::SimulatedGigeCamera>(*world, simulators::GigeCameraOptions{});
-    drivers::aravis::AravisCameraOptions options;
-    options.camera = "127.0.0.1";
-    camera = std::make_unique<drivers::aravis::AravisCamera>("camera", options);
-    camera->connect(drivers::deadline_in(5s));
+    use_receive_path(false, 0);
     const auto& state = world->scene();
     calibration.flange_from_scanner = state.flange_from_scanner;
     calibration.base_from_table = world->base_from_table(0.0);
     // The driver stamps frames on the host's steady clock; the world runs on the same clock at scale 1.
     world_zero_host_s = std::chrono::duration<double>(clock.wall_at(0.0).time_since_epoch()).count();
+  }
+  // The driver on the plain UDP socket (as under the systemd unit) or on Aravis' AF_PACKET ring (root).
+  void use_receive_path(bool packet_socket, int socket_buffer_bytes) {
+    if (camera && packet_socket == camera_packet_socket && socket_buffer_bytes == camera_socket_buffer_bytes) return;
+    if (camera) camera->disconnect();
+    drivers::aravis::AravisCameraOptions options;
+    options.camera = "127.0.0.1";
+    options.packet_socket = packet_socket;
+    options.socket_buffer_bytes = socket_buffer_bytes;
+    camera = std::make_unique<drivers::aravis::AravisCamera>("camera", options);
+    camera->connect(drivers::deadline_in(5s));
+    camera_packet_socket = packet_socket;
+    camera_socket_buffer_bytes = socket_buffer_bytes;
   }
   double world_s(double host_s) const { return (host_s - world_zero_host_s) * clock.time_scale(); }
 
@@ -81,6 +95,8 @@ struct CameraRig {
   std::unique_ptr<simulators::World> world;
   std::unique_ptr<simulators::SimulatedGigeCamera> simulated;
   std::unique_ptr<drivers::aravis::AravisCamera> camera;
+  bool camera_packet_socket = false;
+  int camera_socket_buffer_bytes = 0;
   scan::CellCalibration calibration;
   double world_zero_host_s = 0.0;
   double sweep_sign = 1.0;
@@ -90,6 +106,42 @@ CameraRig& rig() {
   static CameraRig instance;
   return instance;
 }
+
+// The host-wide count of packets the kernel dropped at a CPU's receive backlog (net.core.netdev_max_backlog;
+// /proc/net/softnet_stat, second column, hex, one line per CPU): on loopback the sender's own burst lands
+// there before any socket sees it. Host-wide, so other traffic counts too; on this idle loopback it is ours.
+double backlog_drops() {
+  std::ifstream file("/proc/net/softnet_stat");
+  std::string processed, dropped;
+  double total = 0;
+  std::string line;
+  while (std::getline(file, line)) {
+    std::istringstream fields(line);
+    if (fields >> processed >> dropped) total += static_cast<double>(std::stoull(dropped, nullptr, 16));
+  }
+  return total;
+}
+
+// Busy threads that stand for the rest of a loaded cell computer (the API's clients, other jobs): each spins
+// at normal priority for the whole run.
+class BackgroundLoad {
+ public:
+  explicit BackgroundLoad(int threads) {
+    for (int i = 0; i < threads; ++i)
+      threads_.emplace_back([this] {
+        volatile double sink = 0;
+        while (!stop_.load(std::memory_order_relaxed)) sink = sink + 1.0;
+      });
+  }
+  ~BackgroundLoad() {
+    stop_ = true;
+    for (auto& thread : threads_) thread.join();
+  }
+
+ private:
+  std::atomic<bool> stop_{false};
+  std::vector<std::thread> threads_;
+};
 
 scan::PipelineFrame pipeline_frame(drivers::Frame& frame) {
   scan::PipelineFrame input;
@@ -110,6 +162,8 @@ void BM_ContinuousScanFromSimulatedCamera(benchmark::State& state) {
   const double requested_fps = static_cast<double>(state.range(0));
   const bool with_pipeline = state.range(1) != 0;
   const int packet_bytes = static_cast<int>(state.range(2));
+  const int load_threads = static_cast<int>(state.range(3));
+  r.use_receive_path(state.range(4) != 0, static_cast<int>(state.range(5)) << 20);
   drivers::CameraSettings settings;
   settings.exposure_us = 2000.0;  // the scan jobs' exposure (src/jobs/cell_setup.cc)
   settings.frame_rate_hz = requested_fps;
@@ -122,7 +176,10 @@ void BM_ContinuousScanFromSimulatedCamera(benchmark::State& state) {
   }
   const std::filesystem::path directory = directory_pattern;
   double delivered = 0, lost = 0, pipeline_dropped = 0, points = 0, cpu_s = 0, wall_s = 0;
+  double packets_missing = 0, receive_buffer_drops = 0, backlog_dropped = 0;
   for (auto _ : state) {
+    BackgroundLoad load(load_threads);
+    const double backlog_before = backlog_drops();
     scan::StreamingPlyWriter writer((directory / "cloud.ply").string());
     scan::ProfilePipelineOptions options;
     options.worker_threads = 2;  // as the scan job on this 2-core machine
@@ -165,6 +222,10 @@ void BM_ContinuousScanFromSimulatedCamera(benchmark::State& state) {
     lost += static_cast<double>(
         (after.frames_lost - before.frames_lost) + (after.frames_incomplete - before.frames_incomplete) +
         (after.frames_dropped - before.frames_dropped) + (after.buffer_underruns - before.buffer_underruns));
+    packets_missing += static_cast<double>(after.packets_missing - before.packets_missing);
+    receive_buffer_drops +=
+        static_cast<double>(after.packets_dropped_by_receive_buffer - before.packets_dropped_by_receive_buffer);
+    backlog_dropped += backlog_drops() - backlog_before;
   }
   std::error_code ignored;
   std::filesystem::remove_all(directory, ignored);
@@ -176,10 +237,14 @@ void BM_ContinuousScanFromSimulatedCamera(benchmark::State& state) {
   state.counters["cpu_ms_per_frame"] = delivered > 0 ? 1e3 * cpu_s / delivered : 0.0;
   state.counters["points_per_frame"] = delivered > 0 ? points / delivered : 0.0;
   state.counters["packet_bytes"] = report.applied.packet_size_bytes;
+  state.counters["packets_missing"] = packets_missing;
+  state.counters["dropped_socket_buffer"] = receive_buffer_drops;
+  state.counters["dropped_backlog"] = backlog_dropped;
+  state.counters["receive_buffer_kib"] = static_cast<double>(r.camera->statistics().receive_buffer_bytes) / 1024.0;
 }
 BENCHMARK(BM_ContinuousScanFromSimulatedCamera)
-    ->ArgNames({"fps", "pipeline", "packet"})
-    ->ArgsProduct({{25, 50, 100, 200}, {0, 1}, {0, 8192}})
+    ->ArgNames({"fps", "pipeline", "packet", "load", "ring", "buffer_mib"})
+    ->ArgsProduct({{25, 50, 100, 200}, {0, 1}, {0, 8192}, {0, 3}, {0, 1}, {0, 4, 16}})
     ->Iterations(1)
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime()

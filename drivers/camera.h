@@ -80,6 +80,17 @@ struct CameraStatistics {
   // missing packet makes its frame incomplete. 0 for cameras without a packet stream.
   std::uint64_t packets_resent = 0;
   std::uint64_t packets_missing = 0;
+  // Stream packets the host's kernel threw away because the receive socket's buffer was full (the receiver
+  // fell behind a burst, or the buffer is smaller than one): one cause of packets_missing. 0 where not known.
+  std::uint64_t packets_dropped_by_receive_buffer = 0;
+  // The last stream's receive buffer (plain UDP socket; 0 where not known or not used): what the driver asked
+  // for (a burst of frames, or the configured size), the host's ceiling for it (net.core.rmem_max), and what
+  // the socket reports (the kernel doubles what it grants, for its own per-packet overhead).
+  std::uint64_t receive_buffer_wanted_bytes = 0;
+  std::uint64_t receive_buffer_ceiling_bytes = 0;
+  std::uint64_t receive_buffer_bytes = 0;
+  // The nice level the transport's receiver thread runs at, as read back at its start; nothing where unknown.
+  std::optional<int> receive_thread_nice;
 };
 
 enum class CameraOutput {

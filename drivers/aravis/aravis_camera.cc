@@ -1,7 +1,10 @@
 #include "drivers/aravis/aravis_camera.h"
 
 #include <arv.h>
+#include <sys/resource.h>
+#include <sys/syscall.h>
 #include <time.h>
+#include <unistd.h>
 
 #include <cmath>
 #include <condition_variable>
@@ -11,6 +14,8 @@
 #include <thread>
 
 #include "base/settings_reader.h"
+#include "drivers/aravis/gvcp_monitor_probe.h"
+#include "drivers/aravis/udp_stream_socket.h"
 #include "drivers/device_error.h"
 
 namespace scancell::drivers::aravis {
@@ -24,6 +29,14 @@ constexpr auto kOpenRetryPause = 200ms;
 constexpr guint64 kPopTimeout_us = 50000;
 // GigE Vision bootstrap register "Control Channel Privilege": read to probe the control channel.
 constexpr guint64 kControlChannelPrivilegeRegister = 0x0A00;
+// The plain socket's receive buffer holds this many full frames (capped by net.core.rmem_max): enough for
+// the receiver thread to be held up for a few frame periods, or for a burst of frames after one (issue 15).
+constexpr std::uint64_t kReceiveBufferBurstFrames = 4;
+constexpr int kNiceUnknown = 100;  // outside nice's −20 … 19
+// A pulled camera is known within 3 × 150 ms of a probe (issue 15: a clear failure within 2 s).
+constexpr GvcpMonitorProbeOptions kMonitorProbe{std::chrono::milliseconds(150), 3};
+// A software trigger this long after the last frame is preceded by a probe (see trigger_frame).
+constexpr auto kQuietBeforeTrigger = 200ms;
 
 double realtime_to_monotonic_offset_s() {
   timespec realtime{}, monotonic{};
@@ -119,6 +132,8 @@ void AravisCameraOptions::Check() const {
   if (queue_frames < 1) throw std::invalid_argument("'queue_frames' must be >= 1");
   if (socket_buffer_bytes < 0) throw std::invalid_argument("'socket_buffer_bytes' must be >= 0 (0 = auto)");
   if (frame_timeout_ms < 100) throw std::invalid_argument("'frame_timeout_ms' must be >= 100");
+  if (receive_thread_nice < -20 || receive_thread_nice > 19)
+    throw std::invalid_argument("'receive_thread_nice' must be in -20 ... 19");
   if (settings) settings->Check();
   clock.Check();
 }
@@ -130,6 +145,8 @@ AravisCameraOptions AravisCameraOptions::from_json(const nlohmann::json& setting
   reader.integer("buffer_count", options.buffer_count, 2, 1024);
   reader.integer("queue_frames", options.queue_frames, 1, 1024);
   reader.integer("socket_buffer_bytes", options.socket_buffer_bytes, 0, 1 << 30);
+  reader.flag("packet_socket", options.packet_socket);
+  reader.integer("receive_thread_nice", options.receive_thread_nice, -20, 19);
   reader.integer("frame_timeout_ms", options.frame_timeout_ms, 100, 600000);
   reader.number("clock_max_drift_ppm", options.clock.max_drift_ppm, 0.0, 999999.0);
   std::string mark = "exposure_start";
@@ -164,7 +181,21 @@ struct AravisCamera::Impl {
   // Connected, lost, the frame ids, the clock mapping, the queue and the counts: the shared frame path.
   CameraFramePath frames;
   HostClock::time_point last_probe_at;         // grab thread only
+  std::string monitor_address;                 // see find_monitor_address(); set by connect() only
   std::vector<std::thread> releasing_streams;  // see stop_grabbing(); control_mutex
+  // The stream socket's local port (plain socket path only, else 0) and the kernel's drops on the sockets of
+  // earlier streams (each stream has a socket of its own); control_mutex.
+  std::uint16_t stream_port = 0;
+  std::uint64_t receive_buffer_drops_of_past_streams = 0;
+  // The last stream's receive buffer: asked for, the kernel's ceiling, and what the socket got; mutex.
+  struct ReceiveBuffer {
+    std::uint64_t wanted_bytes = 0;
+    std::uint64_t ceiling_bytes = 0;
+    std::uint64_t socket_bytes = 0;  // as the kernel reports it (twice what it grants, for its overhead)
+  };
+  ReceiveBuffer receive_buffer;
+  // The receiver thread's nice level as it read it back at its start (kNiceUnknown before that).
+  std::atomic<int> receive_thread_nice{kNiceUnknown};
 
   ~Impl() {
     for (std::thread& thread : releasing_streams) thread.join();
@@ -197,6 +228,22 @@ struct AravisCamera::Impl {
     frames.mark_lost(why);
   }
 
+  // Aravis' receiver thread tells its start here (ARV_STREAM_CALLBACK_TYPE_INIT, on that thread): it is given
+  // the configured nice level, so that the API's clients and the pipeline's workers, at the default level, do
+  // not hold it up while a burst fills the socket buffer. Lowering a nice level needs CAP_SYS_NICE or a
+  // RLIMIT_NICE that allows it (the systemd unit's LimitNICE); without either it stays at the default and
+  // statistics() says so.
+  static void on_stream_event(void* user_data, ArvStreamCallbackType type, ArvBuffer* /*buffer*/) {
+    if (type != ARV_STREAM_CALLBACK_TYPE_INIT) return;
+    auto* d = static_cast<Impl*>(user_data);
+    const int wanted = d->options.receive_thread_nice;
+    const auto thread = static_cast<id_t>(::syscall(SYS_gettid));
+    if (wanted != 0) ::setpriority(PRIO_PROCESS, thread, wanted);  // a refusal shows in the level read back
+    errno = 0;
+    const int now = ::getpriority(PRIO_PROCESS, thread);
+    d->receive_thread_nice = errno == 0 ? now : kNiceUnknown;
+  }
+
   static void on_control_lost(ArvDevice*, gpointer user_data) {
     // Runs on an Aravis thread, seconds after the camera went away (gige-camera.md pitfall 8).
     static_cast<Impl*>(user_data)->mark_lost("Aravis reported control lost");
@@ -216,6 +263,8 @@ struct AravisCamera::Impl {
     // Called with control_mutex held.
     grabbing = false;
     if (grabber.joinable()) grabber.join();
+    receive_buffer_drops_of_past_streams = receive_buffer_drops();
+    stream_port = 0;
     if (stream) {
       // A lost camera cannot answer AcquisitionStop: asking would only wait out Aravis' GVCP retries
       // (seconds) before the stream is dropped anyway.
@@ -232,6 +281,35 @@ struct AravisCamera::Impl {
       stream = nullptr;
     }
     frames.drop_queued();
+  }
+
+  // The kernel's count of stream packets dropped at a full socket buffer, over every stream so far.
+  std::uint64_t receive_buffer_drops() const {
+    // Called with control_mutex held.
+    if (stream_port == 0) return receive_buffer_drops_of_past_streams;
+    const auto entry = udp_socket(stream_port);
+    return receive_buffer_drops_of_past_streams + (entry ? entry->drops : 0);
+  }
+
+  // The plain socket path: a receive buffer for a burst of frames, in force before the first packet.
+  void size_receive_buffer(guint payload_bytes) {
+    // Called with control_mutex held, the stream created and not started.
+    stream_port = arv_gv_stream_get_port(ARV_GV_STREAM(stream));
+    const std::uint64_t wanted = options.socket_buffer_bytes > 0
+                                     ? static_cast<std::uint64_t>(options.socket_buffer_bytes)
+                                     : kReceiveBufferBurstFrames * static_cast<std::uint64_t>(payload_bytes);
+    const std::uint64_t ceiling = receive_buffer_ceiling_bytes().value_or(wanted);
+    const std::uint64_t asked = std::min(wanted, ceiling);
+    // Aravis applies this size itself on the first frame's leader only; the same size set here first keeps
+    // that first burst from landing in the default buffer (udp_stream_socket.h).
+    g_object_set(stream, "socket-buffer", ARV_GV_STREAM_SOCKET_BUFFER_FIXED, "socket-buffer-size",
+                 static_cast<gint>(std::min<std::uint64_t>(asked, G_MAXINT)), nullptr);
+    std::optional<std::uint64_t> got;
+    if (const auto entry = udp_socket(stream_port)) {
+      if (const auto fd = descriptor_of_socket(entry->inode)) got = set_receive_buffer(*fd, asked);
+    }
+    std::lock_guard lock(mutex);
+    receive_buffer = ReceiveBuffer{wanted, ceiling, got.value_or(0)};
   }
 
   // --- configuration -------------------------------------------------------------------------------------
@@ -434,8 +512,38 @@ struct AravisCamera::Impl {
     }
   }
 
+  // The camera's address for the monitor probe, kept only when the camera answers one now (a camera that
+  // does not answer monitors is probed through Aravis instead). Called with control_mutex held.
+  void find_monitor_address() {
+    monitor_address.clear();
+    ArvDevice* device = arv_camera_get_device(camera);
+    if (!ARV_IS_GV_DEVICE(device)) return;
+    GSocketAddress* socket_address = arv_gv_device_get_device_address(ARV_GV_DEVICE(device));
+    if (!G_IS_INET_SOCKET_ADDRESS(socket_address)) return;
+    GInetAddress* address = g_inet_socket_address_get_address(G_INET_SOCKET_ADDRESS(socket_address));
+    gchar* text = g_inet_address_to_string(address);
+    const std::string candidate = text ? text : "";
+    g_free(text);
+    if (!candidate.empty() && probe_camera(candidate, kMonitorProbe) == ProbeAnswer::answered)
+      monitor_address = candidate;
+  }
+
   void probe_control_channel() {
-    // No frame for a while: ask the camera directly instead of waiting for Aravis' control-lost.
+    // No frame for a while: ask the camera directly instead of waiting for Aravis' control-lost. The monitor
+    // probe knows within its tries (0.45 s); Aravis' read waits out its GVCP timeout and retries (2.5 s).
+    if (!monitor_address.empty()) {
+      switch (probe_camera(monitor_address, kMonitorProbe)) {
+        case ProbeAnswer::answered:
+          return;
+        case ProbeAnswer::silent:
+          mark_lost("no frame for " + std::to_string(options.frame_timeout_ms) +
+                    " ms and the camera does not answer a register read (" + std::to_string(kMonitorProbe.tries) +
+                    " × " + std::to_string(kMonitorProbe.per_try.count()) + " ms)");
+          return;
+        case ProbeAnswer::unavailable:
+          break;  // no socket here: ask through Aravis
+      }
+    }
     ArvDevice* device = arv_camera_get_device(camera);
     ErrorHolder error;
     guint32 value = 0;
@@ -513,6 +621,7 @@ void AravisCamera::connect(Deadline deadline) {
     std::this_thread::sleep_for(kOpenRetryPause);
   }
   d.frames.set_connected(true);
+  d.find_monitor_address();
   {
     std::lock_guard lock(d.mutex);
     ErrorHolder error;
@@ -590,19 +699,26 @@ void AravisCamera::start_stream(Deadline /*deadline*/) {
   ErrorHolder error;
   const guint payload = arv_camera_get_payload(d.camera, error.out());
   d.check(error, "read PayloadSize");
-  d.stream = arv_camera_create_stream(d.camera, nullptr, nullptr, error.out());
+  if (arv_camera_is_gv_device(d.camera)) {
+    // Aravis takes its AF_PACKET ring when the process may open one (CAP_NET_RAW) and a plain UDP socket
+    // otherwise. The systemd unit grants no capability, so the plain socket is the default here too: tests run
+    // as root would otherwise exercise a receive path the cell never runs.
+    arv_camera_gv_set_stream_options(
+        d.camera, d.options.packet_socket ? ARV_GV_STREAM_OPTION_NONE : ARV_GV_STREAM_OPTION_PACKET_SOCKET_DISABLED);
+  }
+  d.receive_thread_nice = kNiceUnknown;
+  d.stream = arv_camera_create_stream(d.camera, &Impl::on_stream_event, &d, error.out());
   d.check(error, "create the stream");
   if (!d.stream) d.fail(DeviceErrorKind::link_lost, "Aravis created no stream");
   if (ARV_IS_GV_STREAM(d.stream)) {
-    // The default receive buffer loses almost every frame off the packet-socket path (gige-camera.md 2).
-    // Aravis' AUTO size is one frame. A burst-sized fixed buffer (8 frames) with packet resend forced on was
-    // tried (issue 15) and taken back: with it the simulated cell's triggered frames went missing after a
-    // restart (e2e test_8, three timeouts in a row); left at Aravis' defaults until that is understood.
-    if (d.options.socket_buffer_bytes > 0) {
-      g_object_set(d.stream, "socket-buffer", ARV_GV_STREAM_SOCKET_BUFFER_FIXED, "socket-buffer-size",
-                   d.options.socket_buffer_bytes, nullptr);
-    } else {
+    // The default receive buffer loses almost every frame on the plain socket path (gige-camera.md 2).
+    // Aravis' AUTO size is one frame, capped by net.core.rmem_max. A burst-sized fixed buffer (8 frames) with
+    // packet resend forced on was tried (issue 15) and taken back: with it the simulated cell's triggered
+    // frames went missing after a restart (e2e test_8, three timeouts in a row).
+    if (d.options.packet_socket) {
       g_object_set(d.stream, "socket-buffer", ARV_GV_STREAM_SOCKET_BUFFER_AUTO, nullptr);
+    } else {
+      d.size_receive_buffer(payload);
     }
   }
   for (int i = 0; i < d.options.buffer_count; ++i) arv_stream_push_buffer(d.stream, arv_buffer_new(payload, nullptr));
@@ -638,6 +754,12 @@ Frame AravisCamera::trigger_frame(Deadline deadline) {
       }
     }
     d.frames.drop_queued();
+    // A trigger written to a pulled camera waits out Aravis' GVCP retries (2.5 s): after a quiet spell, ask
+    // first with the monitor probe (one round trip when the camera is there, 0.45 s when it is not).
+    if (HostClock::now() - d.frames.last_frame_at() > kQuietBeforeTrigger) {
+      d.probe_control_channel();
+      d.require_usable();
+    }
     ErrorHolder error;
     arv_camera_software_trigger(d.camera, error.out());
     d.check(error, "TriggerSoftware");
@@ -678,6 +800,14 @@ CameraStatistics AravisCamera::statistics() const {
       result.packets_missing = missing;
     }
   }
+  result.packets_dropped_by_receive_buffer = d.receive_buffer_drops();
+  {
+    std::lock_guard lock(d.mutex);
+    result.receive_buffer_wanted_bytes = d.receive_buffer.wanted_bytes;
+    result.receive_buffer_ceiling_bytes = d.receive_buffer.ceiling_bytes;
+    result.receive_buffer_bytes = d.receive_buffer.socket_bytes;
+  }
+  if (const int nice = d.receive_thread_nice.load(); nice != kNiceUnknown) result.receive_thread_nice = nice;
   return result;
 }
 

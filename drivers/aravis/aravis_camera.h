@@ -42,6 +42,12 @@ struct AravisCameraOptions {
   int buffer_count = 16;        // Aravis buffers in the stream's pool
   int queue_frames = 8;         // complete frames waiting for wait_frame(); the oldest is dropped past this
   int socket_buffer_bytes = 0;  // 0: ARV_GV_STREAM_SOCKET_BUFFER_AUTO; else fixed (capped by net.core.rmem_max)
+  // Let Aravis receive through its AF_PACKET ring when the process has CAP_NET_RAW (the systemd unit grants
+  // none); off: the plain UDP socket, whose kernel drops are counted (packets_dropped_by_receive_buffer).
+  bool packet_socket = false;
+  // The nice level of Aravis' receiver thread (−20 … 19; 0 leaves it at the process's). Lowering it needs
+  // CAP_SYS_NICE or the systemd unit's LimitNICE; where refused it stays as it was (statistics() tells).
+  int receive_thread_nice = -10;
   // No frame for this long while free-running (at least three frame periods): the camera is lost; while
   // triggered or never configured: the control channel is asked once per timeout.
   int frame_timeout_ms = 1000;

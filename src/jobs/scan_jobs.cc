@@ -371,11 +371,19 @@ class ScanJob final : public JobKind {
     result["camera_losses"] = {
         {"frame_ids_missing", missing}, {"frames_incomplete", incomplete}, {"frames_dropped_by_driver_queue", dropped}};
     // The GigE stream's own counters behind them: buffers short (the receiver), packets asked for again and
-    // received, packets that never came.
+    // received, packets that never came, and of those the ones the host's kernel dropped at the full receive
+    // buffer (the receiver thread held up, or the buffer smaller than a burst), with that buffer's sizes.
     result["camera_stream"] = {
         {"buffer_underruns", since(camera_before.buffer_underruns, camera_after.buffer_underruns)},
         {"packets_resent", since(camera_before.packets_resent, camera_after.packets_resent)},
-        {"packets_missing", since(camera_before.packets_missing, camera_after.packets_missing)}};
+        {"packets_missing", since(camera_before.packets_missing, camera_after.packets_missing)},
+        {"packets_dropped_by_receive_buffer",
+         since(camera_before.packets_dropped_by_receive_buffer, camera_after.packets_dropped_by_receive_buffer)},
+        {"receive_buffer_bytes", camera_after.receive_buffer_bytes},
+        {"receive_buffer_wanted_bytes", camera_after.receive_buffer_wanted_bytes},
+        {"receive_buffer_ceiling_bytes", camera_after.receive_buffer_ceiling_bytes},
+        {"receive_thread_nice",
+         camera_after.receive_thread_nice ? Json(*camera_after.receive_thread_nice) : Json(nullptr)}};
     result["kept_length_fraction"] = plan.kept_length_fraction;
     // Where each pass's field swept, in the table frame at θ = 0: what the plan could see of the object.
     Json footprint = Json::array();

@@ -13,12 +13,13 @@ target_link_libraries(modbus_axis_tests PRIVATE util)  # openpty
 
 # Each case enters its own network namespace (root), so the fake cameras do not share port 3956.
 scancell_add_test(NAME aravis_camera_tests
-  SOURCES aravis_camera_test.cc
+  SOURCES aravis_camera_test.cc udp_stream_socket_test.cc
   LIBS scancell::aravis scancell_test_support TIMEOUT 60)
 
 # Against the simulated cell's device servers (issue 5): tests may link both layers.
 scancell_add_test(NAME drivers_simulator_tests
   SOURCES abb_robot_simulator_test.cc modbus_axis_simulator_test.cc aravis_camera_simulator_test.cc
+          gvcp_monitor_probe_test.cc
   LIBS scancell::abb scancell::modbus scancell::aravis scancell::simulators TIMEOUT 60)
 
 # The RAPID modules cannot run here (no controller): a static check of what the RAPID reference makes

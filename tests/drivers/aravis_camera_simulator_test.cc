@@ -171,5 +171,93 @@ TEST_F(AravisCameraSimulator, LostStreamPacketsAreCountedAsIncompleteFramesAndNe
   camera.stop_stream(deadline_in(2s));
 }
 
+// A pulled camera while software-triggered (issue 15): before, the grab thread's probe and the trigger each
+// waited out Aravis' GVCP retries (0.5 s × 5) before the loss was known. The monitor probe (drivers/aravis/
+// gvcp_monitor_probe.h) knows within 0.45 s: a trigger after the loss fails link_lost in well under 2 s, and a
+// triggered stream left idle is reported lost within frame_timeout_ms and the probe.
+TEST_F(AravisCameraSimulator, PulledCameraWhileTriggeredIsReportedWithinTwoSeconds) {
+  AravisCameraOptions options;
+  options.camera = "127.0.0.1";
+  AravisCamera camera("camera", options);
+  camera.connect(deadline_in(5s));
+  camera.configure(CameraSettings{.width = 320,
+                                  .height = 256,
+                                  .exposure_us = 1000.0,
+                                  .frame_rate_hz = 25.0,
+                                  .trigger_mode = TriggerMode::software},
+                   deadline_in(5s));
+  camera.start_stream(deadline_in(2s));
+  ASSERT_NO_THROW(camera.trigger_frame(deadline_in(2s)));
+  std::this_thread::sleep_for(300ms);  // a quiet spell, as between the stops of a stop-and-go scan
+  simulated->disappear();
+  auto start = HostClock::now();
+  DeviceErrorKind kind = DeviceErrorKind::timeout;
+  try {
+    camera.trigger_frame(deadline_in(3s));
+  } catch (const DeviceError& error) {
+    kind = error.kind();
+  }
+  auto seen = HostClock::now() - start;
+  std::printf("camera pulled while triggered: the next trigger failed after %.3f s\n",
+              std::chrono::duration<double>(seen).count());
+  EXPECT_EQ(kind, DeviceErrorKind::link_lost);
+  EXPECT_LT(seen, 2s);
+  const auto stopping = HostClock::now();
+  camera.stop_stream(deadline_in(2s));
+  EXPECT_LT(HostClock::now() - stopping, 2s);
+
+  // Back, and this time left idle in trigger mode: the grab thread's probe sees the loss by itself.
+  simulated->reappear();
+  camera.connect(deadline_in(10s));
+  camera.start_stream(deadline_in(2s));
+  ASSERT_NO_THROW(camera.trigger_frame(deadline_in(2s)));
+  simulated->disappear();
+  start = HostClock::now();
+  while (camera.state() != DeviceState::fault && HostClock::now() - start < 10s) std::this_thread::sleep_for(10ms);
+  seen = HostClock::now() - start;
+  std::printf("camera pulled while triggered and idle: state fault after %.3f s\n",
+              std::chrono::duration<double>(seen).count());
+  EXPECT_EQ(camera.state(), DeviceState::fault);
+  EXPECT_LT(seen, 2s);
+  camera.stop_stream(deadline_in(2s));
+}
+
+// Aravis sizes its stream socket's buffer only when the first frame's leader is processed: until then the
+// first burst lands in the default buffer (208 KiB), smaller than one full frame, and in 4 of 8 stream starts
+// measured before the fix (continuous_scan_camera_bench, plain socket) the first frame was lost, 500–870
+// packets dropped by the kernel. The driver now sizes the socket before AcquisitionStart (issue 15).
+TEST_F(AravisCameraSimulator, EveryStreamStartKeepsItsFirstFullFrames) {
+  AravisCameraOptions options;
+  options.camera = "127.0.0.1";
+  AravisCamera camera("camera", options);
+  camera.connect(deadline_in(5s));
+  // Full 1280 × 1024 Mono8 frames at the negotiated 1400-byte packets: ~940 packets a frame.
+  camera.configure(CameraSettings{.exposure_us = 1000.0, .frame_rate_hz = 50.0}, deadline_in(5s));
+  camera.start_stream(deadline_in(2s));
+  const CameraStatistics sized = camera.statistics();
+  camera.stop_stream(deadline_in(2s));
+  const std::uint64_t frame_bytes = 1280u * 1024u;
+  EXPECT_EQ(sized.receive_buffer_wanted_bytes, 4 * frame_bytes);
+  ASSERT_GT(sized.receive_buffer_ceiling_bytes, 0u);
+  EXPECT_EQ(sized.receive_buffer_bytes,
+            2 * std::min(sized.receive_buffer_wanted_bytes, sized.receive_buffer_ceiling_bytes));
+  if (sized.receive_buffer_ceiling_bytes < 2 * frame_bytes) {
+    GTEST_SKIP() << "net.core.rmem_max is " << sized.receive_buffer_ceiling_bytes
+                 << " bytes, under two full frames: this host cannot hold a burst (docs/hardware-guide.md)";
+  }
+  constexpr int kStarts = 30;
+  for (int start = 0; start < kStarts; ++start) {
+    const CameraStatistics before = camera.statistics();
+    camera.start_stream(deadline_in(2s));
+    for (int i = 0; i < 3; ++i) ASSERT_TRUE(camera.wait_frame(deadline_in(2s))) << "start " << start;
+    camera.stop_stream(deadline_in(2s));
+    const CameraStatistics after = camera.statistics();
+    EXPECT_EQ(after.packets_dropped_by_receive_buffer - before.packets_dropped_by_receive_buffer, 0u)
+        << "start " << start;
+    EXPECT_EQ(after.frames_incomplete - before.frames_incomplete, 0u) << "start " << start;
+    EXPECT_EQ(after.frames_lost - before.frames_lost, 0u) << "start " << start;
+  }
+}
+
 }  // namespace
 }  // namespace scancell::drivers::aravis

@@ -1,6 +1,7 @@
 #!/usr/bin/env python3
 """End to end (issue 7, API): 50 clients poll the daemon while hardware jobs run — the TCP calibration, then
-a continuous scan — and every poll is answered, each job succeeds and the scan drops no frame.
+a continuous scan — and every poll is answered, each job succeeds and the scan loses at most 0.5 % of its
+frames (issue 15), every loss counted by cause.
 
 scancell-sim and scancelld with its real drivers over loopback (tests/e2e/simulated_cell.py), in a
 network namespace of its own (ctest starts it under `unshare -n`). The cell is calibrated from scratch through
@@ -158,18 +159,30 @@ class ConcurrentClients(unittest.TestCase):
         self.assertGreater(result["frames"], 20)
         self.assertGreater(result["points"], 1000)
         # Nothing the daemon handles is dropped: not by the pipeline, not by the driver's queue, no frame id
-        # missing. Frames that arrive with packets missing are the transport's: the simulated camera neither
-        # resends nor paces its packets (gige-camera.md) and, at load averages of 6–10 from other builds,
-        # 1–6 % of the frames came incomplete (6 of 588 with one client at ~80 frames/s, 8 of 460 with 50,
-        # 8 of 270 and 16 of 262 with 50 at 40 frames/s): the clients are not the cause. They are counted and
-        # reported (frames_lost_by_camera, printed above), not asserted: issue 7's "no dropped frames" is met
-        # by the daemon, not by the simulated transport on this machine.
+        # missing. Before issue 15 1–6 % of the frames came incomplete here (3.2 % with one client, 6.6 % with
+        # 50): Aravis sized the stream socket's buffer only on the first frame, after the first burst, and the
+        # daemon (root in this test) took Aravis' packet-socket path, not the plain socket the systemd unit
+        # gives it. Now the buffer (four frames, capped by net.core.rmem_max) is set before the stream starts,
+        # the receiver thread runs at nice -10, and the kernel's own drop count for the socket is reported.
+        # Issue 15: at most 0.5 % of the frames lost with 50 clients polling.
         self.assertEqual(result["frames_dropped_by_pipeline"], 0)
         losses = result["camera_losses"]
         self.assertEqual(losses["frames_dropped_by_driver_queue"], 0)
         self.assertEqual(losses["frame_ids_missing"], 0)
         self.assertEqual(result["frames_lost_by_camera"], sum(losses.values()))
-
+        stream = result["camera_stream"]
+        print(f"camera: {result['frames_lost_by_camera']} of {result['frames'] + result['frames_lost_by_camera']} "
+              f"frames lost; {stream['packets_dropped_by_receive_buffer']} packets dropped by the receive buffer "
+              f"({stream['receive_buffer_bytes']} bytes, {stream['receive_buffer_wanted_bytes']} wanted, ceiling "
+              f"{stream['receive_buffer_ceiling_bytes']}); receiver thread at nice {stream['receive_thread_nice']}",
+              flush=True)
+        self.assertEqual(stream["receive_thread_nice"], -10)
+        if stream["receive_buffer_ceiling_bytes"] >= stream["receive_buffer_wanted_bytes"]:
+            self.assertEqual(stream["receive_buffer_bytes"], 2 * stream["receive_buffer_wanted_bytes"])
+            sent = result["frames"] + result["frames_lost_by_camera"]
+            self.assertLessEqual(result["frames_lost_by_camera"], 0.005 * sent, stream)
+        else:
+            print("net.core.rmem_max is below the wanted receive buffer: the loss bound is not asserted", flush=True)
 
 if __name__ == "__main__":
     del sys.argv[1:3]
