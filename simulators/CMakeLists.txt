@@ -9,7 +9,7 @@ configure_file(camera_genicam_xml.cc.in "${CMAKE_CURRENT_BINARY_DIR}/camera_geni
 scancell_add_library(NAME simulators INCLUDE_ROOT "${PROJECT_SOURCE_DIR}"
   SOURCES world_clock.cc motion_profile.cc simulated_robot.cc
           abb_link_server.cc in_process_scanlink_transport.cc
-          simulated_axis.cc modbus_axis_server.cc
+          simulated_axis.cc corrupt_reply.cc modbus_axis_server.cc
           scene_shapes.cc triangle_mesh.cc stripe_renderer.cc scene_config.cc world.cc
           gige_camera.cc "${CMAKE_CURRENT_BINARY_DIR}/camera_genicam_xml.cc" simulated_cell.cc
           in_process_devices.cc in_memory_register_bus.cc in_process_camera.cc

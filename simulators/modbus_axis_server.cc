@@ -6,10 +6,12 @@
 #include <sys/socket.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cerrno>
 #include <cstring>
 #include <mutex>
+#include <optional>
 #include <stdexcept>
 #include <thread>
 #include <vector>
@@ -46,6 +48,10 @@ struct ModbusAxisServer::Impl {
   // Carries the request out on the axis; returns 0 or the exception code to answer with.
   int execute(const std::uint8_t* request, int length);
   void close_clients();
+  // The next malformed reply due, if any (and counts it).
+  std::optional<CorruptReply> take_corruption();
+  // Writes the reply to `request` (which execute() carried out), malformed as `kind` says.
+  void send_corrupt_reply(int fd, const std::uint8_t* request, CorruptReply kind);
 
   SimulatedAxis& axis;
   const WorldClock& clock;
@@ -63,6 +69,10 @@ struct ModbusAxisServer::Impl {
   std::atomic<int> exceptions_left{0};
   std::atomic<double> reply_delay_ms{0.0};
   std::atomic<int> replies_to_drop{0};
+  // The count and the kind change together.
+  std::mutex corrupt_mutex;
+  int replies_to_corrupt = 0;
+  CorruptReply corrupt_kind = CorruptReply::transaction_id;
 };
 
 void ModbusAxisServer::Impl::close_clients() {
@@ -100,6 +110,72 @@ int ModbusAxisServer::Impl::execute(const std::uint8_t* request, int length) {
   }
 }
 
+std::optional<CorruptReply> ModbusAxisServer::Impl::take_corruption() {
+  std::lock_guard lock(corrupt_mutex);
+  if (replies_to_corrupt <= 0) return std::nullopt;
+  --replies_to_corrupt;
+  return corrupt_kind;
+}
+
+void ModbusAxisServer::Impl::send_corrupt_reply(int fd, const std::uint8_t* request, CorruptReply kind) {
+  const int header = modbus_get_header_length(context);  // the MBAP header: 7 bytes
+  const std::uint8_t function = request[header];
+  const std::uint16_t address = be16(request + header + 1);
+  // Reads and FC16: the quantity of registers; FC06: the value written.
+  const std::uint16_t quantity_or_value = be16(request + header + 3);
+  auto push16 = [](std::vector<std::uint8_t>& bytes, std::uint16_t value) {
+    bytes.push_back(static_cast<std::uint8_t>(value >> 8));
+    bytes.push_back(static_cast<std::uint8_t>(value & 0xFF));
+  };
+  // The PDU a correct reply has (execute() answered only these function codes without an exception).
+  std::vector<std::uint8_t> pdu{function};
+  switch (function) {
+    case 0x03:
+    case 0x04: {
+      // byte_count: one register fewer than asked, the byte count saying so.
+      const int registers = kind == CorruptReply::byte_count ? std::max(0, quantity_or_value - 1) : quantity_or_value;
+      pdu.push_back(static_cast<std::uint8_t>(2 * registers));
+      const std::uint16_t* table = function == 0x03 ? mapping->tab_registers : mapping->tab_input_registers;
+      for (int i = 0; i < registers; ++i) push16(pdu, table[address + i]);
+      break;
+    }
+    case 0x06:
+      push16(pdu, address);
+      // byte_count: FC06 has no count; its echo is cut after the address.
+      if (kind != CorruptReply::byte_count) push16(pdu, quantity_or_value);
+      break;
+    case 0x10:
+      push16(pdu, address);
+      push16(pdu,
+             kind == CorruptReply::byte_count ? static_cast<std::uint16_t>(quantity_or_value - 1) : quantity_or_value);
+      break;
+    default:
+      return;
+  }
+  if (kind == CorruptReply::function_code) {
+    // The sibling of the same shape, so the reply is framed exactly and only its function code is wrong.
+    static constexpr std::uint8_t kSibling[0x11] = {0, 0, 0, 0x04, 0x03, 0, 0x10, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0x06};
+    pdu[0] = kSibling[function];
+  }
+  std::vector<std::uint8_t> adu;
+  std::uint16_t transaction = be16(request);
+  if (kind == CorruptReply::transaction_id) ++transaction;
+  push16(adu, transaction);
+  push16(adu, 0);                       // protocol id
+  std::size_t length = pdu.size() + 1;  // the unit id and the PDU
+  if (kind == CorruptReply::mbap_length) length += 2;
+  push16(adu, static_cast<std::uint16_t>(length));
+  adu.push_back(request[header - 1]);  // the unit id
+  std::size_t pdu_bytes_sent = pdu.size();
+  if (kind == CorruptReply::truncated_then_close) pdu_bytes_sent = std::max<std::size_t>(2, pdu.size() / 2);
+  adu.insert(adu.end(), pdu.begin(), pdu.begin() + static_cast<std::ptrdiff_t>(pdu_bytes_sent));
+  (void)::send(fd, adu.data(), adu.size(), MSG_NOSIGNAL);
+  if (kind == CorruptReply::truncated_then_close) {
+    ::close(fd);
+    std::erase(clients, fd);
+  }
+}
+
 void ModbusAxisServer::Impl::serve(int fd) {
   std::uint8_t request[MODBUS_TCP_MAX_ADU_LENGTH];
   modbus_set_socket(context, fd);
@@ -132,6 +208,10 @@ void ModbusAxisServer::Impl::serve(int fd) {
   const int problem = execute(request, length);
   if (problem != 0) {
     modbus_reply_exception(context, request, static_cast<unsigned>(problem));
+    return;
+  }
+  if (const std::optional<CorruptReply> corrupt = take_corruption()) {
+    send_corrupt_reply(fd, request, *corrupt);
     return;
   }
   // The reply for writes echoes the request; for reads it comes from the mapping just filled.
@@ -210,6 +290,12 @@ void ModbusAxisServer::fail_next_requests(int code, int count) {
 void ModbusAxisServer::set_reply_delay_ms(double delay_ms) { impl_->reply_delay_ms = std::max(0.0, delay_ms); }
 
 void ModbusAxisServer::drop_next_replies(int count) { impl_->replies_to_drop = std::max(0, count); }
+
+void ModbusAxisServer::corrupt_next_replies(int count, CorruptReply kind) {
+  std::lock_guard lock(impl_->corrupt_mutex);
+  impl_->replies_to_corrupt = std::max(0, count);
+  impl_->corrupt_kind = kind;
+}
 
 void ModbusAxisServer::drop_links() { impl_->drop_requested = true; }
 

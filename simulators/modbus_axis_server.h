@@ -1,13 +1,14 @@
 #pragma once
 // A Modbus TCP server (libmodbus) in front of one SimulatedAxis: function codes 03 (and 04), 06 and 16 on
 // the drive's holding registers, unit id 1 by default, any number of clients, on its own thread. Faults:
-// exceptions, delayed and missing replies, dropped links, a link that refuses service (the drive's alarm is
-// set on the axis itself).
+// exceptions, delayed, missing and malformed replies, dropped links, a link that refuses service (the drive's
+// alarm is set on the axis itself).
 
 #include <cstdint>
 #include <memory>
 #include <string>
 
+#include "simulators/corrupt_reply.h"
 #include "simulators/simulated_axis.h"
 #include "simulators/world_clock.h"
 
@@ -41,6 +42,10 @@ class ModbusAxisServer {
   void set_reply_delay_ms(double delay_ms);
   // the next `count` requests get no reply at all.
   void drop_next_replies(int count);
+  // the next `count` requests that would be answered normally are carried out on the drive (a write is
+  // done) and answered with a reply malformed as `kind` says (corrupt_reply.h), written byte by byte by the
+  // server; exceptions are still sent as they are. A later call replaces the count and the kind; 0 ends it.
+  void corrupt_next_replies(int count, CorruptReply kind);
   // closes every client connection now.
   void drop_links();
   // while down, new connections are accepted and closed at once.

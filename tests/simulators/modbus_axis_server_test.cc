@@ -3,10 +3,15 @@
 #include <gtest/gtest.h>
 #include <modbus/modbus.h>
 
+#include <cerrno>
+#include <chrono>
 #include <cstdio>
+#include <functional>
+#include <iostream>
 #include <memory>
 #include <string>
 #include <thread>
+#include <vector>
 
 namespace scancell::simulators {
 namespace {
@@ -119,6 +124,126 @@ TEST(ModbusAxisServer, AlarmIsSeenInStatusAndAlarmRegisters) {
   ASSERT_EQ(modbus_write_register(client.context, 0x1801, 0x1111), 1);
   ASSERT_EQ(modbus_read_registers(client.context, 0x2203, 1, &value), 1);
   EXPECT_EQ(value, 0);
+}
+
+// One request of a raw libmodbus client against a malformed reply: what it returns, its errno, how long it took.
+struct Outcome {
+  int rc = 0;
+  int error = 0;
+  double elapsed_ms = 0.0;
+};
+
+template <typename Call>
+Outcome timed(Call&& call) {
+  const auto start = std::chrono::steady_clock::now();
+  Outcome outcome;
+  errno = 0;
+  outcome.rc = call();
+  outcome.error = errno;
+  outcome.elapsed_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+  return outcome;
+}
+
+TEST(ModbusAxisServer, MalformedRepliesAreErrorsToLibmodbusNotHangs) {
+  Drive drive;
+  Client client(drive.server.port());
+  ASSERT_TRUE(client.connected);
+  // The whole reply within the 300-ms response timeout: no 500-ms byte timeout on top for a cut reply.
+  modbus_set_byte_timeout(client.context, 0, 0);
+  constexpr double kResponseTimeoutMs = 300.0;
+  std::uint16_t words[2] = {0, 0};
+  const std::uint16_t target[2] = {0x0001, 0x2345};
+  auto read = [&] { return modbus_read_registers(client.context, 0x0000, 2, words); };
+  auto write_one = [&] { return modbus_write_register(client.context, 0x6203, 321); };
+  auto write_two = [&] { return modbus_write_registers(client.context, 0x6201, 2, target); };
+  struct Case {
+    CorruptReply kind;
+    const char* request;
+    std::function<int()> call;
+    int expected_errno;
+  };
+  const std::vector<Case> cases = {
+      {CorruptReply::transaction_id, "FC03", read, EMBBADDATA},
+      {CorruptReply::transaction_id, "FC06", write_one, EMBBADDATA},
+      {CorruptReply::transaction_id, "FC16", write_two, EMBBADDATA},
+      {CorruptReply::function_code, "FC03", read, EMBBADDATA},
+      {CorruptReply::function_code, "FC06", write_one, EMBBADDATA},
+      {CorruptReply::function_code, "FC16", write_two, EMBBADDATA},
+      {CorruptReply::byte_count, "FC03", read, EMBBADDATA},
+      {CorruptReply::byte_count, "FC16", write_two, EMBBADDATA},
+      // FC06 has no count: its cut echo is waited out to the response timeout.
+      {CorruptReply::byte_count, "FC06", write_one, ETIMEDOUT},
+  };
+  for (const Case& each : cases) {
+    SCOPED_TRACE(std::string(corrupt_reply_name(each.kind)) + " on " + each.request);
+    drive.server.corrupt_next_replies(1, each.kind);
+    const Outcome outcome = timed(each.call);
+    std::cout << "malformed reply " << corrupt_reply_name(each.kind) << " to " << each.request << ": rc " << outcome.rc
+              << ", " << modbus_strerror(outcome.error) << ", " << outcome.elapsed_ms << " ms\n";
+    EXPECT_EQ(outcome.rc, -1);
+    EXPECT_EQ(outcome.error, each.expected_errno) << modbus_strerror(outcome.error);
+    if (each.expected_errno == ETIMEDOUT) {
+      EXPECT_LT(outcome.elapsed_ms, kResponseTimeoutMs + 150.0);
+    } else {
+      EXPECT_LT(outcome.elapsed_ms, 100.0);  // seen at once, not waited out
+    }
+    // The reply was framed whole (nothing of it left on the connection): the next request on it is answered.
+    EXPECT_EQ(read(), 2) << modbus_strerror(errno);
+  }
+  // The writes under the malformed replies were carried out by the drive, as a real drive does them.
+  std::uint16_t velocity = 0;
+  ASSERT_EQ(modbus_read_registers(client.context, 0x6203, 1, &velocity), 1);
+  EXPECT_EQ(velocity, 321);
+  ASSERT_EQ(modbus_read_registers(client.context, 0x6201, 2, words), 2);
+  EXPECT_EQ(words[0], target[0]);
+  EXPECT_EQ(words[1], target[1]);
+
+  // A wrong MBAP length over a correct PDU: libmodbus frames by function code and byte count and takes it.
+  drive.server.corrupt_next_replies(1, CorruptReply::mbap_length);
+  ASSERT_EQ(read(), 2);
+  EXPECT_EQ((words[0] << 16) | words[1], 10000);  // pulses per revolution, right
+  EXPECT_EQ(read(), 2);
+
+  // Half a reply, then the drive closes: the connection is reset at once.
+  drive.server.corrupt_next_replies(1, CorruptReply::truncated_then_close);
+  const Outcome cut = timed(read);
+  std::cout << "malformed reply truncated_then_close to FC03: rc " << cut.rc << ", " << modbus_strerror(cut.error)
+            << ", " << cut.elapsed_ms << " ms\n";
+  EXPECT_EQ(cut.rc, -1);
+  EXPECT_EQ(cut.error, ECONNRESET) << modbus_strerror(cut.error);
+  EXPECT_LT(cut.elapsed_ms, 100.0);
+  Client again(drive.server.port());
+  ASSERT_TRUE(again.connected);
+  EXPECT_EQ(modbus_read_registers(again.context, 0x0000, 2, words), 2);
+
+  // A count of 2 covers two requests, then replies are correct again; 0 ends a fault early.
+  drive.server.corrupt_next_replies(2, CorruptReply::function_code);
+  EXPECT_EQ(modbus_read_registers(again.context, 0x0000, 2, words), -1);
+  EXPECT_EQ(modbus_read_registers(again.context, 0x0000, 2, words), -1);
+  EXPECT_EQ(modbus_read_registers(again.context, 0x0000, 2, words), 2);
+  drive.server.corrupt_next_replies(5, CorruptReply::transaction_id);
+  drive.server.corrupt_next_replies(0, CorruptReply::transaction_id);
+  EXPECT_EQ(modbus_read_registers(again.context, 0x0000, 2, words), 2);
+}
+
+// libmodbus' default byte timeout (0.5 s) starts once part of a reply is in: a reply cut short is waited out
+// that long whatever the response timeout. Why drivers/modbus' bus disables it.
+TEST(ModbusAxisServer, ACutReplyIsWaitedOutForTheByteTimeoutUnlessItIsDisabled) {
+  Drive drive;
+  Client client(drive.server.port());
+  ASSERT_TRUE(client.connected);
+  modbus_set_response_timeout(client.context, 0, 100000);
+  drive.server.corrupt_next_replies(1, CorruptReply::byte_count);
+  const Outcome with_byte_timeout = timed([&] { return modbus_write_register(client.context, 0x6203, 300); });
+  modbus_set_byte_timeout(client.context, 0, 0);
+  drive.server.corrupt_next_replies(1, CorruptReply::byte_count);
+  const Outcome without = timed([&] { return modbus_write_register(client.context, 0x6203, 300); });
+  std::cout << "cut FC06 echo, response timeout 100 ms: " << with_byte_timeout.elapsed_ms
+            << " ms with libmodbus' default byte timeout, " << without.elapsed_ms << " ms without\n";
+  EXPECT_EQ(with_byte_timeout.error, ETIMEDOUT);
+  EXPECT_EQ(without.error, ETIMEDOUT);
+  EXPECT_GT(with_byte_timeout.elapsed_ms, 400.0);
+  EXPECT_LT(without.elapsed_ms, 200.0);
 }
 
 TEST(ModbusAxisServer, MbpollReadsAndWritesTheTurntableRegisters) {
