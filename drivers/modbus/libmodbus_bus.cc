@@ -34,6 +34,13 @@ BusResult LibmodbusBus::open(int unit_id, Deadline deadline) {
     return {BusOutcome::link_lost, 0, std::string("cannot create the Modbus context: ") + modbus_strerror(errno)};
   }
   modbus_set_error_recovery(context, MODBUS_ERROR_RECOVERY_NONE);
+  // No byte timeout: the whole reply must come within the request's response timeout. libmodbus' default
+  // (0.5 s between two parts of a reply) is waited out in full for a reply cut short, whatever the response
+  // timeout says, so a 100-ms request could take 0.6 s (tests/drivers/modbus_axis_simulator_test.cc,
+  // CutReplyIsWaitedOutForTheResponseTimeoutOnly). With it off, libmodbus keeps one timeval for the whole
+  // reply, which Linux' select() counts down. An RTU frame of this driver is at most 9 bytes (< 10 ms at
+  // 9600 baud), far inside any response timeout.
+  modbus_set_byte_timeout(context, 0, 0);
   modbus_set_slave(context, unit_id);
   // libmodbus' TCP connect waits up to the response timeout: give it what is left of the deadline.
   set_response_timeout(context, std::clamp(seconds_until(deadline), 0.001, 10.0));

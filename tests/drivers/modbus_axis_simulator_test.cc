@@ -1,6 +1,8 @@
 // The Modbus axis driver against the simulated cell's drive (simulators/modbus_axis_server.h), whose
 // ground truth (the motor's real position) checks the driver's conversions, and whose fault injections
-// (busy and other exceptions, missing replies, dropped and refused links, alarms) check the request policy.
+// (busy and other exceptions, missing and malformed replies, dropped and refused links, alarms) check the
+// request policy.
+#include <chrono>
 #include <iostream>
 #include <thread>
 
@@ -84,6 +86,134 @@ TEST(ModbusAxisSimulator, MissingRepliesAreRetriedThenTimeOutInBoundedTime) {
   EXPECT_EQ(error_of([&] { table.status(deadline_in(5s)); }).kind(), DeviceErrorKind::timeout);
   // 150 ms × 2 attempts, and no doubling by libmodbus' error recovery.
   EXPECT_LT(HostClock::now() - start, 700ms);
+}
+
+double elapsed_ms(HostClock::time_point since) {
+  return std::chrono::duration<double, std::milli>(HostClock::now() - since).count();
+}
+
+// Issue 15's fault matrix, "malformed reply": libmodbus reports a reply under another transaction id, with
+// the wrong function code, or one register short as EMBBADDATA (BusOutcome::corrupt). The driver flushes and
+// retries; past `retries` it raises DeviceErrorKind::protocol at once (nothing is waited out), and the link
+// serves the next request.
+TEST(ModbusAxisSimulator, MalformedRepliesAreRetriedThenAProtocolErrorInBoundedTime) {
+  for (const simulators::CorruptReply kind :
+       {simulators::CorruptReply::transaction_id, simulators::CorruptReply::function_code,
+        simulators::CorruptReply::byte_count}) {
+    SCOPED_TRACE(simulators::corrupt_reply_name(kind));
+    SimulatedDrive drive;
+    ModbusAxisOptions options = drive.client_options();
+    options.keepalive_interval_ms = 0;  // no background poll to take a malformed reply meant for the test
+    ModbusAxis table("turntable", options);
+    table.connect(deadline_in(2s));
+    ASSERT_TRUE(table.move_to(72.0, 180.0, deadline_in(5s)).reached);  // 10000 pulses: a value worth checking
+
+    drive.server.corrupt_next_replies(1, kind);  // the status read's reply; its retry is answered
+    const AxisStatus status = table.status(deadline_in(2s));
+    EXPECT_TRUE(status.enabled);
+    EXPECT_TRUE(status.done);
+    EXPECT_NEAR(status.position, 72.0, 360.0 * 2 / 50000.0);
+    EXPECT_NEAR(drive.axis.feedback_pulses(drive.clock.now_s()), 10000.0, 2.0);
+
+    drive.server.corrupt_next_replies(options.retries + 1, kind);  // every attempt of the status read
+    const auto start = HostClock::now();
+    const DeviceError error = error_of([&] { table.status(deadline_in(5s)); });
+    const double took_ms = elapsed_ms(start);
+    std::cout << "malformed reply " << simulators::corrupt_reply_name(kind) << " x" << options.retries + 1 << ": "
+              << error.what() << " after " << took_ms << " ms\n";
+    EXPECT_EQ(error.kind(), DeviceErrorKind::protocol);
+    EXPECT_NE(std::string(error.what()).find("Invalid data"), std::string::npos) << error.what();
+    EXPECT_NE(std::string(error.what()).find("after 1 retries"), std::string::npos) << error.what();
+    // Seen at once, not waited out: well inside one response timeout (150 ms).
+    EXPECT_LT(took_ms, 150.0);
+    // Not a lost link: the axis stays ready and the next request is answered on the same link.
+    EXPECT_EQ(table.state(), DeviceState::ready);
+    EXPECT_NEAR(table.status(deadline_in(2s)).position, 72.0, 360.0 * 2 / 50000.0);
+    EXPECT_TRUE(table.move_to(36.0, 180.0, deadline_in(5s)).reached);
+  }
+}
+
+// A reply cut off, the connection then closed by the drive (or a gateway): libmodbus sees ECONNRESET, the
+// driver a lost link; it reopens the link for its retry, and past `retries` raises link_lost at once.
+TEST(ModbusAxisSimulator, ReplyCutOffByAClosedConnectionIsRetriedOnANewLink) {
+  SimulatedDrive drive;
+  ModbusAxisOptions options = drive.client_options();
+  options.keepalive_interval_ms = 0;
+  ModbusAxis table("turntable", options);
+  table.connect(deadline_in(2s));
+  drive.server.corrupt_next_replies(1, simulators::CorruptReply::truncated_then_close);
+  EXPECT_TRUE(table.status(deadline_in(2s)).enabled);
+  EXPECT_EQ(table.state(), DeviceState::ready);
+  drive.server.corrupt_next_replies(options.retries + 1, simulators::CorruptReply::truncated_then_close);
+  const auto start = HostClock::now();
+  const DeviceError error = error_of([&] { table.status(deadline_in(5s)); });
+  const double took_ms = elapsed_ms(start);
+  std::cout << "reply cut off and closed x" << options.retries + 1 << ": " << error.what() << " after " << took_ms
+            << " ms\n";
+  EXPECT_EQ(error.kind(), DeviceErrorKind::link_lost);
+  EXPECT_LT(took_ms, 150.0);
+  EXPECT_EQ(table.state(), DeviceState::fault);  // a lost link shows until a request gets through
+  EXPECT_TRUE(table.status(deadline_in(2s)).enabled);
+  EXPECT_EQ(table.state(), DeviceState::ready);
+}
+
+// An FC06 echo cut after its address (FC06 has no count to get wrong): libmodbus waits for the rest, so this
+// one is a timeout. Bounded by the response timeout per attempt: the bus turns libmodbus' 0.5-s byte timeout
+// off (before, each attempt took 500 ms whatever response_timeout_ms said).
+TEST(ModbusAxisSimulator, CutReplyIsWaitedOutForTheResponseTimeoutOnly) {
+  SimulatedDrive drive;
+  ModbusAxisOptions options = drive.client_options();
+  options.keepalive_interval_ms = 0;
+  ModbusAxis table("turntable", options);
+  table.connect(deadline_in(2s));
+  // The quick stop is two FC06 writes; both attempts of the first are cut.
+  drive.server.corrupt_next_replies(options.retries + 1, simulators::CorruptReply::byte_count);
+  const auto start = HostClock::now();
+  const DeviceError error = error_of([&] { table.stop(deadline_in(5s)); });
+  const double took_ms = elapsed_ms(start);
+  std::cout << "cut FC06 echo x" << options.retries + 1 << ": " << error.what() << " after " << took_ms << " ms\n";
+  EXPECT_EQ(error.kind(), DeviceErrorKind::timeout);
+  // (retries + 1) × 150 ms and the reconnects, not (retries + 1) × 500 ms.
+  EXPECT_LT(took_ms, 450.0);
+  EXPECT_GT(took_ms, 250.0);
+  table.stop(deadline_in(2s));
+}
+
+// A malformed reply to the status poll while the drive moves: one is retried and the move completes; more
+// than `retries` fail the wait with protocol, and the driver quick-stops the drive before it throws.
+TEST(ModbusAxisSimulator, MalformedReplyDuringAMoveIsRetriedOrFailsTheMoveAndStopsTheDrive) {
+  SimulatedDrive drive;
+  ModbusAxisOptions options = drive.client_options();
+  options.keepalive_interval_ms = 0;
+  ModbusAxis table("turntable", options);
+  table.connect(deadline_in(2s));
+  MoveId move = table.start_move(144.0, 90.0, deadline_in(1s));  // 20000 pulses, ~1.7 s
+  std::this_thread::sleep_for(300ms);
+  ASSERT_TRUE(drive.axis.running(drive.clock.now_s()));
+  drive.server.corrupt_next_replies(1, simulators::CorruptReply::function_code);
+  EXPECT_TRUE(table.wait_move(move, deadline_in(10s)).reached);
+  EXPECT_NEAR(drive.axis.feedback_pulses(drive.clock.now_s()), 20000.0, 2.0);
+
+  move = table.start_move(720.0, 90.0, deadline_in(1s));  // 8 s of travel
+  std::this_thread::sleep_for(300ms);
+  ASSERT_TRUE(drive.axis.running(drive.clock.now_s()));
+  drive.server.corrupt_next_replies(options.retries + 1, simulators::CorruptReply::transaction_id);
+  const auto start = HostClock::now();
+  const DeviceError error = error_of([&] { table.wait_move(move, deadline_in(10s)); });
+  const double took_ms = elapsed_ms(start);
+  std::cout << "malformed status poll replies during a move: " << error.what() << " after " << took_ms << " ms\n";
+  EXPECT_EQ(error.kind(), DeviceErrorKind::protocol);
+  EXPECT_LT(took_ms, 150.0);
+  // The quick stop went out before the throw: the drive ramps down (200 ms per 1000 rpm) and stays stopped.
+  std::this_thread::sleep_for(300ms);
+  const double stopped_at = drive.axis.feedback_pulses(drive.clock.now_s());
+  EXPECT_FALSE(drive.axis.running(drive.clock.now_s()));
+  std::this_thread::sleep_for(200ms);
+  EXPECT_NEAR(drive.axis.feedback_pulses(drive.clock.now_s()), stopped_at, 2.0);
+  EXPECT_LT(stopped_at, 100000.0 * 0.5);  // far short of 720° (100000 pulses)
+  // Ready for the next move: nothing was abandoned.
+  EXPECT_EQ(table.state(), DeviceState::ready);
+  EXPECT_TRUE(table.move_to(144.0, 180.0, deadline_in(10s)).reached);
 }
 
 TEST(ModbusAxisSimulator, LinkDroppedMidMoveIsReopenedAndTheMoveCompletes) {
