@@ -29,5 +29,8 @@ CorruptReply corrupt_reply_from_name(const std::string& name);
 const char* corrupt_reply_name(CorruptReply kind);
 // "transaction_id, function_code, byte_count, truncated_then_close, mbap_length", for messages.
 const char* corrupt_reply_names();
+// The fault's `count` parameter as a count of replies; throws std::invalid_argument unless it is a whole
+// number in 0..1000000.
+int corrupt_reply_count(double count);
 
 }  // namespace scancell::simulators

@@ -1,8 +1,9 @@
 #pragma once
 // The in-memory transport of drivers/modbus' ModbusAxis: requests go straight onto a SimulatedAxis' holding
-// registers, through an InProcessLink that carries the link's faults (a drop, a link that is down, delayed
-// and missing replies). So the simulated turntable and stage (driver "simulated") are the real Modbus driver,
-// its request policy, move supervision and alarm handling included, with only the wire replaced.
+// registers, through an InProcessLink that carries the link's faults (a drop, a link that is down, delayed,
+// missing and malformed replies: for a malformed one the bus returns what LibmodbusBus makes of the same
+// bytes from the TCP server, corrupt_reply.h). So the simulated turntable and stage (driver "simulated") are the real
+// Modbus driver, its request policy, move supervision and alarm handling included, with only the wire replaced.
 //
 // Time: the drive runs on the cell's world clock, which runs by itself (scaled wall time); a request reads or
 // writes the drive at the world time it arrives, as the TCP server does. drive_time_scale() is the world
@@ -45,6 +46,9 @@ class InMemoryRegisterBus final : public drivers::modbus::RegisterBus {
   // Carries one request over the link (its faults); ok when the drive may now be read or written.
   drivers::modbus::BusResult transact(std::chrono::nanoseconds timeout);
   static drivers::modbus::BusResult answer(int exception_code);
+  // The reply to a request the drive carried out with `exception_code`: the exception, or a malformed reply
+  // if the link has one due, or ok. `single_write`: an FC06, whose cut echo libmodbus waits out.
+  drivers::modbus::BusResult reply(int exception_code, bool single_write, std::chrono::nanoseconds timeout);
 
   std::shared_ptr<const void> owner_;
   SimulatedAxis& drive_;

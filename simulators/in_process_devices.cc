@@ -45,6 +45,19 @@ void InProcessLink::drop_next_replies(int count) {
   replies_to_drop_ = std::max(0, count);
 }
 
+void InProcessLink::corrupt_next_replies(int count, CorruptReply kind) {
+  std::lock_guard lock(mutex_);
+  replies_to_corrupt_ = std::max(0, count);
+  corrupt_kind_ = kind;
+}
+
+std::optional<CorruptReply> InProcessLink::take_corrupt_reply() {
+  std::lock_guard lock(mutex_);
+  if (replies_to_corrupt_ <= 0) return std::nullopt;
+  --replies_to_corrupt_;
+  return corrupt_kind_;
+}
+
 void InProcessLink::set_packet_loss(double ratio, std::uint64_t seed) {
   if (!(ratio >= 0.0 && ratio <= 1.0)) throw std::invalid_argument("packet_loss ratio must be in [0, 1]");
   std::lock_guard lock(mutex_);
@@ -251,6 +264,12 @@ double parameter(const nlohmann::json& parameters, const char* key, double fallb
   return parameters[key].get<double>();
 }
 
+std::string text_parameter(const nlohmann::json& parameters, const char* key, const std::string& fallback) {
+  if (!parameters.is_object() || !parameters.contains(key)) return fallback;
+  if (!parameters[key].is_string()) throw std::invalid_argument(std::string("'") + key + "' must be a string");
+  return parameters[key].get<std::string>();
+}
+
 }  // namespace
 
 std::string InProcessCell::apply_robot_fault(const std::string& kind, const nlohmann::json& parameters) {
@@ -299,10 +318,13 @@ std::string InProcessCell::apply_fault(const std::string& device, const std::str
         // The drive reboots: the link goes with it (the driver reopens it at its next request).
         axis.power_cycle(now);
         link->drop();
+      } else if (kind == "corrupt_replies") {
+        link->corrupt_next_replies(corrupt_reply_count(parameter(parameters, "count", 1)),
+                                   corrupt_reply_from_name(text_parameter(parameters, "form", "transaction_id")));
       } else
         return device + " fault '" + kind +
                "' unknown (drop_link, link_down, link_up, reply_delay, drop_replies, "
-               "alarm, clear_alarm, power_cycle)";
+               "alarm, clear_alarm, power_cycle, corrupt_replies)";
       return "";
     }
     if (kind == "packet_loss") {

@@ -19,7 +19,7 @@
 //  robot, turntable, stage, camera: drop_link, link_down / link_up, reply_delay (ms), drop_replies (count);
 //  robot: unreachable_target, motors_off / motors_on, controller_error (rapid_error), restart (clock_s),
 //         half_open / half_open_end;
-//  turntable, stage: alarm (code), clear_alarm, power_cycle;
+//  turntable, stage: alarm (code), clear_alarm, power_cycle, corrupt_replies (count, form: corrupt_reply.h);
 //  camera: disappear / reappear (the same as link_down + drop / link_up), packet_loss (ratio per packet).
 // A dropped link ends what waits on it at once with DeviceError(link_lost) (a running robot move is stopped
 // by the controller, without MOTION_DONE, as abb-link.md says; an axis drive keeps going, as a Modbus drive

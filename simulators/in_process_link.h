@@ -7,10 +7,12 @@
 #include <cstdint>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <string>
 
 #include "drivers/device_error.h"
 #include "drivers/host_clock.h"
+#include "simulators/corrupt_reply.h"
 #include "simulators/in_process_devices.h"
 
 namespace scancell::simulators {
@@ -24,6 +26,11 @@ class InProcessLink {
   void set_down(bool down);  // while down, the link breaks and cannot be opened
   void set_reply_delay_ms(double delay_ms);
   void drop_next_replies(int count);
+  // An axis drive's link: the next `count` replies that would be correct come malformed as `kind` says
+  // (the in-memory register bus takes them with take_corrupt_reply() and returns what libmodbus makes of
+  // them). A later call replaces the count and the kind; 0 ends it.
+  void corrupt_next_replies(int count, CorruptReply kind);
+  std::optional<CorruptReply> take_corrupt_reply();
   // The camera's stream: each packet is lost with this probability (0 = none), drawn from a generator
   // seeded with `seed`.
   void set_packet_loss(double ratio, std::uint64_t seed);
@@ -55,6 +62,8 @@ class InProcessLink {
   bool down_ = false;
   double reply_delay_ms_ = 0.0;
   int replies_to_drop_ = 0;
+  int replies_to_corrupt_ = 0;
+  CorruptReply corrupt_kind_ = CorruptReply::transaction_id;
   double packet_loss_ = 0.0;
   std::uint64_t packet_loss_seed_ = 1;
 };

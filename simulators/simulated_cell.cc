@@ -178,10 +178,15 @@ std::string SimulatedCell::apply_fault(const FaultEvent& fault) {
         // The drive reboots: its TCP connections go with it.
         axis.power_cycle(now);
         server.drop_links();
+      } else if (kind == "corrupt_replies") {
+        const Json form = fault.parameters.value("form", Json("transaction_id"));
+        if (!form.is_string()) throw std::invalid_argument("fault parameter 'form' must be a string");
+        server.corrupt_next_replies(corrupt_reply_count(parameter(fault, "count", 1)),
+                                    corrupt_reply_from_name(form.get<std::string>()));
       } else
         return fault.device + " fault '" + kind +
                "' unknown (exception, reply_delay, drop_replies, drop_link, "
-               "link_down, link_up, alarm, clear_alarm, power_cycle)";
+               "link_down, link_up, alarm, clear_alarm, power_cycle, corrupt_replies)";
     } else if (fault.device == "camera") {
       if (!camera_) return "the camera is not running (--no-camera)";
       if (kind == "disappear")

@@ -241,6 +241,61 @@ TEST_F(InProcessCellTest, AxisLinkDownFailsTheMoveWithLinkLostAndTheAbandonedMov
   EXPECT_TRUE(table->move_to(0.0, 60.0, soon()).reached);
 }
 
+// Issue 15's "malformed reply" row, in-process: the link's corrupt_replies fault gives the driver what
+// libmodbus makes of the TCP server's malformed bytes (corrupt_reply.h), after the drive carried the request
+// out. Defaults of the in-process axis: 2 retries, 100-ms response timeout.
+TEST_F(InProcessCellTest, MalformedAxisRepliesAreRetriedThenFailBoundedAndBadParametersAreNamed) {
+  auto table = cell->make_turntable("turntable");
+  table->connect(soon());
+  ASSERT_EQ(cell->apply_fault("turntable", "corrupt_replies", {{"form", "function_code"}}), "");  // count 1
+  EXPECT_TRUE(table->status(soon()).enabled);
+  ASSERT_EQ(cell->apply_fault("turntable", "corrupt_replies", {{"count", 3}, {"form", "byte_count"}}), "");
+  auto [seconds, error] = time_to_throw([&] { table->status(soon()); });
+  EXPECT_EQ(error.kind(), DeviceErrorKind::protocol);
+  EXPECT_NE(std::string(error.what()).find("Invalid data (after 2 retries)"), std::string::npos) << error.what();
+  EXPECT_LT(seconds, 0.05);
+  EXPECT_EQ(table->state(), DeviceState::ready);
+  EXPECT_TRUE(table->status(soon()).enabled);
+  // Cut off by a close: a lost link, reopened for the next request.
+  ASSERT_EQ(cell->apply_fault("turntable", "corrupt_replies", {{"count", 3}, {"form", "truncated_then_close"}}), "");
+  EXPECT_EQ(time_to_throw([&] { table->status(soon()); }).second.kind(), DeviceErrorKind::link_lost);
+  EXPECT_TRUE(table->status(soon()).enabled);
+  // A cut FC06 echo (the quick stop's writes) is waited out: 3 × 100 ms.
+  ASSERT_EQ(cell->apply_fault("turntable", "corrupt_replies", {{"count", 3}, {"form", "byte_count"}}), "");
+  auto [stop_seconds, stop_error] = time_to_throw([&] { table->stop(soon()); });
+  EXPECT_EQ(stop_error.kind(), DeviceErrorKind::timeout);
+  EXPECT_GT(stop_seconds, 0.25);
+  EXPECT_LT(stop_seconds, 0.5);
+  // Not seen by libmodbus, so not by the driver either.
+  ASSERT_EQ(cell->apply_fault("turntable", "corrupt_replies", {{"count", 2}, {"form", "mbap_length"}}), "");
+  EXPECT_TRUE(table->status(soon()).enabled);
+
+  // During a move: the status poll's replies malformed past the retries fail the wait, the drive is stopped.
+  const drivers::MoveId move = table->start_move(300.0, 20.0, soon());
+  std::this_thread::sleep_for(30ms);
+  ASSERT_EQ(cell->apply_fault("turntable", "corrupt_replies", {{"count", 3}, {"form", "transaction_id"}}), "");
+  auto [move_seconds, move_error] = time_to_throw([&] { table->wait_move(move, drivers::deadline_in(10s)); });
+  EXPECT_EQ(move_error.kind(), DeviceErrorKind::protocol);
+  EXPECT_LT(move_seconds, 0.05);
+  std::this_thread::sleep_for(50ms);  // the quick stop's ramp at time scale 20
+  EXPECT_FALSE(cell->world().turntable().running(cell->clock().now_s()));
+  EXPECT_EQ(table->state(), DeviceState::ready);
+  EXPECT_TRUE(table->move_to(0.0, 60.0, soon()).reached);
+
+  // Bad parameters are refused with their name.
+  EXPECT_NE(cell->apply_fault("turntable", "corrupt_replies", {{"form", "garbled"}}).find("'form' must be one of"),
+            std::string::npos);
+  EXPECT_NE(cell->apply_fault("turntable", "corrupt_replies", {{"form", 3}}).find("'form' must be a string"),
+            std::string::npos);
+  EXPECT_NE(cell->apply_fault("turntable", "corrupt_replies", {{"count", -1}}).find("'count' must be a whole number"),
+            std::string::npos);
+  EXPECT_NE(cell->apply_fault("turntable", "corrupt_replies", {{"count", 1.5}}).find("'count' must be a whole number"),
+            std::string::npos);
+  EXPECT_NE(cell->apply_fault("stage", "corrupt_replies", {{"count", "2"}}).find("'count' must be a number"),
+            std::string::npos);
+  EXPECT_TRUE(table->status(soon()).enabled);  // none of those was applied
+}
+
 TEST_F(InProcessCellTest, TriggeredFrameIsTheWorldRenderedAtItsMidExposure) {
   auto robot = cell->make_robot("robot");
   auto camera = cell->make_camera("camera");
@@ -402,6 +457,8 @@ TEST(InProcessDrivers, BehaveAsTheSocketDriversDoAgainstTheSimulatedCell) {
     bool stopped_unreached = false;
     double table_deg = 0.0;
     int alarm_code = 0;
+    DeviceErrorKind malformed_error = DeviceErrorKind::timeout;
+    bool answered_after_malformed = false;
   };
   auto run = [](drivers::Robot& robot, drivers::Axis& table, auto&& fault) {
     Outcome outcome;
@@ -422,18 +479,32 @@ TEST(InProcessDrivers, BehaveAsTheSocketDriversDoAgainstTheSimulatedCell) {
     robot.stop(soon());
     outcome.stopped_unreached = !robot.wait_move(move, soon()).reached;
     outcome.table_deg = table.move_to(45.0, 60.0, soon()).position;
+    // Malformed replies past the retries (2): the protocol error, then the next request is answered.
+    fault("turntable", "corrupt_replies", {{"count", 3}, {"form", "function_code"}});
+    try {
+      table.status(soon());
+    } catch (const DeviceError& error) {
+      outcome.malformed_error = error.kind();
+    }
+    outcome.answered_after_malformed = table.status(soon()).enabled;
     fault("turntable", "alarm");
     outcome.alarm_code = table.status(soon()).alarm_code;
     return outcome;
   };
-  const Outcome over_sockets = run(socket_robot, socket_table, [&](const char* device, const char* kind) {
-    FaultEvent fault;
-    fault.device = device;
-    fault.kind = kind;
-    ASSERT_EQ(sockets.apply_fault(fault), "");
-  });
-  const Outcome in_process = run(
-      *robot, *table, [&](const char* device, const char* kind) { ASSERT_EQ(cell->apply_fault(device, kind), ""); });
+  const Outcome over_sockets =
+      run(socket_robot, socket_table,
+          [&](const char* device, const char* kind, const nlohmann::json& parameters = nlohmann::json::object()) {
+            FaultEvent fault;
+            fault.device = device;
+            fault.kind = kind;
+            fault.parameters = parameters;
+            ASSERT_EQ(sockets.apply_fault(fault), "");
+          });
+  const Outcome in_process =
+      run(*robot, *table,
+          [&](const char* device, const char* kind, const nlohmann::json& parameters = nlohmann::json::object()) {
+            ASSERT_EQ(cell->apply_fault(device, kind, parameters), "");
+          });
   EXPECT_EQ(over_sockets.reached, in_process.reached);
   // The link carries poses as 32-bit floats.
   EXPECT_LT((over_sockets.end_mm - in_process.end_mm).norm(), 0.01);
@@ -444,8 +515,20 @@ TEST(InProcessDrivers, BehaveAsTheSocketDriversDoAgainstTheSimulatedCell) {
   EXPECT_TRUE(in_process.stopped_unreached);
   EXPECT_NEAR(over_sockets.table_deg, 45.0, 1e-3);
   EXPECT_NEAR(in_process.table_deg, 45.0, 1e-3);
+  EXPECT_EQ(over_sockets.malformed_error, DeviceErrorKind::protocol);
+  EXPECT_EQ(in_process.malformed_error, DeviceErrorKind::protocol);
+  EXPECT_TRUE(over_sockets.answered_after_malformed);
+  EXPECT_TRUE(in_process.answered_after_malformed);
   EXPECT_EQ(over_sockets.alarm_code, 1);
   EXPECT_EQ(in_process.alarm_code, 1);
+  // The socket cell refuses bad parameters with their name too (from the command line they come as text).
+  FaultEvent bad;
+  bad.device = "turntable";
+  bad.kind = "corrupt_replies";
+  bad.parameters = {{"count", "2"}, {"form", "garbled"}};
+  EXPECT_NE(sockets.apply_fault(bad).find("'form' must be one of transaction_id"), std::string::npos);
+  bad.parameters = {{"count", "-3"}};
+  EXPECT_NE(sockets.apply_fault(bad).find("'count' must be a whole number"), std::string::npos);
   socket_robot.disconnect();
   socket_table.disconnect();
 }
