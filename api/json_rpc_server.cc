@@ -14,6 +14,7 @@
 #include <boost/asio/write.hpp>
 
 #include "api/line_framer.h"
+#include "api/line_on_workers.h"
 
 namespace scancell::api {
 namespace {
@@ -168,21 +169,10 @@ class Connection : public std::enable_shared_from_this<Connection> {
     idle_timer_.cancel();
     CallContext context;
     context.connection_id = id_;
-    LineLimits limits;
-    limits.max_depth = server.options.max_json_depth;
-    limits.max_batch_entries = server.options.max_batch_entries;
-    // Replies may use what is left of the client's queue (notifications queued meanwhile may overshoot it
-    // by their size, and are checked in send()).
-    limits.max_reply_bytes =
-        server.options.max_queued_bytes > queued_bytes_ ? server.options.max_queued_bytes - queued_bytes_ - 1 : 0;
-    boost::asio::post(server.workers, [self = shared_from_this(), line = std::move(line), context, limits,
-                                       &methods = server.methods, &io = server.io]() mutable {
-      LineReply reply = methods.handle_line(line, context, limits);
-      line.clear();
-      line.shrink_to_fit();
-      boost::asio::post(
-          io, [self = std::move(self), reply = std::move(reply)]() mutable { self->line_done(std::move(reply)); });
-    });
+    const LineLimits limits = line_limits(server.options.max_json_depth, server.options.max_batch_entries,
+                                          server.options.max_queued_bytes, queued_bytes_);
+    run_line_on_workers(server.methods, server.workers, server.io, std::move(line), context, limits,
+                        [self = shared_from_this()](LineReply reply) { self->line_done(std::move(reply)); });
   }
 
   void line_done(LineReply reply) {

@@ -35,6 +35,8 @@ constexpr std::uint64_t kReceiveBufferBurstFrames = 4;
 constexpr int kNiceUnknown = 100;  // outside nice's −20 … 19
 // A pulled camera is known within 3 × 150 ms of a probe (issue 15: a clear failure within 2 s).
 constexpr GvcpMonitorProbeOptions kMonitorProbe{std::chrono::milliseconds(150), 3};
+// A connected camera that does not stream is asked this often whether it is still there.
+constexpr auto kIdleProbeInterval = 500ms;
 // A software trigger this long after the last frame is preceded by a probe (see trigger_frame).
 constexpr auto kQuietBeforeTrigger = 200ms;
 
@@ -180,8 +182,12 @@ struct AravisCamera::Impl {
   std::optional<bool> light_on;
   // Connected, lost, the frame ids, the clock mapping, the queue and the counts: the shared frame path.
   CameraFramePath frames;
-  HostClock::time_point last_probe_at;         // grab thread only
-  std::string monitor_address;                 // see find_monitor_address(); set by connect() only
+  HostClock::time_point last_probe_at;  // grab thread only
+  std::string monitor_address;          // see find_monitor_address(); set by connect() only
+  std::thread keep_alive;               // see start_keep_alive(); control_mutex
+  std::mutex keep_alive_mutex;
+  std::condition_variable keep_alive_wake;
+  bool keep_alive_stopping = false;            // keep_alive_mutex
   std::vector<std::thread> releasing_streams;  // see stop_grabbing(); control_mutex
   // The stream socket's local port (plain socket path only, else 0) and the kernel's drops on the sockets of
   // earlier streams (each stream has a socket of its own); control_mutex.
@@ -249,8 +255,46 @@ struct AravisCamera::Impl {
     static_cast<Impl*>(user_data)->mark_lost("Aravis reported control lost");
   }
 
+  // --- the idle keep-alive: a camera that is connected but not streaming is asked by the monitor probe
+  // every kIdleProbeInterval, so devices.status shows a pulled camera within a second instead of when
+  // Aravis' heartbeat gives up (seconds later). Streaming, the grab thread watches the frames instead.
+
+  void start_keep_alive() {
+    // Called with control_mutex held, by connect() once the monitor address is known.
+    if (monitor_address.empty()) return;
+    {
+      std::lock_guard lock(keep_alive_mutex);
+      keep_alive_stopping = false;
+    }
+    keep_alive = std::thread([this, address = monitor_address] { keep_alive_loop(address); });
+  }
+
+  void stop_keep_alive() {
+    {
+      std::lock_guard lock(keep_alive_mutex);
+      keep_alive_stopping = true;
+    }
+    keep_alive_wake.notify_all();
+    if (keep_alive.joinable()) keep_alive.join();  // at most one probe's tries (0.45 s)
+  }
+
+  void keep_alive_loop(const std::string& address) {
+    std::unique_lock lock(keep_alive_mutex);
+    while (!keep_alive_wake.wait_for(lock, kIdleProbeInterval, [this] { return keep_alive_stopping; })) {
+      if (grabbing || frames.lost_reason()) continue;
+      lock.unlock();
+      const ProbeAnswer answer = probe_camera(address, kMonitorProbe);
+      lock.lock();
+      if (answer == ProbeAnswer::silent && !keep_alive_stopping) {
+        mark_lost("the camera does not answer a register read (" + std::to_string(kMonitorProbe.tries) + " × " +
+                  std::to_string(kMonitorProbe.per_try.count()) + " ms)");
+      }
+    }
+  }
+
   void release_camera() {
     // Called with control_mutex held and the stream stopped.
+    stop_keep_alive();
     if (!camera) return;
     ArvDevice* device = arv_camera_get_device(camera);
     if (control_lost_handler) g_signal_handler_disconnect(device, control_lost_handler);  // before unref
@@ -622,6 +666,7 @@ void AravisCamera::connect(Deadline deadline) {
   }
   d.frames.set_connected(true);
   d.find_monitor_address();
+  d.start_keep_alive();
   {
     std::lock_guard lock(d.mutex);
     ErrorHolder error;

@@ -15,8 +15,8 @@ namespace scancell::drivers::aravis {
 namespace {
 
 constexpr std::uint16_t kGvcpPort = 3956;
-constexpr std::uint8_t kGvcpKey = 0x42;               // every GVCP command starts with it
-constexpr std::uint8_t kFlagAcknowledge = 0x01;       // the device must answer
+constexpr std::uint8_t kGvcpKey = 0x42;          // every GVCP command starts with it
+constexpr std::uint8_t kFlagAcknowledge = 0x01;  // the device must answer
 constexpr std::uint16_t kReadRegisterCommand = 0x0080;
 constexpr std::uint16_t kReadRegisterAck = 0x0081;
 constexpr std::uint32_t kControlChannelPrivilege = 0x0A00;

@@ -23,6 +23,7 @@
 #include <boost/beast/http.hpp>
 #include <boost/beast/websocket.hpp>
 
+#include "api/line_on_workers.h"
 #include "web/http_rules.h"
 
 namespace scancell::web {
@@ -363,17 +364,10 @@ class WebSocketSession : public Session {
     idle_timer_.cancel();
     api::CallContext context;
     context.connection_id = id_;
-    api::LineLimits limits;
-    limits.max_depth = server->options.max_json_depth;
-    limits.max_batch_entries = server->options.max_batch_entries;
-    limits.max_reply_bytes =
-        server->options.max_queued_bytes > queued_bytes_ ? server->options.max_queued_bytes - queued_bytes_ - 1 : 0;
-    boost::asio::post(server->workers, [self = self(), line = std::move(line), context, limits,
-                                        &methods = server->methods, &io = server->io]() mutable {
-      api::LineReply reply = methods.handle_line(line, context, limits);
-      boost::asio::post(
-          io, [self = std::move(self), reply = std::move(reply)]() mutable { self->line_done(std::move(reply)); });
-    });
+    const api::LineLimits limits = api::line_limits(server->options.max_json_depth, server->options.max_batch_entries,
+                                                    server->options.max_queued_bytes, queued_bytes_);
+    api::run_line_on_workers(server->methods, server->workers, server->io, std::move(line), context, limits,
+                             [self = self()](api::LineReply reply) { self->line_done(std::move(reply)); });
   }
 
   void line_done(api::LineReply reply) {

@@ -171,6 +171,31 @@ TEST_F(AravisCameraSimulator, LostStreamPacketsAreCountedAsIncompleteFramesAndNe
   camera.stop_stream(deadline_in(2s));
 }
 
+// A connected camera that is not streaming (between jobs): before issue 15's keep-alive nothing asked it, and
+// devices.status showed it ready until Aravis' heartbeat gave up. The monitor probe every 0.5 s marks it
+// lost within a second.
+TEST_F(AravisCameraSimulator, PulledIdleCameraShowsFaultWithinTwoSeconds) {
+  AravisCameraOptions options;
+  options.camera = "127.0.0.1";
+  AravisCamera camera("camera", options);
+  camera.connect(deadline_in(5s));
+  camera.configure(CameraSettings{.width = 320, .height = 256, .exposure_us = 1000.0}, deadline_in(5s));
+  std::this_thread::sleep_for(1200ms);  // a few keep-alive rounds answered: still ready
+  EXPECT_EQ(camera.state(), DeviceState::ready);
+  simulated->disappear();
+  const auto start = HostClock::now();
+  while (camera.state() != DeviceState::fault && HostClock::now() - start < 15s) std::this_thread::sleep_for(10ms);
+  const auto seen = HostClock::now() - start;
+  std::printf("idle camera pulled: state fault after %.3f s (%s)\n", std::chrono::duration<double>(seen).count(),
+              camera.state_detail().c_str());
+  EXPECT_EQ(camera.state(), DeviceState::fault);
+  EXPECT_LT(seen, 2s);
+  simulated->reappear();
+  camera.connect(deadline_in(10s));
+  EXPECT_EQ(camera.state(), DeviceState::ready);
+  EXPECT_EQ(camera.integer_feature("Width"), 320);
+}
+
 // A pulled camera while software-triggered (issue 15): before, the grab thread's probe and the trigger each
 // waited out Aravis' GVCP retries (0.5 s × 5) before the loss was known. The monitor probe (drivers/aravis/
 // gvcp_monitor_probe.h) knows within 0.45 s: a trigger after the loss fails link_lost in well under 2 s, and a
