@@ -30,12 +30,13 @@ inline LineLimits line_limits(int max_json_depth, std::size_t max_batch_entries,
 template <typename Done>
 void run_line_on_workers(const MethodTable& methods, boost::asio::thread_pool& workers, boost::asio::io_context& io,
                          std::string line, const CallContext& context, const LineLimits& limits, Done done) {
-  boost::asio::post(workers, [&methods, &io, line = std::move(line), context, limits, done = std::move(done)]() mutable {
-    LineReply reply = methods.handle_line(line, context, limits);
-    line.clear();
-    line.shrink_to_fit();  // a long line's memory goes back before the reply waits for the io thread
-    boost::asio::post(io, [done = std::move(done), reply = std::move(reply)]() mutable { done(std::move(reply)); });
-  });
+  boost::asio::post(
+      workers, [&methods, &io, line = std::move(line), context, limits, done = std::move(done)]() mutable {
+        LineReply reply = methods.handle_line(line, context, limits);
+        line.clear();
+        line.shrink_to_fit();  // a long line's memory goes back before the reply waits for the io thread
+        boost::asio::post(io, [done = std::move(done), reply = std::move(reply)]() mutable { done(std::move(reply)); });
+      });
 }
 
 }  // namespace scancell::api

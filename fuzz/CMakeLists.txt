@@ -25,6 +25,15 @@ if(NOT SCANCELL_FUZZ)
              COMMAND http_request_replay ${CMAKE_CURRENT_SOURCE_DIR}/http_corpus)
     set_tests_properties(fuzz.http_replay_saved_inputs PROPERTIES TIMEOUT 120 LABELS "cpp_unit")
   endif()
+  # The PLY reader (src/base/ply_file), its seeds and saved inputs replayed the same way.
+  scancell_add_executable(NAME ply_file_replay LAYER tool
+    SOURCES ply_file_fuzzer.cc
+    DEPENDS base)
+  target_compile_definitions(ply_file_replay PRIVATE SCANCELL_PLY_REPLAY_MAIN)
+  if(SCANCELL_BUILD_TESTS)
+    add_test(NAME fuzz.ply_replay_saved_inputs COMMAND ply_file_replay ${CMAKE_CURRENT_SOURCE_DIR}/ply_corpus)
+    set_tests_properties(fuzz.ply_replay_saved_inputs PROPERTIES TIMEOUT 120 LABELS "cpp_unit")
+  endif()
   return()
 endif()
 
@@ -42,7 +51,16 @@ scancell_add_executable(NAME http_request_fuzzer LAYER web
 target_include_directories(http_request_fuzzer PRIVATE ${PROJECT_SOURCE_DIR}/src)
 target_link_options(http_request_fuzzer PRIVATE -fsanitize=fuzzer)
 
+scancell_add_executable(NAME ply_file_fuzzer LAYER tool
+  SOURCES ply_file_fuzzer.cc
+  DEPENDS base)
+target_link_options(ply_file_fuzzer PRIVATE -fsanitize=fuzzer)
+
 if(SCANCELL_BUILD_TESTS)
+  add_test(NAME fuzz.ply_file_short
+           COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/run_fuzzer.sh $<TARGET_FILE:ply_file_fuzzer> 30
+                   --corpus ${CMAKE_CURRENT_SOURCE_DIR}/ply_corpus)
+  set_tests_properties(fuzz.ply_file_short PROPERTIES TIMEOUT 600 LABELS "fuzz")
   add_test(NAME fuzz.http_request_short
            COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/run_fuzzer.sh $<TARGET_FILE:http_request_fuzzer> 60
                    --corpus ${CMAKE_CURRENT_SOURCE_DIR}/http_corpus)

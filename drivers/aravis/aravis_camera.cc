@@ -756,6 +756,8 @@ void AravisCamera::start_stream(Deadline /*deadline*/) {
   d.check(error, "create the stream");
   if (!d.stream) d.fail(DeviceErrorKind::link_lost, "Aravis created no stream");
   if (ARV_IS_GV_STREAM(d.stream)) {
+    // Packet resend is Aravis' default; set here so that a change of default cannot turn it off unseen.
+    g_object_set(d.stream, "packet-resend", ARV_GV_STREAM_PACKET_RESEND_ALWAYS, nullptr);
     // The default receive buffer loses almost every frame on the plain socket path (gige-camera.md 2).
     // Aravis' AUTO size is one frame, capped by net.core.rmem_max. A burst-sized fixed buffer (8 frames) with
     // packet resend forced on was tried (issue 15) and taken back: with it the simulated cell's triggered

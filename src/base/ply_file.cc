@@ -7,6 +7,7 @@
 #include <fstream>
 #include <sstream>
 #include <stdexcept>
+#include <utility>
 
 namespace scancell::base {
 namespace {
@@ -63,14 +64,14 @@ struct Element {
 
 enum class Format { ascii, little_endian, big_endian };
 
+// A header line longer than this is not a PLY header (the longest real ones are comments of a few hundred).
+constexpr std::size_t kMaxHeaderLineBytes = 4096;
+
 class Reader {
  public:
-  Reader(const std::string& path) : path_(path), in_(path, std::ios::binary) {
-    if (!in_) fail("cannot open");
-    in_.seekg(0, std::ios::end);
-    file_bytes_ = static_cast<std::uint64_t>(in_.tellg());
-    in_.seekg(0);
-  }
+  // `in` holds `bytes` bytes from its start; `name` prefixes every error.
+  Reader(std::istream& in, std::uint64_t bytes, std::string name)
+      : in_(in), path_(std::move(name)), file_bytes_(bytes) {}
 
   PlyMesh read() {
     read_header();
@@ -83,6 +84,9 @@ class Reader {
             format_ == Format::ascii ? 2 : scalar_size(property.is_list ? property.count_type : property.type);
       }
       const std::uint64_t remaining = file_bytes_ - static_cast<std::uint64_t>(in_.tellg());
+      // An element of no properties costs a loop per record and holds nothing: its count bounds nothing.
+      if (element.properties.empty() && element.count > 0)
+        fail("the element '" + element.name + "' has " + std::to_string(element.count) + " records of no property");
       if (min_record > 0 && element.count > remaining / min_record) {
         fail("the header claims " + std::to_string(element.count) + " " + element.name + " records; the " +
              std::to_string(remaining) + " bytes after it cannot hold them");
@@ -108,10 +112,10 @@ class Reader {
 
   void read_header() {
     std::string line;
-    if (!std::getline(in_, line) || (line != "ply" && line != "ply\r")) fail("not a PLY file (no 'ply' line)");
+    if (!header_line(line) || (line != "ply" && line != "ply\r")) fail("not a PLY file (no 'ply' line)");
     bool have_format = false;
     for (int lines = 0;; ++lines) {
-      if (lines > 10000 || !std::getline(in_, line)) fail("the header has no end_header");
+      if (lines > 10000 || !header_line(line)) fail("the header has no end_header");
       if (!line.empty() && line.back() == '\r') line.pop_back();
       std::istringstream words(line);
       std::string keyword;
@@ -153,6 +157,19 @@ class Reader {
       }
     }
     if (!have_format) fail("the header has no format line");
+  }
+
+  // One header line, at most kMaxHeaderLineBytes long (else refused: a file of one endless line is not read
+  // into memory whole).
+  bool header_line(std::string& line) {
+    line.clear();
+    for (char c; in_.get(c);) {
+      if (c == '\n') return true;
+      if (line.size() >= kMaxHeaderLineBytes)
+        fail("a header line longer than " + std::to_string(kMaxHeaderLineBytes) + " bytes");
+      line.push_back(c);
+    }
+    return !line.empty();
   }
 
   double value(Scalar type, const char* what) {
@@ -225,7 +242,11 @@ class Reader {
           values[k] = value(property.type, "vertices");
         }
       }
-      mesh.vertices.push_back({values[axis_of[0]], values[axis_of[1]], values[axis_of[2]]});
+      const std::array<double, 3> vertex{values[axis_of[0]], values[axis_of[1]], values[axis_of[2]]};
+      // A NaN or infinite coordinate would poison every fit and merge downstream: refused here, named.
+      if (!std::isfinite(vertex[0]) || !std::isfinite(vertex[1]) || !std::isfinite(vertex[2]))
+        fail("vertex " + std::to_string(i) + " is not finite");
+      mesh.vertices.push_back(vertex);
     }
   }
 
@@ -260,8 +281,8 @@ class Reader {
     }
   }
 
+  std::istream& in_;
   std::string path_;
-  std::ifstream in_;
   std::uint64_t file_bytes_ = 0;
   Format format_ = Format::ascii;
   std::vector<Element> elements_;
@@ -269,7 +290,19 @@ class Reader {
 
 }  // namespace
 
-PlyMesh read_ply(const std::string& path) { return Reader(path).read(); }
+PlyMesh read_ply(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw std::runtime_error(path + ": cannot open");
+  in.seekg(0, std::ios::end);
+  const auto bytes = static_cast<std::uint64_t>(in.tellg());
+  in.seekg(0);
+  return Reader(in, bytes, path).read();
+}
+
+PlyMesh read_ply_bytes(std::string_view bytes, const std::string& name) {
+  std::istringstream in{std::string(bytes), std::ios::binary};
+  return Reader(in, bytes.size(), name).read();
+}
 
 std::string ply_header(PlyEncoding encoding, std::uint64_t vertex_count, std::uint64_t face_count,
                        const std::string& comment, int count_width, std::size_t* count_offset) {

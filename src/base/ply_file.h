@@ -13,6 +13,7 @@
 #include <array>
 #include <cstdint>
 #include <string>
+#include <string_view>
 #include <vector>
 
 namespace scancell::base {
@@ -22,8 +23,11 @@ struct PlyMesh {
   std::vector<std::array<std::uint32_t, 3>> triangles;  // empty for a point cloud
 };
 
-// Throws std::runtime_error naming `path` and the reason ("…: truncated at vertex 12").
+// Throws std::runtime_error naming `path` and the reason ("…: truncated at vertex 12"). Refused besides: a
+// header line over 4 KiB, an element of records with no property, a vertex that is not finite.
 PlyMesh read_ply(const std::string& path);
+// The same from bytes in memory (the fuzzer's entry, fuzz/ply_file_fuzzer.cc); `name` prefixes the errors.
+PlyMesh read_ply_bytes(std::string_view bytes, const std::string& name);
 
 enum class PlyEncoding { ascii, binary_float32, binary_float64 };
 

@@ -1,6 +1,7 @@
 #include "base/ply_file.h"
 
 #include <fstream>
+#include <limits>
 
 #include <gtest/gtest.h>
 
@@ -107,6 +108,43 @@ TEST(PlyFile, HostileOrBrokenFilesAreRefusedWithTheReasonAndNothingHuge) {
                 .find("end_header"),
             std::string::npos);
   EXPECT_NE(refusal((directory / "missing.ply").string()).find("cannot open"), std::string::npos);
+}
+
+// Found by reading the reader for its fuzzer (issue 15 review): an element of records with no property passed
+// the size bound (each record takes no byte), so a 70-byte file could claim 10^18 of them and loop that often;
+// a header of one endless line was read whole; a NaN vertex was taken.
+TEST(PlyFile, EndlessRecordsEndlessLinesAndNonFiniteVerticesAreRefused) {
+  const std::string head = "ply\nformat binary_little_endian 1.0\n";
+  const auto refusal_of = [](const std::string& bytes) {
+    try {
+      read_ply_bytes(bytes, "input.ply");
+    } catch (const std::runtime_error& error) {
+      return std::string(error.what());
+    }
+    return std::string();
+  };
+  EXPECT_NE(refusal_of(head + "element junk 1000000000000000000\nend_header\n").find("records of no property"),
+            std::string::npos);
+  EXPECT_NE(refusal_of(head + "element face 1000000000000000000\nend_header\n").find("records of no property"),
+            std::string::npos);
+  EXPECT_NE(refusal_of(head + "comment " + std::string(100000, 'x') + "\nend_header\n").find("longer than 4096"),
+            std::string::npos);
+  EXPECT_NE(refusal_of("ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\n"
+                       "property float z\nend_header\n1 2 1e999\n")
+                .find("not a number in the vertices"),
+            std::string::npos);
+  float nan_vertex[3] = {1.0f, std::numeric_limits<float>::quiet_NaN(), 0.0f};
+  EXPECT_NE(refusal_of(head + "element vertex 1\nproperty float x\nproperty float y\nproperty float z\nend_header\n" +
+                       std::string(reinterpret_cast<const char*>(nan_vertex), sizeof nan_vertex))
+                .find("not finite"),
+            std::string::npos);
+  // An element of zero records and no property is harmless and still read.
+  const PlyMesh mesh = read_ply_bytes(head +
+                                          "element vertex 1\nproperty float x\nproperty float y\nproperty float z\n"
+                                          "element empty 0\nend_header\n" +
+                                          std::string(12, '\0'),
+                                      "input.ply");
+  EXPECT_EQ(mesh.vertices.size(), 1u);
 }
 
 TEST(PlyFile, HeaderWithAFixedWidthCountSaysWhereTheCountIs) {
