@@ -12,8 +12,6 @@ namespace scancell::simulators {
 
 namespace {
 
-// How often the frame period is brought in line with the world clock's time scale (wall time).
-constexpr std::chrono::milliseconds kPeriodFollowInterval(10);
 constexpr std::uint32_t kMinWallFramePeriodUs = 1000;  // the fake camera's own minimum
 
 void fill_callback(ArvBuffer* buffer, void* camera, guint32 /*exposure_time_us*/, guint32 /*gain*/,
@@ -54,12 +52,9 @@ SimulatedGigeCamera::SimulatedGigeCamera(World& world, const GigeCameraOptions& 
   xml_path_ = name;
   std::ofstream(xml_path_) << kSimulatedCameraGenicamXml;
   create();
-  period_thread_ = std::thread([this] { follow_frame_period(); });
 }
 
 SimulatedGigeCamera::~SimulatedGigeCamera() {
-  stopping_ = true;
-  if (period_thread_.joinable()) period_thread_.join();
   std::lock_guard lock(mutex_);
   destroy();
   std::error_code ignored;
@@ -90,6 +85,7 @@ void SimulatedGigeCamera::create() {
         static_cast<std::uint32_t>(std::lround(1e6 / options_.frame_rate_hz)));
   write(camera, kCameraUserOutputRegister + 0, 1);  // laser on at power-on
   write(camera, kCameraUserOutputRegister + 4, 0);  // light off
+  follow_frame_period(camera);
   arv_fake_camera_set_fill_pattern(camera, fill_callback, this);
   // The fake camera's thread reads the ratio per packet without a lock; a double store is atomic on the
   // platforms Aravis runs on, and a packet sent under the old ratio is of no consequence.
@@ -129,22 +125,19 @@ void SimulatedGigeCamera::set_packet_loss(double ratio, std::uint64_t seed) {
   if (gv_camera_ != nullptr) g_object_set(static_cast<ArvGvFakeCamera*>(gv_camera_), "gvsp-lost-ratio", ratio, nullptr);
 }
 
-void SimulatedGigeCamera::follow_frame_period() {
+void SimulatedGigeCamera::follow_frame_period(void* opaque_camera) {
   // The client sets the frame rate in world time (register 0x1030); the fake camera sleeps in wall time
-  // (0x138): keep the two related by the clock's time scale.
-  while (!stopping_.load()) {
-    {
-      std::lock_guard lock(mutex_);
-      if (auto* camera = static_cast<ArvFakeCamera*>(fake_camera_)) {
-        const double world_us = read(camera, kCameraFramePeriodWorldUsRegister);
-        const auto wall_us = static_cast<std::uint32_t>(
-            std::max<double>(kMinWallFramePeriodUs, std::lround(world_us / world_.clock().time_scale())));
-        if (world_us > 0 && read(camera, ARV_FAKE_CAMERA_REGISTER_ACQUISITION_FRAME_PERIOD_US) != wall_us) {
-          write(camera, ARV_FAKE_CAMERA_REGISTER_ACQUISITION_FRAME_PERIOD_US, wall_us);
-        }
-      }
-    }
-    std::this_thread::sleep_for(kPeriodFollowInterval);
+  // (0x138): keep the two related by the clock's time scale. Done on the fake camera's own thread (from the
+  // fill callback, and once at creation): that thread also serves the client's register writes, and the
+  // fake camera's register memory has no lock, so another thread reading it would race them. A new rate
+  // therefore takes effect from the frame after the next.
+  auto* camera = static_cast<ArvFakeCamera*>(opaque_camera);
+  const double world_us = read(camera, kCameraFramePeriodWorldUsRegister);
+  if (world_us <= 0) return;
+  const auto wall_us = static_cast<std::uint32_t>(
+      std::max<double>(kMinWallFramePeriodUs, std::lround(world_us / world_.clock().time_scale())));
+  if (read(camera, ARV_FAKE_CAMERA_REGISTER_ACQUISITION_FRAME_PERIOD_US) != wall_us) {
+    write(camera, ARV_FAKE_CAMERA_REGISTER_ACQUISITION_FRAME_PERIOD_US, wall_us);
   }
 }
 
@@ -154,6 +147,7 @@ void SimulatedGigeCamera::fill(void* opaque_buffer) {
   // destroy() waits for this thread.
   auto* camera = static_cast<ArvFakeCamera*>(fake_camera_);
   if (camera == nullptr) return;
+  follow_frame_period(camera);
   const auto& sensor = world_.camera_model().image_size();
   const int width = static_cast<int>(read(camera, ARV_FAKE_CAMERA_REGISTER_WIDTH));
   const int height = static_cast<int>(read(camera, ARV_FAKE_CAMERA_REGISTER_HEIGHT));

@@ -64,7 +64,7 @@ class SimulatedGigeCamera {
  private:
   void create();
   void destroy();
-  void follow_frame_period();
+  void follow_frame_period(void* fake_camera);  // ArvFakeCamera*, on its own thread
 
   World& world_;
   GigeCameraOptions options_;
@@ -75,8 +75,6 @@ class SimulatedGigeCamera {
   void* fake_camera_ = nullptr;  // ArvFakeCamera*
   double packet_loss_ratio_ = 0.0;
   std::atomic<std::uint64_t> frames_rendered_{0};
-  std::atomic<bool> stopping_{false};
-  std::thread period_thread_;
 };
 
 // The GenICam description (embedded at build time from simulators/scancell-sim-camera.xml).
