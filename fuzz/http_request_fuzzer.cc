@@ -136,23 +136,13 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
 }
 
 #ifdef SCANCELL_HTTP_REPLAY_MAIN
-// The normal build's replay of the saved inputs (no libFuzzer): every file named, or under a folder named.
-#include <filesystem>
-#include <fstream>
-#include <iterator>
+// The normal build's replay of the saved inputs (no libFuzzer).
+#include "replay_inputs.h"
 
 int main(int argc, char** argv) {
-  std::size_t count = 0;
-  for (int i = 1; i < argc; ++i) {
-    for (const auto& entry : std::filesystem::recursive_directory_iterator(argv[i])) {
-      if (!entry.is_regular_file()) continue;
-      std::ifstream file(entry.path(), std::ios::binary);
-      const std::string bytes((std::istreambuf_iterator<char>(file)), std::istreambuf_iterator<char>());
-      LLVMFuzzerTestOneInput(reinterpret_cast<const std::uint8_t*>(bytes.data()), bytes.size());
-      ++count;
-    }
-  }
-  std::printf("replayed %zu inputs through the HTTP request harness\n", count);
-  return count > 0 ? 0 : 1;
+  const auto count = scancell::fuzz::replay_inputs(argc, argv);
+  if (!count) return 2;
+  std::printf("replayed %zu inputs through the HTTP request harness\n", *count);
+  return *count > 0 ? 0 : 1;
 }
 #endif

@@ -44,24 +44,13 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
 }
 
 #ifdef SCANCELL_PLY_REPLAY_MAIN
-// The normal build's replay of the saved inputs (no libFuzzer): every file under the folders named.
-#include <filesystem>
-#include <fstream>
-#include <iterator>
-#include <string>
+// The normal build's replay of the saved inputs (no libFuzzer).
+#include "replay_inputs.h"
 
 int main(int argc, char** argv) {
-  std::size_t count = 0;
-  for (int i = 1; i < argc; ++i) {
-    for (const auto& entry : std::filesystem::recursive_directory_iterator(argv[i])) {
-      if (!entry.is_regular_file()) continue;
-      std::ifstream file(entry.path(), std::ios::binary);
-      const std::string input((std::istreambuf_iterator<char>(file)), std::istreambuf_iterator<char>());
-      LLVMFuzzerTestOneInput(reinterpret_cast<const std::uint8_t*>(input.data()), input.size());
-      ++count;
-    }
-  }
-  std::printf("replayed %zu inputs through the PLY harness\n", count);
-  return count > 0 ? 0 : 1;
+  const auto count = scancell::fuzz::replay_inputs(argc, argv);
+  if (!count) return 2;
+  std::printf("replayed %zu inputs through the PLY harness\n", *count);
+  return *count > 0 ? 0 : 1;
 }
 #endif

@@ -4,7 +4,7 @@
 // fuzzer ever found slow (fuzz/crashes/) and every seed (fuzz/corpus/) to the daemon's own speed — the
 // fuzzer's sanitizer build at -O1 runs the numeric code (planner, kinematics) 20–40× slower than a release
 // daemon, so its slow reports are re-measured here. libFuzzer ships such a driver
-// (StandaloneFuzzTargetMain.c) only in its sources, not in Debian's packages: hence these few lines.
+// (StandaloneFuzzTargetMain.c) only in its sources, not in Debian's packages (fuzz/replay_inputs.h).
 #include <cstdint>
 #include <cstdio>
 #include <filesystem>
@@ -13,13 +13,12 @@
 #include <string>
 #include <vector>
 
+#include "replay_inputs.h"
+
 extern "C" int LLVMFuzzerInitialize(int* argc, char*** argv);
-extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size);
 // request_path_fuzzer.cc: the number of lines over the slow limit so far, and the slowest line's CPU time.
 std::size_t request_path_slow_lines();
 double request_path_slowest_line_s();
-
-namespace fs = std::filesystem;
 
 int main(int argc, char** argv) {
   if (argc < 2) {
@@ -27,26 +26,9 @@ int main(int argc, char** argv) {
     return 2;
   }
   LLVMFuzzerInitialize(&argc, &argv);
-  std::vector<fs::path> inputs;
-  for (int i = 1; i < argc; ++i) {
-    const fs::path path = argv[i];
-    if (fs::is_directory(path)) {
-      for (const auto& entry : fs::recursive_directory_iterator(path)) {
-        if (entry.is_regular_file()) inputs.push_back(entry.path());
-      }
-    } else if (fs::is_regular_file(path)) {
-      inputs.push_back(path);
-    } else {
-      std::fprintf(stderr, "%s: no such file or directory\n", path.c_str());
-      return 2;
-    }
-  }
-  for (const fs::path& path : inputs) {
-    std::ifstream file(path, std::ios::binary);
-    const std::string bytes((std::istreambuf_iterator<char>(file)), std::istreambuf_iterator<char>());
-    LLVMFuzzerTestOneInput(reinterpret_cast<const std::uint8_t*>(bytes.data()), bytes.size());
-  }
-  std::printf("replayed %zu inputs; slowest line %.1f ms of CPU; %zu lines over 100 ms\n", inputs.size(),
+  const auto count = scancell::fuzz::replay_inputs(argc, argv);
+  if (!count) return 2;
+  std::printf("replayed %zu inputs; slowest line %.1f ms of CPU; %zu lines over 100 ms\n", *count,
               request_path_slowest_line_s() * 1e3, request_path_slow_lines());
   return request_path_slow_lines() == 0 ? 0 : 1;
 }
