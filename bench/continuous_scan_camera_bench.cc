@@ -244,7 +244,10 @@ void BM_ContinuousScanFromSimulatedCamera(benchmark::State& state) {
 }
 BENCHMARK(BM_ContinuousScanFromSimulatedCamera)
     ->ArgNames({"fps", "pipeline", "packet", "load", "ring", "buffer_mib"})
-    ->ArgsProduct({{25, 50, 100, 200}, {0, 1}, {0, 8192}, {0, 3}, {0, 1}, {0, 4, 16}})
+    // The rate table (the driver's default receive path), then where frames are lost (issue 15): busy threads,
+    // the AF_PACKET ring, a fixed 4 MiB buffer, at 50 fps with 1400-byte packets.
+    ->ArgsProduct({{25, 50, 100, 200}, {0, 1}, {0, 8192}, {0}, {0}, {0}})
+    ->ArgsProduct({{50}, {0}, {0}, {0, 3}, {0, 1}, {0, 4}})
     ->Iterations(1)
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime()

@@ -248,7 +248,7 @@ TEST_F(AravisCameraSimulator, PulledCameraWhileTriggeredIsReportedWithinTwoSecon
 }
 
 // Aravis sizes its stream socket's buffer only when the first frame's leader is processed: until then the
-// first burst lands in the default buffer (208 KiB), smaller than one full frame, and in 4 of 8 stream starts
+// first burst lands in the default buffer (208 KiB), smaller than one full frame, and in 3 of 8 stream starts
 // measured before the fix (continuous_scan_camera_bench, plain socket) the first frame was lost, 500–870
 // packets dropped by the kernel. The driver now sizes the socket before AcquisitionStart (issue 15).
 TEST_F(AravisCameraSimulator, EveryStreamStartKeepsItsFirstFullFrames) {
